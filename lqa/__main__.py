@@ -1,0 +1,3 @@
+from lqa.cli import main
+
+raise SystemExit(main())

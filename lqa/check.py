@@ -1,0 +1,218 @@
+"""Checks on a parsed model, before anything runs: names, mass, rates, sizes.
+
+``check`` returns every problem it finds, each located in the source, so a
+user fixes a file in one go.
+
+>>> from lqa.parser import parse
+>>> from lqa.source import Source
+>>> m = parse(Source("m.lqa", "type A { mass 2 }\\ntype B { mass 3 }\\nA -> B @ 1\\n"))
+>>> [e.message for e in check(m)]
+["rule 'rule1' does not conserve mass: the reactants weigh 2 but the products weigh 3"]
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import re
+
+from lqa.model import Model, Rule, Term
+from lqa.placement import capacity_problem
+from lqa.source import LqaError, Span
+
+KNOWN_GUARDS = {"ring": "no bond that would close a ring of fewer bodies"}
+BOUNDARIES = ("walls", "none")
+SHAPES = ("circle", "square", "triangle")
+
+
+def _did_you_mean(name: str, choices) -> str | None:
+    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.5)
+    return f"did you mean '{close[0]}'?" if close else None
+
+
+def mass_of(terms: tuple[Term, ...], masses: dict[str, float]) -> tuple[float, dict[str, float]]:
+    """Total mass of one side of a rule as ``const + sum(coef * var)``.
+
+    >>> from lqa.model import Linear
+    >>> mass_of((Term(1, "L", Linear(0, (("n", 1),))), Term(1, "L")), {"L": 10})
+    (10.0, {'n': 10.0})
+    """
+    const, coefs = 0.0, {}
+    for t in terms:
+        m = masses.get(t.type, 1.0) * t.count
+        if t.chain is None:
+            const += m
+            continue
+        c, vs = t.chain.scale(m)
+        const += c
+        for v, k in vs.items():
+            coefs[v] = coefs.get(v, 0.0) + k
+    return const, {v: k for v, k in coefs.items() if k}
+
+
+def format_mass(const: float, coefs: dict[str, float]) -> str:
+    parts = [f"{k:g}{v}" for v, k in sorted(coefs.items())]
+    if const or not parts:
+        parts.append(f"{const:g}")
+    return " + ".join(parts).replace("+ -", "- ")
+
+
+def _same_mass(a: tuple[float, dict], b: tuple[float, dict]) -> bool:
+    close = lambda x, y: math.isclose(x, y, rel_tol=1e-9, abs_tol=1e-12)  # noqa: E731
+    return close(a[0], b[0]) and all(close(a[1].get(v, 0.0), b[1].get(v, 0.0)) for v in set(a[1]) | set(b[1]))
+
+
+def check(model: Model) -> list[LqaError]:
+    """Every problem of a parsed model, in no particular order (callers sort by line)."""
+    errors: list[LqaError] = []
+    errors += _check_world(model)
+    errors += _check_types(model)
+    errors += _check_placements(model)
+    errors += _check_rules(model)
+    return errors
+
+
+def _check_world(model: Model) -> list[LqaError]:
+    w, errs = model.world, []
+    sp = lambda key: w.spans.get(key)  # noqa: E731
+    if w.size[0] <= 0 or w.size[1] <= 0:
+        errs.append(LqaError(f"the arena must have a positive size, not {w.size[0]:g} x {w.size[1]:g}", sp("size")))
+    if w.boundary not in BOUNDARIES:
+        errs.append(LqaError(f"unknown boundary '{w.boundary}'; the boundaries are {', '.join(BOUNDARIES)}",
+                             sp("boundary"), _did_you_mean(w.boundary, BOUNDARIES)))
+    if w.brownian < 0:
+        errs.append(LqaError("the Brownian strength must be 0 (off) or positive", sp("brownian")))
+    if not 0 < w.damping <= 1:
+        errs.append(LqaError(f"damping is the fraction of velocity kept after one second: between 0 and 1, not {w.damping:g}",
+                             sp("damping")))
+    if not 0 < w.dt <= 1:
+        errs.append(LqaError(f"dt must be a time step in seconds, above 0 and at most 1, not {w.dt:g}", sp("dt")))
+    if w.seed < 0:
+        errs.append(LqaError("the seed must not be negative", sp("seed")))
+    for key in ("iterations", "substeps"):
+        if getattr(w, key) < 1:
+            errs.append(LqaError(f"{key} must be at least 1", sp(key)))
+    if w.damping == 1 and any((t.brownian if t.brownian is not None else w.brownian) > 0 for t in model.types):
+        errs.append(LqaError("Brownian motion needs damping below 1: without it the kinetic energy grows for ever",
+                             sp("damping") or sp("brownian")))
+    return errs
+
+
+_COLOR = re.compile(r"^#([0-9a-fA-F]{6}|[0-9a-fA-F]{3})$")
+
+
+def _check_types(model: Model) -> list[LqaError]:
+    errs: list[LqaError] = []
+    seen: dict[str, Span] = {}
+    for t in model.types:
+        sp = lambda key: t.spans.get(key, t.span)  # noqa: E731
+        if t.name in seen:
+            errs.append(LqaError(f"type '{t.name}' is declared twice", t.span, f"the first is at line {seen[t.name].line}"))
+        seen.setdefault(t.name, t.span)
+        if t.shape.size <= 0:
+            errs.append(LqaError(f"the {t.shape.kind} of type {t.name} must have a positive size", sp("shape")))
+        if t.mass <= 0:
+            errs.append(LqaError(f"the mass of type {t.name} must be positive, not {t.mass:g}", sp("mass")))
+        if t.valence < 0:
+            errs.append(LqaError("a valence cannot be negative", sp("valence")))
+        for key in ("tether", "sensor", "friction", "brownian"):
+            value = getattr(t, key)
+            if value is not None and value < 0:
+                errs.append(LqaError(f"{key} of type {t.name} cannot be negative", sp(key)))
+        if t.sensor and t.sensor <= t.shape.radius * 0.5:
+            errs.append(LqaError(f"a sensor of radius {t.sensor:g} lies inside the body of {t.name}: "
+                                 f"it must reach beyond the shape (extent {t.shape.radius:.3g})", sp("sensor")))
+        if not 0 <= t.elasticity <= 1:
+            errs.append(LqaError("elasticity must lie between 0 and 1", sp("elasticity")))
+        b = t.bond
+        if b.kind == "spring" and (b.frequency <= 0 or b.damping_ratio < 0):
+            errs.append(LqaError("a bond spring needs a positive frequency (Hz) and a damping ratio of 0 or more", sp("bond")))
+        if b.kind == "slide" and not 0 <= b.min <= b.max:
+            errs.append(LqaError("a sliding bond needs 0 <= MIN <= MAX", sp("bond")))
+        if t.color is not None and not _COLOR.match(t.color):
+            errs.append(LqaError(f"colour '{t.color}' is not of the form \"#rrggbb\"", sp("color")))
+    return errs
+
+
+def _unknown_type(model: Model, name: str, span: Span) -> LqaError:
+    names = [t.name for t in model.types]
+    msg = f"unknown particle type '{name}'"
+    if not names:
+        return LqaError(msg + "; declare it with 'type " + name + "'", span)
+    return LqaError(msg, span, _did_you_mean(name, names) or "declared types: " + ", ".join(names))
+
+
+def _check_placements(model: Model) -> list[LqaError]:
+    errs: list[LqaError] = []
+    names = {t.name for t in model.types}
+    w, h = model.world.size
+    for p in model.placements:
+        if p.type not in names:
+            errs.append(_unknown_type(model, p.type, p.type_span))
+            continue
+        if p.count < 0:
+            errs.append(LqaError("a placement needs a count of 0 or more", p.span))
+        if p.at is not None and not (abs(p.at[0]) < w / 2 and abs(p.at[1]) < h / 2):
+            errs.append(LqaError(f"({p.at[0]:g}, {p.at[1]:g}) is outside the arena, which spans "
+                                 f"{-w / 2:g}..{w / 2:g} x {-h / 2:g}..{h / 2:g}", p.span))
+        if p.within is not None and p.within <= 0:
+            errs.append(LqaError("'random within R' needs a positive radius", p.span))
+    if not errs and w > 0 and h > 0:
+        problem = capacity_problem(model)
+        if problem is not None:
+            errs.append(problem)
+    return errs
+
+
+def _check_rules(model: Model) -> list[LqaError]:
+    errs: list[LqaError] = []
+    types = {t.name: t for t in model.types}
+    masses = {n: t.mass for n, t in types.items()}
+    names: dict[str, Span] = {}
+    for r in model.rules:
+        if r.name in names:
+            errs.append(LqaError(f"two rules are named '{r.name}'", r.span, f"the first is at line {names[r.name].line}"))
+        names.setdefault(r.name, r.span)
+        unknown = False
+        for t in (*r.reactants, *r.products):
+            if t.type not in types:
+                errs.append(_unknown_type(model, t.type, t.type_span))
+                unknown = True
+            if t.count < 1:
+                errs.append(LqaError("a count in a rule must be at least 1", t.span))
+        if r.rate is not None and not r.rate > 0:
+            errs.append(LqaError(f"a rate is in events per second and must be positive, not {r.rate:g}", r.rate_span))
+        if r.is_spontaneous and r.rate is None:
+            errs.append(LqaError(f"rule '{r.name}' is spontaneous (one reactant, no '+') and needs a rate",
+                                 r.span, f"add '@ RATE' in events per second, e.g. '{r.text()} @ 0.1'"))
+        errs += _check_chains(r, types)
+        if not unknown:
+            left, right = mass_of(r.reactants, masses), mass_of(r.products, masses)
+            if not _same_mass(left, right):
+                sym = " for every n" if left[1] or right[1] else ""
+                errs.append(LqaError(f"rule '{r.name}' does not conserve mass{sym}: the reactants weigh "
+                                     f"{format_mass(*left)} but the products weigh {format_mass(*right)}", r.span))
+    return errs
+
+
+def _check_chains(r: Rule, types: dict) -> list[LqaError]:
+    """Chains (X^n) may appear only in a bonding rule, on types that can bond."""
+    errs: list[LqaError] = []
+    has_chain = any(t.chain is not None for t in (*r.reactants, *r.products))
+    if has_chain and not r.is_bonding:
+        first = next(t for t in (*r.reactants, *r.products) if t.chain is not None)
+        errs.append(LqaError("a chain (X^n) may appear only in a bonding rule of the form X^n + X -> X^(n+1)", first.span))
+    if r.is_bonding:
+        name = r.products[0].type
+        t = types.get(name)
+        if t is not None and t.valence < 1:
+            errs.append(LqaError(f"rule '{r.name}' bonds {name}, but type {name} has no valence",
+                                 r.span, f"give it one: 'type {name} {{ valence 2 }}'"))
+    for g in r.guards:
+        if g.name not in KNOWN_GUARDS:
+            errs.append(LqaError(f"unknown guard '{g.name}'", g.span,
+                                 _did_you_mean(g.name, KNOWN_GUARDS) or "known guards: " + ", ".join(KNOWN_GUARDS)))
+        elif not r.is_bonding:
+            errs.append(LqaError(f"the guard '{g.name}' applies only to a bonding rule (X^n + X -> X^(n+1))", g.span))
+        elif g.op not in (">=", ">") or g.value != int(g.value) or g.value < 0:
+            errs.append(LqaError("a ring guard reads 'ring >= N' (or 'ring > N') with a whole number N", g.span))
+    return errs

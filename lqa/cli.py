@@ -1,0 +1,218 @@
+"""The ``lqa`` command: check, run, plot, stats, view and bench models.
+
+Model errors are printed as ``FILE:LINE:COL: message`` with the line and a
+caret, and exit 1; no traceback reaches the user for a wrong model.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from lqa import __version__
+from lqa.source import ModelErrors
+
+
+def _positive(kind):
+    def parse(text: str):
+        try:
+            value = kind(eval(text, {"__builtins__": {}}, {})) if "/" in text else kind(text)
+        except Exception:
+            raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+        if value <= 0:
+            raise argparse.ArgumentTypeError(f"must be positive, not {text}")
+        return value
+    return parse
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="lqa", description="Liquid automata: particle chemistries written as reaction "
+                                "rules (K + 2S -> K + L), run on a 2D physics engine.")
+    p.add_argument("--version", action="version", version=f"lqa {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    c = sub.add_parser("check", help="parse and check models (exit 0, or 1 with located errors)",
+                       description="Parse and check each model: names, mass conservation, rates, sizes, placements.")
+    c.add_argument("models", nargs="+", metavar="MODEL")
+
+    r = sub.add_parser("run", help="run a model and record counts.csv and run.json",
+                       description="Run a model, writing counts.csv (a row per sample) and run.json in --out.")
+    r.add_argument("model", metavar="MODEL")
+    r.add_argument("--time", type=_positive(float), default=100.0, help="simulated seconds to run (default 100)")
+    r.add_argument("--seed", type=int, default=None, help="random seed (default: the model's)")
+    r.add_argument("--dt", type=_positive(float), default=None, help="time step in s, e.g. 1/60 (default: the model's)")
+    r.add_argument("--every", type=_positive(float), default=1.0, help="seconds between rows of counts.csv (default 1)")
+    r.add_argument("--out", default=None, help="output folder (default runs/MODEL-NAME)")
+    r.add_argument("--snapshot", metavar="FILE.png", help="draw the final state to a PNG")
+    r.add_argument("--movie", metavar="FILE.gif", help="record a movie (.gif, or .mp4 where ffmpeg exists)")
+    r.add_argument("--frame-every", type=_positive(float), default=0.5, help="seconds between movie frames (default 0.5)")
+    r.add_argument("--max-move", type=_positive(float), default=None, metavar="R",
+                   help="sub-step when a body would move more than R times the smallest radius in one step")
+    r.add_argument("--iterations", type=int, default=None, help="pymunk solver iterations (default: the model's)")
+    r.add_argument("--threads", type=int, default=1, help="pymunk solver threads (default 1)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
+
+    pl = sub.add_parser("plot", help="draw the paper's figures from a run folder",
+                        description="Write counts, rates, phase and closure figures next to a run's counts.csv.")
+    pl.add_argument("run_dir", metavar="DIR")
+    pl.add_argument("--window", type=_positive(float), default=20.0, help="moving-average window in s (default 20)")
+    pl.add_argument("--format", choices=("png", "svg", "pdf"), default="png")
+
+    st = sub.add_parser("stats", help="the paper's statistics for one or more run folders",
+                        description="Means, Pearson r with p-values, the check dS = -2 dL, closure statistics; "
+                                    "with several folders, the mean and spread across them.")
+    st.add_argument("run_dirs", nargs="+", metavar="DIR")
+    st.add_argument("--window", type=_positive(float), default=20.0)
+    st.add_argument("--json", action="store_true", help="print JSON for machines")
+
+    v = sub.add_parser("view", help="watch a model run live in a window",
+                       description="Open a window where the model runs. Keys: space pause, s step, +/- speed, q quit.")
+    v.add_argument("model", metavar="MODEL")
+    v.add_argument("--seed", type=int, default=None)
+    v.add_argument("--dt", type=_positive(float), default=None)
+
+    b = sub.add_parser("bench", help="run time against error for a ladder of settings (not a test)",
+                       description="Benchmark wall time per simulated second against error; writes CSV and a plot.")
+    b.add_argument("--quick", action="store_true", help="a small ladder, under a minute")
+    b.add_argument("--out", default="bench", help="output folder (default bench/)")
+    b.add_argument("--only", default=None, help="comma-separated benchmark names")
+    return p
+
+
+def _load(path: str):
+    from lqa.loader import load
+
+    return load(path)
+
+
+def cmd_check(args) -> int:
+    status = 0
+    for path in args.models:
+        try:
+            m = _load(path)
+        except ModelErrors as err:
+            print(err.render(), file=sys.stderr)
+            n = len(err.errors)
+            print(f"{path}: {n} error{'s' if n != 1 else ''}", file=sys.stderr)
+            status = 1
+            continue
+        bodies = sum(p.count for p in m.placements)
+        print(f"{path}: ok ({len(m.types)} types, {bodies} bodies, {len(m.rules)} rules)")
+    return status
+
+
+def cmd_run(args) -> int:
+    try:
+        model = _load(args.model)
+    except ModelErrors as err:
+        print(err.render(), file=sys.stderr)
+        return 1
+    for target, exts in ((args.snapshot, (".png", ".jpg", ".jpeg")), (args.movie, (".gif", ".mp4"))):
+        if target and Path(target).suffix.lower() not in exts:
+            print(f"lqa run: {target}: expected a file ending in {' or '.join(exts)}", file=sys.stderr)
+            return 2
+    if args.movie and args.movie.lower().endswith(".mp4"):
+        from lqa.draw import mp4_available
+
+        if not mp4_available():
+            print("lqa run: mp4 needs ffmpeg, which is not installed here; use --movie FILE.gif", file=sys.stderr)
+            return 2
+    from lqa.runner import RunOptions, run
+
+    out = args.out or str(Path("runs") / Path(args.model).stem)
+    opts = RunOptions(time=args.time, seed=args.seed, dt=args.dt, every=args.every, out=out,
+                      snapshot=args.snapshot, movie=args.movie, frame_every=args.frame_every, quiet=args.quiet,
+                      max_move=args.max_move, iterations=args.iterations, threads=args.threads)
+    summary = run(model, opts)
+    counts = " ".join(f"{k}={v}" for k, v in summary["counts"].items())
+    speed = summary["t_end"] / max(summary["wall_seconds"], 1e-9)
+    line = (f"{args.model}: {summary['status']} t={summary['t_end']:g} s in {summary['wall_seconds']:.2f} s "
+            f"({speed:.0f}x real time), {counts} -> {out}")
+    if not args.quiet or summary["status"] != "completed":
+        print(line)
+    if summary["error"]:
+        print(f"lqa run: {summary['error']}", file=sys.stderr)
+    return {"completed": 0, "interrupted": 130}.get(summary["status"], 1)
+
+
+def _run_dir(path: str) -> Path | None:
+    d = Path(path)
+    if not (d / "counts.csv").is_file():
+        print(f"{path}: no counts.csv here: give a folder written by 'lqa run'", file=sys.stderr)
+        return None
+    return d
+
+
+def cmd_plot(args) -> int:
+    d = _run_dir(args.run_dir)
+    if d is None:
+        return 1
+    from lqa.plot import plot_run
+
+    for f in plot_run(d, window=args.window, fmt=args.format):
+        print(f)
+    return 0
+
+
+def cmd_stats(args) -> int:
+    dirs = [_run_dir(p) for p in args.run_dirs]
+    if any(d is None for d in dirs):
+        return 1
+    from lqa.stats import format_stats, run_stats
+
+    result = run_stats(dirs, window=args.window)
+    print(json.dumps(result, indent=2, default=_jsonable) if args.json else format_stats(result))
+    return 0
+
+
+def _jsonable(x):
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def cmd_view(args) -> int:
+    try:
+        model = _load(args.model)
+    except ModelErrors as err:
+        print(err.render(), file=sys.stderr)
+        return 1
+    from lqa.draw import Painter
+    from lqa.engine import Simulation
+    from lqa.view import NoDisplay, view
+
+    try:
+        view(Simulation(model, seed=args.seed, dt=args.dt), Painter(model))
+    except NoDisplay as err:
+        print(f"lqa view: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from lqa.bench import main as bench_main
+
+    return bench_main(quick=args.quick, out=Path(args.out), only=args.only.split(",") if args.only else None)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    handler = {"check": cmd_check, "run": cmd_run, "plot": cmd_plot, "stats": cmd_stats,
+               "view": cmd_view, "bench": cmd_bench}[args.command]
+    try:
+        return handler(args)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

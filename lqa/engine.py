@@ -1,0 +1,748 @@
+"""The liquid automaton on pymunk: bodies, Brownian kicks, contact and rate handlers.
+
+Per step Python does work in proportion to the events (contacts that some
+rule names, reactions that fire); everything per body goes through numpy and
+``pymunk.batch``. Reactions are never applied inside pymunk's callbacks: the
+callbacks only note contacts, and the reactions they make possible run after
+the step, in the order the contacts began, so runs are reproducible.
+
+>>> from lqa import load_text
+>>> m = load_text("world { size 10 x 10 }\\ntype A { mass 1 }\\ntype B { mass 1 }\\n"
+...               "place 50 A random\\nA -> B @ 1\\n")
+>>> sim = Simulation(m, seed=3)
+>>> sim.run_until(1.0)
+>>> sim.counts()["A"] + sim.counts()["B"]
+50
+"""
+from __future__ import annotations
+
+import heapq
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+import pymunk.batch as batch
+
+from lqa.compile import BondPlan, ContactPlan, Plan, Transform, compile_rules
+from lqa.frame import Frame
+from lqa.model import Model, ParticleType
+from lqa.placement import place_all
+
+ALL_CATEGORIES = 0xFFFFFFFF
+_VEL = batch.BodyFields.VELOCITY
+_ID_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.VELOCITY
+_ID_POS_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
+
+
+class Particle:
+    """One body of the world: its pymunk body and shapes, its kind and bonds."""
+
+    __slots__ = ("uid", "kind", "body", "shapes", "bonds", "touching", "tether", "alive", "version")
+
+    def __init__(self, uid: int, kind: int, body: pymunk.Body):
+        self.uid = uid
+        self.kind = kind
+        self.body = body
+        self.shapes: list[pymunk.Shape] = []
+        self.bonds: dict[Particle, pymunk.Constraint] = {}
+        self.touching: dict[Particle, int] = {}  # partner -> number of shape pairs in contact
+        self.tether: pymunk.Constraint | None = None
+        self.alive = True
+        self.version = 0  # bumped when the kind changes: stale scheduled events are skipped
+
+    def __repr__(self) -> str:
+        return f"Particle({self.uid}, kind={self.kind})"
+
+
+@dataclass
+class Invariants:
+    """Checks made during a run (run.json ``invariants``)."""
+
+    mass_start: float = 0.0
+    mass_end: float = 0.0
+    escaped: int = 0
+    nonfinite: int = 0
+    max_bond_stretch: float = 0.0  # largest |length / rest - 1| over bonds seen at samples
+    first_failure: str | None = None
+    first_failure_t: float | None = None
+
+    def as_dict(self) -> dict:
+        return {k: v for k, v in self.__dict__.items()}
+
+
+def kick_scale(delta: float, mass: float, gamma: float, dt: float) -> float:
+    """Standard deviation of the velocity kick per axis that makes pymunk's step an exact OU step.
+
+    pymunk integrates positions, then multiplies velocities by ``a = exp(-gamma dt)``.
+    A kick added before the step is damped in the same step, so the stationary
+    variance is ``a^2 s^2 / (1 - a^2)``; setting it to ``delta^2 / (2 gamma m^2)``
+    (the continuous value) gives ``s``. Exact for any dt, not only dt -> 0.
+
+    >>> round(kick_scale(15, 5, math.log(2), 1 / 60), 4)
+    0.3889
+    """
+    if delta <= 0 or mass <= 0:
+        return 0.0
+    if gamma <= 0:  # no damping: the plain Wiener increment (energy grows without bound)
+        return delta / mass * math.sqrt(dt)
+    a2 = math.exp(-2 * gamma * dt)
+    var = delta**2 / (2 * gamma * mass**2)
+    return math.sqrt(var * (1 - a2) / a2)
+
+
+class Simulation:
+    """A running liquid automaton: a pymunk space plus the reaction handlers of a model.
+
+    ``seed``, ``dt``, ``iterations`` override the model's world block.
+    ``max_move`` (in units of the smallest body radius) turns on adaptive
+    sub-stepping: a step in which the fastest body would move further is split.
+    """
+
+    def __init__(self, model: Model, seed: int | None = None, dt: float | None = None,
+                 iterations: int | None = None, max_move: float | None = None, threads: int = 1):
+        self.model = model
+        w = model.world
+        self.seed = w.seed if seed is None else int(seed)
+        self.dt = float(w.dt if dt is None else dt)
+        self.rng = np.random.default_rng(self.seed)
+        self.t = 0.0
+        self.steps = 0
+        self.plan: Plan = compile_rules(model)
+        self.types: tuple[ParticleType, ...] = model.types
+        n_kinds = len(model.types)
+        self.count_by_kind = np.zeros(n_kinds, dtype=np.int64)
+        self.n_bonds = 0
+        self.events = np.zeros(len(model.rules), dtype=np.int64)  # firings per rule
+        self.invariants = Invariants()
+        self.max_move = max_move
+        self.substeps_taken = 0
+        self._uid = 0
+        self._seq = 0
+        self._by_body: dict[pymunk.Body, Particle] = {}
+        self._by_id: dict[int, Particle] = {}  # pymunk body id -> particle
+        self._particles: dict[int, Particle] = {}  # uid -> particle, in creation order
+
+        space = pymunk.Space(threaded=threads > 1)
+        if threads > 1:
+            space.threads = threads
+        space.iterations = int(w.iterations if iterations is None else iterations)
+        space.damping = w.damping
+        space.gravity = w.gravity
+        self.space = space
+        self.gamma = w.gamma
+        self._substeps = max(1, int(w.substeps))
+
+        # Per kind: mass, moment, Brownian delta, kick scale, collision types and filters.
+        self._delta = np.array([t.brownian if t.brownian is not None else w.brownian for t in model.types], float)
+        self._mass = np.array([t.mass for t in model.types], float)
+        self._kind_scale = self._kick_scales(self.dt / self._substeps)
+        self.brownian = bool(np.any(self._kind_scale > 0))
+        self._rows_dirty = True
+        self._row_scale = np.zeros(0)
+        self._row_kind = np.zeros(0, dtype=np.int64)
+        self._row_real = np.zeros(0, dtype=bool)
+        self._row_ids = np.zeros(0, dtype=np.int64)
+        self._get = batch.Buffer()
+        self._set = batch.Buffer()
+
+        watched = self.plan.watched_pairs
+        self._watched_kinds = {a for a, _ in watched}
+        self._sensor_mask = self._sensor_masks(watched)
+        self._candidates: list[tuple[Particle, Particle]] = []  # contacts begun this step
+        self._schedule: list[tuple[float, int, int, Particle, int]] = []  # (time, seq, tag, particle, version)
+        self._guard_blocked: dict[tuple[int, int], tuple[Particle, Particle]] = {}
+        self._rate_armed: dict[tuple[int, int], int] = {}  # (hub uid, plan index) -> version of the arming
+        self._spont_total = {k: sum(p.rate for p in ps) for k, ps in self.plan.spontaneous_by_kind.items()}
+        self._install_handlers(watched)
+        if w.boundary == "walls":
+            self._add_walls()
+
+        kinds, xy, angles = place_all(model, self.rng)
+        for k, (x, y), a in zip(kinds.tolist(), xy.tolist(), angles.tolist()):
+            self._new_particle(k, (x, y), a, (0.0, 0.0), anchor=True)
+        # Brownian start: each body begins at the stationary temperature, not at rest.
+        self._thermalize()
+        self.invariants.mass_start = self.total_mass()
+
+    # ---- set-up -------------------------------------------------------------
+    def _kick_scales(self, dt: float) -> np.ndarray:
+        return np.array([kick_scale(d, m, self.gamma, dt) for d, m in zip(self._delta, self._mass)])
+
+    def _sensor_masks(self, watched: set[tuple[int, int]]) -> dict[int, int]:
+        """A sensor shape only meets the kinds its rules name: the rest cost the broadphase nothing."""
+        masks = {}
+        for k, t in enumerate(self.types):
+            if t.sensor:
+                partners = {b for a, b in watched if a == k}
+                masks[k] = sum(self._category(b) for b in partners) if len(self.types) < 32 else ALL_CATEGORIES
+        return masks
+
+    def _category(self, kind: int) -> int:
+        return 1 << kind if len(self.types) < 32 else ALL_CATEGORIES
+
+    def _add_walls(self) -> None:
+        """Walls as thick static boxes: a body would have to jump a whole arena width to tunnel."""
+        w, h = self.model.world.size
+        t = max(w, h)
+        body = self.space.static_body
+        for cx, cy, bw, bh in ((0, h / 2 + t / 2, w + 2 * t, t), (0, -h / 2 - t / 2, w + 2 * t, t),
+                               (w / 2 + t / 2, 0, t, h), (-w / 2 - t / 2, 0, t, h)):
+            box = pymunk.Poly(body, [(cx - bw / 2, cy - bh / 2), (cx + bw / 2, cy - bh / 2),
+                                     (cx + bw / 2, cy + bh / 2), (cx - bw / 2, cy + bh / 2)])
+            box.friction = 0.2
+            self.space.add(box)
+
+    def _install_handlers(self, watched: set[tuple[int, int]]) -> None:
+        n = len(self.types)
+        for a, b in watched:
+            if a > b:
+                continue
+            pairs = [(a + 1, b + 1)]
+            if self.types[a].sensor:
+                pairs.append((n + a + 1, b + 1))
+            if self.types[b].sensor and (a != b or not self.types[a].sensor):
+                pairs.append((a + 1, n + b + 1))
+            if a == b and self.types[a].sensor:
+                pairs.append((a + 1, n + a + 1))
+            for ca, cb in pairs:
+                self.space.on_collision(ca, cb, begin=self._begin, separate=self._separate)
+
+    # ---- contact bookkeeping (called from inside pymunk's step) -------------
+    def _begin(self, arbiter: pymunk.Arbiter, space, data) -> None:
+        sa, sb = arbiter.shapes
+        pa, pb = self._by_body.get(sa.body), self._by_body.get(sb.body)
+        if pa is None or pb is None or pa is pb:
+            return
+        n = pa.touching.get(pb, 0)
+        pa.touching[pb] = n + 1
+        pb.touching[pa] = n + 1
+        if n == 0:
+            self._candidates.append((pa, pb))
+
+    def _separate(self, arbiter: pymunk.Arbiter, space, data) -> None:
+        sa, sb = arbiter.shapes
+        pa, pb = self._by_body.get(sa.body), self._by_body.get(sb.body)
+        if pa is None or pb is None or pa is pb:
+            return
+        n = pa.touching.get(pb, 0) - 1
+        if n > 0:
+            pa.touching[pb] = n
+            pb.touching[pa] = n
+        else:
+            pa.touching.pop(pb, None)
+            pb.touching.pop(pa, None)
+            if self._rate_armed:
+                self._disarm(pa)
+                self._disarm(pb)
+
+    # ---- bodies -------------------------------------------------------------
+    def _shapes_for(self, kind: int, body: pymunk.Body) -> list[pymunk.Shape]:
+        t = self.types[kind]
+        s = t.shape
+        if s.kind == "circle":
+            shape: pymunk.Shape = pymunk.Circle(body, s.size)
+        else:
+            shape = pymunk.Poly(body, s.vertices())
+        shape.friction = t.friction
+        shape.elasticity = t.elasticity
+        shape.collision_type = kind + 1
+        shape.filter = pymunk.ShapeFilter(categories=self._category(kind))
+        shapes = [shape]
+        if t.sensor:
+            sensor = pymunk.Circle(body, t.sensor)
+            sensor.sensor = True
+            sensor.collision_type = len(self.types) + kind + 1
+            sensor.filter = pymunk.ShapeFilter(categories=self._category(kind), mask=self._sensor_mask[kind])
+            shapes.append(sensor)
+        return shapes
+
+    def _moment(self, kind: int) -> float:
+        t = self.types[kind]
+        if t.shape.kind == "circle":
+            return pymunk.moment_for_circle(t.mass, 0, t.shape.size)
+        return pymunk.moment_for_poly(t.mass, t.shape.vertices())
+
+    def _new_particle(self, kind: int, pos, angle: float, velocity, anchor: bool = False) -> Particle:
+        t = self.types[kind]
+        body = pymunk.Body(t.mass, self._moment(kind))
+        body.position = pos
+        body.angle = angle
+        body.velocity = velocity
+        self._uid += 1
+        p = Particle(self._uid, kind, body)
+        p.shapes = self._shapes_for(kind, body)
+        self._by_body[body] = p
+        self._by_id[body.id] = p
+        self._particles[p.uid] = p
+        self.space.add(body, *p.shapes)
+        self._attach_tether(p)
+        self.count_by_kind[kind] += 1
+        self._rows_dirty = True
+        self._schedule_spontaneous(p)
+        return p
+
+    def _attach_tether(self, p: Particle) -> None:
+        """``tether F``: a zero-length spring of stiffness F to where the body is now."""
+        f = self.types[p.kind].tether
+        if f > 0:
+            spring = pymunk.DampedSpring(self.space.static_body, p.body, tuple(p.body.position), (0, 0), 0.0, f, 0.0)
+            p.tether = spring
+            self.space.add(spring)
+
+    def _detach(self, p: Particle) -> None:
+        """Remove a particle's bonds and tether (its bonds die with it or with its old kind)."""
+        for other in list(p.bonds):
+            self._unbond(p, other)
+        if p.tether is not None:
+            self.space.remove(p.tether)
+            p.tether = None
+
+    def _destroy(self, p: Particle) -> None:
+        self._detach(p)
+        self.space.remove(p.body, *p.shapes)  # pymunk calls separate for its contacts
+        p.alive = False
+        p.version += 1
+        del self._by_body[p.body]
+        del self._by_id[p.body.id]
+        del self._particles[p.uid]
+        self.count_by_kind[p.kind] -= 1
+        self._rows_dirty = True
+
+    def _convert(self, p: Particle, kind: int) -> None:
+        """Change a body's type in place: same body and position, new shape and mass."""
+        self._detach(p)
+        self.space.remove(*p.shapes)
+        self.count_by_kind[p.kind] -= 1
+        p.kind = kind
+        p.version += 1
+        t = self.types[kind]
+        p.body.mass = t.mass
+        p.body.moment = self._moment(kind)
+        p.shapes = self._shapes_for(kind, p.body)
+        self.space.add(*p.shapes)
+        self._attach_tether(p)
+        self.count_by_kind[kind] += 1
+        self._rows_dirty = True
+        self._schedule_spontaneous(p)
+
+    def _free_spot(self, kind: int, site: tuple[float, float], near: float) -> tuple[float, float]:
+        """A position near ``site`` where a new body of ``kind`` overlaps nothing (or the site itself)."""
+        r = self.types[kind].shape.radius
+        w, h = self.model.world.size
+        probe_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        probe = pymunk.Circle(probe_body, r)
+        probe.filter = pymunk.ShapeFilter(categories=ALL_CATEGORIES)
+        start = float(self.rng.uniform(0, 2 * math.pi))
+        for ring in range(4):
+            dist = near + r * (1.05 + 0.9 * ring)
+            n = 8 + 4 * ring
+            for j in range(n):
+                a = start + 2 * math.pi * j / n
+                x, y = site[0] + dist * math.cos(a), site[1] + dist * math.sin(a)
+                if abs(x) > w / 2 - r or abs(y) > h / 2 - r:
+                    continue
+                probe_body.position = (x, y)
+                probe.cache_bb()
+                if not any(not q.shape.sensor for q in self.space.shape_query(probe)):
+                    return (x, y)
+        return (min(max(site[0], -w / 2 + r), w / 2 - r), min(max(site[1], -h / 2 + r), h / 2 - r))
+
+    # ---- bonds --------------------------------------------------------------
+    def _bond(self, a: Particle, b: Particle) -> None:
+        spec = self.types[a.kind].bond
+        ba, bb = a.body, b.body
+        rest = (ba.position - bb.position).length
+        if spec.kind == "pin":
+            c: pymunk.Constraint = pymunk.PinJoint(ba, bb)
+        elif spec.kind == "slide":
+            c = pymunk.SlideJoint(ba, bb, (0, 0), (0, 0), spec.min, spec.max)
+        else:
+            # Box2D's soft distance joint in pymunk terms: stiffness and damping from
+            # frequency and damping ratio over the pair's reduced mass.
+            m = ba.mass * bb.mass / (ba.mass + bb.mass)
+            omega = 2 * math.pi * spec.frequency
+            c = pymunk.DampedSpring(ba, bb, (0, 0), (0, 0), rest, m * omega**2, 2 * m * spec.damping_ratio * omega)
+        c.collide_bodies = False  # as Box2D's joints: bonded neighbours do not collide
+        self.space.add(c)
+        a.bonds[b] = c
+        b.bonds[a] = c
+        self.n_bonds += 1
+
+    def _unbond(self, a: Particle, b: Particle) -> None:
+        c = a.bonds.pop(b)
+        del b.bonds[a]
+        self.space.remove(c)
+        self.n_bonds -= 1
+        # Freed valence can let touching pairs bond, and guards blocked before may pass now.
+        for p in (a, b):
+            for q in p.touching:
+                self._candidates.append((p, q))
+        if self._guard_blocked:
+            self._candidates.extend(self._guard_blocked.values())
+            self._guard_blocked.clear()
+
+    def _path_within(self, a: Particle, b: Particle, max_edges: int) -> bool:
+        """Is b reachable from a through at most ``max_edges`` bonds?"""
+        if max_edges <= 0:
+            return False
+        seen = {a}
+        frontier = deque([(a, 0)])
+        while frontier:
+            p, d = frontier.popleft()
+            for q in p.bonds:
+                if q is b:
+                    return True
+                if q not in seen and d + 1 < max_edges:
+                    seen.add(q)
+                    frontier.append((q, d + 1))
+        return False
+
+    def _try_bond(self, plan: BondPlan, a: Particle, b: Particle) -> bool:
+        valence = self.types[plan.kind].valence
+        if b in a.bonds or len(a.bonds) >= valence or len(b.bonds) >= valence:
+            return False
+        # A ring of N bodies closes over a path of N - 1 bonds: forbid paths shorter than min_ring - 1.
+        if plan.min_ring and self._path_within(a, b, plan.min_ring - 2):
+            key = (min(a.uid, b.uid), max(a.uid, b.uid))
+            self._guard_blocked[key] = (a, b)
+            return False
+        self._bond(a, b)
+        self.events[plan.index] += 1
+        return True
+
+    # ---- reactions ----------------------------------------------------------
+    def _match(self, plan: ContactPlan, hub: Particle, reacted: set) -> list[Particle] | None:
+        """Partners of ``hub`` that satisfy a contact rule (in contact order), or None."""
+        chosen: list[Particle] = []
+        for kind, need in plan.partners:
+            got = [q for q in hub.touching if q.kind == kind and q.uid not in reacted and q.alive]
+            if len(got) < need:
+                return None
+            chosen += got[:need]
+        # Slots after the hub are in the rule's order, grouped by kind like plan.partners.
+        return self._order_slots(plan.transform, hub, chosen, plan.partners)
+
+    @staticmethod
+    def _order_slots(tr: Transform, hub: Particle, chosen: list[Particle], partners) -> list[Particle]:
+        pools: dict[int, list[Particle]] = {}
+        i = 0
+        for kind, need in partners:
+            pools[kind] = chosen[i:i + need]
+            i += need
+        return [hub] + [pools[k].pop(0) for k in tr.slots[1:]]
+
+    def _apply(self, index: int, tr: Transform, bodies: list[Particle]) -> None:
+        """Carry out a reaction on its reactant bodies: keep, convert, destroy, create."""
+        changed = [bodies[s] for s in range(len(bodies)) if s not in tr.keep]
+        momentum_x = momentum_y = mass = cx = cy = 0.0
+        for p in changed:
+            m = p.body.mass
+            vx, vy = p.body.velocity
+            x, y = p.body.position
+            momentum_x += m * vx
+            momentum_y += m * vy
+            cx += m * x
+            cy += m * y
+            mass += m
+        site = (cx / mass, cy / mass) if mass else tuple(bodies[0].body.position)
+        new_mass = sum(self.types[k].mass for _, k in tr.convert) + sum(self.types[k].mass for k in tr.create)
+        v = (momentum_x / new_mass, momentum_y / new_mass) if new_mass else (0.0, 0.0)
+        for s in tr.destroy:
+            self._destroy(bodies[s])
+        near = 0.0
+        for s, k in tr.convert:
+            p = bodies[s]
+            self._convert(p, k)
+            p.body.velocity = v
+            near = max(near, self.types[k].shape.radius)
+        for k in tr.create:
+            pos = self._free_spot(k, site, near)
+            self._new_particle(k, pos, float(self.rng.uniform(0, 2 * math.pi)), v)
+        self.events[index] += 1
+
+    def _react_contacts(self) -> None:
+        """Fire the contact rules that the contacts begun this step made possible."""
+        reacted: set[int] = set()
+        plan = self.plan
+        while self._candidates:
+            batch_, self._candidates = self._candidates, []
+            for a, b in batch_:
+                if not (a.alive and b.alive) or b not in a.touching:
+                    continue
+                if a.kind == b.kind and a.kind in plan.bond_rules:
+                    bp = plan.bond_rules[a.kind]
+                    if bp.rate is None:
+                        if a.uid not in reacted and b.uid not in reacted:
+                            self._try_bond(bp, a, b)
+                    else:
+                        self._arm_bond(bp, a, b)
+                for hub in (a, b):
+                    if hub.uid in reacted or not hub.alive:
+                        continue
+                    for cp in plan.hub_rules.get(hub.kind, ()):
+                        if cp.rate is not None:
+                            self._arm(cp, hub)
+                            continue
+                        bodies = self._match(cp, hub, reacted)
+                        if bodies is not None:
+                            reacted.update(p.uid for p in bodies)
+                            self._apply(cp.index, cp.transform, bodies)
+                            break
+
+    # ---- scheduled events: spontaneous rules and contact rules with a rate ----
+    def _push(self, when: float, tag: int, p: Particle) -> None:
+        self._seq += 1
+        heapq.heappush(self._schedule, (when, self._seq, tag, p, p.version))
+
+    def _schedule_spontaneous(self, p: Particle) -> None:
+        total = self._spont_total.get(p.kind)
+        if total:
+            self._push(self.t + float(self.rng.exponential(1.0 / total)), -1, p)
+
+    def _arm(self, cp: ContactPlan, hub: Particle) -> None:
+        """A rate contact rule: schedule its next firing while the hub's contacts allow it."""
+        key = (hub.uid, cp.index)
+        if key in self._rate_armed:
+            return
+        combos = self._combinations(cp, hub)
+        if combos:
+            self._rate_armed[key] = hub.version
+            self._push(self.t + float(self.rng.exponential(1.0 / (cp.rate * combos))), cp.index, hub)
+
+    def _arm_bond(self, bp: BondPlan, a: Particle, b: Particle) -> None:
+        key = (a.uid, bp.index)
+        if key not in self._rate_armed:
+            self._rate_armed[key] = a.version
+            self._push(self.t + float(self.rng.exponential(1.0 / bp.rate)), bp.index, a)
+
+    def _disarm(self, p: Particle) -> None:
+        for key in [k for k in self._rate_armed if k[0] == p.uid]:
+            del self._rate_armed[key]
+
+    @staticmethod
+    def _combinations(cp: ContactPlan, hub: Particle) -> int:
+        total = 1
+        for kind, need in cp.partners:
+            have = sum(1 for q in hub.touching if q.kind == kind)
+            total *= math.comb(have, need)
+        return total
+
+    def _fire_due(self) -> None:
+        rules = self.model.rules
+        while self._schedule and self._schedule[0][0] <= self.t:
+            when, _, tag, p, version = heapq.heappop(self._schedule)
+            if not p.alive or p.version != version:
+                continue
+            if tag < 0:  # spontaneous: pick one of the kind's rules in proportion to its rate
+                plans = self.plan.spontaneous_by_kind[p.kind]
+                sp = plans[0]
+                if len(plans) > 1:
+                    u = self.rng.random() * self._spont_total[p.kind]
+                    for sp in plans:
+                        u -= sp.rate
+                        if u < 0:
+                            break
+                self._apply(sp.index, sp.transform, [p])
+                continue
+            key = (p.uid, tag)
+            if self._rate_armed.pop(key, None) is None:
+                continue
+            if rules[tag].is_bonding:
+                bp = self.plan.bonds[[b.index for b in self.plan.bonds].index(tag)]
+                partners = [q for q in p.touching if q.kind == bp.kind and q not in p.bonds]
+                if partners:
+                    self._try_bond(bp, p, partners[int(self.rng.integers(len(partners)))])
+                self._candidates.extend((p, q) for q in p.touching if q.kind == bp.kind)
+                continue
+            cp = next(c for c in self.plan.contact if c.index == tag)
+            bodies = self._match(cp, p, set())
+            if bodies is not None:
+                self._apply(cp.index, cp.transform, bodies)
+            self._arm(cp, p)  # contacts that last keep firing at the rate
+
+    # ---- stepping -----------------------------------------------------------
+    def _rebuild_rows(self, ids: np.ndarray) -> None:
+        """Per-row kick scale and mass, in pymunk's body order (which changes when bodies come and go)."""
+        by_id = self._by_id
+        # pymunk's batch also lists the space's static body (it holds the walls): kind -1, never kicked.
+        kinds = np.fromiter((by_id[i].kind if i in by_id else -1 for i in ids.tolist()), dtype=np.int64,
+                            count=ids.size)
+        self._row_kind = kinds
+        self._row_real = kinds >= 0
+        self._row_scale = np.repeat(np.where(self._row_real, self._kind_scale[kinds], 0.0), 2)
+        self._row_ids = ids.copy()
+        self._rows_dirty = False
+
+    def _velocities(self, with_ids: bool) -> np.ndarray:
+        buf = self._get
+        buf.clear()
+        batch.get_space_bodies(self.space, _ID_VEL if with_ids else _VEL, buf)
+        return np.frombuffer(buf.float_buf(), dtype=np.float64)
+
+    def _kick(self, dt_sub: float) -> float:
+        """Brownian kicks for all bodies at once; returns the largest speed (for sub-stepping)."""
+        if self._rows_dirty:
+            ids = np.frombuffer(self._ids_buffer(), dtype=np.int64) if self._particles else np.zeros(0, np.int64)
+            self._rebuild_rows(ids)
+        v = self._velocities(False)
+        if v.size != self._row_scale.size:  # bodies added or removed outside the engine's view
+            self._rows_dirty = True
+            return self._kick(dt_sub)
+        v = v + self._row_scale * self.rng.standard_normal(v.size)
+        self._set.set_float_buf(v)
+        batch.set_space_bodies(self.space, _VEL, self._set)
+        return float(np.abs(v).max()) if self.max_move and v.size else 0.0
+
+    def _ids_buffer(self):
+        buf = self._get
+        buf.clear()
+        batch.get_space_bodies(self.space, batch.BodyFields.BODY_ID, buf)
+        return buf.int_buf()
+
+    def _thermalize(self) -> None:
+        """Start every Brownian body at the stationary temperature rather than at rest."""
+        if not self.brownian or not self._particles:
+            return
+        ids = np.frombuffer(self._ids_buffer(), dtype=np.int64)
+        self._rebuild_rows(ids)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sigma = np.where(self._delta > 0, self._delta / (self._mass * math.sqrt(2 * self.gamma)), 0.0)
+        v = np.repeat(np.where(self._row_real, sigma[self._row_kind], 0.0), 2) * self.rng.standard_normal(2 * ids.size)
+        self._set.set_float_buf(v)
+        batch.set_space_bodies(self.space, _VEL, self._set)
+
+    def step(self) -> None:
+        """Advance one dt: Brownian kicks, pymunk, then the reactions that became due."""
+        n = self._substeps
+        if self.max_move and self._particles:
+            v = self._velocities(False)
+            vmax = float(np.abs(v).max()) * math.sqrt(2) if v.size else 0.0
+            limit = self.max_move * self._min_radius()
+            n = max(n, min(64, math.ceil(vmax * self.dt / limit))) if limit > 0 else n
+            if n != self._substeps:
+                self.substeps_taken += n - self._substeps
+        dt_sub = self.dt / n
+        scale_changed = n != self._substeps
+        if scale_changed and self.brownian:
+            saved = self._kind_scale
+            self._kind_scale = self._kick_scales(dt_sub)
+            self._rows_dirty = True
+        for _ in range(n):
+            if self.brownian:
+                self._kick(dt_sub)
+            self.space.step(dt_sub)
+        if scale_changed and self.brownian:
+            self._kind_scale = saved
+            self._rows_dirty = True
+        self.steps += 1
+        self.t = self.steps * self.dt
+        if self._candidates:
+            self._react_contacts()
+        if self._schedule and self._schedule[0][0] <= self.t:
+            self._fire_due()
+            if self._candidates:
+                self._react_contacts()
+
+    def _min_radius(self) -> float:
+        return min(t.shape.radius for t in self.types)
+
+    def run_until(self, t_end: float) -> None:
+        n = int(round(t_end / self.dt))
+        while self.steps < n:
+            self.step()
+
+    # ---- observation (at sample times only) ---------------------------------
+    def counts(self) -> dict[str, int]:
+        """Bodies of each type and the number of bonds."""
+        out = {t.name: int(c) for t, c in zip(self.types, self.count_by_kind)}
+        out["bonds"] = self.n_bonds
+        return out
+
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Body ids, positions (N, 2) and velocities (N, 2) of all bodies, in pymunk's order."""
+        buf = self._get
+        buf.clear()
+        batch.get_space_bodies(self.space, _ID_POS_VEL, buf)
+        ids = np.frombuffer(buf.int_buf(), dtype=np.int64).copy()
+        f = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
+        return ids, f[:, 0:2].copy(), f[:, 2:4].copy()
+
+    def observe(self) -> dict[str, float]:
+        """Kinetic energy, closure observables and invariant checks: one row's worth."""
+        ids, pos, vel = self.state()
+        if ids.size and (self._rows_dirty or not np.array_equal(ids, self._row_ids)):
+            self._rebuild_rows(ids)
+        real = self._row_real
+        ids, pos, vel = ids[real], pos[real], vel[real]
+        mass = self._mass[self._row_kind[real]]
+        ke = float(np.mean(0.5 * mass * np.einsum("ij,ij->i", vel, vel))) if ids.size else 0.0
+        inv = self.invariants
+        finite = np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1)
+        nonfinite = int(ids.size - np.count_nonzero(finite))
+        escaped = 0
+        if self.model.world.boundary == "walls" and ids.size:
+            w, h = self.model.world.size
+            escaped = int(np.count_nonzero((np.abs(pos[:, 0]) > w / 2 + 1e-6) | (np.abs(pos[:, 1]) > h / 2 + 1e-6)))
+        inv.nonfinite = max(inv.nonfinite, nonfinite)
+        inv.escaped = max(inv.escaped, escaped)
+        if (nonfinite or escaped) and inv.first_failure is None:
+            inv.first_failure = "nonfinite" if nonfinite else "escaped"
+            inv.first_failure_t = self.t
+        rings, enclosed = self._closure()
+        if self.n_bonds:
+            inv.max_bond_stretch = max(inv.max_bond_stretch, self._bond_stretch())
+        return {"ke": ke, "rings": rings, "enclosed": enclosed}
+
+    def _bonded_graph(self) -> tuple[list[Particle], np.ndarray]:
+        """Bonded particles and the bonds as index pairs into that list."""
+        index: dict[Particle, int] = {}
+        edges = []
+        for p in self._particles.values():
+            if p.bonds:
+                index[p] = len(index)
+        for p, i in index.items():
+            for q in p.bonds:
+                j = index[q]
+                if i < j:
+                    edges.append((i, j))
+        return list(index), np.array(edges, dtype=np.int64).reshape(-1, 2)
+
+    def _closure(self) -> tuple[int, int]:
+        if self.n_bonds < 3:
+            return 0, 0
+        from lqa.observe import rings_and_enclosed
+
+        bonded, edges = self._bonded_graph()
+        catalyst_kinds = {self.model.type_index(n) for n in self.model.catalysts}
+        cats = [p for p in self._particles.values() if p.kind in catalyst_kinds and not p.bonds]
+        pts = np.array([tuple(p.body.position) for p in bonded + cats], dtype=float).reshape(-1, 2)
+        mask = np.zeros(len(pts), dtype=bool)
+        mask[len(bonded):] = True
+        return rings_and_enclosed(pts, edges, mask)
+
+    def _bond_stretch(self) -> float:
+        worst = 0.0
+        for c in self.space.constraints:
+            if isinstance(c, pymunk.DampedSpring) and c.a is not self.space.static_body and c.rest_length > 0:
+                d = (c.a.position - c.b.position).length
+                worst = max(worst, abs(d / c.rest_length - 1))
+        return worst
+
+    def frame(self) -> Frame:
+        """Positions, angles, kinds and bonds of every body (for drawing)."""
+        parts = list(self._particles.values())
+        index = {p: i for i, p in enumerate(parts)}
+        pos = np.array([tuple(p.body.position) for p in parts], dtype=float).reshape(-1, 2)
+        ang = np.array([p.body.angle for p in parts], dtype=float)
+        kinds = np.array([p.kind for p in parts], dtype=np.int64)
+        bonds = [(index[p], index[q]) for p in parts for q in p.bonds if index[p] < index[q]]
+        return Frame(self.t, pos, ang, kinds, np.array(bonds, dtype=np.int64).reshape(-1, 2))
+
+    def total_mass(self) -> float:
+        return float(sum(p.body.mass for p in self._particles.values()))
+
+    @property
+    def particles(self) -> list[Particle]:
+        return list(self._particles.values())

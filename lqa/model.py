@@ -1,0 +1,253 @@
+"""The model: plain immutable data mirroring the paper's L = (W, P, B, J, R).
+
+A :class:`Model` is what the parser yields and the engine runs; it knows
+nothing of lark or pymunk. Each object keeps the :class:`~lqa.source.Span` of
+the text it came from, so later checks can point at it.
+
+>>> from lqa import load_text
+>>> m = load_text('type A { mass 2 }\\ntype B { mass 2 }\\nA -> B @ 0.5\\n')
+>>> m.rules[0].rate, [t.name for t in m.types]
+(0.5, ['A', 'B'])
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from lqa.source import Span
+
+NO_SPAN = Span(0, 0)
+
+
+# ---- World W -----------------------------------------------------------
+@dataclass(frozen=True)
+class World:
+    """The arena and its physics. Every field has the language's default."""
+
+    size: tuple[float, float] = (30.0, 30.0)
+    boundary: str = "walls"
+    brownian: float = 1.0  # delta, the Wiener strength
+    damping: float = 0.5  # fraction of velocity kept after one second
+    gravity: tuple[float, float] = (0.0, 0.0)
+    dt: float = 1 / 60
+    seed: int = 1
+    iterations: int = 10  # pymunk solver iterations
+    substeps: int = 1
+    spans: dict = field(default_factory=dict, compare=False, hash=False)
+
+    @property
+    def gamma(self) -> float:
+        """Damping rate per second: d = exp(-gamma) is the fraction kept per second."""
+        return -math.log(self.damping) if self.damping > 0 else math.inf
+
+
+# ---- Particle types P --------------------------------------------------
+@dataclass(frozen=True)
+class Shape:
+    """``circle R`` (radius), ``square SIDE``, ``triangle R`` (centre to corner)."""
+
+    kind: str = "circle"
+    size: float = 0.5
+
+    @property
+    def radius(self) -> float:
+        """Radius of the smallest disc around the centre that holds the shape."""
+        if self.kind == "square":
+            return self.size / math.sqrt(2)
+        return self.size
+
+    @property
+    def area(self) -> float:
+        if self.kind == "circle":
+            return math.pi * self.size**2
+        if self.kind == "square":
+            return self.size**2
+        return 3 * math.sqrt(3) / 4 * self.size**2  # equilateral, circumradius R
+
+    def vertices(self) -> list[tuple[float, float]]:
+        """Polygon corners about the centre (empty for a circle)."""
+        if self.kind == "square":
+            h = self.size / 2
+            return [(-h, -h), (h, -h), (h, h), (-h, h)]
+        if self.kind == "triangle":
+            r = self.size
+            return [(r * math.cos(a), r * math.sin(a)) for a in (math.pi / 2, math.pi * 7 / 6, math.pi * 11 / 6)]
+        return []
+
+
+@dataclass(frozen=True)
+class BondSpec:
+    """How bonds of a type behave: ``spring HZ RATIO``, ``pin`` or ``slide MIN MAX``."""
+
+    kind: str = "spring"
+    frequency: float = 4.0  # Hz, for springs
+    damping_ratio: float = 0.5
+    min: float = 0.0  # for slide joints
+    max: float = 0.0
+
+
+@dataclass(frozen=True)
+class ParticleType:
+    """A kind of particle: its shape, mass and how it moves and bonds."""
+
+    name: str
+    label: str = ""
+    shape: Shape = Shape()
+    mass: float = 1.0
+    valence: int = 0
+    brownian: float | None = None  # None: the world's delta; 0: off
+    tether: float = 0.0
+    sensor: float = 0.0
+    bond: BondSpec = BondSpec()
+    friction: float = 0.2
+    elasticity: float = 0.0
+    color: str | None = None
+    span: Span = NO_SPAN
+    spans: dict = field(default_factory=dict, compare=False, hash=False)
+
+
+# ---- Initial bodies B --------------------------------------------------
+@dataclass(frozen=True)
+class Placement:
+    """``place COUNT TYPE at (x, y)`` or ``random [within R of (x, y)]``."""
+
+    count: int
+    type: str
+    at: tuple[float, float] | None = None  # None: random
+    within: float | None = None  # radius of the random disc, None: whole arena
+    center: tuple[float, float] = (0.0, 0.0)
+    span: Span = NO_SPAN
+    type_span: Span = NO_SPAN
+
+
+# ---- Reaction rules R --------------------------------------------------
+@dataclass(frozen=True)
+class Linear:
+    """An exponent ``const + sum(coef * var)``, such as ``n + 1``.
+
+    >>> str(Linear(1, (("n", 1),)))
+    'n + 1'
+    """
+
+    const: int = 1
+    terms: tuple[tuple[str, int], ...] = ()
+
+    def __add__(self, other: "Linear") -> "Linear":
+        coefs = dict(self.terms)
+        for var, c in other.terms:
+            coefs[var] = coefs.get(var, 0) + c
+        return Linear(self.const + other.const, tuple(sorted((v, c) for v, c in coefs.items() if c)))
+
+    def scale(self, k: float) -> tuple[float, dict[str, float]]:
+        return self.const * k, {v: c * k for v, c in self.terms}
+
+    @property
+    def is_constant(self) -> bool:
+        return not self.terms
+
+    def __str__(self) -> str:
+        parts = [(f"{c}{v}" if c != 1 else v) for v, c in self.terms]
+        if self.const or not parts:
+            parts.append(str(self.const))
+        return " + ".join(parts).replace("+ -", "- ")
+
+
+@dataclass(frozen=True)
+class Term:
+    """``COUNT TYPE`` or ``TYPE^EXP``: count bodies of a type, or a bonded chain."""
+
+    count: int
+    type: str
+    chain: Linear | None = None  # None: a single free body
+    span: Span = NO_SPAN
+    type_span: Span = NO_SPAN
+
+    def __str__(self) -> str:
+        s = f"{self.count if self.count != 1 else ''}{self.type}"
+        if self.chain is not None:
+            e = str(self.chain)
+            s += f"^{e}" if e.isalnum() else f"^({e})"
+        return s
+
+
+@dataclass(frozen=True)
+class Guard:
+    """A condition such as ``ring >= 4`` that limits when a rule may fire."""
+
+    name: str
+    op: str
+    value: float
+    span: Span = NO_SPAN
+
+
+@dataclass(frozen=True)
+class Rule:
+    """``name: reactants -> products @ rate where guards``."""
+
+    name: str
+    reactants: tuple[Term, ...]
+    products: tuple[Term, ...]
+    rate: float | None = None
+    guards: tuple[Guard, ...] = ()
+    span: Span = NO_SPAN
+    rate_span: Span | None = None
+
+    @property
+    def n_reactant_bodies(self) -> int:
+        return sum(t.count for t in self.reactants)
+
+    @property
+    def is_spontaneous(self) -> bool:
+        """One reactant body and no ``+``: happens on its own, at a rate."""
+        return self.n_reactant_bodies == 1 and self.reactants[0].chain is None
+
+    @property
+    def is_bonding(self) -> bool:
+        """``X^n + X -> X^(n+1)``: two chains of one type join by a new bond."""
+        r, p = self.reactants, self.products
+        return (
+            len(r) == 2 and len(p) == 1 and all(t.count == 1 for t in (*r, *p))
+            and r[0].type == r[1].type == p[0].type
+            and any(t.chain is not None for t in r) and p[0].chain is not None
+        )
+
+    def text(self) -> str:
+        s = " + ".join(map(str, self.reactants)) + " -> " + " + ".join(map(str, self.products))
+        if self.rate is not None:
+            s += f" @ {self.rate:g}"
+        for g in self.guards:
+            s += f" where {g.name} {g.op} {g.value:g}"
+        return s
+
+
+@dataclass(frozen=True)
+class Model:
+    """A whole liquid automaton: L = (W, P, B, J, R), plus its name and source."""
+
+    title: str
+    world: World
+    types: tuple[ParticleType, ...]
+    placements: tuple[Placement, ...]
+    rules: tuple[Rule, ...]
+    path: str = "<model>"
+
+    def type_index(self, name: str) -> int:
+        for i, t in enumerate(self.types):
+            if t.name == name:
+                return i
+        raise KeyError(name)
+
+    def type(self, name: str) -> ParticleType:
+        return self.types[self.type_index(name)]
+
+    @property
+    def catalysts(self) -> tuple[str, ...]:
+        """Types that appear unchanged on both sides of some contact rule (K in K + 2S -> K + L)."""
+        names: list[str] = []
+        for r in self.rules:
+            if r.is_bonding or r.n_reactant_bodies < 2:
+                continue
+            left = {t.type for t in r.reactants if t.chain is None}
+            right = {t.type for t in r.products if t.chain is None}
+            names += [n for n in left & right if n not in names]
+        return tuple(n for n in (t.name for t in self.types) if n in names)

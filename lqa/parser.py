@@ -1,0 +1,402 @@
+"""Text to model objects: the lark grammar in ``grammars/lqa.lark`` and a Transformer.
+
+The Transformer has one method per alias of the grammar, so the two read side
+by side. It builds :mod:`lqa.model` objects with their source spans and
+collects problems it can see locally (unknown world keys, repeated items)
+instead of stopping at the first.
+
+>>> m = parse(Source("m.lqa", "type A\\ntype B\\nA -> B @ 1/2\\n"))
+>>> m.rules[0].rate
+0.5
+"""
+from __future__ import annotations
+
+import difflib
+from dataclasses import replace
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+from lark import Lark, Token, Transformer, v_args
+from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
+
+from lqa.model import (BondSpec, Guard, Linear, Model, ParticleType, Placement, Rule, Shape, Term, World)
+from lqa.source import LqaError, ModelErrors, Source, Span
+
+# What a user calls the grammar's terminals in messages.
+_TERMINAL_NAMES = {
+    "NAME": "a name", "INT": "a whole number", "SIGNED_NUMBER": "a number", "STRING": "a quoted string",
+    "ARROW": "'->'", "_SEP": "a new line or ';'", "$END": "the end of the file", "SHAPE": "a shape (circle, square, triangle)",
+    "COMPARE": "a comparison (>=, <=, ==, !=, >, <)", "SIGN": "'+' or '-'",
+}
+
+
+def grammar_text() -> str:
+    """The grammar, from the installed package or, in a source checkout, ``grammars/``."""
+    try:
+        return resources.files("lqa.grammars").joinpath("lqa.lark").read_text(encoding="utf-8")
+    except (ModuleNotFoundError, FileNotFoundError, NotADirectoryError):
+        return (Path(__file__).resolve().parent.parent / "grammars" / "lqa.lark").read_text(encoding="utf-8")
+
+
+@lru_cache(maxsize=1)
+def _parser() -> Lark:
+    return Lark(grammar_text(), parser="lalr", lexer="contextual", propagate_positions=True, maybe_placeholders=True)
+
+
+def _span(meta_or_token) -> Span:
+    m = meta_or_token
+    return Span(m.line, m.column, m.end_line, m.end_column)
+
+
+def _num(tok: Token) -> float:
+    return float(tok)
+
+
+class _Build(Transformer):
+    """Tree to model objects; one method per grammar alias."""
+
+    def __init__(self, source: Source):
+        super().__init__()
+        self.errors: list[LqaError] = []
+
+    # ---- numbers and small pieces
+    @v_args(meta=True)
+    def number(self, meta, items):
+        value = _num(items[0])
+        if items[1] is not None:
+            den = _num(items[1])
+            if den == 0:
+                self.errors.append(LqaError("division by zero in a fraction", _span(meta)))
+                return (1.0, _span(meta))
+            value /= den
+        return (value, _span(meta))
+
+    def point(self, items):
+        return (items[0][0], items[1][0])
+
+    # ---- title
+    def title(self, items):
+        return ("title", items[0][1:-1])
+
+    # ---- world
+    @v_args(meta=True)
+    def world(self, meta, items):
+        return ("world", [i for i in items if i is not None], _span(meta))
+
+    def _item(key):
+        @v_args(meta=True)
+        def method(self, meta, items):
+            return (key, items, _span(meta))
+        return method
+
+    size = _item("size")
+    boundary = _item("boundary")
+    world_brownian = _item("brownian")
+    damping = _item("damping")
+    gravity = _item("gravity")
+    dt = _item("dt")
+    seed = _item("seed")
+    iterations = _item("iterations")
+    substeps = _item("substeps")
+
+    @v_args(meta=True)
+    def world_brownian_off(self, meta, items):
+        return ("brownian", [(0.0, _span(meta))], _span(meta))
+
+    # ---- types
+    shape = _item("shape")
+    mass = _item("mass")
+    valence = _item("valence")
+    type_brownian = _item("brownian")
+    tether = _item("tether")
+    sensor = _item("sensor")
+    bond_spring = _item("bond_spring")
+    bond_pin = _item("bond_pin")
+    bond_slide = _item("bond_slide")
+    friction = _item("friction")
+    elasticity = _item("elasticity")
+    color = _item("color")
+
+    @v_args(meta=True)
+    def type_brownian_off(self, meta, items):
+        return ("brownian", [(0.0, _span(meta))], _span(meta))
+
+    @v_args(meta=True)
+    def type_decl(self, meta, items):
+        name, label, *rest = items
+        return ("type", name, label, [i for i in rest if i is not None], _span(meta))
+
+    # ---- placements
+    def place_at(self, items):
+        return ("at", items[0])
+
+    def place_random(self, items):
+        return ("random", None)
+
+    def place_random_within(self, items):
+        return ("within", (items[0][0], items[1]))
+
+    @v_args(meta=True)
+    def place(self, meta, items):
+        count, name, where = items
+        kind, arg = where
+        p = Placement(count=int(count), type=str(name), span=_span(meta), type_span=_span(name))
+        if kind == "at":
+            p = replace(p, at=arg)
+        elif kind == "within":
+            p = replace(p, within=arg[0], center=arg[1])
+        return ("place", p)
+
+    # ---- rules
+    def exp_var(self, items):
+        return Linear(0, ((str(items[0]), 1),))
+
+    def exp_int(self, items):
+        return Linear(int(items[0]))
+
+    def exponent(self, items):  # "(" linear ")"
+        return items[0]
+
+    def lin_int(self, items):
+        return Linear(int(items[0]))
+
+    def lin_var(self, items):
+        coef, name = items
+        return Linear(0, ((str(name), int(coef) if coef is not None else 1),))
+
+    def linear(self, items):
+        total = items[0]
+        for sign, term in zip(items[1::2], items[2::2]):
+            if sign == "-":
+                term = Linear(-term.const, tuple((v, -c) for v, c in term.terms))
+            total = total + term
+        return total
+
+    @v_args(meta=True)
+    def term(self, meta, items):
+        count, name, chain = items
+        return Term(count=int(count) if count is not None else 1, type=str(name), chain=chain,
+                    span=_span(meta), type_span=_span(name))
+
+    def side(self, items):
+        return tuple(items)
+
+    @v_args(meta=True)
+    def rate(self, meta, items):
+        return ("rate", items[0][0], _span(meta))
+
+    @v_args(meta=True)
+    def condition(self, meta, items):
+        name, op, value = items
+        return Guard(str(name), str(op), value[0], _span(meta))
+
+    def guard(self, items):
+        return ("guard", tuple(items))
+
+    @v_args(meta=True)
+    def rule(self, meta, items):
+        name, reactants, _arrow, products, *options = items
+        rate = rate_span = None
+        guards: tuple[Guard, ...] = ()
+        for opt in options:
+            if opt[0] == "rate":
+                if rate is not None:
+                    self.errors.append(LqaError("a rule has at most one rate", opt[2]))
+                rate, rate_span = opt[1], opt[2]
+            else:
+                guards += opt[1]
+        return ("rule", Rule(name=str(name) if name is not None else "", reactants=reactants, products=products,
+                             rate=rate, guards=guards, span=_span(meta), rate_span=rate_span))
+
+    def start(self, items):
+        return [i for i in items if i is not None]
+
+
+_WORLD_KEYS = {"size", "boundary", "brownian", "damping", "gravity", "dt", "seed", "iterations", "substeps"}
+
+
+def _assemble(source: Source, statements: list, errors: list[LqaError]) -> Model:
+    """Statements, in file order, to one Model; repeated or misplaced items are errors."""
+    title, world = "", World()
+    types: list[ParticleType] = []
+    placements: list[Placement] = []
+    rules: list[Rule] = []
+    seen_world: Span | None = None
+    for i, st in enumerate(statements):
+        kind = st[0]
+        if kind == "title":
+            title = st[1]
+        elif kind == "world":
+            if seen_world is not None:
+                errors.append(LqaError("a model has one world block; merge this one into the first", st[2]))
+            seen_world = st[2]
+            world = _build_world(st[1], errors)
+        elif kind == "type":
+            types.append(_build_type(st, errors))
+        elif kind == "place":
+            placements.append(st[1])
+        elif kind == "rule":
+            r = st[1]
+            rules.append(replace(r, name=r.name or f"rule{len(rules) + 1}"))
+    return Model(title=title, world=world, types=tuple(types), placements=tuple(placements),
+                 rules=tuple(rules), path=source.path)
+
+
+def _once(key: str, span: Span, seen: dict, errors: list[LqaError], where: str) -> None:
+    if key in seen:
+        errors.append(LqaError(f"'{key}' is given twice in this {where}", span,
+                               hint=f"the first is at line {seen[key].line}"))
+    seen[key] = span
+
+
+def _build_world(items: list, errors: list[LqaError]) -> World:
+    values: dict = {}
+    spans: dict[str, Span] = {}
+    for key, args, span in items:
+        _once(key, span, spans, errors, "world block")
+        if key == "size":
+            values["size"] = (args[0][0], args[1][0])
+        elif key == "boundary":
+            values["boundary"] = str(args[0])
+        elif key == "gravity":
+            values["gravity"] = (args[0][0], args[1][0])
+        elif key in ("seed", "iterations", "substeps"):
+            values[key] = int(args[0])
+        else:
+            values[key] = args[0][0]
+    return World(**values, spans=spans)
+
+
+def _build_type(st: tuple, errors: list[LqaError]) -> ParticleType:
+    _, name, label, items, span = st
+    values: dict = {}
+    spans: dict[str, Span] = {}
+    for key, args, item_span in items:
+        group = "bond" if key.startswith("bond") else key
+        _once(group, item_span, spans, errors, f"type {name}")
+        if key == "shape":
+            values["shape"] = Shape(str(args[0]), args[1][0])
+        elif key == "valence":
+            values["valence"] = int(args[0])
+        elif key == "color":
+            values["color"] = args[0][1:-1]
+        elif key == "bond_spring":
+            values["bond"] = BondSpec("spring", frequency=args[0][0], damping_ratio=args[1][0])
+        elif key == "bond_pin":
+            values["bond"] = BondSpec("pin")
+        elif key == "bond_slide":
+            values["bond"] = BondSpec("slide", min=args[0][0], max=args[1][0])
+        else:
+            values[key] = args[0][0]
+    return ParticleType(name=str(name), label=label[1:-1] if label else "", span=span, spans=spans, **values)
+
+
+def _syntax_error(err: UnexpectedInput, text: str) -> LqaError:
+    """A lark error in the user's words, with a 'did you mean' for misspelt keywords."""
+    line, col = err.line, err.column
+    if isinstance(err, UnexpectedCharacters):
+        ch = text[err.pos_in_stream] if err.pos_in_stream < len(text) else "?"
+        return LqaError(f"unexpected character {ch!r}", Span(line, col, line, col + 1))
+    tok = getattr(err, "token", None)
+    expected = sorted(getattr(err, "expected", None) or getattr(err, "accepts", None) or [])
+    words = []
+    keywords = []
+    for name in expected:
+        if name in _TERMINAL_NAMES:
+            words.append(_TERMINAL_NAMES[name])
+            continue
+        pattern = _parser().get_terminal(name).pattern
+        value = getattr(pattern, "value", name)
+        if pattern.type == "str":
+            keywords.append(value)
+            words.append(f"'{value}'")
+        else:
+            words.append(name.lower())
+    if isinstance(err, UnexpectedEOF) or tok is None or tok.type == "$END":
+        where = "the end of the file"
+        span = Span(line if line > 0 else text.count("\n") + 1, max(col, 1))
+    else:
+        shown = "a new line" if tok.type == "_SEP" and "\n" in tok else repr(str(tok).strip() or str(tok))
+        where = shown
+        span = Span(tok.line, tok.column, tok.line, tok.column + max(1, len(str(tok).split("\n")[0])))
+    msg = f"unexpected {where}"
+    if words:
+        msg += "; expected " + (words[0] if len(words) == 1 else "one of " + ", ".join(dict.fromkeys(words)))
+    hint = None
+    if tok is not None and tok.type == "NAME":
+        close = difflib.get_close_matches(str(tok), keywords, n=1)
+        if close:
+            hint = f"did you mean '{close[0]}'?"
+    return LqaError(msg, span, hint)
+
+
+def _statement_chunks(text: str) -> list[tuple[int, int]]:
+    """Start and end offsets of top-level statements: used to go on after a syntax error."""
+    chunks, depth, start, i = [], 0, 0, 0
+    in_string = in_comment = False
+    while i < len(text):
+        c = text[i]
+        if in_comment:
+            in_comment = c != "\n"
+            if in_comment:
+                i += 1
+                continue
+        if in_string:
+            in_string = c != '"' and c != "\n"
+        elif c == "#":
+            in_comment = True
+        elif c == '"':
+            in_string = True
+        elif c == "{":
+            depth += 1
+        elif c == "}":
+            depth = max(0, depth - 1)
+        elif c in ";\n" and depth == 0:
+            chunks.append((start, i))
+            start = i + 1
+        i += 1
+    chunks.append((start, len(text)))
+    return [(a, b) for a, b in chunks if text[a:b].split("#")[0].strip()]
+
+
+def _blank_outside(text: str, a: int, b: int) -> str:
+    """The text with everything outside [a, b) blanked, newlines kept, so positions stay right."""
+    keep = lambda s: "".join(c if c == "\n" else " " for c in s)  # noqa: E731
+    return keep(text[:a]) + text[a:b] + keep(text[b:])
+
+
+def parse(source: Source) -> Model:
+    """Parse a model; raise :class:`ModelErrors` with every syntax error found.
+
+    After a syntax error each top-level statement is parsed on its own, so one
+    run reports the errors of all statements, not only the first.
+    """
+    text = source.text if source.text.endswith("\n") else source.text + "\n"
+    errors: list[LqaError] = []
+    try:
+        tree = _parser().parse(text)
+        statements = None
+    except UnexpectedInput:
+        tree = None
+        statements = []
+        for a, b in _statement_chunks(text):
+            try:
+                part = _parser().parse(_blank_outside(text, a, b))
+            except UnexpectedInput as err:
+                errors.append(_syntax_error(err, text))
+                continue
+            build = _Build(source)
+            statements += build.transform(part)
+            errors += build.errors
+    if tree is not None:
+        build = _Build(source)
+        try:
+            statements = build.transform(tree)
+        except VisitError as err:  # a bug in the builder, not in the model
+            raise err.orig_exc from err
+        errors += build.errors
+    model = _assemble(source, statements, errors)
+    if errors:
+        raise ModelErrors(source, errors)
+    return model
