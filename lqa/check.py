@@ -7,7 +7,7 @@ user fixes a file in one go.
 >>> from lqa.source import Source
 >>> m = parse(Source("m.lqa", "type A { mass 2 }\\ntype B { mass 3 }\\nA -> B @ 1\\n"))
 >>> [e.message for e in check(m)]
-["rule 'rule1' does not conserve mass: the reactants weigh 2 but the products weigh 3"]
+["the rule 'A -> B @ 1' does not conserve mass: the reactants weigh 2 but the products weigh 3"]
 """
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ def mass_of(terms: tuple[Term, ...], masses: dict[str, float]) -> tuple[float, d
 
 
 def format_mass(const: float, coefs: dict[str, float]) -> str:
-    parts = [f"{k:g}{v}" for v, k in sorted(coefs.items())]
+    parts = [(f"{k:g}" if k != 1 else "") + v for v, k in sorted(coefs.items())]
     if const or not parts:
         parts.append(f"{const:g}")
     return " + ".join(parts).replace("+ -", "- ")
@@ -169,7 +169,7 @@ def _check_rules(model: Model) -> list[LqaError]:
     masses = {n: t.mass for n, t in types.items()}
     names: dict[str, Span] = {}
     for r in model.rules:
-        if r.name in names:
+        if r.name in names and not r.name.startswith("rule#"):
             errs.append(LqaError(f"two rules are named '{r.name}'", r.span, f"the first is at line {names[r.name].line}"))
         names.setdefault(r.name, r.span)
         unknown = False
@@ -182,14 +182,14 @@ def _check_rules(model: Model) -> list[LqaError]:
         if r.rate is not None and not r.rate > 0:
             errs.append(LqaError(f"a rate is in events per second and must be positive, not {r.rate:g}", r.rate_span))
         if r.is_spontaneous and r.rate is None:
-            errs.append(LqaError(f"rule '{r.name}' is spontaneous (one reactant, no '+') and needs a rate",
+            errs.append(LqaError(f"{r.label} is spontaneous (one reactant, no '+') and needs a rate",
                                  r.span, f"add '@ RATE' in events per second, e.g. '{r.text()} @ 0.1'"))
         errs += _check_chains(r, types)
         if not unknown:
             left, right = mass_of(r.reactants, masses), mass_of(r.products, masses)
             if not _same_mass(left, right):
                 sym = " for every n" if left[1] or right[1] else ""
-                errs.append(LqaError(f"rule '{r.name}' does not conserve mass{sym}: the reactants weigh "
+                errs.append(LqaError(f"{r.label} does not conserve mass{sym}: the reactants weigh "
                                      f"{format_mass(*left)} but the products weigh {format_mass(*right)}", r.span))
     return errs
 
@@ -205,7 +205,7 @@ def _check_chains(r: Rule, types: dict) -> list[LqaError]:
         name = r.products[0].type
         t = types.get(name)
         if t is not None and t.valence < 1:
-            errs.append(LqaError(f"rule '{r.name}' bonds {name}, but type {name} has no valence",
+            errs.append(LqaError(f"{r.label} bonds {name}, but type {name} has no valence",
                                  r.span, f"give it one: 'type {name} {{ valence 2 }}'"))
     for g in r.guards:
         if g.name not in KNOWN_GUARDS:

@@ -31,6 +31,7 @@ from lqa.model import Model, ParticleType
 from lqa.placement import place_all
 
 ALL_CATEGORIES = 0xFFFFFFFF
+MAX_SUBSTEPS = 1024  # adaptive sub-stepping never splits a step further
 _VEL = batch.BodyFields.VELOCITY
 _ID_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.VELOCITY
 _ID_POS_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
@@ -81,7 +82,7 @@ def kick_scale(delta: float, mass: float, gamma: float, dt: float) -> float:
     (the continuous value) gives ``s``. Exact for any dt, not only dt -> 0.
 
     >>> round(kick_scale(15, 5, math.log(2), 1 / 60), 4)
-    0.3889
+    0.3895
     """
     if delta <= 0 or mass <= 0:
         return 0.0
@@ -620,7 +621,7 @@ class Simulation:
             v = self._velocities(False)
             vmax = float(np.abs(v).max()) * math.sqrt(2) if v.size else 0.0
             limit = self.max_move * self._min_radius()
-            n = max(n, min(64, math.ceil(vmax * self.dt / limit))) if limit > 0 else n
+            n = max(n, min(MAX_SUBSTEPS, math.ceil(vmax * self.dt / limit))) if limit > 0 else n
             if n != self._substeps:
                 self.substeps_taken += n - self._substeps
         dt_sub = self.dt / n

@@ -1,8 +1,8 @@
 """Load a model: read, parse and check, raising every error of the file at once.
 
->>> m = load_text("type A { mass 1 }\\ntype B { mass 1 }\\nA -> B @ 2\\n")
+>>> m = load_text("type A { mass 1 }\\ntype B { mass 1 }\\ndecay: A -> B @ 2\\n")
 >>> [r.name for r in m.rules]
-['rule1']
+['decay']
 """
 from __future__ import annotations
 
@@ -10,15 +10,16 @@ from pathlib import Path
 
 from lqa.check import check
 from lqa.model import Model
-from lqa.parser import parse
+from lqa.parser import parse_partial
 from lqa.source import LqaError, ModelErrors, Source
 
 
 def load_text(text: str, path: str = "<model>") -> Model:
     """Parse and check model text; raise :class:`~lqa.source.ModelErrors` if it is wrong."""
     source = Source(path, text)
-    model = parse(source)
-    errors = check(model)
+    # Check what parsed even after a syntax error, so one pass reports everything.
+    model, errors = parse_partial(source)
+    errors = errors + check(model)
     if errors:
         raise ModelErrors(source, errors)
     return model

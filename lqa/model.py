@@ -193,6 +193,16 @@ class Rule:
     rate_span: Span | None = None
 
     @property
+    def display_name(self) -> str:
+        """The rule's name, or its text for an unnamed rule."""
+        return self.text() if self.name.startswith("rule#") else self.name
+
+    @property
+    def label(self) -> str:
+        """How messages name the rule: its name, or its text if it has none."""
+        return f"rule '{self.name}'" if self.name and not self.name.startswith("rule#") else f"the rule '{self.text()}'"
+
+    @property
     def n_reactant_bodies(self) -> int:
         return sum(t.count for t in self.reactants)
 

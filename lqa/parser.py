@@ -238,7 +238,7 @@ def _assemble(source: Source, statements: list, errors: list[LqaError]) -> Model
             placements.append(st[1])
         elif kind == "rule":
             r = st[1]
-            rules.append(replace(r, name=r.name or f"rule{len(rules) + 1}"))
+            rules.append(replace(r, name=r.name or f"rule#{len(rules) + 1}"))
     return Model(title=title, world=world, types=tuple(types), placements=tuple(placements),
                  rules=tuple(rules), path=source.path)
 
@@ -317,7 +317,7 @@ def _syntax_error(err: UnexpectedInput, text: str) -> LqaError:
         where = "the end of the file"
         span = Span(line if line > 0 else text.count("\n") + 1, max(col, 1))
     else:
-        shown = "a new line" if tok.type == "_SEP" and "\n" in tok else repr(str(tok).strip() or str(tok))
+        shown = "end of line" if tok.type == "_SEP" and "\n" in tok else repr(str(tok).strip() or str(tok))
         where = shown
         span = Span(tok.line, tok.column, tok.line, tok.column + max(1, len(str(tok).split("\n")[0])))
     msg = f"unexpected {where}"
@@ -367,7 +367,15 @@ def _blank_outside(text: str, a: int, b: int) -> str:
 
 
 def parse(source: Source) -> Model:
-    """Parse a model; raise :class:`ModelErrors` with every syntax error found.
+    """Parse a model; raise :class:`ModelErrors` with every syntax error found."""
+    model, errors = parse_partial(source)
+    if errors:
+        raise ModelErrors(source, errors)
+    return model
+
+
+def parse_partial(source: Source) -> tuple[Model, list[LqaError]]:
+    """Parse a model as far as it goes: the statements that parse, and the syntax errors.
 
     After a syntax error each top-level statement is parsed on its own, so one
     run reports the errors of all statements, not only the first.
@@ -396,7 +404,4 @@ def parse(source: Source) -> Model:
         except VisitError as err:  # a bug in the builder, not in the model
             raise err.orig_exc from err
         errors += build.errors
-    model = _assemble(source, statements, errors)
-    if errors:
-        raise ModelErrors(source, errors)
-    return model
+    return _assemble(source, statements, errors), errors

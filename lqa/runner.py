@@ -135,7 +135,7 @@ def run(model: Model, opts: RunOptions) -> dict:
         "steps": sim.steps,
         "wall_seconds": clock.perf_counter() - wall0,
         "counts": sim.counts(),
-        "events": {r.name: int(n) for r, n in zip(model.rules, sim.events)},
+        "events": {r.display_name: int(n) for r, n in zip(model.rules, sim.events)},
         "substeps_taken": sim.substeps_taken,
         "invariants": sim.invariants.as_dict(),
         "closure": _closure(ts, enclosed),

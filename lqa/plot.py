@@ -1,0 +1,271 @@
+"""The paper's figures 3-5, and a closure timeline, drawn from a run folder.
+
+matplotlib is imported inside the functions, and figures are drawn on an Agg
+canvas without pyplot, so ``import lqa.plot`` stays cheap and never touches a
+user's interactive backend.
+
+>>> import tempfile, pathlib
+>>> d = pathlib.Path(tempfile.mkdtemp())
+>>> rows = "".join(f"{t},{700 - 2 * t},{t},1,{t // 2},0\\n" for t in range(30))
+>>> _ = (d / "counts.csv").write_text("t,S,L,K,bonds,ke\\n" + rows)
+>>> [p.name for p in plot_run(d)]
+['counts.png', 'rates.png', 'phase.png']
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lqa.stats import Run, conservation, load_run, moving_rate
+
+__all__ = ["plot_run", "plot_counts", "plot_rates", "plot_phase", "plot_closure", "phase_field"]
+
+_COLOURS = {"substrate": "tab:blue", "link": "tab:orange", "bonds": "tab:green",
+            "rings": "tab:purple", "enclosed": "tab:red"}
+
+
+def _figure(width: float = 8.0, height: float = 4.5) -> Any:
+    """A Figure bound to an Agg canvas: no pyplot, no global backend state."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fmt = path.suffix.lstrip(".")
+    fig.savefig(path, format=fmt, dpi=120)
+    return path
+
+
+def _label(run: Run, name: str) -> str:
+    """``substrate (S)``: the type's label or role, with its column name."""
+    label = ""
+    for entry in run.meta.get("types", []) if isinstance(run.meta.get("types"), list) else []:
+        if isinstance(entry, dict) and entry.get("name") == name:
+            label = str(entry.get("label") or "")
+    role = run.roles.get(name, "")
+    word = label or (role if role and role != "other" else "")
+    text = f"{word} ({name})" if word and word != name else name
+    return text.replace("$", r"\$")  # a stray "$" would start mathtext
+
+
+def _title(run: Run, what: str) -> str:
+    return f"{what} - {run.name}".replace("$", r"\$")
+
+
+def _no_data(ax: Any, text: str) -> None:
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", color="0.4")
+
+
+def plot_counts(run: Run, path: Path) -> Path:
+    """Figure 3: substrate on the left axis, links and bonds on the right, against time."""
+    fig = _figure()
+    ax = fig.add_subplot()
+    t = run.t
+    sub, link = run.column_for("substrate"), run.column_for("link")
+    handles = []
+    if sub is not None:
+        handles += ax.plot(t, run.columns[sub], color=_COLOURS["substrate"], marker="." if len(t) < 20 else None,
+                           label=_label(run, sub))
+        ax.set_ylabel(f"{_label(run, sub)} (particles)")
+    else:
+        ax.set_ylabel("particles")
+    ax2 = ax.twinx()
+    for name, key in ((link, "link"), ("bonds" if "bonds" in run.columns else None, "bonds")):
+        if name is None:
+            continue
+        handles += ax2.plot(t, run.columns[name], color=_COLOURS[key], marker="." if len(t) < 20 else None,
+                            label=_label(run, name))
+    ax2.set_ylabel("links, bonds (count)")
+    ax.set_xlabel("time (s)")
+    ax.set_title(_title(run, "Substrate, links and bonds"))
+    if len(t) == 0:
+        _no_data(ax, "no samples")
+    if handles:
+        # Below the axes: inside, it would sit on the plateau of some curve.
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=len(handles),
+                  frameon=False)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_rates(run: Run, path: Path, window: float = 20.0) -> Path:
+    """Figure 4: rates of change per second, centred ``window``-second moving average."""
+    fig = _figure()
+    ax = fig.add_subplot()
+    t = run.t
+    sub, link = run.column_for("substrate"), run.column_for("link")
+    series = [(sub, "substrate"), (link, "link"), ("bonds" if "bonds" in run.columns else None, "bonds")]
+    drawn = False
+    for name, key in series:
+        if name is None:
+            continue
+        tm, rate = moving_rate(t, run.columns[name], window)
+        if len(tm) == 0:
+            continue
+        # Substrate is drawn wide and pale so the -2 dL/dt line on top stays visible.
+        style = {"lw": 3.0, "alpha": 0.55} if key == "substrate" else {"lw": 1.5}
+        ax.plot(tm, rate, color=_COLOURS[key], marker="." if len(tm) < 20 else None,
+                label=f"{_label(run, name)}: d{name}/dt", **style)
+        drawn = True
+    note = None
+    if sub is not None and link is not None and len(t) >= 2:
+        tm, rl = moving_rate(t, run.columns[link], window)
+        # Drawn over dS/dt: where the two coincide, dS = -2 dL holds.
+        ax.plot(tm, -2 * rl, color="black", lw=0.9, ls=(0, (4, 3)), marker="x" if len(tm) < 20 else None,
+                label=f"-2 d{link}/dt")
+        c = conservation(t, run.columns[sub], run.columns[link], window)
+        # Plain Unicode, not mathtext: type names may hold "_" or "^".
+        note = (f"\u0394{sub} = \u22122 \u0394{link} (2 {sub} per {link}): "
+                f"fitted slope {c['slope']:.3f}, max |\u0394{sub} + 2\u0394{link}| = {c['max_residual']:.3g}")
+    ax.axhline(0, color="0.5", lw=0.6)
+    if len(t) >= 2 and t[-1] > t[0]:
+        ax.set_xlim(t[0], t[-1])  # the same time span as the counts figure
+    if not drawn:
+        _no_data(ax, "too few samples for rates")
+    else:
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False, fontsize=9,
+                  title=note, title_fontsize=9)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("rate of change (particles/s)")
+    ax.set_title(_title(run, f"Rates of change ({window:g} s centred moving average)"))
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def phase_field(db: np.ndarray, ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean direction of travel at each visited state of (dbonds, dsubstrate).
+
+    ``db``, ``ds`` are integer differences between successive samples; state i
+    is (db[i], ds[i]) and its step is state i+1 minus state i. Returns the
+    distinct states that have a next step, (K,2), and their mean step, (K,2).
+
+    >>> s, v = phase_field(np.array([2, 0, 2, 0]), np.array([-1, 0, -1, 0]))
+    >>> s.tolist(), v.tolist()
+    ([[0.0, 0.0], [2.0, -1.0]], [[2.0, -1.0], [-2.0, 1.0]])
+    """
+    states = np.column_stack([np.asarray(db, float), np.asarray(ds, float)])
+    if len(states) < 2:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    here, step = states[:-1], np.diff(states, axis=0)
+    uniq, inv = np.unique(here, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    total = np.zeros_like(uniq)
+    np.add.at(total, inv, step)
+    count = np.bincount(inv, minlength=len(uniq)).astype(float)
+    return uniq, total / count[:, None]
+
+
+def plot_phase(run: Run, path: Path) -> Path:
+    """Figure 5: phase plot of dsubstrate against dbonds, unit arrows coloured by magnitude."""
+    fig = _figure(7.0, 6.0)
+    ax = fig.add_subplot()
+    sub = run.column_for("substrate")
+    t = run.t
+    dt = float(np.median(np.diff(t))) if len(t) >= 2 else float("nan")
+    states = vec = visited = np.zeros((0, 2))
+    if sub is not None and "bonds" in run.columns and len(t) >= 2:
+        ok = np.isfinite(run.columns[sub]) & np.isfinite(run.columns["bonds"])
+        # Counts are integers; round so float noise in the CSV cannot split a state.
+        db = np.diff(np.rint(run.columns["bonds"][ok]))
+        ds = np.diff(np.rint(run.columns[sub][ok]))
+        visited = np.column_stack([db, ds])
+        ax.scatter(db, ds, s=8, color="0.75", zorder=1, label="visited states")
+        states, vec = phase_field(db, ds)
+    if len(states):
+        mag = np.hypot(vec[:, 0], vec[:, 1])
+        safe = np.where(mag > 0, mag, 1.0)
+        u, v = vec[:, 0] / safe, vec[:, 1] / safe
+        # Unit arrows: angles follow the data axes, lengths are fixed on paper,
+        # so the direction reads correctly even when the axes scale differently.
+        q = ax.quiver(states[:, 0], states[:, 1], u, v, mag, angles="xy", scale_units="inches",
+                      scale=1 / 0.3, width=0.004, cmap="viridis", zorder=3, pivot="tail")
+        still = mag == 0
+        if still.any():
+            ax.scatter(states[still, 0], states[still, 1], s=14, c=mag[still], cmap="viridis",
+                       vmin=q.get_clim()[0], vmax=q.get_clim()[1], zorder=3, marker="o")
+        cb = fig.colorbar(q, ax=ax)
+        cb.set_label("magnitude of mean step (particles per sample)")
+    else:
+        ax.text(0.5, 0.92, "too few samples for a phase plot", transform=ax.transAxes, ha="center",
+                color="0.4")
+    ax.scatter([0], [0], marker="+", s=80, color="black", zorder=4, label="origin")
+    pts = np.vstack([visited, [[0.0, 0.0]]])
+    pad_x = max(1.0, 0.08 * np.ptp(pts[:, 0]))
+    pad_y = max(1.0, 0.08 * np.ptp(pts[:, 1]))
+    ax.set_xlim(pts[:, 0].min() - pad_x, pts[:, 0].max() + pad_x)
+    ax.set_ylim(pts[:, 1].min() - pad_y, pts[:, 1].max() + pad_y)
+    from matplotlib.ticker import MaxNLocator
+
+    # States are integer differences: fractional ticks would suggest otherwise.
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.legend(loc="upper right", framealpha=0.8, fontsize=8)
+    step = f"{dt:g} s" if np.isfinite(dt) else "one sample"
+    bonds_name = "bonds"
+    ax.set_xlabel(f"\u0394{bonds_name} per sample interval ({step}), count")
+    ax.set_ylabel(f"\u0394{sub or 'substrate'} per sample interval ({step}), particles")
+    ax.set_title(_title(run, "Phase plot: mean direction of travel"))
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_closure(run: Run, path: Path) -> Path:
+    """Closure timeline: rings and enclosed catalysts against time, shaded while enclosed."""
+    from matplotlib.patches import Patch
+
+    fig = _figure(8.0, 3.5)
+    ax = fig.add_subplot()
+    t = run.t
+    handles = []
+    for key, lw in (("rings", 4.0), ("enclosed", 1.5)):
+        if key in run.columns:
+            # Rings wide underneath: the two series are often equal (one ring, one catalyst).
+            label = "closed rings" if key == "rings" else "enclosed catalysts"
+            handles += ax.step(t, run.columns[key], where="post", color=_COLOURS[key], lw=lw,
+                               alpha=0.6 if key == "rings" else 1.0, label=label)
+    if "enclosed" in run.columns and len(t):
+        on = np.nan_to_num(run.columns["enclosed"]) > 0
+        if on.any():
+            ax.fill_between(t, 0, 1, where=on, step="post", transform=ax.get_xaxis_transform(),
+                            color=_COLOURS["enclosed"], alpha=0.12, lw=0)
+            handles.append(Patch(color=_COLOURS["enclosed"], alpha=0.12, label="catalyst enclosed"))
+            t0 = float(t[np.argmax(on)])
+            handles.append(ax.axvline(t0, color="black", ls="--", lw=1, label=f"first closure, t = {t0:.3g} s"))
+    if len(t) == 0:
+        _no_data(ax, "no samples")
+    peak = max((np.nanmax(run.columns[k]) for k in ("rings", "enclosed") if k in run.columns and len(t)
+                and np.isfinite(run.columns[k]).any()), default=1.0)
+    ax.set_ylim(0, max(1.0, float(peak)) * 1.15)  # headroom, so a step at the top is not clipped
+    ax.yaxis.get_major_locator().set_params(integer=True)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("count")
+    ax.set_title(_title(run, "Structural closure"))
+    if handles:
+        ax.legend(handles=handles, loc="upper left", framealpha=0.8, fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_run(dir: Path | str, window: float = 20.0, fmt: str = "png") -> list[Path]:
+    """Write counts, rates, phase (and closure, if recorded) figures next to counts.csv.
+
+    Returns the written paths. ``closure.FMT`` is skipped for runs whose
+    counts.csv has neither a ``rings`` nor an ``enclosed`` column.
+    """
+    d = Path(dir)
+    ext = fmt.lower().lstrip(".")
+    run = load_run(d)
+    out = [
+        plot_counts(run, d / f"counts.{ext}"),
+        plot_rates(run, d / f"rates.{ext}", window),
+        plot_phase(run, d / f"phase.{ext}"),
+    ]
+    if "rings" in run.columns or "enclosed" in run.columns:
+        out.append(plot_closure(run, d / f"closure.{ext}"))
+    return out

@@ -1,0 +1,559 @@
+"""The paper's numbers from run folders: correlations, the dS = -2 dL check, closure.
+
+A run folder holds ``counts.csv`` (header ``t,<types...>,bonds,ke,rings,enclosed``,
+the last two optional, more columns allowed) and ``run.json``. No scipy: the
+p-value of a Pearson r comes from the Student t distribution, computed here with
+a continued fraction for the regularized incomplete beta function.
+
+>>> r, p = pearson([1, 2, 3, 4], [2, 4, 6, 8.5])
+>>> round(r, 4), p < 0.01
+(0.9984, True)
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from lqa.observe import closure_summary
+
+__all__ = [
+    "ROLES",
+    "Run",
+    "load_run",
+    "betainc",
+    "t_sf",
+    "pearson",
+    "moving_rate",
+    "conservation",
+    "single_run_stats",
+    "run_stats",
+    "format_p",
+    "format_stats",
+]
+
+ROLES = ("substrate", "link", "catalyst", "other")
+# Columns the engine writes after the type columns; anything else after
+# "bonds" is an extra observable, never a particle type.
+_NON_TYPE = ("bonds", "ke", "rings", "enclosed")
+
+
+# ---- loading --------------------------------------------------------------
+@dataclass
+class Run:
+    """One run folder: its columns, particle types and their roles.
+
+    ``roles`` maps each type column name to one of :data:`ROLES`.
+    """
+
+    path: Path
+    columns: dict[str, np.ndarray]
+    types: list[str]
+    roles: dict[str, str]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.columns["t"]
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    def column_for(self, role: str) -> str | None:
+        """Name of the first type column with this role, or None."""
+        for name in self.types:
+            if self.roles.get(name) == role:
+                return name
+        return None
+
+    def get(self, role_or_name: str) -> np.ndarray | None:
+        """A column by role ("substrate", "link", "catalyst") or by column name."""
+        if role_or_name in self.columns:
+            return self.columns[role_or_name]
+        name = self.column_for(role_or_name)
+        return self.columns[name] if name is not None else None
+
+
+def _float(s: str) -> float:
+    try:
+        return float(s)
+    except ValueError:
+        return math.nan  # an empty or garbled cell must not lose the whole run
+
+
+def _read_counts(path: Path) -> dict[str, np.ndarray]:
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        raise ValueError(f"{path}: empty file, expected a header starting with 't'")
+    header = [h.strip() for h in rows[0]]
+    if not header or header[0] != "t":
+        raise ValueError(f"{path}: header must start with 't', got {header[:3]}")
+    body = [r for r in rows[1:] if r and any(c.strip() for c in r)]
+    data = np.full((len(body), len(header)), np.nan)
+    for i, r in enumerate(body):
+        for j, cell in enumerate(r[: len(header)]):
+            data[i, j] = _float(cell)
+    return {h: data[:, j].copy() for j, h in enumerate(header)}
+
+
+def _type_columns(header: list[str]) -> list[str]:
+    """Type columns sit between ``t`` and the first engine column (usually ``bonds``)."""
+    out = []
+    for h in header[1:]:
+        if h in _NON_TYPE:
+            break
+        out.append(h)
+    return out
+
+
+def _guess_roles(types: list[str], labels: dict[str, str]) -> dict[str, str]:
+    roles = {name: "other" for name in types}
+    hints = {"substrate": ("S", "substrate"), "link": ("L", "link"), "catalyst": ("K", "catalyst")}
+    for role, (short, word) in hints.items():
+        for name in types:
+            text = (name + " " + labels.get(name, "")).lower()
+            if roles[name] == "other" and (name == short or word in text):
+                roles[name] = role
+                break
+    # Models that name their types otherwise still follow the paper's order:
+    # substrate, link, catalyst are the first three type columns.
+    for role in ("substrate", "link", "catalyst"):
+        if role in roles.values():
+            continue
+        for name in types[:3]:
+            if roles[name] == "other":
+                roles[name] = role
+                break
+    return roles
+
+
+def load_run(dir: Path | str) -> Run:
+    """Read ``counts.csv`` and ``run.json`` (optional) from a run folder.
+
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (d / "counts.csv").write_text("t,S,L,K,bonds,ke\\n0,10,0,1,0,0\\n1,8,1,1,0,0\\n")
+    >>> r = load_run(d)
+    >>> r.types, r.roles["L"], r.get("substrate").tolist()
+    (['S', 'L', 'K'], 'link', [10.0, 8.0])
+    """
+    d = Path(dir)
+    columns = _read_counts(d / "counts.csv")
+    header = list(columns)
+    types = _type_columns(header)
+    meta: dict[str, Any] = {}
+    js = d / "run.json"
+    if js.exists():
+        loaded = json.loads(js.read_text())
+        meta = loaded if isinstance(loaded, dict) else {"value": loaded}
+
+    declared = meta.get("types")
+    roles: dict[str, str] | None = None
+    labels: dict[str, str] = {}
+    if isinstance(declared, list) and declared:
+        roles = {name: "other" for name in types}
+        for entry in declared:
+            if not isinstance(entry, dict):
+                continue
+            name, label = str(entry.get("name", "")), str(entry.get("label", "") or "")
+            # The column may be headed by the type's name or, failing that, its label.
+            col = name if name in roles else (label if label in roles else None)
+            if col is None:
+                continue
+            labels[col] = label
+            role = entry.get("role")
+            if role in ROLES:
+                roles[col] = role
+        if not any(r in roles.values() for r in ("substrate", "link", "catalyst")):
+            roles = None  # the "types" list had no usable roles: guess as usual
+    if roles is None:
+        roles = _guess_roles(types, labels)
+    return Run(path=d, columns=columns, types=types, roles=roles, meta=meta)
+
+
+# ---- special functions ---------------------------------------------------
+def _betacf(a: float, b: float, x: float) -> float:
+    """Continued fraction for I_x(a, b) (modified Lentz), valid for x < (a+1)/(a+b+2)."""
+    tiny = 1e-300
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c, d = 1.0, 1.0 - qab * x / qap
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    h = d
+    # Convergence takes O(sqrt(max(a, b))) terms; a generous cap covers large n.
+    for m in range(1, 100000):
+        m2 = 2 * m
+        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = 1.0 + aa / c
+        c = c if abs(c) > tiny else tiny
+        h *= d * c
+        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = 1.0 + aa / c
+        c = c if abs(c) > tiny else tiny
+        delta = d * c
+        h *= delta
+        if abs(delta - 1.0) < 3e-16:
+            break
+    return h
+
+
+def betainc(a: float, b: float, x: float, y: float | None = None) -> float:
+    """Regularized incomplete beta I_x(a, b); pass ``y = 1 - x`` if known exactly.
+
+    Giving ``y`` avoids the cancellation in 1 - x when x is near 1, which is
+    where tiny p-values live.
+
+    >>> round(betainc(2.0, 3.0, 0.4), 6)
+    0.5248
+    """
+    if y is None:
+        y = 1.0 - x
+    if a <= 0 or b <= 0:
+        raise ValueError("betainc needs a > 0 and b > 0")
+    if x <= 0.0:
+        return 0.0
+    if y <= 0.0:
+        return 1.0
+    log_front = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log(y)
+    if x < (a + 1.0) / (a + b + 2.0):
+        return math.exp(log_front) * _betacf(a, b, x) / a
+    # By symmetry I_x(a,b) = 1 - I_y(b,a); the fraction converges fast on this side.
+    return 1.0 - math.exp(log_front) * _betacf(b, a, y) / b
+
+
+def t_sf(t: float, df: float) -> float:
+    """Two-sided tail P(|T| >= |t|) of Student's t with ``df`` degrees of freedom.
+
+    >>> round(t_sf(2.0, 10), 6)
+    0.073388
+    """
+    if math.isnan(t):
+        return math.nan
+    if math.isinf(t):
+        return 0.0
+    t2 = t * t
+    # P(|T| > t) = I_{df/(df+t^2)}(df/2, 1/2); both x and 1-x are formed directly.
+    return betainc(df / 2.0, 0.5, df / (df + t2), t2 / (df + t2))
+
+
+def pearson(x: Iterable[float], y: Iterable[float]) -> tuple[float, float]:
+    """Pearson r and its two-sided p-value (t test, n - 2 degrees of freedom).
+
+    Pairs with a nan in either series are dropped. A constant series, or fewer
+    than three pairs, gives ``(nan, 1.0)``.
+
+    >>> pearson([1, 2, 3], [3, 2, 1])
+    (-1.0, 0.0)
+    >>> pearson([1, 1, 1], [1, 2, 3])
+    (nan, 1.0)
+    """
+    xa = np.asarray(list(x) if not isinstance(x, np.ndarray) else x, dtype=float).ravel()
+    ya = np.asarray(list(y) if not isinstance(y, np.ndarray) else y, dtype=float).ravel()
+    if len(xa) != len(ya):
+        raise ValueError(f"pearson: lengths differ ({len(xa)} and {len(ya)})")
+    ok = np.isfinite(xa) & np.isfinite(ya)
+    xa, ya = xa[ok], ya[ok]
+    n = len(xa)
+    # ptp, not variance, decides constancy: the mean of equal floats can be off
+    # by an ulp and leave a spurious non-zero variance.
+    if n < 3 or np.ptp(xa) == 0 or np.ptp(ya) == 0:
+        return (math.nan, 1.0)
+    dx, dy = xa - xa.mean(), ya - ya.mean()
+    r = float(np.dot(dx, dy) / math.sqrt(float(np.dot(dx, dx)) * float(np.dot(dy, dy))))
+    r = max(-1.0, min(1.0, r))
+    df = n - 2
+    if abs(r) == 1.0:
+        return (r, 0.0)
+    tstat = r * math.sqrt(df / ((1.0 - r) * (1.0 + r)))
+    return (r, t_sf(tstat, df))
+
+
+# ---- rates and the conservation check -------------------------------------
+def moving_rate(t: np.ndarray, x: np.ndarray, window: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
+    """Rate of change per second of ``x``, smoothed by a centred ``window`` (s).
+
+    Returns the midpoints of successive samples and, at each, the change of x
+    over all sample intervals whose midpoint lies within window/2, divided by
+    their total duration: a time-weighted moving average that stays right for
+    uneven sampling. ``window <= 0`` gives the raw rates.
+
+    >>> tm, r = moving_rate(np.arange(5.0), np.array([0, 2, 4, 6, 8.0]), 2.0)
+    >>> tm.tolist(), r.tolist()
+    ([0.5, 1.5, 2.5, 3.5], [2.0, 2.0, 2.0, 2.0])
+    """
+    tt = np.asarray(t, dtype=float)
+    xx = np.asarray(x, dtype=float)
+    if len(tt) < 2:
+        return np.zeros(0), np.zeros(0)
+    dt = np.diff(tt)
+    dx = np.diff(xx)
+    tm = tt[:-1] + dt / 2
+    if window <= 0:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return tm, dx / dt
+    cdx = np.concatenate([[0.0], np.cumsum(dx)])
+    cdt = np.concatenate([[0.0], np.cumsum(dt)])
+    lo = np.searchsorted(tm, tm - window / 2, side="left")
+    hi = np.searchsorted(tm, tm + window / 2, side="right")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = (cdx[hi] - cdx[lo]) / (cdt[hi] - cdt[lo])
+    return tm, rate
+
+
+def _slope(x: np.ndarray, y: np.ndarray) -> float:
+    """Least-squares slope of y on x (with intercept); nan if x does not vary."""
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if len(x) < 2 or np.ptp(x) == 0:
+        return math.nan
+    dx = x - x.mean()
+    return float(np.dot(dx, y - y.mean()) / np.dot(dx, dx))
+
+
+def conservation(t: np.ndarray, s: np.ndarray, l: np.ndarray, window: float = 20.0) -> dict:
+    """The check dS = -2 dL between successive samples and on smoothed rates.
+
+    ``slope`` is the least-squares slope of dS on dL (expect -2), ``max_residual``
+    is max |dS + 2 dL| over samples (expect 0), ``rate_slope`` the same slope on
+    the ``window``-smoothed rates.
+
+    >>> c = conservation(np.arange(4.0), np.array([10, 8, 4, 6.0]), np.array([0, 1, 3, 2.0]))
+    >>> c["slope"], c["max_residual"]
+    (-2.0, 0.0)
+    """
+    ds, dl = np.diff(np.asarray(s, float)), np.diff(np.asarray(l, float))
+    resid = np.abs(ds + 2 * dl)
+    resid = resid[np.isfinite(resid)]
+    _, rs = moving_rate(t, s, window)
+    _, rl = moving_rate(t, l, window)
+    return {
+        "slope": _slope(dl, ds),
+        "max_residual": float(resid.max()) if len(resid) else math.nan,
+        "rate_slope": _slope(rl, rs),
+        "steps": int(len(ds)),
+    }
+
+
+# ---- per-run and multi-run statistics ---------------------------------------
+def _pair_key(a: str, b: str) -> str:
+    return f"{a}~{b}"
+
+
+def single_run_stats(run: Run, window: float = 20.0) -> dict:
+    """All statistics for one loaded run (see :func:`run_stats`)."""
+    cols = run.columns
+    t = run.t
+    n = len(t)
+    duration = float(t[-1] - t[0]) if n else 0.0
+    count_cols = [c for c in cols if c != "t"]
+    out: dict[str, Any] = {
+        "dir": str(run.path),
+        "name": run.name,
+        "samples": n,
+        "t_end": float(t[-1]) if n else math.nan,
+        "duration": duration,
+        "types": list(run.types),
+        "roles": dict(run.roles),
+        "columns": {},
+        "pearson": {},
+        "conservation": None,
+        "closure": None,
+        "closure_json": None,
+    }
+    for c in count_cols:
+        v = cols[c][np.isfinite(cols[c])]
+        out["columns"][c] = {
+            "mean": float(v.mean()) if len(v) else math.nan,
+            "std": float(v.std()) if len(v) else math.nan,  # population std of the series
+            "min": float(v.min()) if len(v) else math.nan,
+            "max": float(v.max()) if len(v) else math.nan,
+        }
+
+    sub, link = run.column_for("substrate"), run.column_for("link")
+    main_cols = [c for c in (sub, link, "bonds" if "bonds" in cols else None) if c is not None]
+    pairs: list[tuple[str, str]] = []
+    for group in (main_cols, run.types):
+        for i, a in enumerate(group):
+            for b in group[i + 1 :]:
+                if (a, b) not in pairs and (b, a) not in pairs:
+                    pairs.append((a, b))
+    for a, b in pairs:
+        r, p = pearson(cols[a], cols[b])
+        out["pearson"][_pair_key(a, b)] = {"a": a, "b": b, "r": r, "p": p}
+
+    if sub is not None and link is not None:
+        out["conservation"] = {"s": sub, "l": link, **conservation(t, cols[sub], cols[link], window)}
+
+    if "enclosed" in cols and n:
+        start = 100.0 if t[-1] > 100.0 else 0.0
+        out["closure"] = closure_summary(t, cols["enclosed"], start=start)
+    if "closure" in run.meta:
+        out["closure_json"] = run.meta["closure"]
+    return out
+
+
+def _flatten(d: Any, prefix: str = "") -> dict[str, float]:
+    """Numeric scalars of a nested dict as dotted paths (bools and lists left out)."""
+    flat: dict[str, float] = {}
+    if isinstance(d, dict):
+        for k, v in d.items():
+            flat.update(_flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+    elif isinstance(d, (int, float, np.integer, np.floating)) and not isinstance(d, (bool, np.bool_)):
+        flat[prefix] = float(d)
+    return flat
+
+
+def _aggregate(runs: list[dict]) -> dict[str, dict]:
+    keys: list[str] = []
+    flats = []
+    for r in runs:
+        f = _flatten({k: r[k] for k in ("samples", "duration", "columns", "pearson", "conservation", "closure", "closure_json")})
+        flats.append(f)
+        keys.extend(k for k in f if k not in keys)
+    agg: dict[str, dict] = {}
+    for k in keys:
+        vals = np.array([f[k] for f in flats if k in f and math.isfinite(f[k])])
+        agg[k] = {
+            "mean": float(vals.mean()) if len(vals) else math.nan,
+            # Sample std across runs: runs are draws from the model's distribution.
+            "std": float(vals.std(ddof=1)) if len(vals) > 1 else math.nan,
+            "n": int(len(vals)),
+        }
+    return agg
+
+
+def run_stats(dirs: list[Path] | list[str], window: float = 20.0) -> dict:
+    """Statistics of one or more run folders.
+
+    Returns ``{"window", "runs": [per-run dict], "aggregate": {dotted key: {mean, std, n}}}``.
+    Each run dict holds ``columns`` (mean, std, min, max of every count column),
+    ``pearson`` (``"A~B": {a, b, r, p}`` for each pair of substrate, link, bonds
+    and of type columns), ``conservation`` (dS = -2 dL check, or None),
+    ``closure`` (:func:`lqa.observe.closure_summary` with start = 100 s if the run
+    is longer, or None without an ``enclosed`` column) and ``closure_json`` (run.json's
+    "closure"). ``aggregate`` is filled only for two or more runs.
+
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (d / "counts.csv").write_text("t,S,L,K,bonds,ke\\n0,10,0,1,0,0\\n1,8,1,1,1,0\\n2,4,3,1,2,0\\n")
+    >>> s = run_stats([d])
+    >>> s["runs"][0]["pearson"]["S~L"]["r"], s["runs"][0]["conservation"]["slope"]
+    (-1.0, -2.0)
+    """
+    runs = [single_run_stats(load_run(Path(d)), window) for d in dirs]
+    return {
+        "window": float(window),
+        "runs": runs,
+        "aggregate": _aggregate(runs) if len(runs) > 1 else {},
+    }
+
+
+# ---- text report ------------------------------------------------------------
+def format_p(p: float) -> str:
+    """``p < 1e-300``, ``p = 3.2e-05`` or ``p = 0.042``.
+
+    >>> format_p(0.0), format_p(3.2e-5), format_p(0.0421)
+    ('p < 1e-300', 'p = 3.2e-05', 'p = 0.042')
+    """
+    if p is None or (isinstance(p, float) and math.isnan(p)):
+        return "p = nan"
+    if p < 1e-300:
+        return "p < 1e-300"
+    if p < 1e-3:
+        return f"p = {p:.1e}"
+    return f"p = {p:.3f}"
+
+
+def _num(v: Any, digits: int = 3) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        if math.isnan(v):
+            return "nan"
+        if v != 0 and (abs(v) >= 1e6 or abs(v) < 10 ** (-digits)):
+            return f"{v:.{digits}e}"
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def _table(header: list[str], rows: list[list[str]], align: str = "", indent: str = "  ") -> list[str]:
+    """Aligned columns: ``align`` has one "l" or "r" per column (default: text left, numbers right)."""
+    align = align or "l" + "r" * (len(header) - 1)
+    widths = [max(len(str(x)) for x in col) for col in zip(header, *rows)]
+
+    def line(cells: list[str]) -> str:
+        parts = [str(c).ljust(w) if a == "l" else str(c).rjust(w) for c, w, a in zip(cells, widths, align)]
+        return indent + "  ".join(parts).rstrip()
+
+    return [line(header), indent + "  ".join("-" * w for w in widths)] + [line(r) for r in rows]
+
+
+def _format_run(r: dict) -> list[str]:
+    lines = [f"run {r['name']}  ({r['dir']})",
+             f"  samples {r['samples']}, t_end {_num(r['t_end'], 1)} s"]
+    role_of = r["roles"]
+    rows = []
+    for c, s in r["columns"].items():
+        rows.append([c, role_of.get(c, ""), _num(s["mean"]), _num(s["std"]), _num(s["min"]), _num(s["max"])])
+    lines += _table(["column", "role", "mean", "std", "min", "max"], rows, "llrrrr")
+    if r["pearson"]:
+        lines.append("  correlations:")
+        for v in r["pearson"].values():
+            rr = "nan" if math.isnan(v["r"]) else f"{v['r']:.3f}"
+            lines.append(f"    r({v['a']}, {v['b']}) = {rr} ({format_p(v['p'])})")
+    c = r["conservation"]
+    if c:
+        s, l = c["s"], c["l"]
+        lines.append(f"  d{s} = -2 d{l} check: slope d{s}/d{l} = {_num(c['slope'])} (expect -2), "
+                     f"max |d{s} + 2 d{l}| = {_num(c['max_residual'])}, "
+                     f"smoothed-rate slope = {_num(c['rate_slope'])}")
+    cl = r["closure"]
+    if cl:
+        lines.append(f"  closure (from t >= {_num(cl['start'], 0)} s): first closure "
+                     f"{_num(cl['first_closure'], 2)} s, enclosed fraction {_num(cl['enclosed_fraction'])}, "
+                     f"breaks {cl['breaks']}, repairs {len(cl['repair_times'])}, "
+                     f"mean repair time {_num(cl['mean_repair_time'], 2)} s")
+    if r["closure_json"] is not None:
+        cj = r["closure_json"]
+        text = ", ".join(f"{k} {_num(v)}" for k, v in cj.items()) if isinstance(cj, dict) else str(cj)
+        lines.append(f"  run.json closure: {text}")
+    return lines
+
+
+# Bookkeeping the report leaves out of the cross-run table (still in the dict).
+_QUIET = (".min", ".max", "closure.samples", "closure.start", "conservation.steps")
+
+
+def format_stats(d: dict) -> str:
+    """A plain-text report of :func:`run_stats` output, one block per run then the aggregate.
+
+    >>> print(format_stats({"window": 20.0, "runs": [], "aggregate": {}}))
+    no runs
+    """
+    if not d.get("runs"):
+        return "no runs"
+    lines: list[str] = []
+    for r in d["runs"]:
+        lines += _format_run(r)
+        lines.append("")
+    agg = d.get("aggregate") or {}
+    if agg:
+        lines.append(f"across {len(d['runs'])} runs (mean, sample std, runs with a value):")
+        rows = [[k, _num(v["mean"]), _num(v["std"]), str(v["n"])] for k, v in agg.items()
+                if not k.endswith(_QUIET)]
+        lines += _table(["quantity", "mean", "std", "n"], rows)
+    return "\n".join(lines).rstrip() + "\n"

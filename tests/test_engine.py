@@ -1,0 +1,233 @@
+"""The engine: each rule kind, conservation, determinism, and analytic rates and temperature.
+
+Statistical tests use fixed seeds and tolerances of five standard deviations
+or more of the estimate, so a correct engine fails far less than once in a
+million runs even with other seeds.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lqa import load_text
+from lqa.engine import Simulation, kick_scale
+
+
+def sim_of(text: str, **kw) -> Simulation:
+    return Simulation(load_text(text), **kw)
+
+
+@pytest.mark.parametrize("dt", [1 / 60, 1.0])
+def test_decay_follows_exponential_law_at_any_dt(dt):
+    n, k = 4000, 0.5
+    sim = sim_of(f"world {{ size 200 x 200; brownian 0 }}\ntype A {{ shape circle 0.3 }}\ntype B {{ shape circle 0.3 }}\n"
+                 f"place {n} A random\nA -> B @ {k}\n", seed=7, dt=dt)
+    for t in (1.0, 2.0, 4.0):
+        sim.run_until(t)
+        p = math.exp(-k * t)
+        sigma = math.sqrt(n * p * (1 - p))
+        assert abs(sim.counts()["A"] - n * p) < 5 * sigma, (t, sim.counts())
+        assert sim.counts()["A"] + sim.counts()["B"] == n
+
+
+def test_competing_spontaneous_rules_split_by_rate():
+    n = 3000
+    sim = sim_of(f"world {{ size 200 x 200; brownian 0 }}\ntype A {{ shape circle 0.3 }}\ntype B {{ shape circle 0.3 }}\n"
+                 f"type C {{ shape circle 0.3 }}\nplace {n} A random\nA -> B @ 0.3\nA -> C @ 0.1\n", seed=2, dt=0.1)
+    sim.run_until(20.0)
+    b, c = sim.counts()["B"], sim.counts()["C"]
+    assert b + c > 0.99 * n
+    frac = b / (b + c)
+    assert abs(frac - 0.75) < 5 * math.sqrt(0.75 * 0.25 / (b + c))
+
+
+@pytest.mark.parametrize("dt", [1 / 10, 1 / 60])
+def test_dilute_brownian_gas_reaches_analytic_temperature(dt):
+    delta, d, m = 4.0, 0.1, 2.0
+    gamma = -math.log(d)
+    sim = sim_of(f"world {{ size 200 x 200; brownian {delta}; damping {d} }}\n"
+                 f"type A {{ shape circle 0.2; mass {m}; elasticity 1 }}\nplace 400 A random\n", seed=3, dt=dt)
+    kes = []
+    for i in range(1, 121):
+        sim.run_until(i * 0.5)
+        kes.append(sim.observe()["ke"])
+    expected = delta**2 / (2 * gamma * m)
+    assert abs(np.mean(kes) / expected - 1) < 0.03, (np.mean(kes), expected)
+
+
+def test_kick_scale_is_exact_ou_step():
+    # var = a^2 (var + s^2) at stationarity, with a = exp(-gamma dt).
+    delta, m, gamma, dt = 3.0, 2.0, 0.7, 0.1
+    s = kick_scale(delta, m, gamma, dt)
+    a2 = math.exp(-2 * gamma * dt)
+    assert math.isclose(a2 * s**2 / (1 - a2), delta**2 / (2 * gamma * m**2))
+
+
+BIMOLECULAR = """
+world {{ size 30 x 30; brownian 3; damping 0.5 }}
+type A {{ shape circle 0.5; mass 1 }}
+type B {{ shape circle 0.5; mass 2 }}
+type C {{ shape circle 0.6; mass 3 }}
+place 150 A random
+place 150 B random
+A + B -> C {rate}
+"""
+
+
+@pytest.mark.parametrize("rate", ["", "@ 5"])
+def test_bimolecular_keeps_a_equal_b_and_conserves(rate):
+    sim = sim_of(BIMOLECULAR.format(rate=rate), seed=4)
+    mass0 = sim.total_mass()
+    fired = 0
+    for i in range(1, 21):
+        sim.run_until(i * 0.5)
+        c = sim.counts()
+        assert c["A"] == c["B"] and c["A"] + c["C"] == 150
+        fired = c["C"]
+    assert fired > 10
+    assert math.isclose(sim.total_mass(), mass0)
+
+
+def test_momentum_is_carried_into_products():
+    sim = sim_of("world { size 30 x 30; brownian 0; damping 1 }\ntype A { mass 1 }\ntype B { mass 3 }\n"
+                 "type C { mass 4 }\nplace 1 A at (-3, 0)\nplace 1 B at (3, 0)\nA + B -> C\n")
+    a, b = sim.particles
+    a.body.velocity = (6.0, 1.0)
+    b.body.velocity = (-1.0, 1.0)
+    p0 = np.array([1 * 6.0 + 3 * -1.0, 1 * 1.0 + 3 * 1.0])
+    sim.run_until(2.0)
+    (c,) = sim.particles
+    assert sim.types[c.kind].name == "C"
+    assert np.allclose(np.array(tuple(c.body.velocity)) * 4, p0, atol=1e-6)
+
+
+def test_composition_needs_one_catalyst_touching_two_substrates_at_once():
+    text = ("world { size 20 x 20; brownian 0; damping 1 }\n"
+            "type K { shape circle 1; mass 3 }\ntype S { shape circle 0.5; mass 1 }\ntype L { shape circle 0.6; mass 2 }\n"
+            "place 1 K at (0, 0)\nplace 1 S at (3, 0)\nplace 1 S at (-3, 0)\nK + 2S -> K + L\n")
+    one = sim_of(text)
+    k, s1, s2 = one.particles
+    s1.body.velocity = (-2.0, 0)  # only one S reaches the catalyst: nothing happens
+    one.run_until(3.0)
+    assert one.counts() == {"K": 1, "S": 2, "L": 0, "bonds": 0}
+    both = sim_of(text)
+    k, s1, s2 = both.particles
+    s1.body.velocity, s2.body.velocity = (-2.0, 0), (2.0, 0)
+    both.run_until(3.0)
+    assert both.counts() == {"K": 1, "S": 0, "L": 1, "bonds": 0}
+    # The L is one of the S bodies converted in place.
+    assert {p.uid for p in both.particles} <= {k.uid, s1.uid, s2.uid}
+
+
+POLYMER = """
+world {{ size 20 x 20; brownian 4; damping 0.3 }}
+type M {{ shape circle 0.6; mass 2; valence {valence}; bond {bond} }}
+type W {{ shape circle 0.6; mass 2 }}
+place 150 M random
+M^n + M -> M^(n+1) where ring >= {ring}
+M -> W @ 0.05
+W -> M @ 0.2
+"""
+
+
+def _graph_checks(sim: Simulation, valence: int, ring: int) -> None:
+    from lqa.observe import ring_cycles
+
+    for p in sim.particles:
+        assert len(p.bonds) <= valence
+        assert all(q.alive and p in q.bonds for q in p.bonds)
+        if sim.types[p.kind].name == "W":
+            assert not p.bonds  # a decayed body took its bonds with it
+    bonded, edges = sim._bonded_graph()
+    assert len(edges) == sim.n_bonds == len(sim.space.constraints)
+    for cycle in ring_cycles(edges):
+        assert len(cycle) >= ring
+
+
+@pytest.mark.parametrize("valence, bond, ring", [(2, "spring 4 0.5", 4), (3, "pin", 5), (2, "slide 1 1.4", 3)])
+def test_chains_respect_valence_and_ring_guard(valence, bond, ring):
+    sim = sim_of(POLYMER.format(valence=valence, bond=bond, ring=ring), seed=5)
+    for i in range(1, 11):
+        sim.run_until(i * 1.0)
+        _graph_checks(sim, valence, ring)
+    assert sim.n_bonds > 20
+
+
+def test_triangles_form_without_ring_guard_only_when_allowed():
+    text = POLYMER.replace(" where ring >= {ring}", "").format(valence=2, bond="pin", ring=0)
+    sim = sim_of(text, seed=5)
+    sim.run_until(10.0)
+    _graph_checks(sim, 2, 3)
+
+
+def test_sensor_widens_the_neighbourhood_without_colliding():
+    text = ("world { size 30 x 30; brownian 0; damping 1 }\n"
+            "type E { shape circle 0.5; mass 1; sensor {r} }\ntype S { shape circle 0.3; mass 1 }\ntype P { shape circle 0.3; mass 1 }\n"
+            "place 1 E at (0, 0)\nplace 1 S at (2.5, 0)\nE + S -> E + P\n")
+    far = sim_of(text.replace("{r}", "1"))
+    near = sim_of(text.replace("{r}", "3"))
+    for sim in (far, near):
+        sim.run_until(0.5)
+    assert far.counts()["P"] == 0
+    assert near.counts()["P"] == 1
+    # The sensor does not push: the product keeps its place.
+    (p,) = [q for q in near.particles if near.types[q.kind].name == "P"]
+    assert abs(p.body.position.x - 2.5) < 1e-6
+
+
+def test_tether_pulls_a_body_back_to_where_it_was_placed():
+    sim = sim_of("world { size 30 x 30; brownian 20; damping 0.5 }\ntype K { shape circle 0.5; mass 1; tether 50 }\n"
+                 "type F { shape circle 0.5; mass 1 }\nplace 1 K at (3, 4)\nplace 1 F at (-3, -4)\n", seed=1)
+    dist_k, dist_f = [], []
+    for i in range(1, 41):
+        sim.run_until(i * 0.25)
+        k, f = sim.particles
+        dist_k.append((k.body.position - (3, 4)).length)
+        dist_f.append((f.body.position - (-3, -4)).length)
+    # Equipartition: <|x|^2> = 2 kT / F with kT = delta^2 / (2 gamma m): about 2.9 here.
+    assert np.sqrt(np.mean(np.square(dist_k))) < 3.5
+    assert max(dist_f) > 3.5
+
+
+def test_same_seed_same_run_other_seed_other_run():
+    text = open(__import__("tests.conftest", fromlist=["MODELS"]).MODELS / "varela.lqa").read()
+
+    def counts(seed):
+        sim = sim_of(text, seed=seed)
+        rows = []
+        for i in range(1, 9):
+            sim.run_until(i * 1.0)
+            rows.append((tuple(sim.counts().values()), round(sim.observe()["ke"], 9)))
+        return rows
+
+    assert counts(1) == counts(1)
+    assert counts(1) != counts(2)
+
+
+def test_products_are_placed_without_overlap():
+    sim = sim_of("world { size 40 x 40; brownian 0; damping 0.5 }\ntype L { shape square 1.8; mass 10 }\n"
+                 "type S { shape circle 0.5; mass 5 }\nplace 30 L random\nL -> 2S @ 5\n", seed=1)
+    sim.run_until(3.0)
+    assert sim.counts()["S"] == 60
+    pos = np.array([tuple(p.body.position) for p in sim.particles])
+    d = np.sqrt(((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1)) + np.eye(len(pos)) * 99
+    assert d.min() > 0.9  # two unit discs that do not overlap (within the solver's slop)
+
+
+def test_adaptive_substeps_keep_a_hot_coarse_run_inside_the_walls():
+    text = ("world { size 10 x 10; brownian 100; damping 0.5; dt 0.1 }\ntype A { shape circle 0.2; mass 1 }\n"
+            "place 50 A random\n")
+    sim = sim_of(text, seed=1, max_move=0.5)
+    for i in range(1, 21):
+        sim.run_until(i * 0.5)
+        sim.observe()
+    assert sim.substeps_taken > 0
+    assert sim.invariants.escaped == 0 and sim.invariants.nonfinite == 0
+    # Without sub-steps the same scene tunnels through the walls: the test can fail.
+    bare = sim_of(text, seed=1)
+    for i in range(1, 21):
+        bare.run_until(i * 0.5)
+        bare.observe()
+    assert bare.invariants.escaped > 0
