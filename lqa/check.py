@@ -19,7 +19,8 @@ from lqa.model import Model, Rule, Term
 from lqa.placement import capacity_problem
 from lqa.source import LqaError, Span
 
-KNOWN_GUARDS = {"ring": "no bond that would close a ring of fewer bodies"}
+KNOWN_GUARDS = {"ring": "no bond that would close a ring of fewer bodies",
+                "angle": "no bond at an angle (degrees) below this to a bond either body already has"}
 BOUNDARIES = ("walls", "none")
 SHAPES = ("circle", "square", "triangle")
 
@@ -130,6 +131,11 @@ def _check_types(model: Model) -> list[LqaError]:
             errs.append(LqaError("a sliding bond needs 0 <= MIN <= MAX", sp("bond")))
         if t.color is not None and not _COLOR.match(t.color):
             errs.append(LqaError(f"colour '{t.color}' is not of the form \"#rrggbb\"", sp("color")))
+    names = {t.name for t in model.types}
+    for t in model.types:
+        for name, span in zip(t.passes, t.spans.get("passes_names", ())):
+            if name not in names:
+                errs.append(_unknown_type(model, name, span))
     return errs
 
 
@@ -213,6 +219,8 @@ def _check_chains(r: Rule, types: dict) -> list[LqaError]:
                                  _did_you_mean(g.name, KNOWN_GUARDS) or "known guards: " + ", ".join(KNOWN_GUARDS)))
         elif not r.is_bonding:
             errs.append(LqaError(f"the guard '{g.name}' applies only to a bonding rule (X^n + X -> X^(n+1))", g.span))
-        elif g.op not in (">=", ">") or g.value != int(g.value) or g.value < 0:
+        elif g.name == "ring" and (g.op not in (">=", ">") or g.value != int(g.value) or g.value < 0):
             errs.append(LqaError("a ring guard reads 'ring >= N' (or 'ring > N') with a whole number N", g.span))
+        elif g.name == "angle" and (g.op not in (">=", ">") or not 0 <= g.value <= 180):
+            errs.append(LqaError("an angle guard reads 'angle >= DEGREES' with 0 <= DEGREES <= 180", g.span))
     return errs

@@ -113,9 +113,9 @@ def cmd_run(args) -> int:
             print(f"lqa run: {target}: expected a file ending in {' or '.join(exts)}", file=sys.stderr)
             return 2
     if args.movie and args.movie.lower().endswith(".mp4"):
-        from lqa.draw import mp4_available
+        from lqa.draw import ffmpeg_exe
 
-        if not mp4_available():
+        if ffmpeg_exe() is None:
             print("lqa run: mp4 needs ffmpeg, which is not installed here; use --movie FILE.gif", file=sys.stderr)
             return 2
     from lqa.runner import RunOptions, run

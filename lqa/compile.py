@@ -50,6 +50,7 @@ class BondPlan:
     kind: int
     min_ring: int  # smallest ring the bond may close (0: no limit beyond no double bonds)
     rate: float | None
+    min_angle: float = 0.0  # degrees: smallest angle a new bond may make with an existing one at either end
 
 
 @dataclass(frozen=True)
@@ -109,11 +110,13 @@ def compile_rules(model: Model) -> Plan:
     contact, bonds, spont = [], [], []
     for i, r in enumerate(model.rules):
         if r.is_bonding:
-            min_ring = 0
+            min_ring, min_angle = 0, 0.0
             for g in r.guards:
                 if g.name == "ring":
                     min_ring = max(min_ring, int(g.value) + (1 if g.op == ">" else 0))
-            bonds.append(BondPlan(r, i, kinds[r.products[0].type], min_ring, r.rate))
+                elif g.name == "angle":
+                    min_angle = max(min_angle, g.value)
+            bonds.append(BondPlan(r, i, kinds[r.products[0].type], min_ring, r.rate, min_angle))
         elif r.is_spontaneous:
             spont.append(SpontaneousPlan(r, i, kinds[r.reactants[0].type], float(r.rate), transform_for(r, kinds)))
         else:

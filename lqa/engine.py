@@ -32,6 +32,7 @@ from lqa.placement import place_all
 
 ALL_CATEGORIES = 0xFFFFFFFF
 MAX_SUBSTEPS = 1024  # adaptive sub-stepping never splits a step further
+ANGLE_RECHECK = 0.25  # seconds between retries of touching pairs that an angle guard turned down
 _VEL = batch.BodyFields.VELOCITY
 _ID_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.VELOCITY
 _ID_POS_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
@@ -151,9 +152,12 @@ class Simulation:
         watched = self.plan.watched_pairs
         self._watched_kinds = {a for a, _ in watched}
         self._sensor_mask = self._sensor_masks(watched)
+        self._body_filter = [self._filter_for(k) for k in range(n_kinds)]
         self._candidates: list[tuple[Particle, Particle]] = []  # contacts begun this step
         self._schedule: list[tuple[float, int, int, Particle, int]] = []  # (time, seq, tag, particle, version)
         self._guard_blocked: dict[tuple[int, int], tuple[Particle, Particle]] = {}
+        self._angle_blocked: dict[tuple[int, int], tuple[Particle, Particle]] = {}
+        self._angle_recheck = max(1, int(round(ANGLE_RECHECK / self.dt)))
         self._rate_armed: dict[tuple[int, int], int] = {}  # (hub uid, plan index) -> version of the arming
         self._spont_total = {k: sum(p.rate for p in ps) for k, ps in self.plan.spontaneous_by_kind.items()}
         self._install_handlers(watched)
@@ -179,6 +183,16 @@ class Simulation:
                 partners = {b for a, b in watched if a == k}
                 masks[k] = sum(self._category(b) for b in partners) if len(self.types) < 32 else ALL_CATEGORIES
         return masks
+
+    def _filter_for(self, kind: int) -> pymunk.ShapeFilter:
+        """``passes T``: bodies of this kind and of T move through each other (a permeable membrane)."""
+        mask = ALL_CATEGORIES
+        me = self.types[kind]
+        if len(self.types) < 32:
+            for i, t in enumerate(self.types):
+                if t.name in me.passes or me.name in t.passes:
+                    mask &= ~(1 << i)
+        return pymunk.ShapeFilter(categories=self._category(kind), mask=mask)
 
     def _category(self, kind: int) -> int:
         return 1 << kind if len(self.types) < 32 else ALL_CATEGORIES
@@ -249,7 +263,7 @@ class Simulation:
         shape.friction = t.friction
         shape.elasticity = t.elasticity
         shape.collision_type = kind + 1
-        shape.filter = pymunk.ShapeFilter(categories=self._category(kind))
+        shape.filter = self._body_filter[kind]
         shapes = [shape]
         if t.sensor:
             sensor = pymunk.Circle(body, t.sensor)
@@ -409,8 +423,27 @@ class Simulation:
             key = (min(a.uid, b.uid), max(a.uid, b.uid))
             self._guard_blocked[key] = (a, b)
             return False
+        if plan.min_angle and not (self._angles_ok(a, b, plan.min_angle) and self._angles_ok(b, a, plan.min_angle)):
+            # Geometry changes without a contact event: such pairs are retried a few times a second.
+            self._angle_blocked[(min(a.uid, b.uid), max(a.uid, b.uid))] = (a, b)
+            return False
         self._bond(a, b)
         self.events[plan.index] += 1
+        return True
+
+    @staticmethod
+    def _angles_ok(a: Particle, b: Particle, min_angle: float) -> bool:
+        """Varela's rule: a new bond a-b makes at least ``min_angle`` degrees with a's other bonds."""
+        if not a.bonds:
+            return True
+        pa = a.body.position
+        u = b.body.position - pa
+        limit = math.cos(math.radians(min_angle))
+        for q in a.bonds:
+            w = q.body.position - pa
+            n = u.length * w.length
+            if n > 0 and u.dot(w) / n > limit + 1e-12:
+                return False
         return True
 
     # ---- reactions ----------------------------------------------------------
@@ -639,6 +672,9 @@ class Simulation:
             self._rows_dirty = True
         self.steps += 1
         self.t = self.steps * self.dt
+        if self._angle_blocked and self.steps % self._angle_recheck == 0:
+            self._candidates.extend(self._angle_blocked.values())
+            self._angle_blocked.clear()
         if self._candidates:
             self._react_contacts()
         if self._schedule and self._schedule[0][0] <= self.t:

@@ -102,6 +102,7 @@ class ParticleType:
     friction: float = 0.2
     elasticity: float = 0.0
     color: str | None = None
+    passes: tuple[str, ...] = ()  # types this one moves through without colliding (a permeable membrane)
     span: Span = NO_SPAN
     spans: dict = field(default_factory=dict, compare=False, hash=False)
 

@@ -117,6 +117,7 @@ class _Build(Transformer):
     friction = _item("friction")
     elasticity = _item("elasticity")
     color = _item("color")
+    passes = _item("passes")
 
     @v_args(meta=True)
     def type_brownian_off(self, meta, items):
@@ -281,6 +282,9 @@ def _build_type(st: tuple, errors: list[LqaError]) -> ParticleType:
             values["valence"] = int(args[0])
         elif key == "color":
             values["color"] = args[0][1:-1]
+        elif key == "passes":
+            values["passes"] = tuple(str(a) for a in args)
+            spans["passes_names"] = tuple(Span(a.line, a.column, a.end_line, a.end_column) for a in args)
         elif key == "bond_spring":
             values["bond"] = BondSpec("spring", frequency=args[0][0], damping_ratio=args[1][0])
         elif key == "bond_pin":

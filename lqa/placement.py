@@ -163,8 +163,9 @@ def _lattice(p: Placement, r: float, w: float, h: float, grid: _Grid, rng: np.ra
 
 
 def _around(p: Placement, r: float, w: float, h: float, grid: _Grid):
-    """``place N T at (x, y)``: the first at the point, the others at the nearest free lattice cells."""
-    pts = [p.at] if grid.free(p.at[0], p.at[1], r) or p.count == 0 else []
+    """``place N T at (x, y)``: the first exactly at the point (overlap or not: the user said so),
+    the others at the nearest free lattice cells."""
+    pts = [p.at] if p.count else []
     if len(pts) < p.count:
         for x, y in pts:
             grid.add(x, y, r)

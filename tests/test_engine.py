@@ -231,3 +231,34 @@ def test_adaptive_substeps_keep_a_hot_coarse_run_inside_the_walls():
         bare.run_until(i * 0.5)
         bare.observe()
     assert bare.invariants.escaped > 0
+
+
+def test_passes_lets_one_type_move_through_another():
+    text = ("world { size 30 x 30; brownian 0; damping 1 }\n"
+            "type S { shape circle 0.5; mass 1 {passes} }\ntype L { shape square 1.8; mass 2 }\n"
+            "place 1 L at (0, 0)\nplace 1 S at (-4, 0)\n")
+    for passes, through in (("", False), ("; passes L", True)):
+        sim = sim_of(text.replace("{passes}", passes))
+        l, s = sim.particles
+        s.body.velocity = (4.0, 0.0)
+        sim.run_until(2.5)
+        assert (s.body.position.x > 1.5) is through, (passes, s.body.position)
+
+
+ANGLE = """
+world {{ size 30 x 30; brownian 0; damping 1 }}
+type L {{ shape circle 0.5; mass 1; valence 2; bond pin }}
+place 1 L at (0, 0)
+place 1 L at (0.95, 0)
+place 1 L at ({x}, {y})
+L^n + L -> L^(n+1) where angle >= 90
+"""
+
+
+def test_angle_guard_forbids_sharp_bond_angles():
+    straight = sim_of(ANGLE.format(x=1.9, y=0))  # 180 degrees at the middle body: allowed
+    straight.run_until(0.2)
+    assert straight.n_bonds == 2
+    sharp = sim_of(ANGLE.format(x=0.475, y=0.82))  # an equilateral corner, 60 degrees: refused
+    sharp.run_until(0.5)
+    assert sharp.n_bonds == 1
