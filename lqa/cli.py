@@ -184,7 +184,7 @@ def cmd_view(args) -> int:
     from lqa.view import NoDisplay, view
 
     try:
-        view(Simulation(model, seed=args.seed, dt=args.dt), Painter(model))
+        view(Simulation(model, seed=args.seed, dt=args.dt), Painter(model, resample="box"))
     except NoDisplay as err:
         print(f"lqa view: {err}", file=sys.stderr)
         return 1

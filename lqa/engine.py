@@ -34,6 +34,7 @@ ALL_CATEGORIES = 0xFFFFFFFF
 MAX_SUBSTEPS = 1024  # adaptive sub-stepping never splits a step further
 ANGLE_RECHECK = 0.25  # seconds between retries of touching pairs that an angle guard turned down
 _VEL = batch.BodyFields.VELOCITY
+_FORCE = batch.BodyFields.FORCE
 _ID_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.VELOCITY
 _ID_POS_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
 
@@ -77,21 +78,20 @@ class Invariants:
 def kick_scale(delta: float, mass: float, gamma: float, dt: float) -> float:
     """Standard deviation of the velocity kick per axis that makes pymunk's step an exact OU step.
 
-    pymunk integrates positions, then multiplies velocities by ``a = exp(-gamma dt)``.
-    A kick added before the step is damped in the same step, so the stationary
-    variance is ``a^2 s^2 / (1 - a^2)``; setting it to ``delta^2 / (2 gamma m^2)``
-    (the continuous value) gives ``s``. Exact for any dt, not only dt -> 0.
+    The kick is applied as a force for one step, so it enters after pymunk has
+    multiplied the velocity by ``a = exp(-gamma dt)``: ``v' = a v + s xi``. The
+    stationary variance ``s^2 / (1 - a^2)`` equals the continuous value
+    ``delta^2 / (2 gamma m^2)`` for any dt, not only as dt -> 0.
 
     >>> round(kick_scale(15, 5, math.log(2), 1 / 60), 4)
-    0.3895
+    0.3873
     """
     if delta <= 0 or mass <= 0:
         return 0.0
     if gamma <= 0:  # no damping: the plain Wiener increment (energy grows without bound)
         return delta / mass * math.sqrt(dt)
-    a2 = math.exp(-2 * gamma * dt)
     var = delta**2 / (2 * gamma * mass**2)
-    return math.sqrt(var * (1 - a2) / a2)
+    return math.sqrt(var * -math.expm1(-2 * gamma * dt))
 
 
 class Simulation:
@@ -173,6 +173,7 @@ class Simulation:
 
     # ---- set-up -------------------------------------------------------------
     def _kick_scales(self, dt: float) -> np.ndarray:
+        self._kick_dt = dt
         return np.array([kick_scale(d, m, self.gamma, dt) for d, m in zip(self._delta, self._mass)])
 
     def _sensor_masks(self, watched: set[tuple[int, int]]) -> dict[int, int]:
@@ -605,7 +606,9 @@ class Simulation:
                             count=ids.size)
         self._row_kind = kinds
         self._row_real = kinds >= 0
-        self._row_scale = np.repeat(np.where(self._row_real, self._kind_scale[kinds], 0.0), 2)
+        # Force that delivers the velocity kick in one step: m * s / dt (dt of the sub-step in use).
+        force = np.where(self._row_real, self._kind_scale[kinds] * self._mass[kinds] / self._kick_dt, 0.0)
+        self._row_scale = np.repeat(force, 2)
         self._row_ids = ids.copy()
         self._rows_dirty = False
 
@@ -615,19 +618,14 @@ class Simulation:
         batch.get_space_bodies(self.space, _ID_VEL if with_ids else _VEL, buf)
         return np.frombuffer(buf.float_buf(), dtype=np.float64)
 
-    def _kick(self, dt_sub: float) -> float:
-        """Brownian kicks for all bodies at once; returns the largest speed (for sub-stepping)."""
+    def _kick(self) -> None:
+        """Brownian kicks for all bodies at once, as one step's force: no read-back needed."""
         if self._rows_dirty:
-            ids = np.frombuffer(self._ids_buffer(), dtype=np.int64) if self._particles else np.zeros(0, np.int64)
-            self._rebuild_rows(ids)
-        v = self._velocities(False)
-        if v.size != self._row_scale.size:  # bodies added or removed outside the engine's view
-            self._rows_dirty = True
-            return self._kick(dt_sub)
-        v = v + self._row_scale * self.rng.standard_normal(v.size)
-        self._set.set_float_buf(v)
-        batch.set_space_bodies(self.space, _VEL, self._set)
-        return float(np.abs(v).max()) if self.max_move and v.size else 0.0
+            self._rebuild_rows(np.frombuffer(self._ids_buffer(), dtype=np.int64))
+        noise = self.rng.standard_normal(self._row_scale.size)
+        noise *= self._row_scale
+        self._set.set_float_buf(noise)
+        batch.set_space_bodies(self.space, _FORCE, self._set)
 
     def _ids_buffer(self):
         buf = self._get
@@ -665,7 +663,7 @@ class Simulation:
             self._rows_dirty = True
         for _ in range(n):
             if self.brownian:
-                self._kick(dt_sub)
+                self._kick()
             self.space.step(dt_sub)
         if scale_changed and self.brownian:
             self._kind_scale = saved

@@ -58,11 +58,11 @@ def test_dilute_brownian_gas_reaches_analytic_temperature(dt):
 
 
 def test_kick_scale_is_exact_ou_step():
-    # var = a^2 (var + s^2) at stationarity, with a = exp(-gamma dt).
+    # v' = a v + s xi, so var = a^2 var + s^2 at stationarity, with a = exp(-gamma dt).
     delta, m, gamma, dt = 3.0, 2.0, 0.7, 0.1
     s = kick_scale(delta, m, gamma, dt)
     a2 = math.exp(-2 * gamma * dt)
-    assert math.isclose(a2 * s**2 / (1 - a2), delta**2 / (2 * gamma * m**2))
+    assert math.isclose(s**2 / (1 - a2), delta**2 / (2 * gamma * m**2))
 
 
 BIMOLECULAR = """
