@@ -139,6 +139,7 @@ class Simulation:
         # Per kind: mass, moment, Brownian delta, kick scale, collision types and filters.
         self._delta = np.array([t.brownian if t.brownian is not None else w.brownian for t in model.types], float)
         self._mass = np.array([t.mass for t in model.types], float)
+        self._radius = np.array([t.shape.radius for t in model.types], float)
         self._kind_scale = self._kick_scales(self.dt / self._substeps)
         self.brownian = bool(np.any(self._kind_scale > 0))
         self._rows_dirty = True
@@ -718,8 +719,10 @@ class Simulation:
         nonfinite = int(ids.size - np.count_nonzero(finite))
         escaped = 0
         if self.model.world.boundary == "walls" and ids.size:
+            # Outside means wholly past a wall's inner face; a body pressed into a wall is still in.
             w, h = self.model.world.size
-            escaped = int(np.count_nonzero((np.abs(pos[:, 0]) > w / 2 + 1e-6) | (np.abs(pos[:, 1]) > h / 2 + 1e-6)))
+            r = self._radius[self._row_kind[real]]
+            escaped = int(np.count_nonzero((np.abs(pos[:, 0]) > w / 2 + r) | (np.abs(pos[:, 1]) > h / 2 + r)))
         inv.nonfinite = max(inv.nonfinite, nonfinite)
         inv.escaped = max(inv.escaped, escaped)
         if (nonfinite or escaped) and inv.first_failure is None:

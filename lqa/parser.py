@@ -41,7 +41,10 @@ def grammar_text() -> str:
 
 @lru_cache(maxsize=1)
 def _parser() -> Lark:
-    return Lark(grammar_text(), parser="lalr", lexer="contextual", propagate_positions=True, maybe_placeholders=True)
+    # cache=True keeps the built LALR tables in the temp folder, keyed by the grammar's hash:
+    # building them is most of the start-up of 'lqa check'.
+    return Lark(grammar_text(), parser="lalr", lexer="contextual", propagate_positions=True, maybe_placeholders=True,
+                cache=True)
 
 
 def _span(meta_or_token) -> Span:
