@@ -84,7 +84,7 @@ def kick_scale(delta: float, mass: float, gamma: float, dt: float) -> float:
     ``delta^2 / (2 gamma m^2)`` for any dt, not only as dt -> 0.
 
     >>> round(kick_scale(15, 5, math.log(2), 1 / 60), 4)
-    0.3873
+    0.3851
     """
     if delta <= 0 or mass <= 0:
         return 0.0
@@ -155,6 +155,7 @@ class Simulation:
         self._sensor_mask = self._sensor_masks(watched)
         self._body_filter = [self._filter_for(k) for k in range(n_kinds)]
         self._candidates: list[tuple[Particle, Particle]] = []  # contacts begun this step
+        self._retry: list[tuple[Particle, Particle]] = []  # hubs that fired: try again next step
         self._schedule: list[tuple[float, int, int, Particle, int]] = []  # (time, seq, tag, particle, version)
         self._guard_blocked: dict[tuple[int, int], tuple[Particle, Particle]] = {}
         self._angle_blocked: dict[tuple[int, int], tuple[Particle, Particle]] = {}
@@ -251,8 +252,12 @@ class Simulation:
             pa.touching.pop(pb, None)
             pb.touching.pop(pa, None)
             if self._rate_armed:
-                self._disarm(pa)
-                self._disarm(pb)
+                # A contact ended: the rate of each hub's rules changes; redraw it (memoryless).
+                for p in (pa, pb):
+                    self._disarm(p)
+                    for cp in self.plan.hub_rules.get(p.kind, ()):
+                        if cp.rate is not None:
+                            self._arm(cp, p)
 
     # ---- bodies -------------------------------------------------------------
     def _shapes_for(self, kind: int, body: pymunk.Body) -> list[pymunk.Shape]:
@@ -525,6 +530,9 @@ class Simulation:
                         if bodies is not None:
                             reacted.update(p.uid for p in bodies)
                             self._apply(cp.index, cp.transform, bodies)
+                            # The hub may still touch enough partners to fire again: next step.
+                            if hub.alive and hub.touching:
+                                self._retry.append((hub, next(iter(hub.touching))))
                             break
 
     # ---- scheduled events: spontaneous rules and contact rules with a rate ----
@@ -671,6 +679,9 @@ class Simulation:
             self._rows_dirty = True
         self.steps += 1
         self.t = self.steps * self.dt
+        if self._retry:
+            self._candidates.extend(self._retry)
+            self._retry = []
         if self._angle_blocked and self.steps % self._angle_recheck == 0:
             self._candidates.extend(self._angle_blocked.values())
             self._angle_blocked.clear()

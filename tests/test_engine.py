@@ -262,3 +262,13 @@ def test_angle_guard_forbids_sharp_bond_angles():
     sharp = sim_of(ANGLE.format(x=0.475, y=0.82))  # an equilateral corner, 60 degrees: refused
     sharp.run_until(0.5)
     assert sharp.n_bonds == 1
+
+
+def test_a_hub_touching_many_partners_keeps_firing():
+    # K starts touching four S (a sensor holds them in reach): two compositions, not one.
+    sim = sim_of("world { size 20 x 20; brownian 0; damping 0.1 }\n"
+                 "type K { shape circle 0.5; mass 3; sensor 2.5 }\ntype S { shape circle 0.4; mass 1 }\n"
+                 "type L { shape circle 0.5; mass 2 }\nplace 1 K at (0, 0)\nplace 1 S at (1.5, 0)\n"
+                 "place 1 S at (-1.5, 0)\nplace 1 S at (0, 1.5)\nplace 1 S at (0, -1.5)\nK + 2S -> K + L\n")
+    sim.run_until(1.0)
+    assert sim.counts()["L"] == 2 and sim.counts()["S"] == 0
