@@ -229,14 +229,19 @@ def short_label(r: Result) -> str:
     return out
 
 
+PANELS = (("thermostat, decay and bonds", ("temperature", "decay", "bonds")),
+          ("reactions: contact rules and Varela's model", None))  # None: every other benchmark
+
+
 def plot_pareto(results: Sequence[Result], path: Path) -> None:
     """Wall time per simulated second against error, log axes, a colour per benchmark, fronts marked.
 
+    Two panels (the physics; the reactions) share one colour per benchmark.
     Each (benchmark, metric) series gets its own marker and its own Pareto
     front (a dashed step line; front points ringed in black and labelled with
     their setting). A hollow marker is a result within two standard errors of
     its reference: statistical noise, not a measured error. Errors below
-    ``ERROR_FLOOR`` are drawn on the dotted floor line.
+    ``ERROR_FLOOR`` are drawn on a dotted floor line.
     """
     import matplotlib
 
@@ -248,46 +253,59 @@ def plot_pareto(results: Sequence[Result], path: Path) -> None:
     pts = [r for r in results if not math.isnan(r.error) and r.wall_per_sim_s > 0
            and (r.benchmark, r.metric) not in NOT_PLOTTED]
     benches = list(dict.fromkeys(r.benchmark for r in pts))
-    colours = plt.get_cmap("tab10")
+    colour_of = {b: plt.get_cmap("tab10")(i % 10) for i, b in enumerate(benches)}
+    named = {b for _, group in PANELS if group for b in group}
+    panels = []
+    for title, group in PANELS:
+        members = [b for b in benches if (b in group if group else b not in named)]
+        if members:
+            panels.append((title, members))
     markers = "os^DvP*Xh<>"
-    fig, ax = plt.subplots(figsize=(9.5, 6.0), dpi=100)
-    handles = []
-    for bi, b in enumerate(benches):
-        colour = colours(bi % 10)
-        metrics = list(dict.fromkeys(r.metric for r in pts if r.benchmark == b))
-        for mi, m in enumerate(metrics):
-            series = [r for r in pts if r.benchmark == b and r.metric == m]
-            xs = [r.wall_per_sim_s for r in series]
-            ys = [max(abs(r.error), ERROR_FLOOR) for r in series]
-            noisy = [not math.isnan(r.noise) and abs(r.error) < 2 * r.noise for r in series]
-            mk = markers[mi % len(markers)]
-            for x, y, n in zip(xs, ys, noisy):
-                ax.scatter([x], [y], marker=mk, s=30, zorder=3, linewidths=1.0,
-                           facecolors="none" if n else colour, edgecolors=colour)
-            front = pareto_front(list(zip(xs, ys)))
-            fx, fy = [xs[i] for i in front], [ys[i] for i in front]
-            ax.step(fx, fy, where="post", color=colour, lw=1.0, ls="--", alpha=0.7, zorder=2)
-            ax.scatter(fx, fy, marker="o", s=80, facecolors="none", edgecolors="black", lw=0.6, zorder=4)
-            for i in front:
-                ax.annotate(short_label(series[i]), (xs[i], ys[i]), xytext=(4, 3), textcoords="offset points",
-                            fontsize=6, color=colour, zorder=5)
-            handles.append(Line2D([], [], marker=mk, ls="--", lw=1.0, color=colour, markersize=5, label=f"{b}: {m}"))
-    handles.append(Line2D([], [], marker="o", ls="", markerfacecolor="none", markeredgecolor="grey", markersize=5,
-                          label="hollow: within 2 s.e."))
-    handles.append(Line2D([], [], marker="o", ls="", markerfacecolor="none", markeredgecolor="black", markersize=8,
-                          label="ringed: Pareto front"))
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    for axis in (ax.xaxis, ax.yaxis):  # ticks at 1, 2, 5 per decade, written as plain numbers
-        axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
-        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-        axis.set_minor_formatter(NullFormatter())
-    ax.set_xlabel("wall time per simulated second (s)")
-    ax.set_ylabel("error (relative)")
-    ax.set_title("lqa bench: cost against error, one front per benchmark and metric", fontsize=10)
-    ax.grid(True, which="major", alpha=0.3)
-    ax.axhline(ERROR_FLOOR, color="grey", lw=0.6, ls=":")
-    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    fig, axes = plt.subplots(1, max(1, len(panels)), figsize=(6.0 * max(1, len(panels)), 6.2), dpi=90,
+                             sharex=True, sharey=True, squeeze=False)
+    for ax, (title, members) in zip(axes[0], panels):
+        handles = []
+        for b in members:
+            colour = colour_of[b]
+            metrics = list(dict.fromkeys(r.metric for r in pts if r.benchmark == b))
+            for mi, m in enumerate(metrics):
+                series = [r for r in pts if r.benchmark == b and r.metric == m]
+                xs = [r.wall_per_sim_s for r in series]
+                ys = [max(abs(r.error), ERROR_FLOOR) for r in series]
+                noisy = [not math.isnan(r.noise) and abs(r.error) < 2 * r.noise for r in series]
+                mk = markers[mi % len(markers)]
+                for x, y, n in zip(xs, ys, noisy):
+                    ax.scatter([x], [y], marker=mk, s=30, zorder=3, linewidths=1.0,
+                               facecolors="none" if n else colour, edgecolors=colour)
+                front = pareto_front(list(zip(xs, ys)))
+                fx, fy = [xs[i] for i in front], [ys[i] for i in front]
+                ax.step(fx, fy, where="post", color=colour, lw=1.0, ls="--", alpha=0.7, zorder=2)
+                ax.scatter(fx, fy, marker="o", s=80, facecolors="none", edgecolors="black", lw=0.6, zorder=4)
+                for i in front:
+                    ax.annotate(short_label(series[i]), (xs[i], ys[i]), xytext=(4, 3), textcoords="offset points",
+                                fontsize=6, color=colour, zorder=5)
+                handles.append(Line2D([], [], marker=mk, ls="--", lw=1.0, color=colour, markersize=5,
+                                      label=f"{b}: {m}"))
+        handles.append(Line2D([], [], marker="o", ls="", markerfacecolor="none", markeredgecolor="grey",
+                              markersize=5, label="hollow: within 2 s.e. (noise)"))
+        handles.append(Line2D([], [], marker="o", ls="", markerfacecolor="none", markeredgecolor="black",
+                              markersize=8, label="ringed: Pareto front"))
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        for axis in (ax.xaxis, ax.yaxis):  # ticks at 1, 2, 5 per decade, written as plain numbers
+            axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+            axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            axis.set_minor_formatter(NullFormatter())
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("wall time per simulated second (s)")
+        ax.grid(True, which="major", alpha=0.3)
+        if any(abs(r.error) < ERROR_FLOOR for r in pts if r.benchmark in members):
+            ax.axhline(ERROR_FLOOR, color="grey", lw=0.6, ls=":")
+        ax.legend(handles=handles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2,
+                  frameon=False)
+    axes[0][0].set_ylabel("error (relative)")
+    fig.suptitle("lqa bench: cost against error; labels give dt, solver iterations (it) and sub-stepping (mm)",
+                 fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
