@@ -160,7 +160,10 @@ class Simulation:
         self._guard_blocked: dict[tuple[int, int], tuple[Particle, Particle]] = {}
         self._angle_blocked: dict[tuple[int, int], tuple[Particle, Particle]] = {}
         self._angle_recheck = max(1, int(round(ANGLE_RECHECK / self.dt)))
-        self._rate_armed: dict[tuple[int, int], int] = {}  # (hub uid, plan index) -> version of the arming
+        self._rate_armed: dict[tuple[int, int], int] = {}  # (hub uid, plan index) -> schedule seq of its entry
+        self._armed_by_uid: dict[int, list[int]] = {}  # hub uid -> plan indices armed, for O(1) disarming
+        self._plan_by_index = {p.index: p for p in (*self.plan.contact, *self.plan.bonds)}
+        self._rated_hubs = {p.hub for p in self.plan.contact if p.rate is not None}
         self._spont_total = {k: sum(p.rate for p in ps) for k, ps in self.plan.spontaneous_by_kind.items()}
         self._install_handlers(watched)
         if w.boundary == "walls":
@@ -253,11 +256,8 @@ class Simulation:
             pb.touching.pop(pa, None)
             if self._rate_armed:
                 # A contact ended: the rate of each hub's rules changes; redraw it (memoryless).
-                for p in (pa, pb):
-                    self._disarm(p)
-                    for cp in self.plan.hub_rules.get(p.kind, ()):
-                        if cp.rate is not None:
-                            self._arm(cp, p)
+                self._rearm(pa)
+                self._rearm(pb)
 
     # ---- bodies -------------------------------------------------------------
     def _shapes_for(self, kind: int, body: pymunk.Body) -> list[pymunk.Shape]:
@@ -375,7 +375,12 @@ class Simulation:
     def _bond(self, a: Particle, b: Particle) -> None:
         spec = self.types[a.kind].bond
         ba, bb = a.body, b.body
+        # Rest length: the centre distance at which the two shapes just touch. The distance at
+        # the moment of bonding would include the overlap of that step, so it shrinks as dt grows.
         rest = (ba.position - bb.position).length
+        contact = a.shapes[0].shapes_collide(b.shapes[0])
+        if contact.points:
+            rest += max(0.0, -min(pt.distance for pt in contact.points))
         if spec.kind == "pin":
             c: pymunk.Constraint = pymunk.PinJoint(ba, bb)
         elif spec.kind == "slide":
@@ -518,13 +523,15 @@ class Simulation:
                         if a.uid not in reacted and b.uid not in reacted:
                             self._try_bond(bp, a, b)
                     else:
-                        self._arm_bond(bp, a, b)
+                        self._rearm(a)
+                        self._rearm(b)
                 for hub in (a, b):
                     if hub.uid in reacted or not hub.alive:
                         continue
+                    if hub.kind in self._rated_hubs:
+                        self._rearm(hub)  # a new contact changes the rate of its rated rules
                     for cp in plan.hub_rules.get(hub.kind, ()):
                         if cp.rate is not None:
-                            self._arm(cp, hub)
                             continue
                         bodies = self._match(cp, hub, reacted)
                         if bodies is not None:
@@ -552,18 +559,40 @@ class Simulation:
             return
         combos = self._combinations(cp, hub)
         if combos:
-            self._rate_armed[key] = hub.version
             self._push(self.t + float(self.rng.exponential(1.0 / (cp.rate * combos))), cp.index, hub)
+            self._rate_armed[key] = self._seq  # only this entry of the schedule may fire
+            self._armed_by_uid.setdefault(hub.uid, []).append(cp.index)
 
-    def _arm_bond(self, bp: BondPlan, a: Particle, b: Particle) -> None:
+    def _bond_partners(self, bp: BondPlan, a: Particle) -> list[Particle]:
+        return [q for q in a.touching if q.kind == bp.kind and q not in a.bonds]
+
+    def _arm_bond(self, bp: BondPlan, a: Particle) -> None:
+        """A bonding rule with a rate fires at that rate per touching pair: each end of a
+        pair carries half of it, spread over its eligible partners."""
         key = (a.uid, bp.index)
-        if key not in self._rate_armed:
-            self._rate_armed[key] = a.version
-            self._push(self.t + float(self.rng.exponential(1.0 / bp.rate)), bp.index, a)
+        if key in self._rate_armed:
+            return
+        n = len(self._bond_partners(bp, a))
+        if n:
+            self._push(self.t + float(self.rng.exponential(2.0 / (bp.rate * n))), bp.index, a)
+            self._rate_armed[key] = self._seq
+            self._armed_by_uid.setdefault(a.uid, []).append(bp.index)
+
+    def _rearm(self, p: Particle) -> None:
+        """Contacts or bonds of p changed: redraw its rated rules' waiting times (memoryless)."""
+        self._disarm(p)
+        if not p.alive:
+            return
+        for cp in self.plan.hub_rules.get(p.kind, ()):
+            if cp.rate is not None:
+                self._arm(cp, p)
+        bp = self.plan.bond_rules.get(p.kind)
+        if bp is not None and bp.rate is not None:
+            self._arm_bond(bp, p)
 
     def _disarm(self, p: Particle) -> None:
-        for key in [k for k in self._rate_armed if k[0] == p.uid]:
-            del self._rate_armed[key]
+        for index in self._armed_by_uid.pop(p.uid, ()):
+            self._rate_armed.pop((p.uid, index), None)
 
     @staticmethod
     def _combinations(cp: ContactPlan, hub: Particle) -> int:
@@ -576,7 +605,7 @@ class Simulation:
     def _fire_due(self) -> None:
         rules = self.model.rules
         while self._schedule and self._schedule[0][0] <= self.t:
-            when, _, tag, p, version = heapq.heappop(self._schedule)
+            when, seq, tag, p, version = heapq.heappop(self._schedule)
             if not p.alive or p.version != version:
                 continue
             if tag < 0:  # spontaneous: pick one of the kind's rules in proportion to its rate
@@ -591,20 +620,25 @@ class Simulation:
                 self._apply(sp.index, sp.transform, [p])
                 continue
             key = (p.uid, tag)
-            if self._rate_armed.pop(key, None) is None:
+            if self._rate_armed.get(key) != seq:  # disarmed or redrawn since: a stale entry
                 continue
+            del self._rate_armed[key]
+            armed = self._armed_by_uid.get(p.uid)
+            if armed and tag in armed:
+                armed.remove(tag)
+            plan = self._plan_by_index[tag]
             if rules[tag].is_bonding:
-                bp = self.plan.bonds[[b.index for b in self.plan.bonds].index(tag)]
-                partners = [q for q in p.touching if q.kind == bp.kind and q not in p.bonds]
+                partners = self._bond_partners(plan, p)
                 if partners:
-                    self._try_bond(bp, p, partners[int(self.rng.integers(len(partners)))])
-                self._candidates.extend((p, q) for q in p.touching if q.kind == bp.kind)
+                    q = partners[int(self.rng.integers(len(partners)))]
+                    if self._try_bond(plan, p, q):
+                        self._rearm(q)
+                self._rearm(p)  # the pair's contact lasts: it keeps its chance at the rate
                 continue
-            cp = next(c for c in self.plan.contact if c.index == tag)
-            bodies = self._match(cp, p, set())
+            bodies = self._match(plan, p, set())
             if bodies is not None:
-                self._apply(cp.index, cp.transform, bodies)
-            self._arm(cp, p)  # contacts that last keep firing at the rate
+                self._apply(plan.index, plan.transform, bodies)
+            self._arm(plan, p)  # contacts that last keep firing at the rate
 
     # ---- stepping -----------------------------------------------------------
     def _rebuild_rows(self, ids: np.ndarray) -> None:
@@ -670,10 +704,14 @@ class Simulation:
             saved = self._kind_scale
             self._kind_scale = self._kick_scales(dt_sub)
             self._rows_dirty = True
-        for _ in range(n):
+        for i in range(n):
             if self.brownian:
                 self._kick()
             self.space.step(dt_sub)
+            if n > 1 and self._candidates and i < n - 1:
+                # A contact that begins and ends within one step must still count.
+                self.t = (self.steps + (i + 1) / n) * self.dt
+                self._react_contacts()
         if scale_changed and self.brownian:
             self._kind_scale = saved
             self._rows_dirty = True

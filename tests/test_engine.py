@@ -272,3 +272,39 @@ def test_a_hub_touching_many_partners_keeps_firing():
                  "place 1 S at (-1.5, 0)\nplace 1 S at (0, 1.5)\nplace 1 S at (0, -1.5)\nK + 2S -> K + L\n")
     sim.run_until(1.0)
     assert sim.counts()["L"] == 2 and sim.counts()["S"] == 0
+
+
+def test_rated_contact_keeps_its_rate_when_another_contact_ends():
+    # Two S held in a catalyst's reach give K + S -> K + S @ 1 two chances a second; a third S
+    # flying through the reach and out again must not stop the clock.
+    text = ("world { size 40 x 40; brownian 0; damping 1 }\n"
+            "type K { shape circle 0.5; mass 1; sensor 2 }\ntype S { shape circle 0.3; mass 1 }\n"
+            "place 1 K at (0, 0)\nplace 1 S at (1.5, 0)\nplace 1 S at (-1.5, 0)\nplace 1 S at (-10, 1.2)\n"
+            "tick: K + S -> K + S @ 1\n")
+    sim = sim_of(text, seed=11)
+    sim.particles[3].body.velocity = (8.0, 0.0)
+    sim.run_until(20.0)
+    fired = int(sim.events[0])
+    # Poisson with mean about 40 (plus the passer's brief share): 5 sigma is about 32.
+    assert 15 < fired < 75, fired
+
+
+@pytest.mark.parametrize("dt", [1 / 10, 1 / 240])
+def test_bond_rest_length_is_the_contact_distance_at_any_dt(dt):
+    sim = sim_of("world { size 40 x 40; brownian 0; damping 1 }\ntype M { shape circle 0.5; mass 1; valence 1 }\n"
+                 "place 1 M at (-3, 0)\nplace 1 M at (3, 0)\nM^n + M -> M^(n+1)\n", dt=dt)
+    a, b = sim.particles
+    a.body.velocity, b.body.velocity = (6.0, 0.0), (-6.0, 0.0)
+    sim.run_until(1.0)
+    (spring,) = [c for c in sim.space.constraints]
+    assert abs(spring.rest_length - 1.0) < 0.02
+
+
+def test_contacts_that_begin_and_end_within_one_step_react_when_substepping():
+    text = ("world { size 40 x 40; brownian 0; damping 1; dt 0.1 }\n"
+            "type K { shape circle 0.5; mass 100 }\ntype S { shape circle 0.5; mass 1 }\ntype P { shape circle 0.5; mass 1 }\n"
+            "place 1 K at (0, 0)\nplace 1 S at (-10, 0.9)\nK + S -> K + P\n")
+    sim = sim_of(text, max_move=0.5)
+    sim.particles[1].body.velocity = (100.0, 0.0)
+    sim.run_until(0.5)
+    assert sim.counts()["P"] == 1
