@@ -119,9 +119,9 @@ def _check_types(model: Model) -> list[LqaError]:
             value = getattr(t, key)
             if value is not None and value < 0:
                 errs.append(LqaError(f"{key} of type {t.name} cannot be negative", sp(key)))
-        if t.sensor and t.sensor <= t.shape.radius * 0.5:
+        if t.sensor and t.sensor <= t.shape.inradius:
             errs.append(LqaError(f"a sensor of radius {t.sensor:g} lies inside the body of {t.name}: "
-                                 f"it must reach beyond the shape (extent {t.shape.radius:.3g})", sp("sensor")))
+                                 f"it must reach beyond the shape (at least {t.shape.inradius:.3g})", sp("sensor")))
         if not 0 <= t.elasticity <= 1:
             errs.append(LqaError("elasticity must lie between 0 and 1", sp("elasticity")))
         b = t.bond
@@ -174,7 +174,14 @@ def _check_rules(model: Model) -> list[LqaError]:
     types = {t.name: t for t in model.types}
     masses = {n: t.mass for n, t in types.items()}
     names: dict[str, Span] = {}
+    bonding: dict[str, Span] = {}
     for r in model.rules:
+        if r.is_bonding:
+            kind = r.products[0].type
+            if kind in bonding:
+                errs.append(LqaError(f"type {kind} already has a bonding rule; one per type", r.span,
+                                     f"the first is at line {bonding[kind].line}"))
+            bonding.setdefault(kind, r.span)
         if r.name in names and not r.name.startswith("rule#"):
             errs.append(LqaError(f"two rules are named '{r.name}'", r.span, f"the first is at line {names[r.name].line}"))
         names.setdefault(r.name, r.span)
@@ -208,6 +215,11 @@ def _check_chains(r: Rule, types: dict) -> list[LqaError]:
         first = next(t for t in (*r.reactants, *r.products) if t.chain is not None)
         errs.append(LqaError("a chain (X^n) may appear only in a bonding rule of the form X^n + X -> X^(n+1)", first.span))
     if r.is_bonding:
+        exps = [t.chain for t in (*r.reactants, *r.products) if t.chain is not None]
+        if any(e.is_constant for e in exps):
+            first = next(t for t in (*r.reactants, *r.products) if t.chain is not None and t.chain.is_constant)
+            errs.append(LqaError("a chain of fixed length (X^2) is not supported: a bonding rule joins chains of "
+                                 "any length, written X^n + X -> X^(n+1)", first.span))
         name = r.products[0].type
         t = types.get(name)
         if t is not None and t.valence < 1:
@@ -221,6 +233,6 @@ def _check_chains(r: Rule, types: dict) -> list[LqaError]:
             errs.append(LqaError(f"the guard '{g.name}' applies only to a bonding rule (X^n + X -> X^(n+1))", g.span))
         elif g.name == "ring" and (g.op not in (">=", ">") or g.value != int(g.value) or g.value < 0):
             errs.append(LqaError("a ring guard reads 'ring >= N' (or 'ring > N') with a whole number N", g.span))
-        elif g.name == "angle" and (g.op not in (">=", ">") or not 0 <= g.value <= 180):
+        elif g.name == "angle" and (g.op != ">=" or not 0 <= g.value <= 180):
             errs.append(LqaError("an angle guard reads 'angle >= DEGREES' with 0 <= DEGREES <= 180", g.span))
     return errs

@@ -64,6 +64,15 @@ class Shape:
             return self.size**2
         return 3 * math.sqrt(3) / 4 * self.size**2  # equilateral, circumradius R
 
+    @property
+    def inradius(self) -> float:
+        """Radius of the largest disc about the centre inside the shape."""
+        if self.kind == "square":
+            return self.size / 2
+        if self.kind == "triangle":
+            return self.size / 2
+        return self.size
+
     def vertices(self) -> list[tuple[float, float]]:
         """Polygon corners about the centre (empty for a circle)."""
         if self.kind == "square":

@@ -79,8 +79,9 @@ class _Build(Transformer):
         return (items[0][0], items[1][0])
 
     # ---- title
-    def title(self, items):
-        return ("title", items[0][1:-1])
+    @v_args(meta=True)
+    def title(self, meta, items):
+        return ("title", items[0][1:-1], _span(meta))
 
     # ---- world
     @v_args(meta=True)
@@ -230,6 +231,8 @@ def _assemble(source: Source, statements: list, errors: list[LqaError]) -> Model
     for i, st in enumerate(statements):
         kind = st[0]
         if kind == "title":
+            if title:
+                errors.append(LqaError("a model has one title; this is the second", st[2]))
             title = st[1]
         elif kind == "world":
             if seen_world is not None:

@@ -34,7 +34,8 @@ def test_mass_not_conserved_names_rule_line_and_totals():
 def test_mass_checked_symbolically_for_chains():
     out = errors("type L { mass 10; valence 2 }\nL^n + L -> L^(n+2)\n")
     assert "does not conserve mass for every n: the reactants weigh 10n + 10 but the products weigh 10n + 20" in out[0]
-    load_text("type L { mass 10; valence 2 }\nL^n + L -> L^(n+1)\nL + L^m -> L^(m+1)\n")
+    load_text("type L { mass 10; valence 2 }\nL^n + L -> L^(n+1)\n")
+    load_text("type L { mass 10; valence 2 }\nL + L^m -> L^(m+1)\n")
 
 
 def test_spontaneous_rule_needs_rate():
@@ -88,3 +89,12 @@ def test_every_error_at_once_in_line_order():
     out = errors("type A { mass 2 }\ntype B { mass 3 }\nA -> B @ 1\nA -> C\nplace 5 Aa random\nworld { dampng 0.5 }\n")
     lines = [int(e.split(":")[1]) for e in out]
     assert lines == sorted(lines) and set(lines) == {3, 4, 5, 6}
+
+
+def test_more_checks_fixed_chains_two_bonding_rules_sensor_title():
+    assert "fixed length" in errors("type L { valence 2 }\nL^2 + L -> L^3\n")[0]
+    assert "already has a bonding rule" in errors(
+        "type L { valence 2 }\nL^n + L -> L^(n+1)\nL + L^n -> L^(n+1) @ 2\n")[0]
+    assert "lies inside the body" in errors("type E { shape circle 0.8; sensor 0.6 }\n")[0]
+    assert "one title" in errors('model "a"\nmodel "b"\n')[0]
+    assert "angle >= DEGREES" in errors("type L { valence 2 }\nL^n + L -> L^(n+1) where angle > 90\n")[0]

@@ -94,8 +94,8 @@ def test_multiline_type_block_and_every_type_key():
 
 
 def test_rules_unnamed_unicode_arrow_guard_and_rate():
-    m = load_text("type A { mass 1 }\ntype B { mass 2 }\ntype L { valence 2 }\n"
-                  "A + A -> B\nB → 2A @ 0.5\nL^n + L -> L^(n+1) where ring >= 4\nL + L^n -> L^(n+1) @ 3 where ring > 5\n")
+    m = load_text("type A { mass 1 }\ntype B { mass 2 }\ntype L { valence 2 }\ntype M { valence 3 }\n"
+                  "A + A -> B\nB → 2A @ 0.5\nL^n + L -> L^(n+1) where ring >= 4\nM + M^n -> M^(n+1) @ 3 where ring > 5\n")
     r1, r2, r3, r4 = m.rules
     assert r1.n_reactant_bodies == 2 and not r1.is_spontaneous and r1.rate is None
     assert r2.rate == 0.5 and r2.products[0].count == 2
