@@ -32,6 +32,7 @@ from lqa.placement import place_all
 
 ALL_CATEGORIES = 0xFFFFFFFF
 MAX_SUBSTEPS = 1024  # adaptive sub-stepping never splits a step further
+BROKEN_BOND = 1.0  # a bond stretched to twice its rest length means the solver has lost it
 ANGLE_RECHECK = 0.25  # seconds between retries of touching pairs that an angle guard turned down
 _VEL = batch.BodyFields.VELOCITY
 _FORCE = batch.BodyFields.FORCE
@@ -68,6 +69,7 @@ class Invariants:
     escaped: int = 0
     nonfinite: int = 0
     max_bond_stretch: float = 0.0  # largest |length / rest - 1| over bonds seen at samples
+    max_overlap: float | None = 0.0  # deepest penetration of two shapes seen at samples (None: sensors hide it)
     first_failure: str | None = None
     first_failure_t: float | None = None
 
@@ -117,7 +119,8 @@ class Simulation:
         self.count_by_kind = np.zeros(n_kinds, dtype=np.int64)
         self.n_bonds = 0
         self.events = np.zeros(len(model.rules), dtype=np.int64)  # firings per rule
-        self.invariants = Invariants()
+        # Sensor shapes overlap by design, so a model with sensors cannot report overlaps.
+        self.invariants = Invariants(max_overlap=None if any(t.sensor for t in model.types) else 0.0)
         self.max_move = max_move
         self.substeps_taken = 0
         self._uid = 0
@@ -780,7 +783,19 @@ class Simulation:
         rings, enclosed = self._closure()
         if self.n_bonds:
             inv.max_bond_stretch = max(inv.max_bond_stretch, self._bond_stretch())
+            if inv.max_bond_stretch > BROKEN_BOND and inv.first_failure is None:
+                inv.first_failure, inv.first_failure_t = "bond_stretch", self.t
+        if inv.max_overlap is not None:
+            inv.max_overlap = max(inv.max_overlap, self._deepest_overlap())
         return {"ke": ke, "rings": rings, "enclosed": enclosed}
+
+    def _deepest_overlap(self) -> float:
+        """Deepest penetration among touching shapes, from pymunk's arbiters in one batch call."""
+        buf = self._get
+        buf.clear()
+        batch.get_space_arbiters(self.space, batch.ArbiterFields.DISTANCE_1, buf)
+        d = np.frombuffer(buf.float_buf(), dtype=np.float64)
+        return float(max(0.0, -d.min())) if d.size else 0.0
 
     def _bonded_graph(self) -> tuple[list[Particle], np.ndarray]:
         """Bonded particles and the bonds as index pairs into that list."""

@@ -45,3 +45,17 @@ def test_hot_coarse_needs_substeps_and_says_which_invariant_failed(tmp_path):
     out, meta = _run(tmp_path, model, "sub", "--time", "30", "--max-move", "0.5")
     assert out.returncode == 0, out.stderr
     assert meta["substeps_taken"] > 0 and meta["invariants"]["escaped"] == 0
+
+
+import pytest  # noqa: E402
+
+
+@pytest.mark.parametrize("name", ["mass-ratio", "sizes", "chains", "dense"])
+def test_stress_scenes_keep_their_invariants(tmp_path, name):
+    out, meta = _run(tmp_path, MODELS / "stress" / f"{name}.lqa", name, "--time", "10")
+    assert out.returncode == 0, out.stderr
+    inv = meta["invariants"]
+    assert meta["status"] == "completed" and inv["first_failure"] is None
+    assert inv["escaped"] == 0 and inv["nonfinite"] == 0
+    assert abs(inv["mass_start"] - inv["mass_end"]) < 1e-9 * inv["mass_start"]
+    assert inv["max_bond_stretch"] < 1.0
