@@ -32,6 +32,7 @@ from lqa.placement import place_all
 
 ALL_CATEGORIES = 0xFFFFFFFF
 MAX_SUBSTEPS = 1024  # adaptive sub-stepping never splits a step further
+EXP_POOL = 4096  # exponential waiting times drawn at once
 BROKEN_BOND = 1.0  # a bond stretched to twice its rest length means the solver has lost it
 ANGLE_RECHECK = 0.25  # seconds between retries of touching pairs that an angle guard turned down
 _VEL = batch.BodyFields.VELOCITY
@@ -149,6 +150,7 @@ class Simulation:
         self._row_scale = np.zeros(0)
         self._row_kind = np.zeros(0, dtype=np.int64)
         self._row_real = np.zeros(0, dtype=bool)
+        self._row_kicked: np.ndarray | None = None
         self._row_ids = np.zeros(0, dtype=np.int64)
         self._get = batch.Buffer()
         self._set = batch.Buffer()
@@ -167,6 +169,8 @@ class Simulation:
         self._armed_by_uid: dict[int, list[int]] = {}  # hub uid -> plan indices armed, for O(1) disarming
         self._plan_by_index = {p.index: p for p in (*self.plan.contact, *self.plan.bonds)}
         self._rated_hubs = {p.hub for p in self.plan.contact if p.rate is not None}
+        self._exp_pool = np.zeros(0)
+        self._exp_next = 0
         self._spont_total = {k: sum(p.rate for p in ps) for k, ps in self.plan.spontaneous_by_kind.items()}
         self._install_handlers(watched)
         if w.boundary == "walls":
@@ -550,10 +554,19 @@ class Simulation:
         self._seq += 1
         heapq.heappush(self._schedule, (when, self._seq, tag, p, p.version))
 
+    def _waiting(self, rate: float) -> float:
+        """An exponential waiting time of the given rate, from draws made in bulk."""
+        if self._exp_next >= self._exp_pool.size:
+            self._exp_pool = self.rng.standard_exponential(EXP_POOL)
+            self._exp_next = 0
+        w = self._exp_pool[self._exp_next]
+        self._exp_next += 1
+        return float(w) / rate
+
     def _schedule_spontaneous(self, p: Particle) -> None:
         total = self._spont_total.get(p.kind)
         if total:
-            self._push(self.t + float(self.rng.exponential(1.0 / total)), -1, p)
+            self._push(self.t + self._waiting(total), -1, p)
 
     def _arm(self, cp: ContactPlan, hub: Particle) -> None:
         """A rate contact rule: schedule its next firing while the hub's contacts allow it."""
@@ -562,7 +575,7 @@ class Simulation:
             return
         combos = self._combinations(cp, hub)
         if combos:
-            self._push(self.t + float(self.rng.exponential(1.0 / (cp.rate * combos))), cp.index, hub)
+            self._push(self.t + self._waiting(cp.rate * combos), cp.index, hub)
             self._rate_armed[key] = self._seq  # only this entry of the schedule may fire
             self._armed_by_uid.setdefault(hub.uid, []).append(cp.index)
 
@@ -577,7 +590,7 @@ class Simulation:
             return
         n = len(self._bond_partners(bp, a))
         if n:
-            self._push(self.t + float(self.rng.exponential(2.0 / (bp.rate * n))), bp.index, a)
+            self._push(self.t + self._waiting(bp.rate * n / 2), bp.index, a)
             self._rate_armed[key] = self._seq
             self._armed_by_uid.setdefault(a.uid, []).append(bp.index)
 
@@ -655,6 +668,9 @@ class Simulation:
         # Force that delivers the velocity kick in one step: m * s / dt (dt of the sub-step in use).
         force = np.where(self._row_real, self._kind_scale[kinds] * self._mass[kinds] / self._kick_dt, 0.0)
         self._row_scale = np.repeat(force, 2)
+        kicked = np.flatnonzero(self._row_scale)
+        # Index only when it saves draws: the static body row alone is not worth it.
+        self._row_kicked = kicked if kicked.size < 0.9 * self._row_scale.size else None
         self._row_ids = ids.copy()
         self._rows_dirty = False
 
@@ -668,8 +684,12 @@ class Simulation:
         """Brownian kicks for all bodies at once, as one step's force: no read-back needed."""
         if self._rows_dirty:
             self._rebuild_rows(np.frombuffer(self._ids_buffer(), dtype=np.int64))
-        noise = self.rng.standard_normal(self._row_scale.size)
-        noise *= self._row_scale
+        if self._row_kicked is None:
+            noise = self.rng.standard_normal(self._row_scale.size)
+            noise *= self._row_scale
+        else:  # some bodies have no Brownian motion: draw numbers only for those that do
+            noise = np.zeros(self._row_scale.size)
+            noise[self._row_kicked] = self.rng.standard_normal(self._row_kicked.size) * self._row_scale[self._row_kicked]
         self._set.set_float_buf(noise)
         batch.set_space_bodies(self.space, _FORCE, self._set)
 
