@@ -12,6 +12,7 @@ instead of stopping at the first.
 from __future__ import annotations
 
 import difflib
+import re
 from dataclasses import replace
 from functools import lru_cache
 from importlib import resources
@@ -47,6 +48,9 @@ def _parser() -> Lark:
                 cache=True)
 
 
+_KEYWORD_RUN = re.compile(r"([A-Za-z]+)[0-9_][A-Za-z0-9_]*")
+
+
 def _span(meta_or_token) -> Span:
     m = meta_or_token
     return Span(m.line, m.column, m.end_line, m.end_column)
@@ -62,6 +66,15 @@ class _Build(Transformer):
     def __init__(self, source: Source):
         super().__init__()
         self.errors: list[LqaError] = []
+        self.text = source.text
+
+    def _spaced(self, meta) -> None:
+        """A keyword runs into what follows ('mass3'): the lexer split it, the user did not."""
+        m = _KEYWORD_RUN.match(self.text, meta.start_pos)
+        if m:
+            kw = m.group(1)
+            self.errors.append(LqaError(f"'{m.group(0)}' is not a keyword: write a space after '{kw}'",
+                                        Span(meta.line, meta.column, meta.line, meta.column + len(m.group(0)))))
 
     # ---- numbers and small pieces
     @v_args(meta=True)
@@ -91,6 +104,7 @@ class _Build(Transformer):
     def _item(key):
         @v_args(meta=True)
         def method(self, meta, items):
+            self._spaced(meta)
             return (key, items, _span(meta))
         return method
 

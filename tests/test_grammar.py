@@ -141,3 +141,8 @@ def test_all_syntax_errors_of_a_file_in_one_go():
     located = [ln for ln in lines if ln.startswith("bad.lqa:")]
     assert len(located) >= 2
     assert located[0].startswith("bad.lqa:2:") and any(ln.startswith("bad.lqa:4:") for ln in located)
+
+
+def test_keyword_run_into_a_number_is_an_error():
+    assert "'mass3' is not a keyword: write a space after 'mass'" in _errors("type A { mass3 }\n")[0]
+    assert "'dt1' is not a keyword" in _errors("world { dt1/60 }\n")[0]
