@@ -219,7 +219,7 @@ class Rule:
     @property
     def is_spontaneous(self) -> bool:
         """One reactant body and no ``+``: happens on its own, at a rate."""
-        return self.n_reactant_bodies == 1 and self.reactants[0].chain is None
+        return len(self.reactants) == 1 and self.n_reactant_bodies == 1 and self.reactants[0].chain is None
 
     @property
     def is_bonding(self) -> bool:

@@ -5,7 +5,7 @@ where a problem is.
 
 >>> src = Source("m.lqa", "A -> B\\n")
 >>> print(LqaError("a spontaneous rule needs a rate", Span(1, 1, 1, 7)).render(src))
-m.lqa:1:1: error: a spontaneous rule needs a rate
+m.lqa:1:1: a spontaneous rule needs a rate
     A -> B
     ^~~~~~
 """
@@ -48,9 +48,9 @@ class LqaError(Exception):
     def render(self, source: Source) -> str:
         """The error as a user reads it: location, message, the line and a caret."""
         if self.span is None:
-            return f"{source.path}: error: {self.message}"
+            return f"{source.path}: {self.message}"
         sp = self.span
-        out = [f"{source.path}:{sp.line}:{sp.column}: error: {self.message}"]
+        out = [f"{source.path}:{sp.line}:{sp.column}: {self.message}"]
         text = source.line(sp.line)
         if text or sp.line:
             out.append("    " + text.expandtabs(1))

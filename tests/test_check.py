@@ -15,19 +15,19 @@ def errors(text: str) -> list[str]:
 
 def test_unknown_type_in_rule_with_did_you_mean():
     out = errors("type Sub\ntype L\nSub -> Sbu @ 1\n")
-    assert out == ["m.lqa:3:8: error: unknown particle type 'Sbu'"]
+    assert out == ["m.lqa:3:8: unknown particle type 'Sbu'"]
     with pytest.raises(ModelErrors) as info:
         load_text("type Sub\ntype L\nSub -> Sbu @ 1\n", "m.lqa")
     assert "did you mean 'Sub'?" in info.value.render()
 
 
 def test_unknown_type_in_placement():
-    assert errors("type A\nplace 3 B random\n") == ["m.lqa:2:9: error: unknown particle type 'B'"]
+    assert errors("type A\nplace 3 B random\n") == ["m.lqa:2:9: unknown particle type 'B'"]
 
 
 def test_mass_not_conserved_names_rule_line_and_totals():
     out = errors("type S { mass 5 }\ntype L { mass 12 }\ntype K { mass 15 }\ncomposition: K + 2S -> K + L\n")
-    assert out == ["m.lqa:4:1: error: rule 'composition' does not conserve mass: "
+    assert out == ["m.lqa:4:1: rule 'composition' does not conserve mass: "
                    "the reactants weigh 25 but the products weigh 27"]
 
 
@@ -40,7 +40,7 @@ def test_mass_checked_symbolically_for_chains():
 
 def test_spontaneous_rule_needs_rate():
     out = errors("type A\ntype B\nA -> B\n")
-    assert out == ["m.lqa:3:1: error: the rule 'A -> B' is spontaneous (one reactant, no '+') and needs a rate"]
+    assert out == ["m.lqa:3:1: the rule 'A -> B' is spontaneous (one reactant, no '+') and needs a rate"]
 
 
 def test_bonding_needs_valence_and_chains_only_in_bonding_rules():
@@ -81,7 +81,7 @@ def test_repeated_keys_and_two_rules_with_one_name():
 
 def test_placements_must_fit_and_say_how_many_would():
     out = errors("world { size 5 x 5 }\ntype A { shape circle 1 }\nplace 100 A random\n")
-    assert out[0].startswith("m.lqa:3:1: error: cannot place 100 A here: at most ")
+    assert out[0].startswith("m.lqa:3:1: cannot place 100 A here: at most ")
     assert "outside the arena" in errors("type A\nplace 1 A at (40, 0)\n")[0]
 
 

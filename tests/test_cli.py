@@ -43,11 +43,11 @@ def test_check_accepts_every_shipped_model(tmp_path):
 
 
 BAD = {
-    "syntax.lqa": ("type A\nA -> -> A\n", "syntax.lqa:2:6: error: unexpected '->'"),
-    "unknown.lqa": ("type A { mass 1 }\nA -> B @ 1\n", "unknown.lqa:2:6: error: unknown particle type 'B'"),
+    "syntax.lqa": ("type A\nA -> -> A\n", "syntax.lqa:2:6: unexpected '->'"),
+    "unknown.lqa": ("type A { mass 1 }\nA -> B @ 1\n", "unknown.lqa:2:6: unknown particle type 'B'"),
     "mass.lqa": ("type A { mass 1 }\ntype B { mass 2 }\nflip: A -> B @ 1\n",
-                 "mass.lqa:3:1: error: rule 'flip' does not conserve mass: the reactants weigh 1 but the products weigh 2"),
-    "norate.lqa": ("type A\ntype B\nA -> B\n", "norate.lqa:3:1: error: the rule 'A -> B' is spontaneous"),
+                 "mass.lqa:3:1: rule 'flip' does not conserve mass: the reactants weigh 1 but the products weigh 2"),
+    "norate.lqa": ("type A\ntype B\nA -> B\n", "norate.lqa:3:1: the rule 'A -> B' is spontaneous"),
 }
 
 
@@ -132,7 +132,7 @@ def test_interrupted_run_keeps_its_rows_and_says_so(tmp_path):
 
 def test_bad_arguments_and_missing_files_fail_cleanly(tmp_path):
     out = lqa("run", "nowhere.lqa", cwd=tmp_path)
-    assert out.returncode == 1 and "nowhere.lqa: error: cannot read the model" in out.stderr
+    assert out.returncode == 1 and "nowhere.lqa: cannot read the model" in out.stderr
     out = lqa("run", str(MODELS / "decay.lqa"), "--time", "-3", cwd=tmp_path)
     assert out.returncode == 2 and "must be positive" in out.stderr
     assert "Traceback" not in out.stderr

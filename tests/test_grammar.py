@@ -119,19 +119,19 @@ def _errors(text: str) -> list[str]:
 
 def test_syntax_error_is_located_with_line_and_caret():
     lines = _errors("type A\nA -> -> B\n")
-    assert lines[0].startswith("bad.lqa:2:6: error: unexpected '->'")
+    assert lines[0].startswith("bad.lqa:2:6: unexpected '->'")
     assert lines[1] == "    A -> -> B"
     assert lines[2] == "         ^~"
 
 
 def test_misspelt_keyword_gets_did_you_mean():
     lines = _errors("world { dampng 0.5 }\n")
-    assert lines[0].startswith("bad.lqa:1:9: error: unexpected 'dampng'")
+    assert lines[0].startswith("bad.lqa:1:9: unexpected 'dampng'")
     assert any("did you mean 'damping'?" in ln for ln in lines)
 
 
 def test_unexpected_character_and_end_of_file():
-    assert _errors("type A $\n")[0].startswith("bad.lqa:1:8: error: unexpected character '$'")
+    assert _errors("type A $\n")[0].startswith("bad.lqa:1:8: unexpected character '$'")
     assert "unexpected end of line; expected a number" in _errors("type A\nA -> A @\n")[0]
     assert "the end of the file" in _errors("type A {")[0]
 
