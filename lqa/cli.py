@@ -26,6 +26,18 @@ def _positive(kind):
     return parse
 
 
+def _max_move(text: str):
+    if text == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number or 'auto'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError("must be 0 (off), positive, or 'auto'")
+    return value or None
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="lqa", description="Liquid automata: particle chemistries written as reaction "
                                 "rules (K + 2S -> K + L), run on a 2D physics engine.")
@@ -47,8 +59,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--snapshot", metavar="FILE.png", help="draw the final state to a PNG")
     r.add_argument("--movie", metavar="FILE.gif", help="record a movie (.gif, or .mp4 where ffmpeg exists)")
     r.add_argument("--frame-every", type=_positive(float), default=0.5, help="seconds between movie frames (default 0.5)")
-    r.add_argument("--max-move", type=_positive(float), default=None, metavar="R",
-                   help="sub-step when a body would move more than R times the smallest radius in one step")
+    r.add_argument("--max-move", type=_max_move, default="auto", metavar="R",
+                   help="sub-step when a body would move more than R times the smallest radius in one step; "
+                        "0 turns it off; default 'auto': at 1 radius, only for scenes hot or coarse enough to need it")
     r.add_argument("--iterations", type=int, default=None, help="pymunk solver iterations (default: the model's)")
     r.add_argument("--threads", type=int, default=1, help="pymunk solver threads (default 1)")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")

@@ -97,16 +97,45 @@ def kick_scale(delta: float, mass: float, gamma: float, dt: float) -> float:
     return math.sqrt(var * -math.expm1(-2 * gamma * dt))
 
 
+AUTO_MAX_MOVE = 1.0  # radii per sub-step when sub-stepping is switched on by "auto"
+
+
+def substeps_needed(model: Model, dt: float, limit: float = AUTO_MAX_MOVE) -> bool:
+    """Would a fast Brownian body (4 standard deviations of its stationary speed per axis)
+    move more than ``limit`` smallest radii in one step?
+
+    >>> from lqa import load_text
+    >>> calm = load_text("world { brownian 15; damping 0.5 }\\ntype S { shape circle 0.5; mass 5 }\\n")
+    >>> substeps_needed(calm, 1 / 60), substeps_needed(calm, 0.2)
+    (False, True)
+    """
+    w = model.world
+    gamma = w.gamma
+    r_min = min((t.shape.radius for t in model.types), default=1.0)
+    for t in model.types:
+        delta = t.brownian if t.brownian is not None else w.brownian
+        if delta <= 0:
+            continue
+        if not 0 < gamma < math.inf:
+            return True
+        speed = delta / (t.mass * math.sqrt(2 * gamma)) * math.sqrt(2)
+        if 4 * speed * dt > limit * r_min:
+            return True
+    return False
+
+
 class Simulation:
     """A running liquid automaton: a pymunk space plus the reaction handlers of a model.
 
     ``seed``, ``dt``, ``iterations`` override the model's world block.
     ``max_move`` (in units of the smallest body radius) turns on adaptive
     sub-stepping: a step in which the fastest body would move further is split.
+    ``max_move="auto"`` turns it on, at one radius, only where the Brownian
+    speeds make it needed (:func:`substeps_needed`), so calm scenes pay nothing.
     """
 
     def __init__(self, model: Model, seed: int | None = None, dt: float | None = None,
-                 iterations: int | None = None, max_move: float | None = None, threads: int = 1):
+                 iterations: int | None = None, max_move: float | str | None = None, threads: int = 1):
         self.model = model
         w = model.world
         self.seed = w.seed if seed is None else int(seed)
@@ -122,7 +151,7 @@ class Simulation:
         self.events = np.zeros(len(model.rules), dtype=np.int64)  # firings per rule
         # Sensor shapes overlap by design, so a model with sensors cannot report overlaps.
         self.invariants = Invariants(max_overlap=None if any(t.sensor for t in model.types) else 0.0)
-        self.max_move = max_move
+        self.max_move = max_move if max_move != "auto" else None
         self.substeps_taken = 0
         self._uid = 0
         self._seq = 0
@@ -172,6 +201,8 @@ class Simulation:
         self._exp_pool = np.zeros(0)
         self._exp_next = 0
         self._spont_total = {k: sum(p.rate for p in ps) for k, ps in self.plan.spontaneous_by_kind.items()}
+        if max_move == "auto" and substeps_needed(model, self.dt):
+            self.max_move = AUTO_MAX_MOVE
         self._install_handlers(watched)
         if w.boundary == "walls":
             self._add_walls()

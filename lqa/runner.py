@@ -34,7 +34,7 @@ class RunOptions:
     movie: str | None = None
     frame_every: float = 0.5
     quiet: bool = False
-    max_move: float | None = None
+    max_move: float | str | None = "auto"  # "auto": sub-step only scenes that need it
     iterations: int | None = None
     threads: int = 1
     strict: bool = True  # an invariant that fails ends the run
@@ -82,7 +82,7 @@ def run(model: Model, opts: RunOptions) -> dict:
     steps_per_sample = max(1, int(round(opts.every / sim.dt)))
     total_steps = int(round(opts.time / sim.dt))
     meta = {"seed": sim.seed, "dt": sim.dt, "time": opts.time, "every": steps_per_sample * sim.dt,
-            "iterations": sim.space.iterations, "max_move": opts.max_move, "threads": opts.threads}
+            "iterations": sim.space.iterations, "max_move": sim.max_move, "threads": opts.threads}
     rec = RunRecorder(Path(opts.out), model, meta)
     painter = movie = None
     frame_steps = max(1, int(round(opts.frame_every / sim.dt)))

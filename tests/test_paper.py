@@ -39,12 +39,18 @@ def test_hot_and_coarse_varela_keep_their_invariants(tmp_path):
 
 def test_hot_coarse_needs_substeps_and_says_which_invariant_failed(tmp_path):
     model = MODELS / "stress" / "varela-hot-coarse.lqa"
-    out, meta = _run(tmp_path, model, "bare", "--time", "30")
+    out, meta = _run(tmp_path, model, "bare", "--time", "30", "--max-move", "0")
     assert out.returncode == 1 and meta["status"] == "unstable"
     assert "invariant 'escaped' failed at t = " in out.stderr
-    out, meta = _run(tmp_path, model, "sub", "--time", "30", "--max-move", "0.5")
-    assert out.returncode == 0, out.stderr
-    assert meta["substeps_taken"] > 0 and meta["invariants"]["escaped"] == 0
+    for name, extra in (("auto", ()), ("sub", ("--max-move", "0.5"))):
+        out, meta = _run(tmp_path, model, name, "--time", "30", *extra)
+        assert out.returncode == 0, out.stderr
+        assert meta["substeps_taken"] > 0 and meta["invariants"]["escaped"] == 0
+
+
+def test_calm_scenes_are_not_substepped(tmp_path):
+    out, meta = _run(tmp_path, MODELS / "varela.lqa", "calm", "--time", "5")
+    assert out.returncode == 0 and meta["max_move"] is None and meta["substeps_taken"] == 0
 
 
 import pytest  # noqa: E402
