@@ -755,7 +755,7 @@ class Simulation:
         dt_sub = self.dt / n
         scale_changed = n != self._substeps
         if scale_changed and self.brownian:
-            saved = self._kind_scale
+            saved = (self._kind_scale, self._kick_dt)
             self._kind_scale = self._kick_scales(dt_sub)
             self._rows_dirty = True
         for i in range(n):
@@ -767,7 +767,7 @@ class Simulation:
                 self.t = (self.steps + (i + 1) / n) * self.dt
                 self._react_contacts()
         if scale_changed and self.brownian:
-            self._kind_scale = saved
+            self._kind_scale, self._kick_dt = saved
             self._rows_dirty = True
         self.steps += 1
         self.t = self.steps * self.dt

@@ -308,3 +308,20 @@ def test_contacts_that_begin_and_end_within_one_step_react_when_substepping():
     sim.particles[1].body.velocity = (100.0, 0.0)
     sim.run_until(0.5)
     assert sim.counts()["P"] == 1
+
+
+def test_temperature_holds_when_some_steps_are_substepped():
+    # A threshold near the typical speed: some steps split, others not. The kick of a whole
+    # step must not inherit a sub-step's scale (it did once, heating the gas).
+    delta, d, m = 4.0, 0.1, 2.0
+    gamma = -math.log(d)
+    sim = sim_of(f"world {{ size 200 x 200; brownian {delta}; damping {d} }}\n"
+                 f"type A {{ shape circle 0.2; mass {m}; elasticity 1 }}\nplace 400 A random\n",
+                 seed=3, dt=0.1, max_move=2.2)
+    kes = []
+    for i in range(1, 121):
+        sim.run_until(i * 0.5)
+        kes.append(sim.observe()["ke"])
+    assert 0.2 * sim.steps < sim.substeps_taken < 0.8 * sim.steps  # about half the steps split in two
+    expected = delta**2 / (2 * gamma * m)
+    assert abs(np.mean(kes) / expected - 1) < 0.03, (np.mean(kes), expected, sim.substeps_taken)
