@@ -37,7 +37,6 @@ BROKEN_BOND = 1.0  # a bond stretched to twice its rest length means the solver 
 ANGLE_RECHECK = 0.25  # seconds between retries of touching pairs that an angle guard turned down
 _VEL = batch.BodyFields.VELOCITY
 _FORCE = batch.BodyFields.FORCE
-_ID_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.VELOCITY
 _ID_POS_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
 
 
@@ -185,7 +184,6 @@ class Simulation:
         self._set = batch.Buffer()
 
         watched = self.plan.watched_pairs
-        self._watched_kinds = {a for a, _ in watched}
         self._sensor_mask = self._sensor_masks(watched)
         self._body_filter = [self._filter_for(k) for k in range(n_kinds)]
         self._candidates: list[tuple[Particle, Particle]] = []  # contacts begun this step
@@ -209,7 +207,7 @@ class Simulation:
 
         kinds, xy, angles = place_all(model, self.rng)
         for k, (x, y), a in zip(kinds.tolist(), xy.tolist(), angles.tolist()):
-            self._new_particle(k, (x, y), a, (0.0, 0.0), anchor=True)
+            self._new_particle(k, (x, y), a, (0.0, 0.0))
         # Brownian start: each body begins at the stationary temperature, not at rest.
         self._thermalize()
         self.invariants.mass_start = self.total_mass()
@@ -324,7 +322,7 @@ class Simulation:
             return pymunk.moment_for_circle(t.mass, 0, t.shape.size)
         return pymunk.moment_for_poly(t.mass, t.shape.vertices())
 
-    def _new_particle(self, kind: int, pos, angle: float, velocity, anchor: bool = False) -> Particle:
+    def _new_particle(self, kind: int, pos, angle: float, velocity) -> Particle:
         t = self.types[kind]
         body = pymunk.Body(t.mass, self._moment(kind))
         body.position = pos
@@ -705,10 +703,10 @@ class Simulation:
         self._row_ids = ids.copy()
         self._rows_dirty = False
 
-    def _velocities(self, with_ids: bool) -> np.ndarray:
+    def _velocities(self) -> np.ndarray:
         buf = self._get
         buf.clear()
-        batch.get_space_bodies(self.space, _ID_VEL if with_ids else _VEL, buf)
+        batch.get_space_bodies(self.space, _VEL, buf)
         return np.frombuffer(buf.float_buf(), dtype=np.float64)
 
     def _kick(self) -> None:
@@ -746,7 +744,7 @@ class Simulation:
         """Advance one dt: Brownian kicks, pymunk, then the reactions that became due."""
         n = self._substeps
         if self.max_move and self._particles:
-            v = self._velocities(False)
+            v = self._velocities()
             vmax = float(np.abs(v).max()) * math.sqrt(2) if v.size else 0.0
             limit = self.max_move * self._min_radius()
             n = max(n, min(MAX_SUBSTEPS, math.ceil(vmax * self.dt / limit))) if limit > 0 else n
