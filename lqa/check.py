@@ -92,7 +92,7 @@ def _check_world(model: Model) -> list[LqaError]:
     for key in ("iterations", "substeps"):
         if getattr(w, key) < 1:
             errs.append(LqaError(f"{key} must be at least 1", sp(key)))
-    if w.damping == 1 and any((t.brownian if t.brownian is not None else w.brownian) > 0 for t in model.types):
+    if w.damping == 1 and any(t.delta(w) > 0 for t in model.types):
         errs.append(LqaError("Brownian motion needs damping below 1: without it the kinetic energy grows for ever",
                              sp("damping") or sp("brownian")))
     return errs

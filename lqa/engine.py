@@ -96,6 +96,15 @@ def kick_scale(delta: float, mass: float, gamma: float, dt: float) -> float:
     return math.sqrt(var * -math.expm1(-2 * gamma * dt))
 
 
+def stationary_sigma(delta: float, mass: float, gamma: float) -> float:
+    """Standard deviation of one velocity component at the stationary temperature.
+
+    >>> round(stationary_sigma(15, 5, math.log(2)), 3)
+    2.548
+    """
+    return delta / (mass * math.sqrt(2 * gamma)) if delta > 0 and 0 < gamma < math.inf else 0.0
+
+
 AUTO_MAX_MOVE = 1.0  # radii per sub-step when sub-stepping is switched on by "auto"
 
 
@@ -112,12 +121,12 @@ def substeps_needed(model: Model, dt: float, limit: float = AUTO_MAX_MOVE) -> bo
     gamma = w.gamma
     r_min = min((t.shape.radius for t in model.types), default=1.0)
     for t in model.types:
-        delta = t.brownian if t.brownian is not None else w.brownian
+        delta = t.delta(w)
         if delta <= 0:
             continue
         if not 0 < gamma < math.inf:
             return True
-        speed = delta / (t.mass * math.sqrt(2 * gamma)) * math.sqrt(2)
+        speed = stationary_sigma(delta, t.mass, gamma) * math.sqrt(2)
         if 4 * speed * dt > limit * r_min:
             return True
     return False
@@ -169,11 +178,11 @@ class Simulation:
         self._substeps = max(1, int(w.substeps))
 
         # Per kind: mass, moment, Brownian delta, kick scale, collision types and filters.
-        self._delta = np.array([t.brownian if t.brownian is not None else w.brownian for t in model.types], float)
+        self._delta = np.array([t.delta(w) for t in model.types], float)
         self._mass = np.array([t.mass for t in model.types], float)
         self._radius = np.array([t.shape.radius for t in model.types], float)
-        self._kind_scale = self._kick_scales(self.dt / self._substeps)
-        self.brownian = bool(np.any(self._kind_scale > 0))
+        self._kind_force = self._kick_forces(self.dt / self._substeps)
+        self.brownian = bool(np.any(self._kind_force > 0))
         self._rows_dirty = True
         self._row_scale = np.zeros(0)
         self._row_kind = np.zeros(0, dtype=np.int64)
@@ -213,9 +222,9 @@ class Simulation:
         self.invariants.mass_start = self.total_mass()
 
     # ---- set-up -------------------------------------------------------------
-    def _kick_scales(self, dt: float) -> np.ndarray:
-        self._kick_dt = dt
-        return np.array([kick_scale(d, m, self.gamma, dt) for d, m in zip(self._delta, self._mass)])
+    def _kick_forces(self, dt: float) -> np.ndarray:
+        """Per kind, the standard deviation of the force that delivers the velocity kick in a step of dt."""
+        return np.array([kick_scale(d, m, self.gamma, dt) * m / dt for d, m in zip(self._delta, self._mass)])
 
     def _sensor_masks(self, watched: set[tuple[int, int]]) -> dict[int, int]:
         """A sensor shape only meets the kinds its rules name: the rest cost the broadphase nothing."""
@@ -694,8 +703,7 @@ class Simulation:
                             count=ids.size)
         self._row_kind = kinds
         self._row_real = kinds >= 0
-        # Force that delivers the velocity kick in one step: m * s / dt (dt of the sub-step in use).
-        force = np.where(self._row_real, self._kind_scale[kinds] * self._mass[kinds] / self._kick_dt, 0.0)
+        force = np.where(self._row_real, self._kind_force[kinds], 0.0)
         self._row_scale = np.repeat(force, 2)
         kicked = np.flatnonzero(self._row_scale)
         # Index only when it saves draws: the static body row alone is not worth it.
@@ -734,8 +742,7 @@ class Simulation:
             return
         ids = np.frombuffer(self._ids_buffer(), dtype=np.int64)
         self._rebuild_rows(ids)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            sigma = np.where(self._delta > 0, self._delta / (self._mass * math.sqrt(2 * self.gamma)), 0.0)
+        sigma = np.array([stationary_sigma(d, m, self.gamma) for d, m in zip(self._delta, self._mass)])
         v = np.repeat(np.where(self._row_real, sigma[self._row_kind], 0.0), 2) * self.rng.standard_normal(2 * ids.size)
         self._set.set_float_buf(v)
         batch.set_space_bodies(self.space, _VEL, self._set)
@@ -753,8 +760,8 @@ class Simulation:
         dt_sub = self.dt / n
         scale_changed = n != self._substeps
         if scale_changed and self.brownian:
-            saved = (self._kind_scale, self._kick_dt)
-            self._kind_scale = self._kick_scales(dt_sub)
+            saved = self._kind_force
+            self._kind_force = self._kick_forces(dt_sub)
             self._rows_dirty = True
         for i in range(n):
             if self.brownian:
@@ -765,7 +772,7 @@ class Simulation:
                 self.t = (self.steps + (i + 1) / n) * self.dt
                 self._react_contacts()
         if scale_changed and self.brownian:
-            self._kind_scale, self._kick_dt = saved
+            self._kind_force = saved
             self._rows_dirty = True
         self.steps += 1
         self.t = self.steps * self.dt

@@ -115,6 +115,10 @@ class ParticleType:
     span: Span = NO_SPAN
     spans: dict = field(default_factory=dict, compare=False, hash=False)
 
+    def delta(self, world: World) -> float:
+        """This type's Brownian strength: its own, or the world's (0 is off)."""
+        return self.brownian if self.brownian is not None else world.brownian
+
 
 # ---- Initial bodies B --------------------------------------------------
 @dataclass(frozen=True)
