@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from fractions import Fraction
 from pathlib import Path
 
 from lqa import __version__
@@ -17,8 +18,9 @@ from lqa.source import ModelErrors
 def _positive(kind):
     def parse(text: str):
         try:
-            value = kind(eval(text, {"__builtins__": {}}, {})) if "/" in text else kind(text)
-        except Exception:
+            # Fraction reads "1/60" as the language does, without evaluating arbitrary text.
+            value = kind(Fraction(text)) if "/" in text else kind(text)
+        except (ValueError, ZeroDivisionError):
             raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
         if value <= 0:
             raise argparse.ArgumentTypeError(f"must be positive, not {text}")

@@ -136,3 +136,11 @@ def test_bad_arguments_and_missing_files_fail_cleanly(tmp_path):
     out = lqa("run", str(MODELS / "decay.lqa"), "--time", "-3", cwd=tmp_path)
     assert out.returncode == 2 and "must be positive" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_numbers_on_the_command_line_take_fractions_and_nothing_else(tmp_path):
+    ok = lqa("run", str(MODELS / "decay.lqa"), "--time", "0.5", "--dt", "1/50", "--quiet", "--out", "f", cwd=tmp_path)
+    assert ok.returncode == 0 and json.loads((tmp_path / "f" / "run.json").read_text())["dt"] == 0.02
+    for bad in ("1/0", "__import__('os')", "x"):
+        out = lqa("run", str(MODELS / "decay.lqa"), "--dt", bad, cwd=tmp_path)
+        assert out.returncode == 2 and "is not a number" in out.stderr
