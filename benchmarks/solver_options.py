@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from lqa import load, load_text
-from lqa.engine import Simulation
+from lqa.engines.liquid import LiquidEngine as Simulation
 
 ROOT = Path(__file__).resolve().parent.parent
 

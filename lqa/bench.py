@@ -77,7 +77,7 @@ class Setting:
         return abs(self.dt - BASE_DT) < 1e-12 and self.iterations == BASE_ITERATIONS and self.max_move is None
 
     def simulation(self, model, seed: int):
-        from lqa.engine import Simulation
+        from lqa.engines.liquid import LiquidEngine as Simulation
 
         return Simulation(model, seed=seed, dt=self.dt, iterations=self.iterations, max_move=self.max_move)
 
@@ -795,10 +795,10 @@ def _machine() -> str:
         pass
     import hashlib
 
-    engine = hashlib.sha1((ROOT / "lqa" / "engine.py").read_bytes()).hexdigest()[:10]
+    engine = hashlib.sha1((ROOT / "lqa" / "engines" / "liquid.py").read_bytes()).hexdigest()[:10]
     load = f", load average {os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else ""
     return (f"{os.cpu_count()} cpus ({cpu}), python {platform.python_version()}, pymunk {pymunk.version}, "
-            f"engine.py sha1 {engine}{load}")
+            f"engines/liquid.py sha1 {engine}{load}")
 
 
 def main(quick: bool, out: Path, only: list[str] | None, config: Config | None = None) -> int:

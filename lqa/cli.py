@@ -195,11 +195,11 @@ def cmd_view(args) -> int:
         print(err.render(), file=sys.stderr)
         return 1
     from lqa.draw import Painter
-    from lqa.engine import Simulation
+    from lqa.engines import make_engine
     from lqa.view import NoDisplay, view
 
     try:
-        view(Simulation(model, seed=args.seed, dt=args.dt), Painter(model, resample="box"))
+        view(make_engine(model, seed=args.seed, dt=args.dt), Painter(model, resample="box"))
     except NoDisplay as err:
         print(f"lqa view: {err}", file=sys.stderr)
         return 1

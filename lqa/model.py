@@ -33,6 +33,7 @@ class World:
     seed: int = 1
     iterations: int = 10  # pymunk solver iterations
     substeps: int = 1
+    kind: str = "liquid"  # which engine runs it: "liquid" (pymunk) or "lattice"
     spans: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property

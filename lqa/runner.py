@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lqa.engine import Simulation
+from lqa.engines import make_engine
 from lqa.model import Model
 from lqa.record import RunRecorder
 
@@ -77,12 +77,11 @@ def run(model: Model, opts: RunOptions) -> dict:
     says ``"status": "interrupted"``.
     """
     wall0 = clock.perf_counter()
-    sim = Simulation(model, seed=opts.seed, dt=opts.dt, iterations=opts.iterations,
-                     max_move=opts.max_move, threads=opts.threads)
+    sim = make_engine(model, seed=opts.seed, dt=opts.dt, **_engine_options(model, opts))
     steps_per_sample = max(1, int(round(opts.every / sim.dt)))
     total_steps = int(round(opts.time / sim.dt))
     meta = {"seed": sim.seed, "dt": sim.dt, "time": opts.time, "every": steps_per_sample * sim.dt,
-            "iterations": sim.space.iterations, "max_move": sim.max_move, "threads": opts.threads}
+            "engine": getattr(model.world, "kind", "liquid"), "time_unit": sim.time_unit, **sim.meta()}
     rec = RunRecorder(Path(opts.out), model, meta)
     painter = movie = None
     frame_steps = max(1, int(round(opts.frame_every / sim.dt)))
@@ -136,12 +135,19 @@ def run(model: Model, opts: RunOptions) -> dict:
         "wall_seconds": clock.perf_counter() - wall0,
         "counts": sim.counts(),
         "events": {r.display_name: int(n) for r, n in zip(model.rules, sim.events)},
-        "substeps_taken": sim.substeps_taken,
+        "substeps_taken": getattr(sim, "substeps_taken", 0),
         "invariants": sim.invariants.as_dict(),
         "closure": _closure(ts, enclosed),
     }
     rec.close(**summary)
     return summary
+
+
+def _engine_options(model: Model, opts: RunOptions) -> dict:
+    """The options of the engine the model runs on (the lattice takes none of pymunk's)."""
+    if getattr(model.world, "kind", "liquid") == "lattice":
+        return {}
+    return {"iterations": opts.iterations, "max_move": opts.max_move, "threads": opts.threads}
 
 
 def _closure(ts: list[float], enclosed: list[float]) -> dict:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from lqa import load_text
-from lqa.engine import Simulation, kick_scale
+from lqa.engines.liquid import LiquidEngine as Simulation, kick_scale
 
 
 def sim_of(text: str, **kw) -> Simulation:

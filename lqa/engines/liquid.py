@@ -1,4 +1,4 @@
-"""The liquid automaton on pymunk: bodies, Brownian kicks, contact and rate handlers.
+"""The liquid engine: the automaton as bodies on pymunk, with Brownian kicks, contact and rate handlers.
 
 Per step Python does work in proportion to the events (contacts that some
 rule names, reactions that fire); everything per body goes through numpy and
@@ -9,7 +9,7 @@ the step, in the order the contacts began, so runs are reproducible.
 >>> from lqa import load_text
 >>> m = load_text("world { size 10 x 10 }\\ntype A { mass 1 }\\ntype B { mass 1 }\\n"
 ...               "place 50 A random\\nA -> B @ 1\\n")
->>> sim = Simulation(m, seed=3)
+>>> sim = LiquidEngine(m, seed=3)
 >>> sim.run_until(1.0)
 >>> sim.counts()["A"] + sim.counts()["B"]
 50
@@ -18,14 +18,14 @@ from __future__ import annotations
 
 import heapq
 import math
-from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 import pymunk
 import pymunk.batch as batch
 
+from lqa import bonds as bondgraph
 from lqa.compile import BondPlan, ContactPlan, Plan, Transform, compile_rules
+from lqa.engines.base import Engine, Invariants
 from lqa.frame import Frame
 from lqa.model import Model, ParticleType
 from lqa.placement import place_all
@@ -58,23 +58,6 @@ class Particle:
 
     def __repr__(self) -> str:
         return f"Particle({self.uid}, kind={self.kind})"
-
-
-@dataclass
-class Invariants:
-    """Checks made during a run (run.json ``invariants``)."""
-
-    mass_start: float = 0.0
-    mass_end: float = 0.0
-    escaped: int = 0
-    nonfinite: int = 0
-    max_bond_stretch: float = 0.0  # largest |length / rest - 1| over bonds seen at samples
-    max_overlap: float | None = 0.0  # deepest penetration of two shapes seen at samples (None: sensors hide it)
-    first_failure: str | None = None
-    first_failure_t: float | None = None
-
-    def as_dict(self) -> dict:
-        return {k: v for k, v in self.__dict__.items()}
 
 
 def kick_scale(delta: float, mass: float, gamma: float, dt: float) -> float:
@@ -132,7 +115,7 @@ def substeps_needed(model: Model, dt: float, limit: float = AUTO_MAX_MOVE) -> bo
     return False
 
 
-class Simulation:
+class LiquidEngine(Engine):
     """A running liquid automaton: a pymunk space plus the reaction handlers of a model.
 
     ``seed``, ``dt``, ``iterations`` override the model's world block.
@@ -145,6 +128,7 @@ class Simulation:
     def __init__(self, model: Model, seed: int | None = None, dt: float | None = None,
                  iterations: int | None = None, max_move: float | str | None = None, threads: int = 1):
         self.model = model
+        self.threads = threads
         w = model.world
         self.seed = w.seed if seed is None else int(seed)
         self.dt = float(w.dt if dt is None else dt)
@@ -455,28 +439,12 @@ class Simulation:
             self._candidates.extend(self._guard_blocked.values())
             self._guard_blocked.clear()
 
-    def _path_within(self, a: Particle, b: Particle, max_edges: int) -> bool:
-        """Is b reachable from a through at most ``max_edges`` bonds?"""
-        if max_edges <= 0:
-            return False
-        seen = {a}
-        frontier = deque([(a, 0)])
-        while frontier:
-            p, d = frontier.popleft()
-            for q in p.bonds:
-                if q is b:
-                    return True
-                if q not in seen and d + 1 < max_edges:
-                    seen.add(q)
-                    frontier.append((q, d + 1))
-        return False
-
     def _try_bond(self, plan: BondPlan, a: Particle, b: Particle) -> bool:
         valence = self.types[plan.kind].valence
         if b in a.bonds or len(a.bonds) >= valence or len(b.bonds) >= valence:
             return False
         # A ring of N bodies closes over a path of N - 1 bonds: forbid paths shorter than min_ring - 1.
-        if plan.min_ring and self._path_within(a, b, plan.min_ring - 2):
+        if bondgraph.closes_small_ring(a, b, plan.min_ring):
             key = (min(a.uid, b.uid), max(a.uid, b.uid))
             self._guard_blocked[key] = (a, b)
             return False
@@ -490,18 +458,11 @@ class Simulation:
 
     @staticmethod
     def _angles_ok(a: Particle, b: Particle, min_angle: float) -> bool:
-        """Varela's rule: a new bond a-b makes at least ``min_angle`` degrees with a's other bonds."""
+        """Varela's rule at a: the new bond a-b makes at least ``min_angle`` degrees with a's other bonds."""
         if not a.bonds:
             return True
-        pa = a.body.position
-        u = b.body.position - pa
-        limit = math.cos(math.radians(min_angle))
-        for q in a.bonds:
-            w = q.body.position - pa
-            n = u.length * w.length
-            if n > 0 and u.dot(w) / n > limit + 1e-12:
-                return False
-        return True
+        return bondgraph.angle_ok(tuple(a.body.position), tuple(b.body.position),
+                                  (tuple(q.body.position) for q in a.bonds), min_angle)
 
     # ---- reactions ----------------------------------------------------------
     def _match(self, plan: ContactPlan, hub: Particle, reacted: set) -> list[Particle] | None:
@@ -792,10 +753,8 @@ class Simulation:
     def _min_radius(self) -> float:
         return min(t.shape.radius for t in self.types)
 
-    def run_until(self, t_end: float) -> None:
-        n = int(round(t_end / self.dt))
-        while self.steps < n:
-            self.step()
+    def meta(self) -> dict:
+        return {"iterations": self.space.iterations, "max_move": self.max_move, "threads": self.threads}
 
     # ---- observation (at sample times only) ---------------------------------
     def counts(self) -> dict[str, int]:
@@ -855,17 +814,7 @@ class Simulation:
 
     def _bonded_graph(self) -> tuple[list[Particle], np.ndarray]:
         """Bonded particles and the bonds as index pairs into that list."""
-        index: dict[Particle, int] = {}
-        edges = []
-        for p in self._particles.values():
-            if p.bonds:
-                index[p] = len(index)
-        for p, i in index.items():
-            for q in p.bonds:
-                j = index[q]
-                if i < j:
-                    edges.append((i, j))
-        return list(index), np.array(edges, dtype=np.int64).reshape(-1, 2)
+        return bondgraph.edge_list(self._particles.values())
 
     def _closure(self) -> tuple[int, int]:
         if self.n_bonds < 3:
@@ -904,3 +853,6 @@ class Simulation:
     @property
     def particles(self) -> list[Particle]:
         return list(self._particles.values())
+
+
+Simulation = LiquidEngine  # the name earlier versions used
