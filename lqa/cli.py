@@ -73,6 +73,10 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("run_dir", metavar="DIR")
     pl.add_argument("--window", type=_positive(float), default=20.0, help="moving-average window in s (default 20)")
     pl.add_argument("--format", choices=("png", "svg", "pdf"), default="png")
+    pl.add_argument("--types", default=None, metavar="X,Y", help="type columns to draw (default: all)")
+    pl.add_argument("--roles", default=None, metavar="S=substrate,...",
+                    help="roles for figures that need them (substrate, link, catalyst), where the model "
+                         "does not imply them")
 
     st = sub.add_parser("stats", help="the paper's statistics for one or more run folders",
                         description="Means, Pearson r with p-values, the check dS = -2 dL, closure statistics; "
@@ -80,6 +84,9 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("run_dirs", nargs="+", metavar="DIR")
     st.add_argument("--window", type=_positive(float), default=20.0)
     st.add_argument("--json", action="store_true", help="print JSON for machines")
+    st.add_argument("--types", default=None, metavar="X,Y", help="type columns to report (default: all)")
+    st.add_argument("--roles", default=None, metavar="S=substrate,...",
+                    help="roles for the substrate/link check, where the model does not imply them")
 
     v = sub.add_parser("view", help="watch a model run live in a window",
                        description="Open a window where the model runs. Keys: space pause, s step, +/- speed, q quit.")
@@ -159,14 +166,39 @@ def _run_dir(path: str) -> Path | None:
     return d
 
 
+def _analysis_options(args, dirs: list[Path]) -> tuple[list[str] | None, dict | None] | None:
+    """``--types`` and ``--roles`` checked against the runs' columns; None (after a message) if wrong."""
+    from lqa.stats import load_run, parse_roles
+
+    types = [x.strip() for x in args.types.split(",") if x.strip()] if args.types else None
+    try:
+        roles = parse_roles(args.roles) if args.roles else None
+        for d in dirs:
+            run = load_run(d, roles=roles)
+            missing = [x for x in types or () if x not in run.types]
+            if missing:
+                raise ValueError(f"--types names {', '.join(missing)}, not a type of {d} "
+                                 f"(its types are {', '.join(run.types) or 'none'})")
+    except ValueError as err:
+        print(f"lqa {args.command}: {err}", file=sys.stderr)
+        return None
+    return types, roles
+
+
 def cmd_plot(args) -> int:
     d = _run_dir(args.run_dir)
     if d is None:
         return 1
+    chosen = _analysis_options(args, [d])
+    if chosen is None:
+        return 2
     from lqa.plot import plot_run
 
-    for f in plot_run(d, window=args.window, fmt=args.format):
+    notes: list[str] = []
+    for f in plot_run(d, window=args.window, fmt=args.format, types=chosen[0], roles=chosen[1], notes=notes):
         print(f)
+    for note in notes:
+        print(f"lqa plot: {note}", file=sys.stderr)
     return 0
 
 
@@ -174,10 +206,13 @@ def cmd_stats(args) -> int:
     dirs = [_run_dir(p) for p in args.run_dirs]
     if any(d is None for d in dirs):
         return 1
-    from lqa.stats import format_stats, run_stats
+    chosen = _analysis_options(args, dirs)
+    if chosen is None:
+        return 2
+    from lqa.stats import format_stats, jsonable, run_stats
 
-    result = run_stats(dirs, window=args.window)
-    print(json.dumps(result, indent=2, default=_jsonable) if args.json else format_stats(result))
+    result = run_stats(dirs, window=args.window, types=chosen[0], roles=chosen[1])
+    print(json.dumps(jsonable(result), indent=2, default=_jsonable) if args.json else format_stats(result))
     return 0
 
 

@@ -1,4 +1,10 @@
-"""The paper's figures 3-5, and a closure timeline, drawn from a run folder.
+"""Figures from a run folder: counts, rates, reactions for any model; the paper's phase and closure figures.
+
+Every figure is titled with the model's title. The counts and rates figures
+draw every type (or a chosen list) and the bonds; ``reactions`` draws each
+rule's cumulative firings. The paper's figures that need roles (the -2 dL
+overlay, the phase plot of substrate against bonds) are drawn only when a
+substrate and a link are known: implied by the model's structure, or given.
 
 matplotlib is imported inside the functions, and figures are drawn on an Agg
 canvas without pyplot, so ``import lqa.plot`` stays cheap and never touches a
@@ -20,7 +26,7 @@ import numpy as np
 
 from lqa.stats import Run, conservation, load_run, moving_rate
 
-__all__ = ["plot_run", "plot_counts", "plot_rates", "plot_phase", "plot_closure", "phase_field"]
+__all__ = ["plot_run", "plot_counts", "plot_rates", "plot_phase", "plot_closure", "plot_reactions", "phase_field"]
 
 _COLOURS = {"substrate": "tab:blue", "link": "tab:orange", "bonds": "tab:green",
             "rings": "tab:purple", "enclosed": "tab:red"}
@@ -55,85 +61,144 @@ def _label(run: Run, name: str) -> str:
 
 
 def _title(run: Run, what: str) -> str:
-    return f"{what} - {run.name}".replace("$", r"\$")
+    seed = run.meta.get("seed")
+    tail = f"{run.title}, seed {seed}" if isinstance(seed, int) else run.title
+    return f"{what} - {tail}".replace("$", r"\$")
+
+
+def _series(run: Run, types: list[str] | None) -> list[str]:
+    """The type columns to draw (all, or the chosen ones in that order), then bonds if any were made."""
+    names = list(run.types) if types is None else [n for n in types if n in run.columns]
+    if "bonds" in run.columns and np.nanmax(np.r_[run.columns["bonds"], 0]) > 0:
+        names.append("bonds")
+    return names
+
+
+def _colour(run: Run, name: str) -> str:
+    """Substrate and link keep the paper's colours; other types take the tab10 cycle in column order."""
+    role = run.roles.get(name)
+    if name == "bonds":
+        return _COLOURS["bonds"]
+    if role in ("substrate", "link"):
+        return _COLOURS[role]
+    cycle = ["tab:red", "tab:cyan", "tab:brown", "tab:pink", "tab:olive", "tab:gray", "tab:purple", "k"]
+    others = [n for n in run.types if run.roles.get(n) not in ("substrate", "link")]
+    return cycle[others.index(name) % len(cycle)] if name in others else "k"
+
+
+def _split_by_scale(run: Run, names: list[str]) -> tuple[list[str], list[str]]:
+    """Series for the left axis (the large ones) and the right axis (those under 1/8 of the largest)."""
+    peaks = {n: float(np.nanmax(np.r_[np.abs(run.columns[n]), 0])) for n in names}
+    top = max(peaks.values(), default=0.0)
+    left = [n for n in names if peaks[n] >= top / 8]
+    right = [n for n in names if n not in left]
+    return left, right
 
 
 def _no_data(ax: Any, text: str) -> None:
     ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", color="0.4")
 
 
-def plot_counts(run: Run, path: Path) -> Path:
-    """Figure 3: substrate on the left axis, links and bonds on the right, against time."""
+def plot_counts(run: Run, path: Path, types: list[str] | None = None) -> Path:
+    """Counts of every type (or ``types``) and bonds against time.
+
+    Series smaller than an eighth of the largest go on a right-hand axis, so a
+    700-strong substrate does not flatten a few dozen links (the paper's figure 3).
+    """
     fig = _figure()
     ax = fig.add_subplot()
     t = run.t
-    sub, link = run.column_for("substrate"), run.column_for("link")
+    names = _series(run, types)
+    left, right = _split_by_scale(run, names)
     handles = []
-    if sub is not None:
-        handles += ax.plot(t, run.columns[sub], color=_COLOURS["substrate"], marker="." if len(t) < 20 else None,
-                           label=_label(run, sub))
-        ax.set_ylabel(f"{_label(run, sub)} (particles)")
-    else:
-        ax.set_ylabel("particles")
-    ax2 = ax.twinx()
-    for name, key in ((link, "link"), ("bonds" if "bonds" in run.columns else None, "bonds")):
-        if name is None:
+    marker = "." if len(t) < 20 else None
+    for axis, group in ((ax, left), (ax.twinx() if right else None, right)):
+        if axis is None:
             continue
-        handles += ax2.plot(t, run.columns[name], color=_COLOURS[key], marker="." if len(t) < 20 else None,
-                            label=_label(run, name))
-    ax2.set_ylabel("links, bonds (count)")
+        for name in group:
+            handles += axis.plot(t, run.columns[name], color=_colour(run, name), marker=marker,
+                                 label=_label(run, name))
+        words = ", ".join(group)
+        axis.set_ylabel(f"{words} (count)" if len(words) < 40 else "count")
     ax.set_xlabel("time (s)")
-    ax.set_title(_title(run, "Substrate, links and bonds"))
+    ax.set_title(_title(run, "Counts"))
     if len(t) == 0:
         _no_data(ax, "no samples")
     if handles:
         # Below the axes: inside, it would sit on the plateau of some curve.
-        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=len(handles),
-                  frameon=False)
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13),
+                  ncol=min(len(handles), 5), frameon=False)
     ax.grid(alpha=0.3)
     return _save(fig, path)
 
 
-def plot_rates(run: Run, path: Path, window: float = 20.0) -> Path:
-    """Figure 4: rates of change per second, centred ``window``-second moving average."""
+def plot_rates(run: Run, path: Path, window: float = 20.0, types: list[str] | None = None) -> Path:
+    """Rates of change per second of every drawn series, centred ``window``-second moving average.
+
+    With a known substrate S and link L (and the rule that turns one into the
+    other, k S per L), ``-k dL/dt`` is drawn over ``dS/dt``: the paper's figure 4.
+    """
     fig = _figure()
     ax = fig.add_subplot()
     t = run.t
     sub, link = run.column_for("substrate"), run.column_for("link")
-    series = [(sub, "substrate"), (link, "link"), ("bonds" if "bonds" in run.columns else None, "bonds")]
+    names = _series(run, types)
     drawn = False
-    for name, key in series:
-        if name is None:
-            continue
+    for name in names:
         tm, rate = moving_rate(t, run.columns[name], window)
         if len(tm) == 0:
             continue
-        # Substrate is drawn wide and pale so the -2 dL/dt line on top stays visible.
-        style = {"lw": 3.0, "alpha": 0.55} if key == "substrate" else {"lw": 1.5}
-        ax.plot(tm, rate, color=_COLOURS[key], marker="." if len(tm) < 20 else None,
+        # Substrate is drawn wide and pale so the -k dL/dt line on top stays visible.
+        style = {"lw": 3.0, "alpha": 0.55} if name == sub else {"lw": 1.5}
+        ax.plot(tm, rate, color=_colour(run, name), marker="." if len(tm) < 20 else None,
                 label=f"{_label(run, name)}: d{name}/dt", **style)
         drawn = True
     note = None
-    if sub is not None and link is not None and len(t) >= 2:
+    ratio = run.stoichiometry(sub, link) if sub in names and link in names else None
+    if ratio is not None and len(t) >= 2:
         tm, rl = moving_rate(t, run.columns[link], window)
-        # Drawn over dS/dt: where the two coincide, dS = -2 dL holds.
-        ax.plot(tm, -2 * rl, color="black", lw=0.9, ls=(0, (4, 3)), marker="x" if len(tm) < 20 else None,
-                label=f"-2 d{link}/dt")
-        c = conservation(t, run.columns[sub], run.columns[link], window)
+        # Drawn over dS/dt: where the two coincide, dS = -k dL holds.
+        ax.plot(tm, -ratio * rl, color="black", lw=0.9, ls=(0, (4, 3)), marker="x" if len(tm) < 20 else None,
+                label=f"-{ratio:g} d{link}/dt")
+        c = conservation(t, run.columns[sub], run.columns[link], window, ratio)
         # Plain Unicode, not mathtext: type names may hold "_" or "^".
-        note = (f"\u0394{sub} = \u22122 \u0394{link} (2 {sub} per {link}): "
-                f"fitted slope {c['slope']:.3f}, max |\u0394{sub} + 2\u0394{link}| = {c['max_residual']:.3g}")
+        note = (f"\u0394{sub} = \u2212{ratio:g} \u0394{link} ({ratio:g} {sub} per {link}): "
+                f"fitted slope {c['slope']:.3f}, max |\u0394{sub} + {ratio:g}\u0394{link}| = {c['max_residual']:.3g}")
     ax.axhline(0, color="0.5", lw=0.6)
     if len(t) >= 2 and t[-1] > t[0]:
         ax.set_xlim(t[0], t[-1])  # the same time span as the counts figure
     if not drawn:
         _no_data(ax, "too few samples for rates")
     else:
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False, fontsize=9,
-                  title=note, title_fontsize=9)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=min(3, len(names) + 1), frameon=False,
+                  fontsize=9, title=note, title_fontsize=9)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("rate of change (particles/s)")
+    ax.set_ylabel("rate of change (per s)")
     ax.set_title(_title(run, f"Rates of change ({window:g} s centred moving average)"))
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_reactions(run: Run, path: Path) -> Path:
+    """Cumulative firings of each rule against time (from reactions.csv); the slope is the rule's rate."""
+    fig = _figure()
+    ax = fig.add_subplot()
+    t = run.reactions.get("t", np.zeros(0))
+    cycle = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:gray"]
+    for i, name in enumerate(run.rule_names):
+        n = run.reactions[name]
+        total = int(n[-1]) if len(n) else 0
+        rate = total / (t[-1] - t[0]) if len(t) > 1 and t[-1] > t[0] else float("nan")
+        label = f"{name}: {total} ({rate:.3g}/s)" if np.isfinite(rate) else f"{name}: {total}"
+        ax.plot(t, n, color=cycle[i % len(cycle)], marker="." if len(t) < 20 else None, label=label.replace("$", r"\$"))
+    if len(t) == 0:
+        _no_data(ax, "no samples")
+    else:
+        ax.legend(loc="upper left", framealpha=0.8, fontsize=8, title="rule: firings (mean rate)",
+                  title_fontsize=8)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("firings since t = 0")
+    ax.set_title(_title(run, "Reactions"))
     ax.grid(alpha=0.3)
     return _save(fig, path)
 
@@ -252,20 +317,31 @@ def plot_closure(run: Run, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_run(dir: Path | str, window: float = 20.0, fmt: str = "png") -> list[Path]:
-    """Write counts, rates, phase (and closure, if recorded) figures next to counts.csv.
+def plot_run(dir: Path | str, window: float = 20.0, fmt: str = "png", types: list[str] | None = None,
+             roles: dict[str, str] | None = None, notes: list[str] | None = None) -> list[Path]:
+    """Write the figures that this run supports next to its counts.csv; returns their paths.
 
-    Returns the written paths. ``closure.FMT`` is skipped for runs whose
-    counts.csv has neither a ``rings`` nor an ``enclosed`` column.
+    Always ``counts`` and ``rates`` (every type, or ``types``, and bonds);
+    ``reactions`` when reactions.csv exists; ``phase`` when a substrate is known
+    (from run.json, the paper's letters, or ``roles``) and bonds were made;
+    ``closure`` when the run bonded or enclosed anything. Why a figure was
+    left out is appended to ``notes``.
     """
     d = Path(dir)
     ext = fmt.lower().lstrip(".")
-    run = load_run(d)
-    out = [
-        plot_counts(run, d / f"counts.{ext}"),
-        plot_rates(run, d / f"rates.{ext}", window),
-        plot_phase(run, d / f"phase.{ext}"),
-    ]
-    if "rings" in run.columns or "enclosed" in run.columns:
+    run = load_run(d, roles=roles)
+    notes = notes if notes is not None else []
+    out = [plot_counts(run, d / f"counts.{ext}", types), plot_rates(run, d / f"rates.{ext}", window, types)]
+    if run.rule_names:
+        out.append(plot_reactions(run, d / f"reactions.{ext}"))
+    bonded = any(c in run.columns and np.nanmax(np.r_[run.columns[c], 0]) > 0 for c in ("bonds", "rings", "enclosed"))
+    sub = run.column_for("substrate")
+    link = run.column_for("link")
+    if sub is not None and (bonded or link):
+        out.append(plot_phase(run, d / f"phase.{ext}"))
+    elif sub is None and (bonded or link):
+        notes.append(f"phase.{ext} left out: it plots the substrate's change against the bonds', and the model "
+                     "implies no single substrate (name one: --roles TYPE=substrate)")
+    if ("rings" in run.columns or "enclosed" in run.columns) and (bonded or link):
         out.append(plot_closure(run, d / f"closure.{ext}"))
     return out

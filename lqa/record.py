@@ -1,10 +1,11 @@
-"""What a run writes: ``counts.csv`` row by row and ``run.json``, kept on interruption.
+"""What a run writes: ``counts.csv`` and ``reactions.csv`` row by row and ``run.json``, kept on interruption.
 
 Rows are flushed as they are written and run.json is rewritten atomically, so
 a run that is interrupted or fails leaves a readable record of what it did.
 """
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 import os
@@ -15,26 +16,80 @@ from lqa import __version__
 from lqa.model import Model
 
 OBSERVABLES = ("ke", "rings", "enclosed")
+REACTIONS_CSV = "reactions.csv"  # cumulative firings per rule at each sample
+
+
+ROLE_NAMES = ("substrate", "link", "catalyst")
+
+
+def infer_roles(model: Model) -> dict[str, str]:
+    """Roles the model's structure implies unambiguously: ``{type: role}``, possibly empty.
+
+    A catalyst appears with the same count on both sides of a contact rule; a
+    link is the product of a bonding rule (``L^n + L -> L^(n+1)``); a substrate
+    is a type that a catalyst's rule consumes. A role is given only when exactly
+    one type fits it (two candidate links, or a type fitting two roles, leave
+    it unassigned), so Lotka-Volterra's ``X + Y -> 2Y`` names no catalyst.
+
+    >>> from lqa import load_text
+    >>> m = load_text("type S\\ntype L { valence 2; mass 2 }\\ntype K\\n"
+    ...               "K + 2S -> K + L\\nL^n + L -> L^(n+1)\\n")
+    >>> infer_roles(m)
+    {'S': 'substrate', 'L': 'link', 'K': 'catalyst'}
+    >>> infer_roles(load_text("type X\\ntype Y\\nX + Y -> 2Y\\nY -> X @ 1\\n"))
+    {}
+    """
+    def tally(terms) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for t in terms:
+            if t.chain is None:
+                out[t.type] = out.get(t.type, 0) + t.count
+        return out
+
+    links = {r.products[0].type for r in model.rules if r.is_bonding}
+    catalysts: set[str] = set()
+    for r in model.rules:
+        if r.is_bonding or r.n_reactant_bodies < 2:
+            continue
+        left, right = tally(r.reactants), tally(r.products)
+        catalysts |= {n for n, c in left.items() if right.get(n) == c}
+    catalysts -= links
+    substrates: set[str] = set()
+    for r in model.rules:
+        left, right = tally(r.reactants), tally(r.products)
+        if set(left) & catalysts:
+            substrates |= {n for n, c in left.items() if right.get(n, 0) < c}
+    substrates -= catalysts | links
+    found = {}
+    for role, names in (("substrate", substrates), ("link", links), ("catalyst", catalysts)):
+        if len(names) == 1:
+            found[next(iter(names))] = role
+    order = [t.name for t in model.types]
+    return {n: found[n] for n in order if n in found}
 
 
 def roles(model: Model) -> list[dict]:
-    """Each type's part in the chemistry, for analysis: catalyst, substrate, link or other.
+    """Each type with its label and role (:func:`infer_roles`, else "other"), for run.json."""
+    found = infer_roles(model)
+    return [{"name": t.name, "label": t.label, "role": found.get(t.name, "other")} for t in model.types]
 
-    A catalyst is unchanged on both sides of a contact rule; a link is a type
-    that bonds; a substrate is what a catalyst's rule consumes.
+
+def rule_table(model: Model) -> list[dict]:
+    """Each rule's name, text and net change per type of free bodies, for run.json and analysis.
+
+    >>> from lqa import load_text
+    >>> rule_table(load_text("type X\\ntype Y\\npred: X + Y -> 2Y\\n"))
+    [{'name': 'pred', 'text': 'X + Y -> 2Y', 'change': {'X': -1, 'Y': 1}}]
     """
-    catalysts = set(model.catalysts)
-    links = {r.products[0].type for r in model.rules if r.is_bonding}
-    substrates = set()
-    for r in model.rules:
-        names = {t.type for t in r.reactants}
-        if names & catalysts:
-            substrates |= {t.type for t in r.reactants if t.type not in catalysts and t.type not in links}
     out = []
-    for t in model.types:
-        role = ("catalyst" if t.name in catalysts else "link" if t.name in links
-                else "substrate" if t.name in substrates else "other")
-        out.append({"name": t.name, "label": t.label, "role": role})
+    for r in model.rules:
+        change: dict[str, int] = {}
+        for sign, terms in ((-1, r.reactants), (1, r.products)):
+            for t in terms:
+                if t.chain is None:
+                    change[t.type] = change.get(t.type, 0) + sign * t.count
+        out.append({"name": r.display_name, "text": r.text(),
+                    "change": {k: v for k, v in change.items() if v}})
     return out
 
 
@@ -56,15 +111,27 @@ class RunRecorder:
         self.meta.update({
             "model": model.path, "model_sha256": hashlib.sha256(text).hexdigest(), "title": model.title,
             "version": __version__, "python": platform.python_version(), "types": roles(model),
-            "status": "running",
+            "rules": rule_table(model), "status": "running",
         })
         self.columns = ["t"] + [t.name for t in model.types] + ["bonds", *OBSERVABLES]
         self._csv = open(self.out / "counts.csv", "w", newline="", encoding="utf-8")
         self._csv.write(",".join(self.columns) + "\n")
         self._csv.flush()
+        # reactions.csv: cumulative firings of each rule at each sample (rule names may hold
+        # spaces or commas, so it goes through the csv module).
+        self._reactions = None
+        if model.rules:
+            self._reactions = open(self.out / REACTIONS_CSV, "w", newline="", encoding="utf-8")
+            self._reactions_writer = csv.writer(self._reactions, lineterminator="\n")
+            self._reactions_writer.writerow(["t"] + [r.display_name for r in model.rules])
+            self._reactions.flush()
         self.write_json()
 
-    def row(self, t: float, counts: dict[str, int], observed: dict[str, float]) -> None:
+    def row(self, t: float, counts: dict[str, int], observed: dict[str, float], events=None) -> None:
+        """One sample: a counts.csv row, and a reactions.csv row if ``events`` (firings per rule) is given."""
+        if events is not None and self._reactions is not None:
+            self._reactions_writer.writerow([f"{round(t, 9):.12g}"] + [str(int(n)) for n in events])
+            self._reactions.flush()
         values = [f"{round(t, 9):.12g}"] + [str(counts[n]) for n in self.columns[1:-len(OBSERVABLES)]]
         values += [_fmt(observed[k]) for k in OBSERVABLES]
         self._csv.write(",".join(values) + "\n")
@@ -78,4 +145,6 @@ class RunRecorder:
 
     def close(self, **extra) -> None:
         self._csv.close()
+        if self._reactions is not None:
+            self._reactions.close()
         self.write_json(**extra)

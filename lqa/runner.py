@@ -100,7 +100,7 @@ def run(model: Model, opts: RunOptions) -> dict:
             if sim.steps % steps_per_sample == 0:
                 counts = sim.counts()
                 obs = sim.observe()
-                rec.row(sim.t, counts, obs)
+                rec.row(sim.t, counts, obs, sim.events)
                 ts.append(sim.t)
                 enclosed.append(obs["enclosed"])
                 progress.update(sim.t, counts)

@@ -35,6 +35,9 @@ __all__ = [
     "run_stats",
     "format_p",
     "format_stats",
+    "jsonable",
+    "parse_roles",
+    "undefined_reason",
 ]
 
 ROLES = ("substrate", "link", "catalyst", "other")
@@ -56,6 +59,7 @@ class Run:
     types: list[str]
     roles: dict[str, str]
     meta: dict[str, Any] = field(default_factory=dict)
+    reactions: dict[str, np.ndarray] = field(default_factory=dict)  # reactions.csv: t and firings per rule
 
     @property
     def t(self) -> np.ndarray:
@@ -64,6 +68,46 @@ class Run:
     @property
     def name(self) -> str:
         return self.path.name
+
+    @property
+    def title(self) -> str:
+        """The model's title (run.json), else its file's stem, else the run folder's name."""
+        title = self.meta.get("title")
+        if isinstance(title, str) and title.strip():
+            return title.strip()
+        model = self.meta.get("model")
+        if isinstance(model, str) and model and not model.startswith("<"):
+            return Path(model).stem
+        return self.name
+
+    @property
+    def rule_names(self) -> list[str]:
+        """Rules in reactions.csv order (empty for runs written before it existed)."""
+        return [c for c in self.reactions if c != "t"]
+
+    def varies(self, name: str) -> bool:
+        """Whether a column takes more than one finite value."""
+        v = self.columns.get(name)
+        if v is None:
+            return False
+        v = v[np.isfinite(v)]
+        return len(v) > 1 and bool(np.ptp(v) > 0)
+
+    def stoichiometry(self, sub: str, link: str) -> float | None:
+        """Substrate used per link made, from run.json's rules: 2 for ``K + 2S -> K + L``.
+
+        None when run.json lists rules but none turns ``sub`` into ``link``; 2 (the
+        paper's rule) for older runs whose run.json has no rule table.
+        """
+        rules = self.meta.get("rules")
+        if not isinstance(rules, list):
+            return 2.0
+        for r in rules:
+            change = r.get("change", {}) if isinstance(r, dict) else {}
+            ds, dl = change.get(sub, 0), change.get(link, 0)
+            if ds < 0 < dl or dl < 0 < ds:
+                return abs(ds / dl)
+        return None
 
     def column_for(self, role: str) -> str | None:
         """Name of the first type column with this role, or None."""
@@ -114,6 +158,11 @@ def _type_columns(header: list[str]) -> list[str]:
 
 
 def _guess_roles(types: list[str], labels: dict[str, str]) -> dict[str, str]:
+    """Roles for a folder without run.json roles: by the paper's letters (S, L, K) or a label's word only.
+
+    Never by position: a model whose types are named otherwise gets no roles
+    (give them with ``--roles``).
+    """
     roles = {name: "other" for name in types}
     hints = {"substrate": ("S", "substrate"), "link": ("L", "link"), "catalyst": ("K", "catalyst")}
     for role, (short, word) in hints.items():
@@ -122,20 +171,47 @@ def _guess_roles(types: list[str], labels: dict[str, str]) -> dict[str, str]:
             if roles[name] == "other" and (name == short or word in text):
                 roles[name] = role
                 break
-    # Models that name their types otherwise still follow the paper's order:
-    # substrate, link, catalyst are the first three type columns.
-    for role in ("substrate", "link", "catalyst"):
-        if role in roles.values():
-            continue
-        for name in types[:3]:
-            if roles[name] == "other":
-                roles[name] = role
-                break
     return roles
 
 
-def load_run(dir: Path | str) -> Run:
-    """Read ``counts.csv`` and ``run.json`` (optional) from a run folder.
+def parse_roles(text: str) -> dict[str, str]:
+    """``S=substrate,L=link`` as a dict; ValueError naming what is wrong.
+
+    >>> parse_roles("S=substrate, L=link")
+    {'S': 'substrate', 'L': 'link'}
+    """
+    out: dict[str, str] = {}
+    for item in (x.strip() for x in text.split(",")):
+        if not item:
+            continue
+        name, eq, role = (x.strip() for x in item.partition("="))
+        if not eq or not name or not role:
+            raise ValueError(f"'{item}': write TYPE=ROLE, e.g. S=substrate")
+        if role not in ROLES:
+            raise ValueError(f"'{role}' is not a role; the roles are {', '.join(ROLES)}")
+        out[name] = role
+    return out
+
+
+def _read_reactions(path: Path) -> dict[str, np.ndarray]:
+    if not path.is_file():
+        return {}
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = [r for r in csv.reader(fh) if r]
+    if not rows or rows[0][0] != "t":
+        return {}
+    data = np.array([[_float(c) for c in r[: len(rows[0])]] for r in rows[1:]
+                     if len(r) >= len(rows[0])], dtype=float).reshape(-1, len(rows[0]))
+    return {h: data[:, j].copy() for j, h in enumerate(rows[0])}
+
+
+def load_run(dir: Path | str, roles: dict[str, str] | None = None) -> Run:
+    """Read ``counts.csv``, ``reactions.csv`` and ``run.json`` (both optional) from a run folder.
+
+    Roles come from run.json (what the model's structure implies, see
+    :func:`lqa.record.infer_roles`), else from the paper's letters; ``roles``
+    (``{type: role}``) overrides both, and names a type the run does not have
+    at the cost of a ValueError.
 
     >>> import tempfile, pathlib
     >>> d = pathlib.Path(tempfile.mkdtemp())
@@ -145,6 +221,7 @@ def load_run(dir: Path | str) -> Run:
     (['S', 'L', 'K'], 'link', [10.0, 8.0])
     """
     d = Path(dir)
+    override = roles
     columns = _read_counts(d / "counts.csv")
     header = list(columns)
     types = _type_columns(header)
@@ -171,11 +248,20 @@ def load_run(dir: Path | str) -> Run:
             role = entry.get("role")
             if role in ROLES:
                 roles[col] = role
-        if not any(r in roles.values() for r in ("substrate", "link", "catalyst")):
-            roles = None  # the "types" list had no usable roles: guess as usual
+        if not any("role" in e for e in declared if isinstance(e, dict)):
+            roles = None  # a "types" list without roles at all: guess from names and labels
     if roles is None:
         roles = _guess_roles(types, labels)
-    return Run(path=d, columns=columns, types=types, roles=roles, meta=meta)
+    if override:
+        unknown = [n for n in override if n not in roles]
+        if unknown:
+            raise ValueError(f"--roles names {', '.join(unknown)}, not a type of this run "
+                             f"(its types are {', '.join(types) or 'none'})")
+        for role in set(override.values()) - {"other"}:
+            roles = {n: ("other" if r == role else r) for n, r in roles.items()}  # one type per role
+        roles.update(override)
+    return Run(path=d, columns=columns, types=types, roles=roles, meta=meta,
+               reactions=_read_reactions(d / "reactions.csv"))
 
 
 # ---- special functions ---------------------------------------------------
@@ -320,11 +406,11 @@ def _slope(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.dot(dx, y - y.mean()) / np.dot(dx, dx))
 
 
-def conservation(t: np.ndarray, s: np.ndarray, l: np.ndarray, window: float = 20.0) -> dict:
-    """The check dS = -2 dL between successive samples and on smoothed rates.
+def conservation(t: np.ndarray, s: np.ndarray, l: np.ndarray, window: float = 20.0, ratio: float = 2.0) -> dict:
+    """The check dS = -ratio dL (2 for ``K + 2S -> K + L``) between successive samples and on smoothed rates.
 
-    ``slope`` is the least-squares slope of dS on dL (expect -2), ``max_residual``
-    is max |dS + 2 dL| over samples (expect 0), ``rate_slope`` the same slope on
+    ``slope`` is the least-squares slope of dS on dL (expect -ratio), ``max_residual``
+    is max |dS + ratio dL| over samples (expect 0), ``rate_slope`` the same slope on
     the ``window``-smoothed rates.
 
     >>> c = conservation(np.arange(4.0), np.array([10, 8, 4, 6.0]), np.array([0, 1, 3, 2.0]))
@@ -332,7 +418,7 @@ def conservation(t: np.ndarray, s: np.ndarray, l: np.ndarray, window: float = 20
     (-2.0, 0.0)
     """
     ds, dl = np.diff(np.asarray(s, float)), np.diff(np.asarray(l, float))
-    resid = np.abs(ds + 2 * dl)
+    resid = np.abs(ds + ratio * dl)
     resid = resid[np.isfinite(resid)]
     _, rs = moving_rate(t, s, window)
     _, rl = moving_rate(t, l, window)
@@ -341,6 +427,7 @@ def conservation(t: np.ndarray, s: np.ndarray, l: np.ndarray, window: float = 20
         "max_residual": float(resid.max()) if len(resid) else math.nan,
         "rate_slope": _slope(rl, rs),
         "steps": int(len(ds)),
+        "ratio": float(ratio),
     }
 
 
@@ -349,24 +436,48 @@ def _pair_key(a: str, b: str) -> str:
     return f"{a}~{b}"
 
 
-def single_run_stats(run: Run, window: float = 20.0) -> dict:
-    """All statistics for one loaded run (see :func:`run_stats`)."""
+def undefined_reason(names: tuple[str, str], x: np.ndarray, y: np.ndarray) -> str | None:
+    """Why Pearson's r of two series is undefined, or None if it is defined.
+
+    >>> undefined_reason(("X", "K"), np.array([1.0, 2, 3]), np.ones(3))
+    'K is constant'
+    >>> undefined_reason(("X", "Y"), np.array([1.0, 2]), np.array([2.0, 1]))
+    'only 2 samples (3 needed)'
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 3:
+        return f"only {int(ok.sum())} sample{'s' if ok.sum() != 1 else ''} (3 needed)"
+    flat = [n for n, v in zip(names, (x[ok], y[ok])) if np.ptp(v) == 0]
+    if len(flat) == 2:
+        return f"{flat[0]} and {flat[1]} are constant"
+    if flat:
+        return f"{flat[0]} is constant"
+    return None
+
+
+def single_run_stats(run: Run, window: float = 20.0, types: list[str] | None = None) -> dict:
+    """All statistics for one loaded run (see :func:`run_stats`); ``types`` limits them to those type columns."""
     cols = run.columns
     t = run.t
     n = len(t)
     duration = float(t[-1] - t[0]) if n else 0.0
-    count_cols = [c for c in cols if c != "t"]
+    chosen = list(run.types) if types is None else [c for c in types if c in run.types]
+    count_cols = [c for c in cols if c != "t" and (c not in run.types or c in chosen)]
     out: dict[str, Any] = {
         "dir": str(run.path),
         "name": run.name,
+        "title": run.title,
         "samples": n,
         "t_end": float(t[-1]) if n else math.nan,
         "duration": duration,
-        "types": list(run.types),
-        "roles": dict(run.roles),
+        "types": chosen,
+        "roles": {c: run.roles.get(c, "other") for c in chosen},
         "columns": {},
         "pearson": {},
         "conservation": None,
+        "conservation_note": None,
+        "events": {},
         "closure": None,
         "closure_json": None,
     }
@@ -379,22 +490,35 @@ def single_run_stats(run: Run, window: float = 20.0) -> dict:
             "max": float(v.max()) if len(v) else math.nan,
         }
 
+    # Correlations between the chosen types, and bonds if the model ever made one.
+    group = chosen + (["bonds"] if "bonds" in cols and np.nanmax(np.r_[cols["bonds"], 0]) > 0 else [])
+    for i, a in enumerate(group):
+        for b in group[i + 1:]:
+            why = undefined_reason((a, b), cols[a], cols[b])
+            r, p = (None, None) if why else pearson(cols[a], cols[b])
+            out["pearson"][_pair_key(a, b)] = {"a": a, "b": b, "r": r, "p": p, "undefined": why}
+
     sub, link = run.column_for("substrate"), run.column_for("link")
-    main_cols = [c for c in (sub, link, "bonds" if "bonds" in cols else None) if c is not None]
-    pairs: list[tuple[str, str]] = []
-    for group in (main_cols, run.types):
-        for i, a in enumerate(group):
-            for b in group[i + 1 :]:
-                if (a, b) not in pairs and (b, a) not in pairs:
-                    pairs.append((a, b))
-    for a, b in pairs:
-        r, p = pearson(cols[a], cols[b])
-        out["pearson"][_pair_key(a, b)] = {"a": a, "b": b, "r": r, "p": p}
+    if sub in chosen and link in chosen:
+        ratio = run.stoichiometry(sub, link)
+        if ratio is None:
+            out["conservation_note"] = f"no rule turns {sub} into {link}: the check d{sub} = -k d{link} is skipped"
+        else:
+            out["conservation"] = {"s": sub, "l": link, **conservation(t, cols[sub], cols[link], window, ratio)}
 
-    if sub is not None and link is not None:
-        out["conservation"] = {"s": sub, "l": link, **conservation(t, cols[sub], cols[link], window)}
+    totals = run.meta.get("events") if isinstance(run.meta.get("events"), dict) else {}
+    names = run.rule_names or list(totals)
+    for name in names:
+        series = run.reactions.get(name)
+        total = totals.get(name, series[-1] if series is not None and len(series) else None)
+        if total is None:
+            continue
+        span = float(run.reactions["t"][-1] - run.reactions["t"][0]) if series is not None and len(series) > 1 \
+            else float(run.meta.get("t_end") or duration)
+        out["events"][name] = {"total": int(total), "rate": float(total) / span if span > 0 else math.nan}
 
-    if "enclosed" in cols and n:
+    bonded = any(c in cols and np.nanmax(np.r_[cols[c], 0]) > 0 for c in ("bonds", "rings", "enclosed"))
+    if "enclosed" in cols and n and (bonded or run.column_for("link")):
         start = 100.0 if t[-1] > 100.0 else 0.0
         out["closure"] = closure_summary(t, cols["enclosed"], start=start)
     if "closure" in run.meta:
@@ -417,7 +541,8 @@ def _aggregate(runs: list[dict]) -> dict[str, dict]:
     keys: list[str] = []
     flats = []
     for r in runs:
-        f = _flatten({k: r[k] for k in ("samples", "duration", "columns", "pearson", "conservation", "closure", "closure_json")})
+        f = _flatten({k: r.get(k) for k in ("samples", "duration", "columns", "pearson", "conservation", "events",
+                                             "closure", "closure_json")})
         flats.append(f)
         keys.extend(k for k in f if k not in keys)
     agg: dict[str, dict] = {}
@@ -432,13 +557,17 @@ def _aggregate(runs: list[dict]) -> dict[str, dict]:
     return agg
 
 
-def run_stats(dirs: list[Path] | list[str], window: float = 20.0) -> dict:
+def run_stats(dirs: list[Path] | list[str], window: float = 20.0, types: list[str] | None = None,
+              roles: dict[str, str] | None = None) -> dict:
     """Statistics of one or more run folders.
 
     Returns ``{"window", "runs": [per-run dict], "aggregate": {dotted key: {mean, std, n}}}``.
     Each run dict holds ``columns`` (mean, std, min, max of every count column),
     ``pearson`` (``"A~B": {a, b, r, p}`` for each pair of substrate, link, bonds
-    and of type columns), ``conservation`` (dS = -2 dL check, or None),
+    of type columns and bonds; ``r`` and ``p`` are None and ``undefined`` says why when
+    r is undefined), ``conservation`` (dS = -k dL check for a substrate and a link,
+    k from the rule that turns one into the other, or None), ``events`` (each
+    rule's firings: ``total`` and mean ``rate`` per second),
     ``closure`` (:func:`lqa.observe.closure_summary` with start = 100 s if the run
     is longer, or None without an ``enclosed`` column) and ``closure_json`` (run.json's
     "closure"). ``aggregate`` is filled only for two or more runs.
@@ -450,7 +579,7 @@ def run_stats(dirs: list[Path] | list[str], window: float = 20.0) -> dict:
     >>> s["runs"][0]["pearson"]["S~L"]["r"], s["runs"][0]["conservation"]["slope"]
     (-1.0, -2.0)
     """
-    runs = [single_run_stats(load_run(Path(d)), window) for d in dirs]
+    runs = [single_run_stats(load_run(Path(d), roles=roles), window, types) for d in dirs]
     return {
         "window": float(window),
         "runs": runs,
@@ -483,7 +612,7 @@ def _num(v: Any, digits: int = 3) -> str:
         return str(int(v))
     if isinstance(v, (float, np.floating)):
         if math.isnan(v):
-            return "nan"
+            return "-"
         if v != 0 and (abs(v) >= 1e6 or abs(v) < 10 ** (-digits)):
             return f"{v:.{digits}e}"
         return f"{v:.{digits}f}"
@@ -503,35 +632,69 @@ def _table(header: list[str], rows: list[list[str]], align: str = "", indent: st
 
 
 def _format_run(r: dict) -> list[str]:
-    lines = [f"run {r['name']}  ({r['dir']})",
+    title = r.get("title") or r["name"]
+    lines = [f"run {r['name']}: {title}  ({r['dir']})" if title != r["name"] else f"run {r['name']}  ({r['dir']})",
              f"  samples {r['samples']}, t_end {_num(r['t_end'], 1)} s"]
     role_of = r["roles"]
     rows = []
     for c, s in r["columns"].items():
-        rows.append([c, role_of.get(c, ""), _num(s["mean"]), _num(s["std"]), _num(s["min"]), _num(s["max"])])
+        role = role_of.get(c, "")
+        rows.append([c, "" if role == "other" else role, _num(s["mean"]), _num(s["std"]), _num(s["min"]),
+                     _num(s["max"])])
     lines += _table(["column", "role", "mean", "std", "min", "max"], rows, "llrrrr")
     if r["pearson"]:
         lines.append("  correlations:")
         for v in r["pearson"].values():
-            rr = "nan" if math.isnan(v["r"]) else f"{v['r']:.3f}"
-            lines.append(f"    r({v['a']}, {v['b']}) = {rr} ({format_p(v['p'])})")
+            if v.get("undefined") or v["r"] is None or math.isnan(v["r"]):
+                lines.append(f"    r({v['a']}, {v['b']}) undefined: {v.get('undefined') or 'no variation'}")
+            else:
+                lines.append(f"    r({v['a']}, {v['b']}) = {v['r']:.3f} ({format_p(v['p'])})")
+    if r.get("events"):
+        lines.append("  reactions (firings in the run, mean per second):")
+        rows = [[name, str(e["total"]), _num(e["rate"])] for name, e in r["events"].items()]
+        lines += _table(["rule", "total", "per s"], rows, "lrr", indent="    ")
     c = r["conservation"]
     if c:
-        s, l = c["s"], c["l"]
-        lines.append(f"  d{s} = -2 d{l} check: slope d{s}/d{l} = {_num(c['slope'])} (expect -2), "
-                     f"max |d{s} + 2 d{l}| = {_num(c['max_residual'])}, "
-                     f"smoothed-rate slope = {_num(c['rate_slope'])}")
+        s, l, k = c["s"], c["l"], c.get("ratio", 2.0)
+        if math.isnan(c["slope"]):
+            lines.append(f"  d{s} = -{k:g} d{l} check: undefined: {l} does not change between samples")
+        else:
+            lines.append(f"  d{s} = -{k:g} d{l} check: slope d{s}/d{l} = {_num(c['slope'])} (expect -{k:g}), "
+                         f"max |d{s} + {k:g} d{l}| = {_num(c['max_residual'])}, "
+                         f"smoothed-rate slope = {_num(c['rate_slope'])}")
+    if r.get("conservation_note"):
+        lines.append(f"  {r['conservation_note']}")
     cl = r["closure"]
     if cl:
+        first = cl["first_closure"]
+        first_text = "never" if first is None or math.isnan(first) else f"{_num(first, 2)} s"
+        repair = cl["mean_repair_time"]
+        repair_text = "" if repair is None or math.isnan(repair) else f", mean repair time {_num(repair, 2)} s"
         lines.append(f"  closure (from t >= {_num(cl['start'], 0)} s): first closure "
-                     f"{_num(cl['first_closure'], 2)} s, enclosed fraction {_num(cl['enclosed_fraction'])}, "
-                     f"breaks {cl['breaks']}, repairs {len(cl['repair_times'])}, "
-                     f"mean repair time {_num(cl['mean_repair_time'], 2)} s")
-    if r["closure_json"] is not None:
+                     f"{first_text}, enclosed fraction {_num(cl['enclosed_fraction'])}, "
+                     f"breaks {cl['breaks']}, repairs {len(cl['repair_times'])}{repair_text}")
+    if r["closure_json"] is not None and cl:
         cj = r["closure_json"]
         text = ", ".join(f"{k} {_num(v)}" for k, v in cj.items()) if isinstance(cj, dict) else str(cj)
         lines.append(f"  run.json closure: {text}")
     return lines
+
+
+def jsonable(x: Any) -> Any:
+    """``x`` with every nan or infinity replaced by None, so ``json.dumps`` writes valid JSON.
+
+    >>> jsonable({"r": float("nan"), "xs": [1.0, float("inf")]})
+    {'r': None, 'xs': [1.0, None]}
+    """
+    if isinstance(x, dict):
+        return {k: jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
 
 
 # Bookkeeping the report leaves out of the cross-run table (still in the dict).

@@ -76,7 +76,11 @@ def test_plot_run_without_run_json_and_odd_names(tmp_path: Path):
     d.mkdir()
     rows = ["t,sub_a,link^b,cat,bonds,ke,extra"] + [f"{i},{10 - i},{i},1,{i // 2},0,{i}" for i in range(8)]
     (d / "counts.csv").write_text("\n".join(rows) + "\n")
-    assert len(plot_run(d)) == 3
+    notes: list[str] = []
+    # No run.json and names that are not the paper's letters: no roles, so no phase plot, and a note says why.
+    assert [p.name for p in plot_run(d, notes=notes)] == ["counts.png", "rates.png"]
+    assert "--roles TYPE=substrate" in notes[0]
+    assert [p.name for p in plot_run(d, roles={"sub_a": "substrate"})] == ["counts.png", "rates.png", "phase.png"]
 
 
 def test_phase_field_means_next_step():

@@ -152,9 +152,14 @@ def test_load_run_roles_from_json_and_guessed(tmp_path: Path):
     assert r.roles == {"food": "substrate", "chain": "link", "enzyme": "catalyst"}
     assert r.meta["seed"] == 3 and "extra" in r.columns and "rings" not in r.columns
     assert r.get("link").tolist() == [0.0, 1.0, 2.0]
-    # Without run.json: guessed by position for unhelpful names.
+    # Without run.json, names that are not the paper's letters get no roles (never guessed by position) ...
     r2 = load_run(write_run(tmp_path / "b", cols))
-    assert r2.roles == {"food": "substrate", "chain": "link", "enzyme": "catalyst"}
+    assert r2.roles == {"food": "other", "chain": "other", "enzyme": "other"}
+    # ... unless given; a role given to one type is taken from any other.
+    r2 = load_run(tmp_path / "b", roles={"food": "substrate", "chain": "link"})
+    assert r2.roles == {"food": "substrate", "chain": "link", "enzyme": "other"}
+    with pytest.raises(ValueError, match="not a type of this run"):
+        load_run(tmp_path / "b", roles={"sugar": "substrate"})
     # Names in the paper's letters, in another order, plus a fourth type.
     cols3 = {"t": np.arange(2.0), "K": np.ones(2), "X": np.ones(2), "L": np.ones(2), "S": np.ones(2),
              "bonds": np.zeros(2)}
@@ -189,7 +194,8 @@ def test_run_stats_single(tmp_path: Path):
     ref_r, _ = pearson(c["L"], c["bonds"])
     assert r["pearson"]["L~bonds"]["r"] == pytest.approx(ref_r)
     assert {"S~L", "S~bonds", "L~bonds", "S~K", "L~K"} <= set(r["pearson"])
-    assert math.isnan(r["pearson"]["S~K"]["r"])  # the catalyst count never changes
+    assert r["pearson"]["S~K"]["r"] is None  # the catalyst count never changes
+    assert r["pearson"]["S~K"]["undefined"] == "K is constant"
     assert r["conservation"]["slope"] == pytest.approx(-2.0)
     assert r["conservation"]["max_residual"] == 0.0
     cl = r["closure"]
@@ -209,7 +215,7 @@ def test_run_stats_short_and_old_runs(tmp_path: Path):
     s = run_stats([write_run(tmp_path / "old", old)])
     r = s["runs"][0]
     assert r["closure"] is None
-    assert math.isnan(r["pearson"]["S~L"]["r"])  # two samples: no test
+    assert r["pearson"]["S~L"]["undefined"] == "only 2 samples (3 needed)"  # two samples: no test
     assert math.isnan(r["conservation"]["slope"])  # one step: dL does not vary
     assert r["conservation"]["max_residual"] == 0.0
     format_stats(s)  # must not crash on nan
@@ -240,8 +246,8 @@ def test_run_stats_aggregates_runs(tmp_path: Path):
     assert agg["closure_json.first_closure"]["mean"] == pytest.approx(41.0)
     assert agg["closure_json.first_closure"]["std"] == pytest.approx(1.0)
     assert agg["closure.mean_repair_time"]["n"] == 3
-    # The nan r of a constant catalyst is left out, not averaged into nan.
-    assert agg["pearson.S~K.r"]["n"] == 0
+    # The undefined r of a constant catalyst is left out, not averaged into nan.
+    assert "pearson.S~K.r" not in agg
     text = format_stats(s)
     assert "across 3 runs" in text and "columns.L.mean" in text
 
