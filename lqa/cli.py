@@ -60,6 +60,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default=None, help="output folder (default runs/MODEL-NAME)")
     r.add_argument("--snapshot", metavar="FILE.png", help="draw the final state to a PNG")
     r.add_argument("--movie", metavar="FILE.gif", help="record a movie (.gif, or .mp4 where ffmpeg exists)")
+    r.add_argument("--trajectory", metavar="FILE.gsd",
+                   help="write positions, orientations, types and bonds at every sample to a GSD file "
+                        "(HOOMD-blue's format, read by OVITO, freud, MDAnalysis)")
     r.add_argument("--frame-every", type=_positive(float), default=0.5, help="seconds between movie frames (default 0.5)")
     r.add_argument("--max-move", type=_max_move, default="auto", metavar="R",
                    help="sub-step when a body would move more than R times the smallest radius in one step; "
@@ -130,7 +133,8 @@ def cmd_run(args) -> int:
     except ModelErrors as err:
         print(err.render(), file=sys.stderr)
         return 1
-    for target, exts in ((args.snapshot, (".png", ".jpg", ".jpeg")), (args.movie, (".gif", ".mp4"))):
+    for target, exts in ((args.snapshot, (".png", ".jpg", ".jpeg")), (args.movie, (".gif", ".mp4")),
+                         (args.trajectory, (".gsd",))):
         if target and Path(target).suffix.lower() not in exts:
             print(f"lqa run: {target}: expected a file ending in {' or '.join(exts)}", file=sys.stderr)
             return 2
@@ -144,7 +148,8 @@ def cmd_run(args) -> int:
 
     out = args.out or str(Path("runs") / Path(args.model).stem)
     opts = RunOptions(time=args.time, seed=args.seed, dt=args.dt, every=args.every, out=out,
-                      snapshot=args.snapshot, movie=args.movie, frame_every=args.frame_every, quiet=args.quiet,
+                      snapshot=args.snapshot, movie=args.movie, trajectory=args.trajectory,
+                      frame_every=args.frame_every, quiet=args.quiet,
                       max_move=args.max_move, iterations=args.iterations, threads=args.threads)
     summary = run(model, opts)
     counts = " ".join(f"{k}={v}" for k, v in summary["counts"].items())

@@ -22,6 +22,7 @@ class Frame:
 
     ``kinds[i]`` is the index of body i's type in ``Model.types`` (declaration
     order); ``bonds`` is an (M, 2) array of row indices into ``positions``.
+    Rows are renumbered from frame to frame; ``ids`` (where given) are not.
     """
 
     t: float
@@ -29,6 +30,7 @@ class Frame:
     angles: np.ndarray  # (N,) float, radians
     kinds: np.ndarray  # (N,) int
     bonds: np.ndarray  # (M, 2) int
+    ids: np.ndarray | None = None  # (N,) int: each body's identity over its life, if the engine has one
 
     @property
     def n(self) -> int:

@@ -38,6 +38,7 @@ class RunOptions:
     iterations: int | None = None
     threads: int = 1
     strict: bool = True  # an invariant that fails ends the run
+    trajectory: str | None = None  # a GSD file: one frame per sample (lqa.trajectory)
 
 
 class Progress:
@@ -91,6 +92,11 @@ def run(model: Model, opts: RunOptions) -> dict:
         painter = Painter(model)
         if opts.movie:
             movie = MovieWriter(opts.movie, painter)
+    trajectory = None
+    if opts.trajectory:
+        from lqa.trajectory import TrajectoryWriter  # gsd is loaded only when a trajectory is asked for
+
+        trajectory = TrajectoryWriter(opts.trajectory, model)
     progress = Progress(opts.time, enabled=not opts.quiet and sys.stderr.isatty())
     ts: list[float] = []
     enclosed: list[float] = []
@@ -101,6 +107,8 @@ def run(model: Model, opts: RunOptions) -> dict:
                 counts = sim.counts()
                 obs = sim.observe()
                 rec.row(sim.t, counts, obs, sim.events)
+                if trajectory is not None:
+                    trajectory.write(sim.frame(), sim.steps)
                 ts.append(sim.t)
                 enclosed.append(obs["enclosed"])
                 progress.update(sim.t, counts)
@@ -122,6 +130,8 @@ def run(model: Model, opts: RunOptions) -> dict:
         progress.done()
         if movie is not None:
             movie.close()
+        if trajectory is not None:
+            trajectory.close()
     if painter is not None and opts.snapshot:
         from lqa.draw import save_snapshot
 

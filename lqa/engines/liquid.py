@@ -845,7 +845,8 @@ class LiquidEngine(Engine):
         ang = np.array([p.body.angle for p in parts], dtype=float)
         kinds = np.array([p.kind for p in parts], dtype=np.int64)
         bonds = [(index[p], index[q]) for p in parts for q in p.bonds if index[p] < index[q]]
-        return Frame(self.t, pos, ang, kinds, np.array(bonds, dtype=np.int64).reshape(-1, 2))
+        ids = np.array([p.uid for p in parts], dtype=np.int64)
+        return Frame(self.t, pos, ang, kinds, np.array(bonds, dtype=np.int64).reshape(-1, 2), ids)
 
     def total_mass(self) -> float:
         return float(sum(p.body.mass for p in self._particles.values()))
