@@ -64,11 +64,14 @@ def _same_mass(a: tuple[float, dict], b: tuple[float, dict]) -> bool:
 
 def check(model: Model) -> list[LqaError]:
     """Every problem of a parsed model, in no particular order (callers sort by line)."""
+    from lqa.open import check_open
+
     errors: list[LqaError] = []
     errors += _check_world(model)
     errors += _check_types(model)
     errors += _check_placements(model)
     errors += _check_rules(model)
+    errors += check_open(model)
     return errors
 
 
@@ -198,12 +201,15 @@ def _check_rules(model: Model) -> list[LqaError]:
             errs.append(LqaError(f"{r.label} is spontaneous (one reactant, no '+') and needs a rate",
                                  r.span, f"add '@ RATE' in events per second, e.g. '{r.text()} @ 0.1'"))
         errs += _check_chains(r, types)
-        if not unknown:
+        if not unknown and not r.is_open:  # open rules (lqa.open) may create or destroy mass
             left, right = mass_of(r.reactants, masses), mass_of(r.products, masses)
             if not _same_mass(left, right):
+                from lqa.open import mass_hint
+
                 sym = " for every n" if left[1] or right[1] else ""
                 errs.append(LqaError(f"{r.label} does not conserve mass{sym}: the reactants weigh "
-                                     f"{format_mass(*left)} but the products weigh {format_mass(*right)}", r.span))
+                                     f"{format_mass(*left)} but the products weigh {format_mass(*right)}", r.span,
+                                     mass_hint(model, r)))
     return errs
 
 

@@ -124,6 +124,11 @@ def cmd_check(args) -> int:
             continue
         bodies = sum(p.count for p in m.placements)
         print(f"{path}: ok ({len(m.types)} types, {bodies} bodies, {len(m.rules)} rules)")
+        from lqa.open import open_rules_summary
+
+        opened = open_rules_summary(m)
+        if opened:
+            print(f"{path}: {opened}")
     return status
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from lqa.model import Model, Rule
+from lqa.model import Model, Region, Rule, arena_region
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,17 @@ class SpontaneousPlan:
 
 
 @dataclass(frozen=True)
+class SourcePlan:
+    """``0 -> A @ k [in REGION]``: zero-order, k per unit area per second; each firing makes ``create``."""
+
+    rule: Rule
+    index: int
+    rate: float  # per unit area per second
+    create: tuple[int, ...]  # kinds of the bodies one firing makes, each at its own random free spot
+    region: Region  # where (the whole arena unless the rule says 'in ...')
+
+
+@dataclass(frozen=True)
 class Plan:
     contact: tuple[ContactPlan, ...] = ()
     bonds: tuple[BondPlan, ...] = ()
@@ -72,6 +83,7 @@ class Plan:
     hub_rules: dict[int, tuple[ContactPlan, ...]] = field(default_factory=dict)
     bond_rules: dict[int, BondPlan] = field(default_factory=dict)
     spontaneous_by_kind: dict[int, tuple[SpontaneousPlan, ...]] = field(default_factory=dict)
+    sources: tuple[SourcePlan, ...] = ()
 
     @property
     def watched_pairs(self) -> set[tuple[int, int]]:
@@ -107,7 +119,7 @@ def transform_for(rule: Rule, kinds: dict[str, int]) -> Transform:
 def compile_rules(model: Model) -> Plan:
     """Plans for every rule of a checked model."""
     kinds = {t.name: i for i, t in enumerate(model.types)}
-    contact, bonds, spont = [], [], []
+    contact, bonds, spont, sources = [], [], [], []
     for i, r in enumerate(model.rules):
         if r.is_bonding:
             min_ring, min_angle = 0, 0.0
@@ -119,6 +131,9 @@ def compile_rules(model: Model) -> Plan:
             bonds.append(BondPlan(r, i, kinds[r.products[0].type], min_ring, r.rate, min_angle))
         elif r.is_spontaneous:
             spont.append(SpontaneousPlan(r, i, kinds[r.reactants[0].type], float(r.rate), transform_for(r, kinds)))
+        elif r.is_source:
+            create = tuple(kinds[t.type] for t in r.products for _ in range(t.count))
+            sources.append(SourcePlan(r, i, float(r.rate), create, r.region or arena_region(model.world)))
         else:
             tr = transform_for(r, kinds)
             need: dict[int, int] = {}
@@ -134,4 +149,4 @@ def compile_rules(model: Model) -> Plan:
     bond_rules = {}
     for b in bonds:
         bond_rules.setdefault(b.kind, b)  # the first bonding rule of a kind governs it
-    return Plan(tuple(contact), tuple(bonds), tuple(spont), hub_rules, bond_rules, by_kind)
+    return Plan(tuple(contact), tuple(bonds), tuple(spont), hub_rules, bond_rules, by_kind, tuple(sources))

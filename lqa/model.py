@@ -135,6 +135,73 @@ class Placement:
     type_span: Span = NO_SPAN
 
 
+# ---- Regions: parts of the arena ----------------------------------------
+@dataclass(frozen=True)
+class Region:
+    """A part of the arena: ``disc R at (x, y)`` or ``box W x H at (x, y)``.
+
+    Sources create bodies in a region and rules can be limited to one
+    (``0 -> A @ 0.1 in disc 5 at (0, 0)``); placements and geometry may use it too.
+
+    >>> r = Region("disc", (1.0, 0.0), radius=2.0)
+    >>> round(r.area, 4), r.contains(2.5, 0.0), r.contains(2.5, 0.0, margin=1.0), str(r)
+    (12.5664, True, False, 'disc 2 at (1, 0)')
+    >>> Region("box", size=(4.0, 2.0)).bounds
+    (-2.0, -1.0, 2.0, 1.0)
+    """
+
+    kind: str  # "disc" or "box"
+    center: tuple[float, float] = (0.0, 0.0)
+    radius: float = 0.0  # disc
+    size: tuple[float, float] = (0.0, 0.0)  # box: width x height
+    span: Span = NO_SPAN
+
+    @property
+    def area(self) -> float:
+        return math.pi * self.radius**2 if self.kind == "disc" else self.size[0] * self.size[1]
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """``(xmin, ymin, xmax, ymax)`` of the smallest box holding the region."""
+        cx, cy = self.center
+        hw, hh = (self.radius, self.radius) if self.kind == "disc" else (self.size[0] / 2, self.size[1] / 2)
+        return (cx - hw, cy - hh, cx + hw, cy + hh)
+
+    def contains(self, x, y, margin: float = 0.0):
+        """Is (x, y) inside, with a disc of radius ``margin`` around it inside too? (Arrays work.)"""
+        cx, cy = self.center
+        if self.kind == "disc":
+            return (x - cx) ** 2 + (y - cy) ** 2 <= (self.radius - margin) ** 2
+        return (abs(x - cx) <= self.size[0] / 2 - margin) & (abs(y - cy) <= self.size[1] / 2 - margin)
+
+    def sample(self, rng, n: int, margin: float = 0.0):
+        """``n`` points uniform over the region shrunk by ``margin``, as two arrays (xs, ys)."""
+        import numpy as np  # only where a region is sampled: the model itself needs no numpy
+
+        cx, cy = self.center
+        if self.kind == "disc":
+            rad = max(self.radius - margin, 0.0) * np.sqrt(rng.random(n))
+            ang = rng.uniform(0.0, 2 * math.pi, n)
+            return cx + rad * np.cos(ang), cy + rad * np.sin(ang)
+        hw, hh = max(self.size[0] / 2 - margin, 0.0), max(self.size[1] / 2 - margin, 0.0)
+        return cx + rng.uniform(-hw, hw, n), cy + rng.uniform(-hh, hh, n)
+
+    def __str__(self) -> str:
+        at = f" at ({self.center[0]:g}, {self.center[1]:g})"
+        if self.kind == "disc":
+            return f"disc {self.radius:g}{at}"
+        return f"box {self.size[0]:g} x {self.size[1]:g}{at}"
+
+
+def arena_region(world: "World") -> Region:
+    """The whole arena as a box region.
+
+    >>> arena_region(World(size=(30.0, 20.0))).area
+    600.0
+    """
+    return Region("box", (0.0, 0.0), size=world.size)
+
+
 # ---- Reaction rules R --------------------------------------------------
 @dataclass(frozen=True)
 class Linear:
@@ -206,6 +273,9 @@ class Rule:
     guards: tuple[Guard, ...] = ()
     span: Span = NO_SPAN
     rate_span: Span | None = None
+    open: bool = False  # marked 'open': the model says this rule may create or destroy mass
+    region: Region | None = None  # 'in REGION': a source creates there; a spontaneous rule fires only there
+    open_span: Span | None = None
 
     @property
     def display_name(self) -> str:
@@ -236,12 +306,32 @@ class Rule:
             and any(t.chain is not None for t in r) and p[0].chain is not None
         )
 
+    @property
+    def is_source(self) -> bool:
+        """``0 -> A @ k``: no reactants; new bodies appear at k per unit area per second."""
+        return not self.reactants and bool(self.products)
+
+    @property
+    def is_sink(self) -> bool:
+        """``A -> 0 @ k``: one body that vanishes at k per second."""
+        return self.is_spontaneous and not self.products
+
+    @property
+    def is_open(self) -> bool:
+        """May change the mass in the arena: marked ``open``, or with nothing (``0``) on one side."""
+        return self.open or not self.reactants or not self.products
+
     def text(self) -> str:
-        s = " + ".join(map(str, self.reactants)) + " -> " + " + ".join(map(str, self.products))
+        side = lambda terms: " + ".join(map(str, terms)) or "0"  # noqa: E731
+        s = side(self.reactants) + " -> " + side(self.products)
         if self.rate is not None:
             s += f" @ {self.rate:g}"
+        if self.region is not None:
+            s += f" in {self.region}"
         for g in self.guards:
             s += f" where {g.name} {g.op} {g.value:g}"
+        if self.open:
+            s += " open"
         return s
 
 

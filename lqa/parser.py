@@ -21,7 +21,7 @@ from pathlib import Path
 from lark import Lark, Token, Transformer, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
 
-from lqa.model import (BondSpec, Guard, Linear, Model, ParticleType, Placement, Rule, Shape, Term, World)
+from lqa.model import (BondSpec, Guard, Linear, Model, ParticleType, Placement, Region, Rule, Shape, Term, World)
 from lqa.source import LqaError, ModelErrors, Source, Span
 
 # What a user calls the grammar's terminals in messages.
@@ -198,8 +198,37 @@ class _Build(Transformer):
         return Term(count=int(count) if count is not None else 1, type=str(name), chain=chain,
                     span=_span(meta), type_span=_span(name))
 
+    @v_args(meta=True)
+    def zero_term(self, meta, items):
+        """``0``: nothing, one side of a source or a sink. Any other bare number is a slip."""
+        if int(items[0]) != 0:
+            self.errors.append(LqaError(f"'{items[0]}' is a count without a type: write '{items[0]}A' for "
+                                        f"{items[0]} bodies of A, or '0' for nothing", _span(meta)))
+        return ("zero", _span(meta))
+
     def side(self, items):
-        return tuple(items)
+        zeros = [t for t in items if isinstance(t, tuple)]
+        if zeros and len(items) > 1:
+            self.errors.append(LqaError("'0' stands for nothing and stands alone on its side of a rule", zeros[0][1]))
+        return tuple(t for t in items if not isinstance(t, tuple))
+
+    # ---- regions and open rules
+    @v_args(meta=True)
+    def region_disc(self, meta, items):
+        radius, at = items
+        return Region("disc", at if at is not None else (0.0, 0.0), radius=radius[0], span=_span(meta))
+
+    @v_args(meta=True)
+    def region_box(self, meta, items):
+        w, h, at = items
+        return Region("box", at if at is not None else (0.0, 0.0), size=(w[0], h[0]), span=_span(meta))
+
+    def in_region(self, items):
+        return ("region", items[0])
+
+    @v_args(meta=True)
+    def open_mark(self, meta, items):
+        return ("open", _span(meta))
 
     @v_args(meta=True)
     def rate(self, meta, items):
@@ -218,15 +247,23 @@ class _Build(Transformer):
         name, reactants, _arrow, products, *options = items
         rate = rate_span = None
         guards: tuple[Guard, ...] = ()
+        extra: dict = {}
         for opt in options:
             if opt[0] == "rate":
                 if rate is not None:
                     self.errors.append(LqaError("a rule has at most one rate", opt[2]))
                 rate, rate_span = opt[1], opt[2]
+            elif opt[0] == "region":
+                if "region" in extra:
+                    self.errors.append(LqaError("a rule has at most one region ('in ...')", opt[1].span))
+                extra["region"] = opt[1]
+            elif opt[0] == "open":
+                extra.update(open=True, open_span=opt[1])
             else:
                 guards += opt[1]
-        return ("rule", Rule(name=str(name) if name is not None else "", reactants=reactants, products=products,
-                             rate=rate, guards=guards, span=_span(meta), rate_span=rate_span))
+        return ("rule", Rule(name=str(name) if name is not None else "", reactants=reactants or (),
+                             products=products or (), rate=rate, guards=guards, span=_span(meta),
+                             rate_span=rate_span, **extra))
 
     def start(self, items):
         return [i for i in items if i is not None]

@@ -113,6 +113,7 @@ def run(model: Model, opts: RunOptions) -> dict:
                 enclosed.append(obs["enclosed"])
                 progress.update(sim.t, counts)
                 inv = sim.invariants
+                inv.check_mass(sim.total_mass(), sim.t)  # mass = start + in - out, open or closed
                 if opts.strict and inv.first_failure is not None:
                     status = "unstable"
                     error = f"invariant '{inv.first_failure}' failed at t = {inv.first_failure_t:g} s"
@@ -137,6 +138,7 @@ def run(model: Model, opts: RunOptions) -> dict:
 
         save_snapshot(painter, sim.frame(), opts.snapshot)
     sim.invariants.mass_end = sim.total_mass()
+    sim.invariants.check_mass(sim.invariants.mass_end, sim.t)
     summary = {
         "status": status,
         "error": error,
@@ -145,6 +147,7 @@ def run(model: Model, opts: RunOptions) -> dict:
         "wall_seconds": clock.perf_counter() - wall0,
         "counts": sim.counts(),
         "events": {r.display_name: int(n) for r, n in zip(model.rules, sim.events)},
+        **_open_summary(model, sim),
         "substeps_taken": getattr(sim, "substeps_taken", 0),
         "invariants": sim.invariants.as_dict(),
         "closure": _closure(ts, enclosed),
@@ -158,6 +161,14 @@ def _engine_options(model: Model, opts: RunOptions) -> dict:
     if getattr(model.world, "kind", "liquid") == "lattice":
         return {}
     return {"iterations": opts.iterations, "max_move": opts.max_move, "threads": opts.threads}
+
+
+def _open_summary(model: Model, sim) -> dict:
+    """For a model with sources: bodies each source could not place (no free spot), by rule."""
+    refused = getattr(sim, "refused_by_rule", None)
+    if refused is None or not any(r.is_source for r in model.rules):
+        return {}
+    return {"refused": {r.display_name: int(n) for r, n in zip(model.rules, refused) if r.is_source}}
 
 
 def _closure(ts: list[float], enclosed: list[float]) -> dict:

@@ -29,6 +29,12 @@ class Invariants:
 
     mass_start: float = 0.0
     mass_end: float = 0.0
+    # Open systems: mass_end = mass_start + mass_in - mass_out + mass_added - mass_removed.
+    mass_in: float = 0.0  # made by the chemistry's open rules: sources (0 -> A), births (X -> 2X open)
+    mass_out: float = 0.0  # taken by the chemistry's open rules: sinks (A -> 0), deaths
+    mass_added: float = 0.0  # put in from outside the chemistry: perturbations ('at T: place ...')
+    mass_removed: float = 0.0  # taken out from outside: perturbations ('at T: remove ...')
+    refused: int = 0  # bodies a source could not place: no free spot in its region
     escaped: int = 0
     nonfinite: int = 0
     max_bond_stretch: float = 0.0  # largest |length / rest - 1| over bonds seen at samples
@@ -38,6 +44,29 @@ class Invariants:
 
     def as_dict(self) -> dict:
         return {k: v for k, v in self.__dict__.items()}
+
+    def expected_mass(self) -> float:
+        """What the mass must be now: the start, plus all that came in, minus all that went out.
+
+        >>> inv = Invariants(mass_start=10, mass_in=3, mass_out=1, mass_removed=2)
+        >>> inv.expected_mass()
+        10.0
+        """
+        return float(self.mass_start + self.mass_in - self.mass_out + self.mass_added - self.mass_removed)
+
+    def check_mass(self, mass_now: float, t: float) -> bool:
+        """The invariant ``mass = mass_start + in - out`` (perturbations included); a failure is noted once.
+
+        >>> inv = Invariants(mass_start=10, mass_in=2)
+        >>> inv.check_mass(12.0, 1.0), inv.check_mass(11.0, 2.0), inv.first_failure, inv.first_failure_t
+        (True, False, 'mass_balance', 2.0)
+        """
+        expected = self.expected_mass()
+        scale = max(abs(self.mass_start), self.mass_in + self.mass_out + self.mass_added + self.mass_removed, 1.0)
+        ok = abs(mass_now - expected) <= 1e-9 * scale
+        if not ok and self.first_failure is None:
+            self.first_failure, self.first_failure_t = "mass_balance", t
+        return ok
 
 
 class Engine(ABC):
@@ -51,6 +80,9 @@ class Engine(ABC):
     events: np.ndarray  # firings per rule, indexed like model.rules
     invariants: Invariants
     time_unit: str = "s"
+    # Optional forms this engine runs (see lqa.open): "sources", "sinks", "open rules", "regions".
+    # 'lqa check' refuses a model that needs one its engine does not list.
+    features: frozenset[str] = frozenset()
 
     @abstractmethod
     def step(self) -> None:

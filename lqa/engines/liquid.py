@@ -24,7 +24,7 @@ import pymunk
 import pymunk.batch as batch
 
 from lqa import bonds as bondgraph
-from lqa.compile import BondPlan, ContactPlan, Plan, Transform, compile_rules
+from lqa.compile import BondPlan, ContactPlan, Plan, SourcePlan, Transform, compile_rules
 from lqa.engines.base import Engine, Invariants
 from lqa.frame import Frame
 from lqa.model import Model, ParticleType
@@ -35,6 +35,7 @@ MAX_SUBSTEPS = 1024  # adaptive sub-stepping never splits a step further
 EXP_POOL = 4096  # exponential waiting times drawn at once
 BROKEN_BOND = 1.0  # a bond stretched to twice its rest length means the solver has lost it
 ANGLE_RECHECK = 0.25  # seconds between retries of touching pairs that an angle guard turned down
+SOURCE_TRIES = 32  # random spots a source tries for a new body before it counts the body as refused
 _VEL = batch.BodyFields.VELOCITY
 _FORCE = batch.BodyFields.FORCE
 _ID_POS_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
@@ -125,6 +126,8 @@ class LiquidEngine(Engine):
     speeds make it needed (:func:`substeps_needed`), so calm scenes pay nothing.
     """
 
+    features = frozenset({"sources", "sinks", "open rules", "regions"})
+
     def __init__(self, model: Model, seed: int | None = None, dt: float | None = None,
                  iterations: int | None = None, max_move: float | str | None = None, threads: int = 1):
         self.model = model
@@ -192,6 +195,9 @@ class LiquidEngine(Engine):
         self._exp_pool = np.zeros(0)
         self._exp_next = 0
         self._spont_total = {k: sum(p.rate for p in ps) for k, ps in self.plan.spontaneous_by_kind.items()}
+        # Open systems: rules whose firings change the mass in the arena are accounted (mass_in, mass_out).
+        self._open_rules = {i for i, r in enumerate(model.rules) if r.is_open and not r.is_source}
+        self.refused_by_rule = np.zeros(len(model.rules), dtype=np.int64)  # bodies a source found no room for
         if max_move == "auto" and substeps_needed(model, self.dt):
             self.max_move = AUTO_MAX_MOVE
         self._install_handlers(watched)
@@ -501,6 +507,8 @@ class LiquidEngine(Engine):
         site = (cx / mass, cy / mass) if mass else tuple(bodies[0].body.position)
         new_mass = sum(self.types[k].mass for _, k in tr.convert) + sum(self.types[k].mass for k in tr.create)
         v = (momentum_x / new_mass, momentum_y / new_mass) if new_mass else (0.0, 0.0)
+        if index in self._open_rules:  # an open rule: the difference enters or leaves the system
+            self._account(new_mass - mass)
         for s in tr.destroy:
             self._destroy(bodies[s])
         near = 0.0
@@ -511,8 +519,57 @@ class LiquidEngine(Engine):
             near = max(near, self.types[k].shape.radius)
         for k in tr.create:
             pos = self._free_spot(k, site, near)
-            self._new_particle(k, pos, float(self.rng.uniform(0, 2 * math.pi)), v)
+            # Made from nothing (X -> 2X open): no momentum to share, so it starts at the temperature.
+            vel = v if mass else self._thermal_velocity(k)
+            self._new_particle(k, pos, float(self.rng.uniform(0, 2 * math.pi)), vel)
         self.events[index] += 1
+
+    # ---- open systems: sources, and the mass that enters and leaves -----------
+    def _account(self, dm: float) -> None:
+        if dm > 0:
+            self.invariants.mass_in += dm
+        elif dm < 0:
+            self.invariants.mass_out -= dm
+
+    def _thermal_velocity(self, kind: int) -> tuple[float, float]:
+        """A velocity drawn from the stationary distribution of a free body of this kind."""
+        sigma = stationary_sigma(self._delta[kind], self._mass[kind], self.gamma)
+        if sigma <= 0:
+            return (0.0, 0.0)
+        vx, vy = self.rng.standard_normal(2) * sigma
+        return (float(vx), float(vy))
+
+    def _random_free_spot(self, kind: int, region) -> tuple[float, float] | None:
+        """A uniform random point of the region where a body of this kind overlaps no outline, or None."""
+        r = self.types[kind].shape.radius
+        w, h = self.model.world.size
+        probe_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        probe = pymunk.Circle(probe_body, r)
+        probe.filter = pymunk.ShapeFilter(categories=ALL_CATEGORIES)
+        xs, ys = region.sample(self.rng, SOURCE_TRIES, margin=r)
+        for x, y in zip(xs.tolist(), ys.tolist()):
+            if abs(x) > w / 2 - r or abs(y) > h / 2 - r:
+                continue
+            probe_body.position = (x, y)
+            probe.cache_bb()
+            if not any(not q.shape.sensor for q in self.space.shape_query(probe)):
+                return (x, y)
+        return None
+
+    def _feed(self) -> None:
+        """Sources fire a Poisson(k * area * dt) number of times this step: exact for any dt."""
+        for sp in self.plan.sources:
+            n = int(self.rng.poisson(sp.rate * sp.region.area * self.dt))
+            for _ in range(n):
+                for k in sp.create:
+                    pos = self._random_free_spot(k, sp.region)
+                    if pos is None:
+                        self.refused_by_rule[sp.index] += 1
+                        self.invariants.refused += 1
+                        continue
+                    self._new_particle(k, pos, float(self.rng.uniform(0, 2 * math.pi)), self._thermal_velocity(k))
+                    self._account(self.types[k].mass)
+                self.events[sp.index] += 1
 
     def _react_contacts(self) -> None:
         """Fire the contact rules that the contacts begun this step made possible."""
@@ -632,7 +689,15 @@ class LiquidEngine(Engine):
                         u -= sp.rate
                         if u < 0:
                             break
+                region = sp.rule.region
+                if region is not None and not region.contains(*p.body.position):
+                    # Thinning: the body's clock ticks at the full rate and a tick outside does nothing,
+                    # so the rule's rate is exactly RATE while the body is inside, 0 outside.
+                    self._schedule_spontaneous(p)
+                    continue
                 self._apply(sp.index, sp.transform, [p])
+                if p.alive and p.version == version:  # kept unchanged (X -> 2X): its clock runs on
+                    self._schedule_spontaneous(p)
                 continue
             key = (p.uid, tag)
             if self._rate_armed.get(key) != seq:  # disarmed or redrawn since: a stale entry
@@ -749,6 +814,8 @@ class LiquidEngine(Engine):
             self._fire_due()
             if self._candidates:
                 self._react_contacts()
+        if self.plan.sources:
+            self._feed()
 
     def _min_radius(self) -> float:
         return min(t.shape.radius for t in self.types)
