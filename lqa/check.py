@@ -15,13 +15,14 @@ import difflib
 import math
 import re
 
+from lqa.geometry import UNSUPPORTED_BOUNDARIES, check_geometry
 from lqa.model import Model, Rule, Term
 from lqa.placement import capacity_problem
 from lqa.source import LqaError, Span
 
 KNOWN_GUARDS = {"ring": "no bond that would close a ring of fewer bodies",
                 "angle": "no bond at an angle (degrees) below this to a bond either body already has"}
-BOUNDARIES = ("walls", "none")
+BOUNDARIES = ("walls", "circle", "none")
 SHAPES = ("circle", "square", "triangle")
 
 
@@ -72,6 +73,7 @@ def check(model: Model) -> list[LqaError]:
     errors += _check_placements(model)
     errors += _check_rules(model)
     errors += check_open(model)
+    errors += check_geometry(model)
     return errors
 
 
@@ -80,7 +82,7 @@ def _check_world(model: Model) -> list[LqaError]:
     sp = lambda key: w.spans.get(key)  # noqa: E731
     if w.size[0] <= 0 or w.size[1] <= 0:
         errs.append(LqaError(f"the arena must have a positive size, not {w.size[0]:g} x {w.size[1]:g}", sp("size")))
-    if w.boundary not in BOUNDARIES:
+    if w.boundary not in BOUNDARIES and w.boundary not in UNSUPPORTED_BOUNDARIES:  # those: check_geometry
         errs.append(LqaError(f"unknown boundary '{w.boundary}'; the boundaries are {', '.join(BOUNDARIES)}",
                              sp("boundary"), _did_you_mean(w.boundary, BOUNDARIES)))
     if w.brownian < 0:

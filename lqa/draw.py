@@ -195,6 +195,7 @@ class Painter:
         w = self._wall
         d.rectangle((x0 - w, y0 - w, x0 + arena_w + w - 1, y0 + arena_h + w - 1), fill=WALL_COLOR)
         self._arena_bg = Image.new("RGB", (arena_w * SS, arena_h * SS), ARENA_BG)
+        self._draw_geometry(self._arena_bg)
         # Unit-size polygon corners per type, rotated per body at draw time.
         self._verts = [np.asarray(t.shape.vertices(), dtype=float).reshape(-1, 2) for t in model.types]
         s2 = self.scale * SS
@@ -202,6 +203,30 @@ class Painter:
         self._edge_w = max(1, round(0.06 * s2)) if s2 > 12 else 1
 
     # -- geometry
+    def _draw_geometry(self, arena: Image.Image) -> None:
+        """The static scene, once: outside a circular arena in the wall's colour, then the obstacles."""
+        d = ImageDraw.Draw(arena)
+        s2 = self.scale * SS
+        region = self.model.world.arena
+        if region.kind == "disc":
+            d.rectangle((0, 0, arena.size[0], arena.size[1]), fill=WALL_COLOR)
+            (cx, cy), = self._to_canvas(np.array([region.center]), SS).tolist()
+            r = region.radius * s2
+            d.ellipse((cx - r, cy - r, cx + r, cy + r), fill=ARENA_BG)
+        for ob in getattr(self.model, "obstacles", ()):
+            pts = self._to_canvas(np.array(ob.points, dtype=float), SS)
+            if ob.kind == "circle":
+                (x, y), r = pts[0].tolist(), ob.radius * s2
+                d.ellipse((x - r, y - r, x + r, y + r), fill=WALL_COLOR)
+            elif ob.kind == "segment":
+                (x0, y0), (x1, y1) = pts.tolist()
+                r = ob.radius * s2
+                d.line((x0, y0, x1, y1), fill=WALL_COLOR, width=max(1, round(2 * r)))
+                for x, y in ((x0, y0), (x1, y1)):  # round caps, as the engine's segments have
+                    d.ellipse((x - r, y - r, x + r, y + r), fill=WALL_COLOR)
+            else:
+                d.polygon([tuple(q) for q in pts.tolist()], fill=WALL_COLOR)
+
     def world_to_pixel(self, points: np.ndarray) -> np.ndarray:
         """(N, 2) world points to (N, 2) pixels of the rendered image (y down)."""
         return self._to_canvas(points, 1) + np.array(self.arena_box[:2], dtype=float)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from lqa.geometry import Obstacle
 from lqa.source import Span
 
 NO_SPAN = Span(0, 0)
@@ -35,6 +36,11 @@ class World:
     substeps: int = 1
     kind: str = "liquid"  # which engine runs it: "liquid" (pymunk) or "lattice"
     spans: dict = field(default_factory=dict, compare=False, hash=False)
+
+    @property
+    def arena(self) -> Region:
+        """The arena's shape as a Region: the ``size`` box, or its inscribed circle for ``boundary circle``."""
+        return arena_region(self)
 
     @property
     def gamma(self) -> float:
@@ -124,7 +130,7 @@ class ParticleType:
 # ---- Initial bodies B --------------------------------------------------
 @dataclass(frozen=True)
 class Placement:
-    """``place COUNT TYPE at (x, y)`` or ``random [within R of (x, y)]``."""
+    """``place COUNT TYPE at (x, y)``, ``random``, ``random within R of (x, y)`` or ``random in REGION``."""
 
     count: int
     type: str
@@ -133,6 +139,7 @@ class Placement:
     center: tuple[float, float] = (0.0, 0.0)
     span: Span = NO_SPAN
     type_span: Span = NO_SPAN
+    region: Region | None = None  # ``random in REGION`` (and ``within R of``, as a disc)
 
 
 # ---- Regions: parts of the arena ----------------------------------------
@@ -194,11 +201,15 @@ class Region:
 
 
 def arena_region(world: "World") -> Region:
-    """The whole arena as a box region.
+    """The whole arena as a region: the box, or the disc inscribed in it for ``boundary circle``.
 
     >>> arena_region(World(size=(30.0, 20.0))).area
     600.0
+    >>> str(arena_region(World(size=(20.0, 20.0), boundary="circle")))
+    'disc 10 at (0, 0)'
     """
+    if world.boundary == "circle":
+        return Region("disc", (0.0, 0.0), radius=world.size[0] / 2)
     return Region("box", (0.0, 0.0), size=world.size)
 
 
@@ -345,6 +356,7 @@ class Model:
     placements: tuple[Placement, ...]
     rules: tuple[Rule, ...]
     path: str = "<model>"
+    obstacles: tuple[Obstacle, ...] = ()  # static walls and obstacles inside the arena (lqa.geometry)
 
     def type_index(self, name: str) -> int:
         for i, t in enumerate(self.types):

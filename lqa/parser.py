@@ -21,8 +21,11 @@ from pathlib import Path
 from lark import Lark, Token, Transformer, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
 
+from lqa.geometry import Obstacle
 from lqa.model import (BondSpec, Guard, Linear, Model, ParticleType, Placement, Region, Rule, Shape, Term, World)
 from lqa.source import LqaError, ModelErrors, Source, Span
+
+DEFAULT_WALL_THICKNESS = 0.2  # a wall without 'thickness'
 
 # What a user calls the grammar's terminals in messages.
 _TERMINAL_NAMES = {
@@ -156,6 +159,15 @@ class _Build(Transformer):
     def place_random_within(self, items):
         return ("within", (items[0][0], items[1]))
 
+    def place_random_in(self, items):
+        return ("in", items[0])
+
+    @v_args(meta=True)
+    def region_corners(self, meta, items):
+        """``box (x0, y0) (x1, y1)``: the same box region, given by its corners."""
+        (x0, y0), (x1, y1) = items
+        return Region("box", ((x0 + x1) / 2, (y0 + y1) / 2), size=(x1 - x0, y1 - y0), span=_span(meta))
+
     @v_args(meta=True)
     def place(self, meta, items):
         count, name, where = items
@@ -164,8 +176,72 @@ class _Build(Transformer):
         if kind == "at":
             p = replace(p, at=arg)
         elif kind == "within":
-            p = replace(p, within=arg[0], center=arg[1])
+            p = replace(p, within=arg[0], center=arg[1], region=Region("disc", arg[1], radius=arg[0], span=_span(meta)))
+        elif kind == "in":
+            p = replace(p, region=arg)
         return ("place", p)
+
+    # ---- obstacles: each statement yields one Obstacle per piece
+    @v_args(meta=True)
+    def obstacle_thickness(self, meta, items):
+        return ("thickness", items[0][0], _span(meta))
+
+    @v_args(meta=True)
+    def obstacle_friction(self, meta, items):
+        return ("friction", items[0][0], _span(meta))
+
+    @v_args(meta=True)
+    def obstacle_elasticity(self, meta, items):
+        return ("elasticity", items[0][0], _span(meta))
+
+    def _obstacle_options(self, options: list, allowed: tuple[str, ...]) -> dict:
+        values: dict = {}
+        for key, value, span in options:
+            if key not in allowed:
+                self.errors.append(LqaError(f"'{key}' is for walls only: an obstacle's shape gives its size", span,
+                                            "an obstacle takes 'friction' and 'elasticity'"))
+                continue
+            if key in values:
+                self.errors.append(LqaError(f"'{key}' is given twice for this obstacle", span))
+            values[key] = value
+        return values
+
+    @staticmethod
+    def _split(items):
+        points = [i for i in items if isinstance(i, tuple) and len(i) == 2 and not isinstance(i[1], Span)]
+        options = [i for i in items if isinstance(i, tuple) and len(i) == 3 and isinstance(i[0], str)]
+        return points, options
+
+    @v_args(meta=True)
+    def wall(self, meta, items):
+        points, options = self._split(items)
+        o = self._obstacle_options(options, ("thickness", "friction", "elasticity"))
+        half = o.get("thickness", DEFAULT_WALL_THICKNESS) / 2
+        extra = {k: o[k] for k in ("friction", "elasticity") if k in o}
+        return ("obstacles", [Obstacle("segment", (a, b), radius=half, span=_span(meta), **extra)
+                              for a, b in zip(points, points[1:])], o.get("thickness"), _span(meta))
+
+    @v_args(meta=True)
+    def obstacle_circle(self, meta, items):
+        radius, *rest = items
+        points, options = self._split(rest)
+        o = self._obstacle_options(options, ("friction", "elasticity"))
+        return ("obstacles", [Obstacle("circle", (c,), radius=radius[0], span=_span(meta), **o) for c in points],
+                None, _span(meta))
+
+    @v_args(meta=True)
+    def obstacle_polygon(self, meta, items):
+        points, options = self._split(items)
+        o = self._obstacle_options(options, ("friction", "elasticity"))
+        return ("obstacles", [Obstacle("polygon", tuple(points), span=_span(meta), **o)], None, _span(meta))
+
+    @v_args(meta=True)
+    def obstacle_box(self, meta, items):
+        points, options = self._split(items)
+        o = self._obstacle_options(options, ("friction", "elasticity"))
+        (x0, y0), (x1, y1) = points
+        corners = ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
+        return ("obstacles", [Obstacle("polygon", corners, span=_span(meta), **o)], None, _span(meta))
 
     # ---- rules
     def exp_var(self, items):
@@ -278,6 +354,7 @@ def _assemble(source: Source, statements: list, errors: list[LqaError]) -> Model
     types: list[ParticleType] = []
     placements: list[Placement] = []
     rules: list[Rule] = []
+    obstacles: list[Obstacle] = []
     seen_world: Span | None = None
     for i, st in enumerate(statements):
         kind = st[0]
@@ -297,8 +374,12 @@ def _assemble(source: Source, statements: list, errors: list[LqaError]) -> Model
         elif kind == "rule":
             r = st[1]
             rules.append(replace(r, name=r.name or f"rule#{len(rules) + 1}"))
+        elif kind == "obstacles":
+            if st[2] is not None and st[2] <= 0:
+                errors.append(LqaError(f"a wall's thickness must be positive, not {st[2]:g}", st[3]))
+            obstacles += st[1]
     return Model(title=title, world=world, types=tuple(types), placements=tuple(placements),
-                 rules=tuple(rules), path=source.path)
+                 rules=tuple(rules), path=source.path, obstacles=tuple(obstacles))
 
 
 def _once(key: str, span: Span, seen: dict, errors: list[LqaError], where: str) -> None:

@@ -19,7 +19,8 @@ import math
 
 import numpy as np
 
-from lqa.model import Model, Placement
+from lqa.geometry import Obstacle, clearance, inner_area
+from lqa.model import Model, Placement, Region
 from lqa.source import LqaError
 
 # Above this covered fraction of the free area, random addition is slow to find room: use the lattice.
@@ -34,9 +35,11 @@ class PlacementError(LqaError):
 class _Grid:
     """Bodies placed so far, hashed into square cells for overlap checks."""
 
-    def __init__(self, cell: float):
+    def __init__(self, cell: float, arena: Region | None = None, obstacles: tuple[Obstacle, ...] = ()):
         self.cell = cell
         self.cells: dict[tuple[int, int], list[tuple[float, float, float]]] = {}
+        self.arena = arena  # the arena's real shape (a circle for 'boundary circle')
+        self.obstacles = obstacles  # static obstacles no body may overlap
 
     def add(self, x: float, y: float, r: float) -> None:
         self.cells.setdefault((int(math.floor(x / self.cell)), int(math.floor(y / self.cell))), []).append((x, y, r))
@@ -60,12 +63,13 @@ def place_all(model: Model, rng: np.random.Generator) -> tuple[np.ndarray, np.nd
     w, h = model.world.size
     radii = {t.name: t.shape.radius for t in model.types}
     cell = 2 * max([radii[p.type] for p in model.placements] + [0.5])
-    grid = _Grid(cell)
+    grid = _Grid(cell, model.world.arena, tuple(getattr(model, "obstacles", ())))
     kinds: list[int] = []
     xy: list[tuple[float, float]] = []
     angles: list[float] = []
     # Fixed positions first, so that random bodies are placed around them.
-    order = sorted(model.placements, key=lambda p: p.at is None)
+    # Then those confined to a region, so that bodies spread over the whole arena do not crowd them out.
+    order = sorted(model.placements, key=lambda p: (p.at is None, p.region is None))
     covered = 0.0
     for p in order:
         r = radii[p.type]
@@ -73,12 +77,21 @@ def place_all(model: Model, rng: np.random.Generator) -> tuple[np.ndarray, np.nd
         if p.at is not None:
             pts = _around(p, r, w, h, grid)
         else:
-            free_area = _region_area(p, r, w, h)
+            free_area = _region_area(p, r, w, h, grid)
             pts = None
-            if free_area > 0 and (covered + p.count * math.pi * r * r) / free_area < RANDOM_FILL_LIMIT:
+            # In a region, only the bodies already inside it crowd it.
+            already = _covered_in(grid, p) if p.region is not None else covered
+            if free_area > 0 and (already + p.count * math.pi * r * r) / free_area < RANDOM_FILL_LIMIT:
                 pts = _random_addition(p, r, w, h, grid, rng)
             if pts is None:
-                pts = _lattice(p, r, w, h, grid, rng)
+                try:
+                    pts = _lattice(p, r, w, h, grid, rng)
+                except PlacementError:
+                    # Bodies placed at random before leave few whole lattice cells in a region:
+                    # random addition may still find room between them.
+                    pts = _random_addition(p, r, w, h, grid, rng) if p.region is not None else None
+                    if pts is None:
+                        raise
             covered += p.count * math.pi * r * r
         for x, y in pts:
             grid.add(x, y, r)
@@ -92,16 +105,45 @@ def place_all(model: Model, rng: np.random.Generator) -> tuple[np.ndarray, np.nd
     return (np.array(kinds, dtype=np.int64), np.array(xy, dtype=float).reshape(-1, 2), np.array(angles, dtype=float))
 
 
-def _region_area(p: Placement, r: float, w: float, h: float) -> float:
+def _covered_in(grid: _Grid, p: Placement) -> float:
+    """Area of the bodies placed so far whose centres lie in ``p``'s region."""
+    placed = [b for cell in grid.cells.values() for b in cell]
+    if not placed:
+        return 0.0
+    xyr = np.array(placed, dtype=float)
+    inside = p.region.contains(xyr[:, 0], xyr[:, 1])
+    return float(np.sum(math.pi * xyr[inside, 2] ** 2))
+
+
+def _region_area(p: Placement, r: float, w: float, h: float, grid: _Grid | None = None) -> float:
     if p.within is not None:
-        return math.pi * max(p.within - r, 0) ** 2
-    return max(w - 2 * r, 0) * max(h - 2 * r, 0)
+        area = math.pi * max(p.within - r, 0) ** 2
+    elif p.region is not None:
+        area = inner_area(p.region, r)
+    elif grid is not None and grid.arena is not None:
+        area = inner_area(grid.arena, r)
+    else:
+        area = max(w - 2 * r, 0) * max(h - 2 * r, 0)
+    if grid is not None and (grid.obstacles or p.region is not None) and area > 0:
+        # Obstacles and the arena's edge take part of a region: estimate the free part from a
+        # fixed sample (its own generator, so the model's random stream is untouched).
+        xs, ys = (p.region or grid.arena).sample(np.random.default_rng(0), 4000, r)
+        area *= float(np.mean(_inside(p, r, w, h, xs, ys, grid)))
+    return max(area, 0.0)
 
 
-def _inside(p: Placement, r: float, w: float, h: float, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def _inside(p: Placement, r: float, w: float, h: float, x: np.ndarray, y: np.ndarray,
+            grid: _Grid | None = None) -> np.ndarray:
     ok = (np.abs(x) <= w / 2 - r) & (np.abs(y) <= h / 2 - r)
     if p.within is not None:
         ok &= (x - p.center[0]) ** 2 + (y - p.center[1]) ** 2 <= (p.within - r) ** 2
+    elif p.region is not None:
+        ok &= p.region.contains(x, y, r)
+    if grid is not None:
+        if grid.arena is not None:
+            ok &= grid.arena.contains(x, y, r)
+        if grid.obstacles:
+            ok &= clearance(grid.obstacles, x, y) >= r
     return ok
 
 
@@ -116,9 +158,11 @@ def _random_addition(p: Placement, r: float, w: float, h: float, grid: _Grid, rn
             rad = (p.within - r) * np.sqrt(rng.random(n))
             ang = rng.uniform(0, 2 * math.pi, n)
             xs, ys = p.center[0] + rad * np.cos(ang), p.center[1] + rad * np.sin(ang)
+        elif p.region is not None or (grid.arena is not None and grid.arena.kind != "box"):
+            xs, ys = (p.region or grid.arena).sample(rng, n, r)
         else:
             xs, ys = rng.uniform(-w / 2 + r, w / 2 - r, n), rng.uniform(-h / 2 + r, h / 2 - r, n)
-        ok = _inside(p, r, w, h, xs, ys)
+        ok = _inside(p, r, w, h, xs, ys, grid)
         for x, y, good in zip(xs.tolist(), ys.tolist(), ok.tolist()):
             tries += 1
             if good and grid.free(x, y, r):
@@ -145,7 +189,7 @@ def _lattice_cells(p: Placement, r: float, w: float, h: float, grid: _Grid) -> t
     xs = cols[None, :] + (np.arange(rows.size)[:, None] % 2) * s / 2
     ys = np.broadcast_to(rows[:, None], xs.shape)
     xs, ys = xs.ravel(), ys.ravel()
-    ok = _inside(p, r, w, h, xs, ys)
+    ok = _inside(p, r, w, h, xs, ys, grid)
     cells = [(x, y) for x, y in zip(xs[ok].tolist(), ys[ok].tolist()) if grid.free(x, y, r)]
     return np.array(cells, dtype=float).reshape(-1, 2), s
 

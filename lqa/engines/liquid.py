@@ -27,6 +27,7 @@ from lqa import bonds as bondgraph
 from lqa.compile import BondPlan, ContactPlan, Plan, SourcePlan, Transform, compile_rules
 from lqa.engines.base import Engine, Invariants
 from lqa.frame import Frame
+from lqa.geometry import clearance
 from lqa.model import Model, ParticleType
 from lqa.placement import place_all
 
@@ -201,8 +202,12 @@ class LiquidEngine(Engine):
         if max_move == "auto" and substeps_needed(model, self.dt):
             self.max_move = AUTO_MAX_MOVE
         self._install_handlers(watched)
+        self._arena = w.arena
         if w.boundary == "walls":
             self._add_walls()
+        elif w.boundary == "circle":
+            self._add_circle_wall()
+        self._add_obstacles()
 
         kinds, xy, angles = place_all(model, self.rng)
         for k, (x, y), a in zip(kinds.tolist(), xy.tolist(), angles.tolist()):
@@ -249,6 +254,36 @@ class LiquidEngine(Engine):
                                      (cx + bw / 2, cy + bh / 2), (cx - bw / 2, cy + bh / 2)])
             box.friction = 0.2
             self.space.add(box)
+
+    def _add_circle_wall(self, pieces: int = 256) -> None:
+        """A circular arena: a ring of thick static segments whose inner faces touch the circle from outside.
+
+        Each chord's middle lies at R + thickness from the centre, so its inner
+        face is at R; between middles the face bulges out by at most
+        (R + t)(1/cos(pi/pieces) - 1), 0.0015 for R = 15 with 256 pieces.
+        """
+        radius = self.model.world.arena.radius
+        t = max(1.0, radius / 4)  # thick, so a fast body cannot tunnel through in one step
+        reach = (radius + t) / math.cos(math.pi / pieces)
+        corners = [(reach * math.cos(2 * math.pi * i / pieces), reach * math.sin(2 * math.pi * i / pieces))
+                   for i in range(pieces)]
+        for a, b in zip(corners, corners[1:] + corners[:1]):
+            seg = pymunk.Segment(self.space.static_body, a, b, t)
+            seg.friction = 0.2
+            self.space.add(seg)
+
+    def _add_obstacles(self) -> None:
+        """Static obstacles of the model (lqa.geometry.Obstacle): thick segments, discs and convex polygons."""
+        body = self.space.static_body
+        for ob in self.model.obstacles:
+            if ob.kind == "segment":
+                shape = pymunk.Segment(body, ob.points[0], ob.points[1], ob.radius)
+            elif ob.kind == "circle":
+                shape = pymunk.Circle(body, ob.radius, ob.points[0])
+            else:
+                shape = pymunk.Poly(body, list(ob.vertices))
+            shape.friction, shape.elasticity = ob.friction, ob.elasticity
+            self.space.add(shape)
 
     def _install_handlers(self, watched: set[tuple[int, int]]) -> None:
         n = len(self.types)
@@ -398,13 +433,19 @@ class LiquidEngine(Engine):
             for j in range(n):
                 a = start + 2 * math.pi * j / n
                 x, y = site[0] + dist * math.cos(a), site[1] + dist * math.sin(a)
-                if abs(x) > w / 2 - r or abs(y) > h / 2 - r:
+                if abs(x) > w / 2 - r or abs(y) > h / 2 - r or not self._arena.contains(x, y, r):
                     continue
                 probe_body.position = (x, y)
                 probe.cache_bb()
                 if not any(not q.shape.sensor for q in self.space.shape_query(probe)):
                     return (x, y)
-        return (min(max(site[0], -w / 2 + r), w / 2 - r), min(max(site[1], -h / 2 + r), h / 2 - r))
+        x, y = min(max(site[0], -w / 2 + r), w / 2 - r), min(max(site[1], -h / 2 + r), h / 2 - r)
+        a = self._arena
+        if a.kind == "disc" and not a.contains(x, y, r):  # pull it in along the radius
+            dx, dy = x - a.center[0], y - a.center[1]
+            k = max(a.radius - r, 0.0) / max(math.hypot(dx, dy), 1e-12)
+            x, y = a.center[0] + dx * k, a.center[1] + dy * k
+        return (x, y)
 
     # ---- bonds --------------------------------------------------------------
     def _bond(self, a: Particle, b: Particle) -> None:
@@ -852,11 +893,14 @@ class LiquidEngine(Engine):
         finite = np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1)
         nonfinite = int(ids.size - np.count_nonzero(finite))
         escaped = 0
-        if self.model.world.boundary == "walls" and ids.size:
+        if self.model.world.boundary in ("walls", "circle") and ids.size:
             # Outside means wholly past a wall's inner face; a body pressed into a wall is still in.
-            w, h = self.model.world.size
+            # Inside an obstacle means its centre is past the obstacle's surface.
             r = self._radius[self._row_kind[real]]
-            escaped = int(np.count_nonzero((np.abs(pos[:, 0]) > w / 2 + r) | (np.abs(pos[:, 1]) > h / 2 + r)))
+            out = ~self.model.world.arena.contains(pos[:, 0], pos[:, 1], -r)
+            if self.model.obstacles:
+                out |= clearance(self.model.obstacles, pos[:, 0], pos[:, 1]) < 0
+            escaped = int(np.count_nonzero(out))
         inv.nonfinite = max(inv.nonfinite, nonfinite)
         inv.escaped = max(inv.escaped, escaped)
         if (nonfinite or escaped) and inv.first_failure is None:
