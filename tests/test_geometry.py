@@ -10,7 +10,8 @@ import pytest
 
 from lqa import load_text
 from lqa.engines import make_engine
-from lqa.geometry import Obstacle, Region, clearance
+from lqa.geometry import Obstacle, clearance, inner_area
+from lqa.model import Region
 from lqa.source import ModelErrors
 from tests.conftest import MODELS
 
@@ -39,8 +40,9 @@ obstacle circle 0.4 at (0, 5) (1, 4) elasticity 0.5
 obstacle polygon (0, -6) (2, -6) (1, -4)
 obstacle box (-8, -1) (-7, 1)
 place 5 A random in box (-3, 2) (3, 4)
-place 5 A random in circle 2 at (-4, -5)
+place 5 A random in disc 2 at (-4, -5)
 place 3 A random within 2 of (4, 6)
+place 4 A random in box 6 x 2 at (0, -8)
 """)
     kinds = [o.kind for o in m.obstacles]
     assert kinds == ["segment", "segment", "segment", "circle", "circle", "polygon", "polygon"]
@@ -49,10 +51,12 @@ place 3 A random within 2 of (4, 6)
     assert m.obstacles[2].radius == pytest.approx(0.1)  # the default thickness is 0.2
     assert m.obstacles[3].points == ((0, 5),) and m.obstacles[4].elasticity == 0.5
     assert m.obstacles[6].points == ((-8, -1), (-7, -1), (-7, 1), (-8, 1))
-    assert m.world.arena == Region.circle((0, 0), 10)
-    r0, r1, r2 = (p.region for p in m.placements)
-    assert r0 == Region.box((-3, 2), (3, 4), span=r0.span) and r1.kind == "circle" and r1.radius == 2
-    assert r2.kind == "circle" and r2.center == (4, 6)  # 'within' is a circle region too
+    assert m.world.arena == Region("disc", (0, 0), radius=10)
+    r0, r1, r2, r3 = (p.region for p in m.placements)
+    # Corners or width x height at a centre: the same box region (the one sources use too).
+    assert (r0.kind, r0.center, r0.size) == ("box", (0, 3), (6, 2)) and (r3.center, r3.size) == ((0, -8), (6, 2))
+    assert r1.kind == "disc" and r1.radius == 2 and r1.center == (-4, -5)
+    assert r2.kind == "disc" and r2.center == (4, 6)  # 'within' is a disc region too
 
 
 def test_geometry_errors_are_located():
@@ -66,9 +70,9 @@ def test_geometry_errors_are_located():
     one_error(base + "obstacle circle 1 at (40, 0)\n", "wholly outside the arena", 3)
     one_error(base + "obstacle box (0, 0) (2, 2) elasticity 3\n", "elasticity", 3)
     one_error(base + "obstacle circle 2 at (1, 1)\nplace 1 A at (1.5, 1)\n", "is inside the obstacle circle 2", 4)
-    one_error(base + "place 3 A random in box (2, 2) (0, 0)\n", "lower-left corner first", 3)
+    one_error(base + "place 3 A random in box (2, 2) (0, 0)\n", "lower-left first", 3)
     one_error(base + "place 3 A random in box (30, 30) (40, 40)\n", "lies inside the arena", 3)
-    one_error(base + "place 3 A random in circle 0 at (0, 0)\n", "positive radius", 3)
+    one_error(base + "place 3 A random in disc 0 at (0, 0)\n", "positive radius", 3)
     one_error(base + "place 400 A random in box (0, 0) (5, 5)\n", "cannot place 400 A", 3)
     one_error("world {\n  size 30 x 20\n  boundary circle\n}\n", "circular arena needs a square size", 2)
     one_error("world { size 20 x 20; boundary circle }\nplace 1 A at (9, 9)\ntype A\n", "outside the circular arena", 2)
@@ -94,16 +98,16 @@ def test_lqa_check_prints_geometry_errors_with_a_caret(tmp_path):
 # ---- regions and obstacles as objects --------------------------------------------
 def test_region_area_containment_and_uniform_sampling():
     rng = np.random.default_rng(3)
-    box = Region.box((0, 0), (4, 2))
-    assert box.area == 8 and box.inner_area(0.5) == 3 * 1
-    pts = box.sample(rng, 20000, margin=0.5)
-    assert box.contains(pts[:, 0], pts[:, 1], 0.5).all()
+    box = Region("box", (2, 1), size=(4, 2))
+    assert box.area == 8 and inner_area(box, 0.5) == 3 * 1
+    xs, ys = box.sample(rng, 20000, margin=0.5)
+    assert box.contains(xs, ys, 0.5).all()
     # Uniform: a quarter of the allowed x range holds a quarter of the points (binomial sd 0.003).
-    assert abs(np.mean(pts[:, 0] < 0.5 + 0.75) - 0.25) < 0.015
-    disc = Region.circle((1, -1), 3)
-    assert disc.area == pytest.approx(9 * math.pi)
-    pts = disc.sample(rng, 20000, margin=1)
-    d = np.hypot(pts[:, 0] - 1, pts[:, 1] + 1)
+    assert abs(np.mean(xs < 0.5 + 0.75) - 0.25) < 0.015
+    disc = Region("disc", (1, -1), radius=3)
+    assert disc.area == pytest.approx(9 * math.pi) and inner_area(disc, 1) == pytest.approx(4 * math.pi)
+    xs, ys = disc.sample(rng, 20000, margin=1)
+    d = np.hypot(xs - 1, ys + 1)
     assert d.max() <= 2 + 1e-12
     assert abs(np.mean(d < 2 / math.sqrt(2)) - 0.5) < 0.015  # half the area lies within r / sqrt 2
 
@@ -179,7 +183,7 @@ world { size 12 x 12; boundary circle }
 type S { shape circle 0.3 }
 type K { shape circle 0.5 }
 obstacle circle 1 at (0, 0)
-place 5 K random in circle 2 at (3, 3)
+place 5 K random in disc 2 at (3, 3)
 place 240 S random
 """)
     kinds = make_engine(m, seed=2).frame()
