@@ -7,9 +7,11 @@ the notation of Battle's "Simulated Autopoiesis in Liquid Automata"::
     L^n + L -> L^(n+1)   where ring >= 4
     L -> 2S @ 0.06
 
-``lqa.load`` parses and checks such a file into an immutable :class:`lqa.model.Model`.
+``lqa.load`` parses and checks such a file (or text) into an immutable :class:`lqa.model.Model`;
+``lqa.run``, ``lqa.sweep`` and ``lqa.Simulation`` run it from Python (see docs/api.md).
 """
 
 __version__ = "0.1.0"
 
-from lqa.loader import load, load_text  # noqa: E402,F401
+from lqa.loader import load_text  # noqa: E402,F401
+from lqa.api import Result, Simulation, load, run, sweep  # noqa: E402,F401

@@ -74,7 +74,77 @@ def check(model: Model) -> list[LqaError]:
     errors += _check_rules(model)
     errors += check_open(model)
     errors += check_geometry(model)
+    errors += _check_events(model)
     return errors
+
+
+def _inside(inner: Span, outer: Span) -> bool:
+    start, end = (inner.line, inner.column), (inner.end_line or inner.line, inner.end_column or inner.column)
+    return (outer.line, outer.column) <= start and end <= (outer.end_line or outer.line, outer.end_column or 10**9)
+
+
+def blame_parameters(model: Model, errors: list[LqaError]) -> list[LqaError]:
+    """Add to each error caused by a parameter's value a hint with the parameter's line.
+
+    An error is a parameter's when the parameter is used inside the error's span,
+    or, for a rule, in the mass of one of its types (mass conservation). The
+    errors are changed in place and returned.
+    """
+    if not model.param_uses:
+        return errors
+    from lqa.parser import param_hint
+
+    params = {p.name: p for p in model.params}
+    rules = {r.span: r for r in model.rules}
+    for e in errors:
+        if e.span is None:
+            continue
+        places = [e.span]
+        rule = rules.get(e.span)
+        if rule is not None:
+            for term in (*rule.reactants, *rule.products):
+                if term.type in {t.name for t in model.types}:
+                    t = model.type(term.type)
+                    places.append(t.spans.get("mass", Span(0, 0)))
+        names = [n for n, use in model.param_uses if any(_inside(use, sp) for sp in places if sp.line)]
+        hints = [param_hint(params[n]) for n in dict.fromkeys(names) if n in params]
+        if hints and not (e.hint and all(h in e.hint for h in hints)):
+            e.hint = "; ".join(([e.hint] if e.hint else []) + [h for h in hints if not (e.hint and h in e.hint)])
+    return errors
+
+
+def _check_events(model: Model) -> list[LqaError]:
+    """``at T: ...`` statements: times, known types and names, amounts that make sense."""
+    from lqa.overrides import OverrideError, resolve
+
+    errs: list[LqaError] = []
+    names = {t.name for t in model.types}
+    for ev in model.events:
+        if ev.time < 0:
+            errs.append(LqaError(f"an event time cannot be negative, not {ev.time:g}", ev.span))
+        if ev.every is not None and ev.every <= 0:
+            errs.append(LqaError(f"'every' needs a positive period in seconds, not {ev.every:g}", ev.span))
+        if ev.action in ("place", "remove"):
+            if ev.type not in names:
+                errs.append(_unknown_type(model, ev.type, ev.type_span))
+            if ev.nearest is not None and ev.nearest not in names:
+                errs.append(_unknown_type(model, ev.nearest, ev.nearest_span))
+            if ev.percent and not 0 <= ev.count <= 100:
+                errs.append(LqaError(f"a percentage lies between 0 and 100, not {ev.count:g}", ev.span))
+            elif not ev.percent and (ev.count < 0 or ev.count != int(ev.count)):
+                errs.append(LqaError(f"a count of bodies is a whole number of 0 or more, not {ev.count:g}", ev.span,
+                                     "for a share of them write a percentage: 'remove 50% L'"))
+            if ev.at is not None:
+                errs.append(LqaError("an event places its bodies at random: write 'random' or "
+                                     "'random within R of (x, y)'", ev.span))
+            if ev.within is not None and ev.within <= 0:
+                errs.append(LqaError("'random within R' needs a positive radius", ev.span))
+        else:
+            try:
+                resolve(model, ev.name)
+            except OverrideError as err:
+                errs.append(LqaError(err.message, ev.name_span, err.hint))
+    return errs
 
 
 def _check_world(model: Model) -> list[LqaError]:

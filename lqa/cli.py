@@ -70,6 +70,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--iterations", type=int, default=None, help="pymunk solver iterations (default: the model's)")
     r.add_argument("--threads", type=int, default=1, help="pymunk solver threads (default 1)")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
+    r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="overrides",
+                   help="override a parameter or setting, repeatable: decay=0.01, world.brownian=10, "
+                        "disintegration.rate=0.06, place.S=500, S.mass=5 (recorded in run.json)")
 
     pl = sub.add_parser("plot", help="draw the paper's figures from a run folder",
                         description="Write counts, rates, phase and closure figures next to a run's counts.csv.")
@@ -149,14 +152,24 @@ def cmd_run(args) -> int:
         if ffmpeg_exe() is None:
             print("lqa run: mp4 needs ffmpeg, which is not installed here; use --movie FILE.gif", file=sys.stderr)
             return 2
-    from lqa.runner import RunOptions, run
+    from lqa.api import run
+    from lqa.overrides import OverrideError, parse_assignment
 
-    out = args.out or str(Path("runs") / Path(args.model).stem)
-    opts = RunOptions(time=args.time, seed=args.seed, dt=args.dt, every=args.every, out=out,
-                      snapshot=args.snapshot, movie=args.movie, trajectory=args.trajectory,
-                      frame_every=args.frame_every, quiet=args.quiet,
-                      max_move=args.max_move, iterations=args.iterations, threads=args.threads)
-    summary = run(model, opts)
+    try:
+        overrides = dict(parse_assignment(a) for a in args.overrides)
+        out = args.out or str(Path("runs") / Path(args.model).stem)
+        result = run(model, time=args.time, seed=args.seed, set=overrides, out=out, every=args.every,
+                     quiet=args.quiet, dt=args.dt, snapshot=args.snapshot, movie=args.movie,
+                     trajectory=args.trajectory,
+                     frame_every=args.frame_every, max_move=args.max_move, iterations=args.iterations,
+                     threads=args.threads)
+    except OverrideError as err:
+        print(f"lqa run: --set {err.name or ''}: {err}".replace("--set : ", "--set: "), file=sys.stderr)
+        return 2
+    except ModelErrors as err:
+        print(err.render(), file=sys.stderr)
+        return 1
+    summary = result.info
     counts = " ".join(f"{k}={v}" for k, v in summary["counts"].items())
     speed = summary["t_end"] / max(summary["wall_seconds"], 1e-9)
     line = (f"{args.model}: {summary['status']} t={summary['t_end']:g} s in {summary['wall_seconds']:.2f} s "

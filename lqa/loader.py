@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from lqa.check import check
+from lqa.check import blame_parameters, check
 from lqa.model import Model
 from lqa.parser import parse_partial
 from lqa.source import LqaError, ModelErrors, Source
@@ -19,7 +19,7 @@ def load_text(text: str, path: str = "<model>") -> Model:
     source = Source(path, text)
     # Check what parsed even after a syntax error, so one pass reports everything.
     model, errors = parse_partial(source)
-    errors = errors + check(model)
+    errors = blame_parameters(model, errors + check(model))
     if errors:
         raise ModelErrors(source, errors)
     return model

@@ -346,6 +346,51 @@ class Rule:
         return s
 
 
+# ---- Parameters and perturbations (experiments) ------------------------
+@dataclass(frozen=True)
+class Param:
+    """``param decay = 0.0075``: a named number, used wherever a number goes.
+
+    ``default`` is the value written in the file; ``value`` differs from it when
+    an override (``--set decay=0.01``) replaced it.
+    """
+
+    name: str
+    value: float
+    default: float
+    span: Span = NO_SPAN
+
+
+@dataclass(frozen=True)
+class Event:
+    """``at T [every P]: ACTION``, a perturbation applied during a run.
+
+    ``action`` is ``place`` (add ``count`` bodies of ``type`` at random, optionally
+    within ``within`` of ``center``), ``remove`` (``count`` bodies, or ``count``
+    percent when ``percent``; the ones nearest bodies of ``nearest`` if given),
+    ``set`` (``name = value``) or ``step`` (``name += value``), where ``name`` is any
+    name that ``--set`` accepts.
+    """
+
+    time: float
+    action: str
+    every: float | None = None
+    type: str = ""
+    count: float = 0.0
+    percent: bool = False
+    within: float | None = None
+    center: tuple[float, float] = (0.0, 0.0)
+    at: tuple[float, float] | None = None
+    nearest: str | None = None
+    name: str = ""
+    value: float = 0.0
+    text: str = ""
+    span: Span = NO_SPAN
+    type_span: Span = NO_SPAN
+    nearest_span: Span = NO_SPAN
+    name_span: Span = NO_SPAN
+
+
 @dataclass(frozen=True)
 class Model:
     """A whole liquid automaton: L = (W, P, B, J, R), plus its name and source."""
@@ -357,6 +402,11 @@ class Model:
     rules: tuple[Rule, ...]
     path: str = "<model>"
     obstacles: tuple[Obstacle, ...] = ()  # static walls and obstacles inside the arena (lqa.geometry)
+    params: tuple[Param, ...] = ()
+    events: tuple[Event, ...] = ()
+    # Where each parameter was used, (name, span): lets errors point at the 'param' line too.
+    param_uses: tuple[tuple[str, Span], ...] = field(default=(), compare=False, hash=False)
+    text: str = field(default="", compare=False, hash=False, repr=False)  # the source, to re-parse with overrides
 
     def type_index(self, name: str) -> int:
         for i, t in enumerate(self.types):

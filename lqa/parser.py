@@ -21,8 +21,11 @@ from pathlib import Path
 from lark import Lark, Token, Transformer, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
 
+from lark import Tree
+
 from lqa.geometry import Obstacle
-from lqa.model import (BondSpec, Guard, Linear, Model, ParticleType, Placement, Region, Rule, Shape, Term, World)
+from lqa.model import (BondSpec, Event, Guard, Linear, Model, Param, ParticleType, Placement, Region, Rule, Shape,
+                       Term, World)
 from lqa.source import LqaError, ModelErrors, Source, Span
 
 DEFAULT_WALL_THICKNESS = 0.2  # a wall without 'thickness'
@@ -66,10 +69,12 @@ def _num(tok: Token) -> float:
 class _Build(Transformer):
     """Tree to model objects; one method per grammar alias."""
 
-    def __init__(self, source: Source):
+    def __init__(self, source: Source, params: dict | None = None):
         super().__init__()
         self.errors: list[LqaError] = []
         self.text = source.text
+        self.params: dict[str, Param] = params or {}
+        self.param_uses: list[tuple[str, Span]] = []
 
     def _spaced(self, meta) -> None:
         """A keyword runs into what follows ('mass3'): the lexer split it, the user did not."""
@@ -91,8 +96,87 @@ class _Build(Transformer):
             value /= den
         return (value, _span(meta))
 
+    @v_args(meta=True)
+    def param_ref(self, meta, items):
+        """A parameter where a number goes: its value (after any override)."""
+        name, span = str(items[0]), _span(meta)
+        p = self.params.get(name)
+        if p is None:
+            msg = f"unknown parameter '{name}'"
+            close = difflib.get_close_matches(name, list(self.params), n=1, cutoff=0.5)
+            hint = (f"did you mean '{close[0]}'?" if close else
+                    f"declare it first: 'param {name} = 1'" if not self.params else
+                    "parameters: " + ", ".join(self.params))
+            self.errors.append(LqaError(msg, span, hint))
+            return (1.0, span)
+        self.param_uses.append((name, span))
+        return (p.value, span)
+
+    def count(self, items):
+        return int(items[0])
+
+    @v_args(meta=True)
+    def count_param(self, meta, items):
+        """A parameter where a whole number goes (a count, valence, seed): it must be whole."""
+        value, span = self.param_ref(meta, items)
+        name = str(items[0])
+        if value != int(value):
+            p = self.params.get(name)
+            self.errors.append(LqaError(f"'{name}' is {value:g} here, but a whole number goes here", span,
+                                        param_hint(p) if p else None))
+        return int(value)
+
     def point(self, items):
         return (items[0][0], items[1][0])
+
+    # ---- parameters
+    @v_args(meta=True)
+    def param(self, meta, items):
+        name = str(items[0])
+        return ("param", self.params.get(name) or Param(name, items[1][0], items[1][0], _span(meta)))
+
+    # ---- events (perturbations during a run)
+    @v_args(meta=True)
+    def event(self, meta, items):
+        when, every, action = items
+        text = " ".join(self.text[meta.start_pos:meta.end_pos].split())
+        ev = replace(action, time=when[0], every=every[0] if every is not None else None, text=text, span=_span(meta))
+        return ("event", ev)
+
+    def ev_place(self, items):
+        count, name, (kind, arg) = items
+        ev = Event(0.0, "place", type=str(name), count=float(count), type_span=_span(name))
+        if kind == "at":
+            return replace(ev, at=arg)
+        if kind == "within":
+            return replace(ev, within=arg[0], center=arg[1])
+        return ev
+
+    def ev_remove(self, items):
+        amount, percent, name, nearest = items
+        return Event(0.0, "remove", type=str(name), count=amount[0], percent=percent is not None,
+                     nearest=str(nearest) if nearest is not None else None, type_span=_span(name),
+                     nearest_span=_span(nearest) if nearest is not None else Span(0, 0))
+
+    def ev_set(self, items):
+        (name, span), value = items
+        return Event(0.0, "set", name=name, value=value[0], name_span=span)
+
+    def ev_step(self, items):
+        (name, span), value = items
+        return Event(0.0, "step", name=name, value=value[0], name_span=span)
+
+    @v_args(meta=True)
+    def target_name(self, meta, items):
+        return (".".join(str(i) for i in items if i is not None), _span(meta))
+
+    @v_args(meta=True)
+    def target_world(self, meta, items):
+        return ("world." + str(items[0]), _span(meta))
+
+    @v_args(meta=True)
+    def target_place(self, meta, items):
+        return ("place." + str(items[0]), _span(meta))
 
     # ---- title
     @v_args(meta=True)
@@ -172,7 +256,7 @@ class _Build(Transformer):
     def place(self, meta, items):
         count, name, where = items
         kind, arg = where
-        p = Placement(count=int(count), type=str(name), span=_span(meta), type_span=_span(name))
+        p = Placement(count=count, type=str(name), span=_span(meta), type_span=_span(name))
         if kind == "at":
             p = replace(p, at=arg)
         elif kind == "within":
@@ -348,13 +432,55 @@ class _Build(Transformer):
 _WORLD_KEYS = {"size", "boundary", "brownian", "damping", "gravity", "dt", "seed", "iterations", "substeps"}
 
 
-def _assemble(source: Source, statements: list, errors: list[LqaError]) -> Model:
+def param_hint(p: Param) -> str:
+    """Where a parameter's value comes from, for an error it causes.
+
+    >>> param_hint(Param("decay", 0.06, 0.0075, Span(3, 1)))
+    'decay = 0.06 is set by an override (the file sets 0.0075 at line 3)'
+    """
+    if p.value != p.default:
+        return f"{p.name} = {p.value:g} is set by an override (the file sets {p.default:g} at line {p.span.line})"
+    return f"{p.name} = {p.value:g} is set at line {p.span.line}"
+
+
+def _param_values(trees: list, overrides: dict[str, float], errors: list[LqaError]) -> dict[str, Param]:
+    """The parameters declared in the file, in order, with overrides applied: known before any use."""
+    params: dict[str, Param] = {}
+    declared = {str(st.children[0]) for tree in trees for st in tree.children
+                if isinstance(st, Tree) and st.data == "param"}
+    for tree in trees:
+        for st in tree.children:
+            if not (isinstance(st, Tree) and st.data == "param"):
+                continue
+            tok, num = st.children
+            name, span = str(tok), _span(st.meta)
+            if num.data == "param_ref":
+                ref_name = str(num.children[0])
+                ref = params.get(ref_name)
+                value = ref.value if ref is not None else 1.0  # an unknown name is reported when it is built
+                if ref is None and ref_name in declared:
+                    errors.append(LqaError(f"parameter '{ref_name}' is used before its 'param' line", _span(num.meta)))
+            else:
+                value = _num(num.children[0])
+                if num.children[1] is not None and _num(num.children[1]) != 0:
+                    value /= _num(num.children[1])
+            if name in params:
+                errors.append(LqaError(f"parameter '{name}' is declared twice", span,
+                                       f"the first is at line {params[name].span.line}"))
+                continue
+            params[name] = Param(name, float(overrides.get(name, value)), value, span)
+    return params
+
+
+def _assemble(source: Source, statements: list, errors: list[LqaError], params: dict[str, Param] | None = None,
+              uses: list | None = None) -> Model:
     """Statements, in file order, to one Model; repeated or misplaced items are errors."""
     title, world = "", World()
     types: list[ParticleType] = []
     placements: list[Placement] = []
     rules: list[Rule] = []
     obstacles: list[Obstacle] = []
+    events: list[Event] = []
     seen_world: Span | None = None
     for i, st in enumerate(statements):
         kind = st[0]
@@ -378,8 +504,11 @@ def _assemble(source: Source, statements: list, errors: list[LqaError]) -> Model
             if st[2] is not None and st[2] <= 0:
                 errors.append(LqaError(f"a wall's thickness must be positive, not {st[2]:g}", st[3]))
             obstacles += st[1]
+        elif kind == "event":
+            events.append(st[1])
     return Model(title=title, world=world, types=tuple(types), placements=tuple(placements),
-                 rules=tuple(rules), path=source.path, obstacles=tuple(obstacles))
+                 rules=tuple(rules), path=source.path, obstacles=tuple(obstacles), params=tuple((params or {}).values()),
+                 events=tuple(events), param_uses=tuple(uses or ()), text=source.text)
 
 
 def _once(key: str, span: Span, seen: dict, errors: list[LqaError], where: str) -> None:
@@ -444,7 +573,14 @@ def _syntax_error(err: UnexpectedInput, text: str) -> LqaError:
     expected = sorted(getattr(err, "expected", None) or getattr(err, "accepts", None) or [])
     words = []
     keywords = []
+    # Where a number goes a parameter's name may too: say so once, rather than "a name, a number".
+    numeric = "NAME" in expected and ("SIGNED_NUMBER" in expected or "INT" in expected)
     for name in expected:
+        if numeric and name == "NAME":
+            continue
+        if numeric and name in ("SIGNED_NUMBER", "INT"):
+            words.append(_TERMINAL_NAMES[name] + " (or a parameter)")
+            continue
         if name in _TERMINAL_NAMES:
             words.append(_TERMINAL_NAMES[name])
             continue
@@ -508,42 +644,42 @@ def _blank_outside(text: str, a: int, b: int) -> str:
     return keep(text[:a]) + text[a:b] + keep(text[b:])
 
 
-def parse(source: Source) -> Model:
+def parse(source: Source, params: dict[str, float] | None = None) -> Model:
     """Parse a model; raise :class:`ModelErrors` with every syntax error found."""
-    model, errors = parse_partial(source)
+    model, errors = parse_partial(source, params)
     if errors:
         raise ModelErrors(source, errors)
     return model
 
 
-def parse_partial(source: Source) -> tuple[Model, list[LqaError]]:
+def parse_partial(source: Source, params: dict[str, float] | None = None) -> tuple[Model, list[LqaError]]:
     """Parse a model as far as it goes: the statements that parse, and the syntax errors.
 
     After a syntax error each top-level statement is parsed on its own, so one
-    run reports the errors of all statements, not only the first.
+    run reports the errors of all statements, not only the first. ``params``
+    replaces the values of declared parameters (overrides) before anything uses them.
     """
     text = source.text if source.text.endswith("\n") else source.text + "\n"
     errors: list[LqaError] = []
     try:
-        tree = _parser().parse(text)
-        statements = None
+        trees = [_parser().parse(text)]
     except UnexpectedInput:
-        tree = None
-        statements = []
+        trees = []
         for a, b in _statement_chunks(text):
             try:
-                part = _parser().parse(_blank_outside(text, a, b))
+                trees.append(_parser().parse(_blank_outside(text, a, b)))
             except UnexpectedInput as err:
                 errors.append(_syntax_error(err, text))
-                continue
-            build = _Build(source)
-            statements += build.transform(part)
-            errors += build.errors
-    if tree is not None:
-        build = _Build(source)
+    # Parameters first: a value is known wherever it is used, before or after its 'param' line.
+    values = _param_values(trees, params or {}, errors)
+    statements: list = []
+    uses: list = []
+    for tree in trees:
+        build = _Build(source, values)
         try:
-            statements = build.transform(tree)
+            statements += build.transform(tree)
         except VisitError as err:  # a bug in the builder, not in the model
             raise err.orig_exc from err
         errors += build.errors
-    return _assemble(source, statements, errors), errors
+        uses += build.param_uses
+    return _assemble(source, statements, errors, values, uses), errors

@@ -39,6 +39,26 @@ class RunOptions:
     threads: int = 1
     strict: bool = True  # an invariant that fails ends the run
     trajectory: str | None = None  # a GSD file: one frame per sample (lqa.trajectory)
+    overrides: dict | None = None  # NAME -> value already applied to the model: recorded in run.json
+
+
+def run_key(model: Model, opts: RunOptions) -> str:
+    """What makes a run what it is: the resolved model, the seed and the options that change the result.
+
+    Two runs with the same key write the same counts.csv, so a sweep can skip a
+    folder whose run.json holds this key (resume). Output paths, drawing and the
+    progress bar are not part of it.
+    """
+    import hashlib
+    import json
+
+    from lqa.overrides import model_hash
+
+    seed = model.world.seed if opts.seed is None else int(opts.seed)
+    what = {"model": model_hash(model), "seed": seed, "time": float(opts.time), "every": float(opts.every),
+            "dt": opts.dt, "max_move": opts.max_move, "iterations": opts.iterations, "threads": opts.threads,
+            "strict": opts.strict}
+    return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:32]
 
 
 class Progress:
@@ -77,12 +97,15 @@ def run(model: Model, opts: RunOptions) -> dict:
     KeyboardInterrupt ends the run cleanly: the rows so far stay and run.json
     says ``"status": "interrupted"``.
     """
+    if model.events:  # applied by the runner once the engines implement add/remove/set (issue 7, step 5)
+        raise NotImplementedError("this version of lqa parses 'at T: ...' events but cannot apply them yet")
     wall0 = clock.perf_counter()
     sim = make_engine(model, seed=opts.seed, dt=opts.dt, **_engine_options(model, opts))
     steps_per_sample = max(1, int(round(opts.every / sim.dt)))
     total_steps = int(round(opts.time / sim.dt))
     meta = {"seed": sim.seed, "dt": sim.dt, "time": opts.time, "every": steps_per_sample * sim.dt,
-            "engine": getattr(model.world, "kind", "liquid"), "time_unit": sim.time_unit, **sim.meta()}
+            "engine": getattr(model.world, "kind", "liquid"), "time_unit": sim.time_unit, **sim.meta(),
+            "overrides": dict(opts.overrides or {}), "key": run_key(model, opts)}
     rec = RunRecorder(Path(opts.out), model, meta)
     painter = movie = None
     frame_steps = max(1, int(round(opts.frame_every / sim.dt)))
