@@ -44,10 +44,8 @@ def load(path_or_text: str | Path) -> Model:
 
 def make_engine(model: Model, seed: int | None = None, dt: float | None = None, **options: Any):
     """The engine for a model (by its world's kind), behind the interface of lqa.engines."""
-    try:
-        from lqa.engines import make_engine as make
-    except ImportError:  # before the engine split
-        from lqa.engine import Simulation as make
+    from lqa.engines import make_engine as make
+
     return make(model, seed=seed, dt=dt, **options)
 
 
