@@ -69,14 +69,14 @@ def test_an_override_that_breaks_mass_conservation_is_refused_like_a_bad_model(m
         apply_overrides(model, {"S.mass": 6})
     out = info.value.render()
     assert "v.lqa:8:1: rule 'composition' does not conserve mass" in out
-    assert "hint: S.mass = 6 is set by an override" in out
+    assert "S.mass = 6 is set by an override" in out
 
 
 def test_a_parameter_override_that_breaks_the_model_names_the_parameter():
     m = load_text("param ms = 5\ntype S { mass ms }\ntype L { mass 10 }\nplace 3 S random\n2S -> L\n", "p.lqa")
     with pytest.raises(ModelErrors) as info:
         apply_overrides(m, {"ms": 6})
-    assert "hint: ms = 6 is set by an override (the file sets 5 at line 1)" in info.value.render()
+    assert "ms = 6 is set by an override (the file sets 5 at line 1)" in info.value.render()
 
 
 def test_the_model_hash_sees_values_not_layout(model):

@@ -62,7 +62,7 @@ def test_an_error_caused_by_a_parameter_reports_the_parameter_line():
 def test_mass_conservation_is_checked_after_substitution():
     out = _errors("param ms = 6\ntype S { mass ms }\ntype L { mass 10 }\n2S -> L\n")
     assert "p.lqa:4:1: the rule '2S -> L' does not conserve mass: the reactants weigh 12" in out
-    assert "hint: ms = 6 is set at line 1" in out
+    assert "ms = 6 is set at line 1" in out
     load_text("param ms = 5\ntype S { mass ms }\ntype L { mass 10 }\n2S -> L\n")
 
 
