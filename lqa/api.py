@@ -124,7 +124,7 @@ def sweep(path_or_dict: str | Path | dict, **options: Any) -> pd.DataFrame:
 
     Keywords as for ``lqa sweep``: ``workers``, ``scheduler``, ``out``, ``quiet``.
     """
-    from lqa.sweep import run_sweep
+    from lqa.experiments import run_sweep
 
     outcome = run_sweep(path_or_dict, **options)
     return pd.read_csv(outcome.summary_path)

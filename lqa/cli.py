@@ -100,6 +100,17 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--seed", type=int, default=None)
     v.add_argument("--dt", type=_positive(float), default=None)
 
+    sw = sub.add_parser("sweep", help="run an experiment: parameter grid x seeds, on every core or a Dask cluster",
+                        description="Run every point x seed of an experiment file (YAML; see docs/experiments.md) as "
+                                    "ordinary run folders under its 'out', skipping runs already done, and write "
+                                    "summary.csv. Exit 1 if any run failed, 130 on Ctrl-C.")
+    sw.add_argument("experiment", metavar="EXPERIMENT.yaml")
+    sw.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    sw.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="send the runs to an existing Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    sw.add_argument("--out", default=None, help="output folder (default: the file's 'out')")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
+
     b = sub.add_parser("bench", help="run time against error for a ladder of settings (not a test)",
                        description="Benchmark wall time per simulated second against error; writes CSV and a plot.")
     b.add_argument("--quick", action="store_true", help="a small ladder, under a minute")
@@ -181,6 +192,46 @@ def cmd_run(args) -> int:
     return {"completed": 0, "interrupted": 130}.get(summary["status"], 1)
 
 
+def _sweep_dir(path: str) -> Path | None:
+    """A folder written by 'lqa sweep' (it holds summary.csv), or None."""
+    d = Path(path)
+    return d if (d / "summary.csv").is_file() and (d / "experiment.json").is_file() else None
+
+
+def cmd_sweep(args) -> int:
+    from lqa.experiments import SweepError, run_sweep
+
+    if args.workers is not None and args.workers < 1:
+        print("lqa sweep: --workers must be at least 1", file=sys.stderr)
+        return 2
+    try:
+        outcome = run_sweep(args.experiment, workers=args.workers, scheduler=args.scheduler, out=args.out,
+                            quiet=args.quiet)
+    except ModelErrors as err:
+        print(err.render(), file=sys.stderr)
+        return 1
+    except SweepError as err:
+        print(f"lqa sweep: {err}", file=sys.stderr)
+        return 1
+    ran = outcome.completed - outcome.skipped
+    line = (f"{args.experiment}: {outcome.completed} of {outcome.total} runs completed"
+            f" ({ran} now, {outcome.skipped} done before), {outcome.failed} failed -> {outcome.summary_path}")
+    if outcome.interrupted:
+        print(f"lqa sweep: interrupted: {outcome.completed} runs completed and kept, {outcome.remaining} remain; "
+              f"run the same command again to do only those", file=sys.stderr)
+        return 130
+    if not args.quiet or outcome.failed:
+        print(line)
+    if outcome.failed:
+        failed = [r for r in outcome.rows if r["status"] not in ("completed", "pending")]
+        for r in failed[:5]:
+            print(f"lqa sweep: {r['run']}: {r['status']}: {r.get('error') or ''}", file=sys.stderr)
+        if len(failed) > 5:
+            print(f"lqa sweep: ... and {len(failed) - 5} more failed runs (see summary.csv)", file=sys.stderr)
+        return 1
+    return 0
+
+
 def _run_dir(path: str) -> Path | None:
     d = Path(path)
     if not (d / "counts.csv").is_file():
@@ -209,6 +260,13 @@ def _analysis_options(args, dirs: list[Path]) -> tuple[list[str] | None, dict | 
 
 
 def cmd_plot(args) -> int:
+    sweep = _sweep_dir(args.run_dir)
+    if sweep is not None:
+        from lqa.experiments.figures import plot_sweep
+
+        for f in plot_sweep(sweep, fmt=args.format):
+            print(f)
+        return 0
     d = _run_dir(args.run_dir)
     if d is None:
         return 1
@@ -226,6 +284,13 @@ def cmd_plot(args) -> int:
 
 
 def cmd_stats(args) -> int:
+    sweeps = [_sweep_dir(p) for p in args.run_dirs]
+    if len(args.run_dirs) == 1 and sweeps[0] is not None:
+        from lqa.experiments.summary import format_point_stats, point_stats
+
+        s = point_stats(sweeps[0])
+        print(json.dumps(s, indent=2, default=_jsonable) if args.json else format_point_stats(s))
+        return 0
     dirs = [_run_dir(p) for p in args.run_dirs]
     if any(d is None for d in dirs):
         return 1
@@ -277,7 +342,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     handler = {"check": cmd_check, "run": cmd_run, "plot": cmd_plot, "stats": cmd_stats,
-               "view": cmd_view, "bench": cmd_bench}[args.command]
+               "view": cmd_view, "bench": cmd_bench, "sweep": cmd_sweep}[args.command]
     try:
         return handler(args)
     except KeyboardInterrupt:

@@ -1,0 +1,412 @@
+"""Run an experiment: every point x seed as one ordinary run, on local worker processes or a Dask cluster.
+
+How the work is shared out: one run is one task. A task is a :class:`RunSpec`
+(the model text, the overrides, the seed and the options: plain data), and a
+worker runs it with :func:`execute`, a pure function of the spec, into a
+temporary folder whose files it hands back. The client writes them into
+``out/POINT/seed-N``, so the same code serves local processes
+(``concurrent.futures.ProcessPoolExecutor``, one per core by default) and a
+Dask cluster (``distributed.Client``), and workers need no shared disk.
+
+Resume: run.json holds ``key``, a hash of the resolved model, the seed and
+the options (:func:`lqa.runner.run_key`); a folder whose run.json is completed
+with the key a run would have is not run again.
+"""
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import signal
+import sys
+import tempfile
+import time as clock
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+from lqa.experiments.schema import Experiment, ExperimentErrors, parse_experiment, read_experiment
+from lqa.experiments.summary import EXPERIMENT_JSON, SUMMARY_CSV, run_row, summary_columns, write_summary
+from lqa.source import LqaError, ModelErrors, Source, Span
+
+RUN_FILES = ("counts.csv", "reactions.csv", "events.csv", "run.json")
+DASK_CONNECT_TIMEOUT = "20s"  # how long to wait for a scheduler to answer before saying it is not there
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One task: everything a worker needs to make one run, as plain data."""
+
+    model_text: str
+    model_path: str
+    overrides: dict
+    seed: int
+    time: float
+    every: float
+    options: dict
+    key: str = ""
+
+
+@dataclass
+class Planned:
+    """A run of the sweep: where it goes, and its spec (or why it cannot run)."""
+
+    point: dict
+    seed: int
+    folder: str  # relative to out
+    spec: RunSpec | None = None
+    error: str | None = None
+    row: dict | None = None  # filled in when the run is done (or found done)
+
+
+@dataclass
+class SweepOutcome:
+    """What a sweep did: the summary's path and counts of runs."""
+
+    out: Path
+    summary_path: Path
+    total: int = 0
+    completed: int = 0
+    skipped: int = 0
+    failed: int = 0
+    remaining: int = 0
+    interrupted: bool = False
+    rows: list[dict] = field(default_factory=list)
+
+
+def _options(spec: RunSpec, out: str | Path, quiet: bool = True):
+    from lqa.runner import RunOptions
+
+    return RunOptions(time=spec.time, seed=spec.seed, every=spec.every, out=out, quiet=quiet,
+                      overrides=dict(spec.overrides), **spec.options)
+
+
+def execute(spec: RunSpec) -> dict:
+    """Run one task and return its files (a pure function of the spec: same spec, same counts.csv).
+
+    Errors of the model or its overrides come back as a failed result, not an
+    exception, so every backend reports them alike.
+    """
+    from lqa.loader import load_text
+    from lqa.overrides import OverrideError, apply_overrides
+    from lqa.runner import run
+
+    t0 = clock.perf_counter()
+    try:
+        model = apply_overrides(load_text(spec.model_text, spec.model_path), spec.overrides)
+    except ModelErrors as err:
+        return {"status": "failed", "error": first_error(err), "files": {}, "wall_seconds": clock.perf_counter() - t0}
+    except OverrideError as err:
+        return {"status": "failed", "error": str(err), "files": {}, "wall_seconds": clock.perf_counter() - t0}
+    with tempfile.TemporaryDirectory(prefix="lqa-task-") as tmp:
+        summary = run(model, _options(spec, tmp))
+        files = {p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir()) if p.is_file()}
+    return {"status": summary["status"], "error": summary["error"], "files": files,
+            "wall_seconds": summary["wall_seconds"]}
+
+
+def first_error(err: ModelErrors) -> str:
+    """A model error in one line for the summary: location, message and hint."""
+    e = err.errors[0]
+    where = f"{err.source.path}:{e.span.line}:{e.span.column}: " if e.span else f"{err.source.path}: "
+    more = f" (and {len(err.errors) - 1} more)" if len(err.errors) > 1 else ""
+    return where + e.message + (f" ({e.hint})" if e.hint else "") + more
+
+
+def _value_text(v: float) -> str:
+    return f"{v:.10g}"
+
+
+def point_folder(point: dict) -> str:
+    """The folder of a point, named by its values: ``disintegration.rate=0.005,world.brownian=10``."""
+    return ",".join(f"{k}={_value_text(v)}" for k, v in point.items())
+
+
+def _model_path(exp: Experiment) -> Path:
+    p = Path(exp.model)
+    if not p.is_absolute() and not p.exists() and exp.path and not exp.path.startswith("<"):
+        beside = Path(exp.path).parent / p
+        if beside.exists():
+            return beside.resolve()
+    return p.resolve()
+
+
+def plan(exp: Experiment) -> tuple[list[Planned], Any]:
+    """Every run of the experiment, each with its spec; names and events checked against the model."""
+    from lqa.loader import load_text
+    from lqa.overrides import OverrideError, apply_overrides, resolve
+    from lqa.runner import run_key
+
+    path = _model_path(exp)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise exp.error(f"cannot read the model '{exp.model}': {err.strerror}", ("model",)) from None
+    base = load_text(text, str(path))  # a wrong model file: its own located errors
+    # Events from the experiment join the model's own, parsed and checked like them.
+    lines = text.count("\n") + (0 if text.endswith("\n") else 1)
+    full = text + ("" if text.endswith("\n") else "\n") + "".join(e + "\n" for e in exp.events)
+    try:
+        model = load_text(full, str(path))
+    except ModelErrors as err:
+        raise _event_errors(exp, err, lines) from None
+    errors = []
+    for block, names in (("set", exp.set), ("grid", exp.grid), ("zip", exp.zip)):
+        for name in names:
+            try:
+                resolve(model, name)
+            except OverrideError as err:
+                errors.append(LqaError(f"{err.message} in model {exp.model}", exp.marks.get((block, name, "key")),
+                                       err.hint))
+    if errors:
+        raise ExperimentErrors(Source(exp.path, exp.text), errors)
+    seeds = exp.seeds or [base.world.seed]
+    runs: list[Planned] = []
+    for point in exp.points():
+        overrides = {**exp.set, **point}
+        folder = point_folder(point)
+        try:
+            resolved = apply_overrides(model, overrides)
+            error = None
+        except ModelErrors as err:
+            resolved, error = None, first_error(err)
+        except OverrideError as err:
+            resolved, error = None, str(err)
+        for seed in seeds:
+            where = f"{folder}/seed-{seed}" if folder else f"seed-{seed}"
+            spec = RunSpec(full, str(path), overrides, seed, exp.time, exp.every, dict(exp.options))
+            if resolved is not None:
+                spec = RunSpec(full, str(path), overrides, seed, exp.time, exp.every, dict(exp.options),
+                               run_key(resolved, _options(spec, "")))
+            runs.append(Planned(point, seed, where, spec if error is None else None, error))
+    return runs, base
+
+
+def _event_errors(exp: Experiment, err: ModelErrors, lines: int) -> ModelErrors:
+    """Errors in the experiment's events, moved from the joined model text to the YAML items."""
+    moved = []
+    for e in err.errors:
+        if e.span is None or e.span.line <= lines:
+            return err  # an error of the model file itself
+        i = e.span.line - lines - 1
+        mark = exp.marks.get(("events", i))
+        span = None
+        if mark is not None:
+            col = mark.column + (1 if exp.text.splitlines()[mark.line - 1][mark.column - 1:mark.column] in "'\"" else 0)
+            span = Span(mark.line, col + e.span.column - 1, mark.line,
+                        col + (e.span.end_column or e.span.column + 1) - 1)
+        moved.append(LqaError(e.message, span, e.hint))
+    return ExperimentErrors(Source(exp.path, exp.text), moved)
+
+
+def is_done(folder: Path, key: str) -> bool:
+    """Resume: a completed run.json of the same resolved model, seed and options."""
+    import json
+
+    try:
+        info = json.loads((folder / "run.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return info.get("status") == "completed" and info.get("key") == key and (folder / "counts.csv").is_file()
+
+
+def _save(folder: Path, files: dict[str, bytes]) -> None:
+    """Write a finished run's files; run.json last, so a half-written folder never looks done."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in RUN_FILES:
+        if name not in files and (folder / name).exists():
+            (folder / name).unlink()
+    for name, data in sorted(files.items(), key=lambda kv: kv[0] == "run.json"):
+        tmp = folder / (name + ".part")
+        tmp.write_bytes(data)
+        tmp.replace(folder / name)
+
+
+# ---- backends -------------------------------------------------------------
+def _quiet_worker() -> None:
+    # Ctrl-C is the client's to handle: it stops the sweep and ends the workers itself.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class LocalBackend:
+    """Worker processes on this machine, one run per task."""
+
+    def __init__(self, workers: int | None):
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.workers = workers or os.cpu_count() or 1
+        self.pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_quiet_worker)
+        self.name = f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
+
+    def run(self, specs: dict[int, RunSpec]) -> Iterator[tuple[int, dict]]:
+        from concurrent.futures import as_completed
+
+        futures = {self.pool.submit(execute, spec): i for i, spec in specs.items()}
+        for fut in as_completed(futures):
+            try:
+                yield futures[fut], fut.result()
+            except Exception as err:  # a worker that died, a result that would not pickle
+                yield futures[fut], {"status": "failed", "error": f"{type(err).__name__}: {err}", "files": {}}
+
+    def stop(self) -> None:
+        workers = list((getattr(self.pool, "_processes", None) or {}).values())  # the ones this sweep started
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        for p in workers:
+            p.terminate()
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True)
+
+
+class DaskBackend:
+    """An existing Dask distributed cluster: ``distributed.Client(ADDRESS)``, one run per task."""
+
+    def __init__(self, address: str):
+        try:
+            from distributed import Client
+        except ImportError:
+            raise SweepError("--scheduler needs dask's 'distributed' package: pip install distributed") from None
+        try:
+            self.client = Client(address, timeout=DASK_CONNECT_TIMEOUT)
+        except (OSError, TimeoutError) as err:
+            raise SweepError(f"cannot reach the Dask scheduler at {address}: {err}") from None
+        self.name = f"the Dask scheduler at {address}"
+        self.futures: dict = {}
+
+    def run(self, specs: dict[int, RunSpec]) -> Iterator[tuple[int, dict]]:
+        from distributed import as_completed
+
+        self.futures = {self.client.submit(execute, spec, pure=False, key=f"lqa-run-{i}-{spec.key}"): i
+                        for i, spec in specs.items()}
+        for fut in as_completed(list(self.futures)):
+            try:
+                yield self.futures[fut], fut.result()
+            except Exception as err:  # a worker that died (KilledWorker), a lost connection
+                yield self.futures[fut], {"status": "failed", "error": f"{type(err).__name__}: {err}", "files": {}}
+
+    def stop(self) -> None:
+        self.client.cancel(list(self.futures))
+        self.close()
+
+    def close(self) -> None:
+        self.client.close()
+
+
+class SweepError(Exception):
+    """A sweep that cannot start (no scheduler, ...)."""
+
+
+class RunsProgress:
+    """A progress bar over runs on a terminal: done, failed, estimated time left."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.enabled = total, enabled
+        self.start = clock.perf_counter()
+        self.done = self.failed = 0
+
+    def update(self, ok: bool) -> None:
+        self.done += 1
+        self.failed += 0 if ok else 1
+        self.show()
+
+    def show(self) -> None:
+        if not self.enabled:
+            return
+        wall = clock.perf_counter() - self.start
+        left = wall / self.done * (self.total - self.done) if self.done else math.nan
+        frac = self.done / self.total if self.total else 1.0
+        bar = "#" * int(24 * frac) + "-" * (24 - int(24 * frac))
+        eta = f"{left:5.0f} s left" if math.isfinite(left) else "  ... s left"
+        sys.stderr.write(f"\r[{bar}] {self.done}/{self.total} runs, {self.failed} failed, {eta}\033[K")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+def load_experiment(source: str | Path | dict) -> Experiment:
+    """An Experiment from a YAML file or a dict of the same schema."""
+    if isinstance(source, dict):
+        return parse_experiment(source)
+    return read_experiment(source)
+
+
+def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: str | None = None,
+              out: str | Path | None = None, quiet: bool = True) -> SweepOutcome:
+    """Run every point x seed of an experiment not already done; write summary.csv; return what happened.
+
+    KeyboardInterrupt stops the sweep: completed runs stay, summary.csv lists
+    the rest as ``pending``, and ``outcome.interrupted`` is set.
+    """
+    import json
+
+    exp = load_experiment(source)
+    runs, base = plan(exp)
+    out_dir = Path(out if out is not None else exp.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    types = [t.name for t in base.types]
+    columns = summary_columns(exp.swept, types)
+    window = exp.summary_window
+    (out_dir / EXPERIMENT_JSON).write_text(json.dumps({
+        "experiment": exp.path, "model": exp.model, "swept": exp.swept, "types": types, "window": list(window),
+        "time": exp.time, "every": exp.every, "seeds": exp.seeds or [base.world.seed], "set": exp.set,
+        "events": exp.events, "points": exp.points()}, indent=2) + "\n")
+    outcome = SweepOutcome(out_dir, out_dir / SUMMARY_CSV, total=len(runs))
+
+    def row_of(r: Planned) -> dict:
+        base_row = {"run": r.folder, **r.point, "seed": r.seed}
+        return {**base_row, **(r.row or {"status": "pending"})}
+
+    def flush() -> None:
+        outcome.rows = [row_of(r) for r in runs]
+        write_summary(outcome.summary_path, columns, outcome.rows)
+
+    todo: dict[int, RunSpec] = {}
+    for i, r in enumerate(runs):
+        if r.spec is None:
+            r.row = {"status": "failed", "error": r.error}
+        elif is_done(out_dir / r.folder, r.spec.key):
+            r.row = run_row(out_dir / r.folder, types, window)
+            outcome.skipped += 1
+        else:
+            todo[i] = r.spec
+    flush()
+    progress = RunsProgress(len(todo), enabled=not quiet and sys.stderr.isatty())
+    backend = None
+    try:
+        if todo:
+            scheduler = scheduler or exp.scheduler
+            backend = DaskBackend(scheduler) if scheduler else LocalBackend(workers or exp.workers)
+            if not quiet:
+                print(f"lqa sweep: {len(todo)} runs on {backend.name}"
+                      + (f" ({outcome.skipped} done already)" if outcome.skipped else ""), file=sys.stderr)
+            progress.show()
+            for i, result in backend.run(todo):
+                r = runs[i]
+                if result.get("files"):
+                    _save(out_dir / r.folder, result["files"])
+                    r.row = run_row(out_dir / r.folder, types, window)
+                else:
+                    r.row = {"status": result.get("status", "failed"), "error": result.get("error"),
+                             "wall_seconds": result.get("wall_seconds")}
+                progress.update(r.row["status"] == "completed")
+                flush()
+            backend.close()
+    except KeyboardInterrupt:
+        outcome.interrupted = True
+        if backend is not None:
+            backend.stop()
+    finally:
+        progress.close()
+        flush()
+    statuses = [r.row["status"] if r.row else "pending" for r in runs]
+    outcome.completed = statuses.count("completed")
+    outcome.remaining = statuses.count("pending")
+    outcome.failed = len(runs) - outcome.completed - outcome.remaining
+    return outcome
+
+
+def clean_folder(path: Path) -> None:
+    """Remove a sweep's output folder (tests and benchmarks)."""
+    shutil.rmtree(path, ignore_errors=True)
