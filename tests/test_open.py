@@ -291,3 +291,29 @@ def test_mass_balance_invariant_catches_unaccounted_mass():
     sim._destroy(sim.particles[0])  # mass leaving by no rule: the books no longer balance
     assert not sim.invariants.check_mass(sim.total_mass(), sim.t)
     assert sim.invariants.first_failure == "mass_balance"
+
+
+# ---- the shipped open models ----------------------------------------------
+@pytest.mark.parametrize("name, opened", [
+    ("lotka-volterra.lqa", "open rules: birth (creates mass 1), death (destroys 1)"),
+    ("chemostat.lqa", "open rules: inflow (source, creates mass 1 per event), outflow (destroys 1)"),
+    ("michaelis-menten.lqa", None),
+])
+def test_shipped_models_check_and_name_their_open_rules(name, opened):
+    from lqa import load
+    from tests.conftest import MODELS
+
+    assert open_rules_summary(load(MODELS / name)) == opened
+
+
+def test_chemostat_model_fills_towards_its_steady_state(tmp_path):
+    # 0 -> A @ 0.02 over 900 and A -> 0 @ 0.1 from empty: the count at t is Poisson with mean
+    # N*(1 - exp(-k_out t)), N* = 180; at t = 10 s the mean is 113.8 (sd 10.7).
+    from lqa import load
+    from tests.conftest import MODELS
+
+    summary = run(load(MODELS / "chemostat.lqa"), RunOptions(time=10.0, seed=3, out=tmp_path, quiet=True))
+    mean = 180 * (1 - math.exp(-1.0))
+    assert abs(summary["counts"]["A"] - mean) < 4 * math.sqrt(mean)
+    inv = summary["invariants"]
+    assert inv["mass_end"] == inv["mass_in"] - inv["mass_out"] == summary["counts"]["A"]
