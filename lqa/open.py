@@ -129,10 +129,18 @@ def _check_region(r: Rule, world: World) -> list[LqaError]:
     w, h = world.size
     x0, y0, x1, y1 = reg.bounds
     eps = 1e-9
+    hint = "a source's rate is per unit area of its region: keep the region inside the arena"
     if x0 < -w / 2 - eps or y0 < -h / 2 - eps or x1 > w / 2 + eps or y1 > h / 2 + eps:
         return [LqaError(f"the region '{reg}' reaches outside the arena, which spans "
-                         f"{-w / 2:g}..{w / 2:g} x {-h / 2:g}..{h / 2:g}", reg.span,
-                         "a source's rate is per unit area of its region: keep the region inside the arena")]
+                         f"{-w / 2:g}..{w / 2:g} x {-h / 2:g}..{h / 2:g}", reg.span, hint)]
+    arena = arena_region(world)
+    if arena.kind == "disc":
+        cx, cy = reg.center
+        far = (math.hypot(cx, cy) + reg.radius if reg.kind == "disc"
+               else max(math.hypot(x, y) for x in (x0, x1) for y in (y0, y1)))
+        if far > arena.radius + eps:
+            return [LqaError(f"the region '{reg}' reaches outside the circular arena of radius {arena.radius:g}",
+                             reg.span, hint)]
     return []
 
 

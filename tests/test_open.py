@@ -317,3 +317,18 @@ def test_chemostat_model_fills_towards_its_steady_state(tmp_path):
     assert abs(summary["counts"]["A"] - mean) < 4 * math.sqrt(mean)
     inv = summary["invariants"]
     assert inv["mass_end"] == inv["mass_in"] - inv["mass_out"] == summary["counts"]["A"]
+
+
+def test_sources_in_a_circular_arena_with_an_obstacle():
+    # The arena's area is the disc's; spots inside the obstacle are not free, so bodies go round it.
+    text = ("world { size 20 x 20; boundary circle; brownian off; damping 0.5 }\ntype A { shape circle 0.3 }\n"
+            "obstacle circle 3 at (0, 0)\nfeed: 0 -> A @ 0.02\n")
+    sim = _sim(text, seed=8)
+    assert sim.plan.sources[0].region.area == pytest.approx(math.pi * 100)
+    sim.run_until(10.0)
+    r = np.hypot(*sim.frame().positions.T)
+    mu = 0.02 * math.pi * 100 * 10  # 62.8
+    assert abs(len(r) - mu) < 4 * math.sqrt(mu) and sim.invariants.refused == 0
+    assert (r >= 3 + 0.3 - 1e-9).all() and (r <= 10 - 0.3 + 1e-9).all()
+    out = located("world { size 20 x 20; boundary circle }\ntype A\n0 -> A @ 1 in box 4 x 4 at (8, 8)\n")
+    assert out == ["m.lqa:3:15: the region 'box 4 x 4 at (8, 8)' reaches outside the circular arena of radius 10"]

@@ -589,7 +589,7 @@ class LiquidEngine(Engine):
         probe.filter = pymunk.ShapeFilter(categories=ALL_CATEGORIES)
         xs, ys = region.sample(self.rng, SOURCE_TRIES, margin=r)
         for x, y in zip(xs.tolist(), ys.tolist()):
-            if abs(x) > w / 2 - r or abs(y) > h / 2 - r:
+            if abs(x) > w / 2 - r or abs(y) > h / 2 - r or not self._arena.contains(x, y, r):
                 continue
             probe_body.position = (x, y)
             probe.cache_bb()
