@@ -117,11 +117,16 @@ def test_interrupted_run_keeps_its_rows_and_says_so(tmp_path):
                              "--out", "i", "--quiet"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     counts = tmp_path / "i" / "counts.csv"
-    deadline = time.time() + 60
-    while time.time() < deadline and (not counts.exists() or len(counts.read_text().splitlines()) < 4):
-        time.sleep(0.1)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and (not counts.exists() or len(counts.read_text().splitlines()) < 4):
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:  # a failed or slow test must not leave a run going for 100 000 s
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 130
     assert "Traceback" not in stderr
     meta = json.loads((tmp_path / "i" / "run.json").read_text())
