@@ -82,6 +82,28 @@ def angle_ok(at: Sequence[float], new: Sequence[float], others: Iterable[Sequenc
     return True
 
 
+def cluster_size(node) -> int:
+    """Bodies in the chain (connected bonded cluster) a node belongs to, itself included.
+
+    >>> class Node:
+    ...     def __init__(self): self.bonds = {}
+    >>> a, b, c = Node(), Node(), Node()
+    >>> connect(a, b)
+    >>> cluster_size(a), cluster_size(c)
+    (2, 1)
+    """
+    if not node.bonds:
+        return 1
+    seen = {node}
+    stack = [node]
+    while stack:
+        for q in stack.pop().bonds:
+            if q not in seen:
+                seen.add(q)
+                stack.append(q)
+    return len(seen)
+
+
 def edge_list(nodes: Iterable) -> tuple[list, np.ndarray]:
     """The bonded nodes (in the given order) and the bonds as (i < j) index pairs into that list."""
     index: dict = {}

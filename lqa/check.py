@@ -15,13 +15,17 @@ import difflib
 import math
 import re
 
+from lqa.compile import is_graph_rule
 from lqa.geometry import UNSUPPORTED_BOUNDARIES, check_geometry
-from lqa.model import Model, Rule, Term
+from lqa.model import Model, Rule, Term, complexes
 from lqa.placement import capacity_problem
 from lqa.source import LqaError, Span
 
 KNOWN_GUARDS = {"ring": "no bond that would close a ring of fewer bodies",
-                "angle": "no bond at an angle (degrees) below this to a bond either body already has"}
+                "angle": "no bond at an angle (degrees) below this to a bond either body already has",
+                "bonds": "the number of bonds a reactant body holds: 'bonds(A) < 2' (bare 'bonds': the first reactant's)",
+                "chain": "the number of bodies in the chain a reactant belongs to: 'chain(A) >= 3' (bare: the first reactant's)"}
+BODY_GUARDS = ("bonds", "chain")
 BOUNDARIES = ("walls", "circle", "none")
 SHAPES = ("circle", "square", "triangle")
 
@@ -204,6 +208,13 @@ def _check_types(model: Model) -> list[LqaError]:
             errs.append(LqaError("a bond spring needs a positive frequency (Hz) and a damping ratio of 0 or more", sp("bond")))
         if b.kind == "slide" and not 0 <= b.min <= b.max:
             errs.append(LqaError("a sliding bond needs 0 <= MIN <= MAX", sp("bond")))
+        a = t.angle
+        if a is not None and (a.stiffness <= 0 or not 0 <= a.degrees <= 180):
+            errs.append(LqaError("angle stiffness needs a positive stiffness K and an angle between 0 and 180 degrees",
+                                 sp("angle")))
+        elif a is not None and t.valence < 2:
+            errs.append(LqaError(f"angle stiffness acts between two bonds of a body, but type {t.name} has "
+                                 f"valence {t.valence}", sp("angle"), f"give it 'valence 2' or more"))
         if t.color is not None and not _COLOR.match(t.color):
             errs.append(LqaError(f"colour '{t.color}' is not of the form \"#rrggbb\"", sp("color")))
     names = {t.name for t in model.types}
@@ -273,6 +284,7 @@ def _check_rules(model: Model) -> list[LqaError]:
             errs.append(LqaError(f"{r.label} is spontaneous (one reactant, no '+') and needs a rate",
                                  r.span, f"add '@ RATE' in events per second, e.g. '{r.text()} @ 0.1'"))
         errs += _check_chains(r, types)
+        errs += _check_bond_notation(r, types)
         if not unknown and not r.is_open:  # open rules (lqa.open) may create or destroy mass
             left, right = mass_of(r.reactants, masses), mass_of(r.products, masses)
             if not _same_mass(left, right):
@@ -290,8 +302,7 @@ def _check_chains(r: Rule, types: dict) -> list[LqaError]:
     errs: list[LqaError] = []
     has_chain = any(t.chain is not None for t in (*r.reactants, *r.products))
     if has_chain and not r.is_bonding:
-        first = next(t for t in (*r.reactants, *r.products) if t.chain is not None)
-        errs.append(LqaError("a chain (X^n) may appear only in a bonding rule of the form X^n + X -> X^(n+1)", first.span))
+        errs += _check_chain_members(r)
     if r.is_bonding:
         exps = [t.chain for t in (*r.reactants, *r.products) if t.chain is not None]
         if any(e.is_constant for e in exps):
@@ -303,14 +314,102 @@ def _check_chains(r: Rule, types: dict) -> list[LqaError]:
         if t is not None and t.valence < 1:
             errs.append(LqaError(f"{r.label} bonds {name}, but type {name} has no valence",
                                  r.span, f"give it one: 'type {name} {{ valence 2 }}'"))
+    variables = sorted({v for t in r.reactants if t.chain is not None for v, _ in t.chain.terms})
     for g in r.guards:
-        if g.name not in KNOWN_GUARDS:
+        if g.name in BODY_GUARDS or (g.name in variables and g.of is None) or g.of is not None:
+            errs += _check_body_guard(r, g, variables)
+        elif g.name not in KNOWN_GUARDS:
+            known = [*KNOWN_GUARDS, *variables]
             errs.append(LqaError(f"unknown guard '{g.name}'", g.span,
-                                 _did_you_mean(g.name, KNOWN_GUARDS) or "known guards: " + ", ".join(KNOWN_GUARDS)))
+                                 _did_you_mean(g.name, known) or "known guards: " + ", ".join(known)))
         elif not r.is_bonding:
             errs.append(LqaError(f"the guard '{g.name}' applies only to a bonding rule (X^n + X -> X^(n+1))", g.span))
         elif g.name == "ring" and (g.op not in (">=", ">") or g.value != int(g.value) or g.value < 0):
             errs.append(LqaError("a ring guard reads 'ring >= N' (or 'ring > N') with a whole number N", g.span))
         elif g.name == "angle" and (g.op != ">=" or not 0 <= g.value <= 180):
             errs.append(LqaError("an angle guard reads 'angle >= DEGREES' with 0 <= DEGREES <= 180", g.span))
+    return errs
+
+
+def _whole(g) -> bool:
+    return g.value == int(g.value) and g.value >= 0
+
+
+def _check_body_guard(r: Rule, g, variables: list[str]) -> list[LqaError]:
+    """``bonds(A) < 2``, ``chain >= 3``, ``n >= 3`` (for a reactant ``M^n``): guards on reactant bodies."""
+    if g.of is not None and g.name not in BODY_GUARDS:
+        return [LqaError(f"unknown guard '{g.name}({g.of})'", g.span,
+                         _did_you_mean(g.name, BODY_GUARDS) or "guards on a type: bonds(A), chain(A)")]
+    if r.is_bonding:
+        return [LqaError(f"the guard '{g.subject}' is not supported on the bonding rule X^n + X -> X^(n+1); "
+                         "it applies to contact rules (M^n + F -> M^n + P, A + B -> A.B)", g.span,
+                         "the bonding rule takes 'ring' and 'angle' guards")]
+    if r.is_spontaneous:
+        return [LqaError(f"the guard '{g.subject}' applies to contact rules, not to a spontaneous rule", g.span)]
+    if r.is_pair_rule:
+        return [LqaError(f"the guard '{g.subject}' is not supported on a bonded-pair rule (A.B -> ...)", g.span,
+                         "guard the rule that makes the bond instead")]
+    if g.of is not None and g.of not in {t.type for t in r.reactants}:
+        return [LqaError(f"'{g.subject}' names type {g.of}, which is not a reactant of {r.label}", g.of_span,
+                         "reactants: " + ", ".join(dict.fromkeys(t.type for t in r.reactants)))]
+    if not _whole(g):
+        return [LqaError(f"'{g.subject}' counts bodies or bonds: compare it with a whole number, not {g.value:g}",
+                         g.span)]
+    return []
+
+
+def _check_chain_members(r: Rule) -> list[LqaError]:
+    """A chain in a contact rule is one reactant body that belongs to a chain: ``M^n + F -> M^n + P``."""
+    errs: list[LqaError] = []
+    left = [t for t in r.reactants if t.chain is not None]
+    right = [t for t in r.products if t.chain is not None]
+    form = "a chain in a contact rule is a reactant that belongs to a chain of n bodies, kept as it is: " \
+           "M^n + F -> M^n + P"
+    for t in (*left, *right):
+        c = t.chain
+        if not (c.const == 0 and len(c.terms) == 1 and c.terms[0][1] == 1):
+            errs.append(LqaError(f"'{t}' is not supported here: {form}", t.span,
+                                 "write the exponent as one variable, e.g. M^n"))
+        elif t.count != 1:
+            errs.append(LqaError(f"'{t}': one chain member per term; {form}", t.span))
+        elif r.writes_bonds:
+            errs.append(LqaError("a chain (X^n) and bonds (A.B) in one rule are not supported", t.span))
+    if errs:
+        return errs
+    key = lambda t: (t.type, t.chain.terms[0][0])  # noqa: E731
+    if sorted(map(key, left)) != sorted(map(key, right)) or r.n_reactant_bodies < 2:
+        errs.append(LqaError("a chain (X^n) may appear only in a bonding rule of the form X^n + X -> X^(n+1), "
+                             "or kept on both sides of a contact rule (M^n + F -> M^n + P)", (left or right)[0].span,
+                             "a chain member reacts on contact with another body, e.g. M^n + F -> M^n + P where n >= 3"))
+    elif len({key(t)[1] for t in left}) != len(left):
+        errs.append(LqaError("each chain in a rule needs its own variable (M^n + M^m)", left[-1].span))
+    return errs
+
+
+def _check_bond_notation(r: Rule, types: dict) -> list[LqaError]:
+    """'A.B' joins two bonded bodies: pairs only, one body per term, types that can bond."""
+    if not r.writes_bonds:
+        return []
+    errs: list[LqaError] = []
+    for side in (r.reactants, r.products):
+        for group in complexes(side):
+            if len(group) > 2:
+                t = side[group[2]]
+                errs.append(LqaError("a bonded complex joins two bodies (A.B); longer ones are not supported",
+                                     t.span, "write the pairs that react, e.g. A.B + C"))
+            if len(group) > 1:
+                for i in group:
+                    t = side[i]
+                    if t.count != 1:
+                        errs.append(LqaError(f"'{t}' in a bonded pair: a count cannot be bonded; "
+                                             f"write each bonded body once ({t.type}.X + {t.type}.X)", t.span))
+    if r.n_reactant_bodies == 1:
+        errs.append(LqaError(f"{r.label} makes a bond from one reactant body; bonds form between bodies that "
+                             "touch (A + B -> A.B) or exist (A.B -> C.D)", r.span))
+    for i in {j for g in complexes(r.products) if len(g) > 1 for j in g}:
+        t = r.products[i]
+        pt = types.get(t.type)
+        if pt is not None and pt.valence < 1:
+            errs.append(LqaError(f"{r.label} bonds {t.type}, but type {t.type} has no valence", t.span,
+                                 f"give it one: 'type {t.type} {{ valence 1 }}'"))
     return errs

@@ -15,7 +15,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from lqa.model import Model, Region, Rule, arena_region
+import operator
+
+from lqa.model import Model, Region, Rule, arena_region, complexes
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,74 @@ class SpontaneousPlan:
     transform: Transform
 
 
+COMPARE = {">=": operator.ge, "<=": operator.le, "==": operator.eq, "!=": operator.ne,
+           ">": operator.gt, "<": operator.lt}
+
+
+@dataclass(frozen=True)
+class BodyGuard:
+    """A guard on one reactant body: its bond count (``bonds(A) < 2``) or the number of
+    bodies in the chain it belongs to (``chain >= 3``, ``n >= 3`` for ``M^n``).
+
+    >>> BodyGuard(0, "chain", ">=", 3).holds(4), BodyGuard(0, "bonds", "==", 0).holds(1)
+    (True, False)
+    """
+
+    slot: int
+    what: str  # "bonds" or "chain"
+    op: str
+    value: float
+
+    def holds(self, x: float) -> bool:
+        return COMPARE[self.op](x, self.value)
+
+
+@dataclass(frozen=True)
+class GraphPlan:
+    """A rule that names bonds (``A + B -> A.B``, ``A.B -> A + B @ k``, ``a7.b3 -> a4.b3``,
+    ``A.B + C -> A + B.C``) or chain members and body guards (``M^n + F -> M^n + P where n >= 3``).
+
+    Reactant bodies are slots in rule order. Complexes are the slots joined by
+    '.': slot 0 is the hub, the first body of every other complex touches the
+    hub, and the other bodies of a complex are bonded to the one before. A body
+    ref in ``make`` is a reactant slot, or ``len(slots) + j`` for the j-th
+    created product.
+    """
+
+    rule: Rule
+    index: int
+    slots: tuple[int, ...]  # the kind of each reactant body
+    complexes: tuple[tuple[int, ...], ...]  # reactant slots grouped by '.'; complexes[0][0] == 0 is the hub
+    bonded: tuple[tuple[int, int], ...]  # reactant slot pairs that must be bonded
+    transform: Transform
+    make: tuple[tuple[int, int, int], ...]  # (ref, ref, kind whose bond spec the new bond takes)
+    breaks: tuple[tuple[int, int], ...]  # reactant slot pairs whose bond the rule breaks
+    guards: tuple[BodyGuard, ...]
+    rate: float | None  # None: at once (on contact, or as soon as a bonded pair exists)
+    keep_bonds: bool  # converted bodies keep their other bonds (rules that write '.')
+
+    @property
+    def hub(self) -> int:
+        return self.slots[0]
+
+    @property
+    def on_bond(self) -> bool:
+        """One bonded pair and nothing else: it fires on its own, per bond, not on contact."""
+        return self.complexes == ((0, 1),)
+
+    @property
+    def heads(self) -> tuple[int, ...]:
+        """Kinds of the bodies that must touch the hub: the first of every other complex."""
+        return tuple(self.slots[c[0]] for c in self.complexes[1:])
+
+    def after_kind(self, slot: int) -> int:
+        """The kind a reactant slot has after the reaction (itself if kept or destroyed)."""
+        for s, k in self.transform.convert:
+            if s == slot:
+                return k
+        return self.slots[slot]
+
+
 @dataclass(frozen=True)
 class SourcePlan:
     """``0 -> A @ k [in REGION]``: zero-order, k per unit area per second; each firing makes ``create``."""
@@ -84,6 +154,9 @@ class Plan:
     bond_rules: dict[int, BondPlan] = field(default_factory=dict)
     spontaneous_by_kind: dict[int, tuple[SpontaneousPlan, ...]] = field(default_factory=dict)
     sources: tuple[SourcePlan, ...] = ()
+    graph: tuple[GraphPlan, ...] = ()  # rules that name bonds, chain members or body guards
+    graph_hub_rules: dict[int, tuple[GraphPlan, ...]] = field(default_factory=dict)  # contact graph rules by hub kind
+    pair_rules: dict[tuple[int, int], tuple[GraphPlan, ...]] = field(default_factory=dict)  # A.B rules by kind pair
 
     @property
     def watched_pairs(self) -> set[tuple[int, int]]:
@@ -94,7 +167,79 @@ class Plan:
                 pairs |= {(p.hub, kind), (kind, p.hub)}
         for b in self.bonds:
             pairs.add((b.kind, b.kind))
+        for g in self.graph:
+            for kind in g.heads:
+                pairs |= {(g.hub, kind), (kind, g.hub)}
         return pairs
+
+
+def is_graph_rule(rule: Rule) -> bool:
+    """Rules that need the bond graph beyond the classic bonding rule: '.', chain members, body guards."""
+    if rule.is_bonding or not rule.reactants:
+        return False
+    return (rule.writes_bonds or any(t.chain is not None for t in rule.reactants)
+            or any(g.name in ("bonds", "chain") or g.of is not None for g in rule.guards)
+            or any(g.name in _exponent_vars(rule) for g in rule.guards))
+
+
+def _exponent_vars(rule: Rule) -> set[str]:
+    return {v for t in (*rule.reactants, *rule.products) if t.chain is not None for v, _ in t.chain.terms}
+
+
+def positional_transform(rule: Rule, kinds: dict[str, int]) -> Transform:
+    """Rules that write bonds match bodies by position (as Kappa does): the k-th reactant body becomes
+    the k-th product body; extra reactants are destroyed, extra products created.
+
+    >>> from lqa import load_text
+    >>> m = load_text("type a3 { valence 2 }\\ntype a6 { valence 2 }\\ntype a2 { valence 2 }\\na3 + a6 -> a2.a3\\n")
+    >>> positional_transform(m.rules[0], {"a3": 0, "a6": 1, "a2": 2}).convert
+    ((0, 2), (1, 0))
+    """
+    slots = [kinds[t.type] for t in rule.reactants for _ in range(t.count)]
+    products = [kinds[t.type] for t in rule.products for _ in range(t.count)]
+    n = min(len(slots), len(products))
+    keep = tuple(i for i in range(n) if slots[i] == products[i])
+    convert = tuple((i, products[i]) for i in range(n) if slots[i] != products[i])
+    return Transform(tuple(slots), keep, convert, tuple(range(n, len(slots))), tuple(products[n:]))
+
+
+def _bodies(side) -> tuple[list[int], list[tuple[int, int]]]:
+    """Body index of each term's first body, and the bonded body pairs of a side."""
+    first, bonds, i = [], [], 0
+    for t in side:
+        first.append(i)
+        i += t.count
+    for group in complexes(side):
+        for a, b in zip(group, group[1:]):
+            bonds.append((first[a], first[b]))
+    return first, bonds
+
+
+def graph_plan(rule: Rule, index: int, kinds: dict[str, int]) -> GraphPlan:
+    """The plan of a rule for which :func:`is_graph_rule` holds (a checked model)."""
+    tr = positional_transform(rule, kinds) if rule.writes_bonds else transform_for(rule, kinds)
+    first, bonded = _bodies(rule.reactants)
+    pfirst, pbonds = _bodies(rule.products)
+    groups: list[tuple[int, ...]] = []
+    for g in complexes(rule.reactants):
+        t0 = rule.reactants[g[0]]
+        if len(g) == 1:  # '2S' is two complexes of one body each
+            groups += [(first[g[0]] + j,) for j in range(t0.count)]
+        else:
+            groups.append(tuple(first[i] for i in g))
+    product_kinds = [kinds[t.type] for t in rule.products for _ in range(t.count)]
+    make = tuple((a, b, product_kinds[a]) for a, b in pbonds if (a, b) not in bonded)
+    breaks = tuple((a, b) for a, b in bonded if (a, b) not in pbonds)
+    guards = []
+    var_slot = {v: first[i] for i, t in enumerate(rule.reactants) if t.chain is not None for v, _ in t.chain.terms}
+    for g in rule.guards:
+        if g.name in ("bonds", "chain"):
+            slot = 0 if g.of is None else tr.slots.index(kinds[g.of])
+            guards.append(BodyGuard(slot, g.name, g.op, g.value))
+        elif g.name in var_slot:
+            guards.append(BodyGuard(var_slot[g.name], "chain", g.op, g.value))
+    return GraphPlan(rule, index, tr.slots, tuple(groups), tuple(bonded), tr, make, breaks, tuple(guards),
+                     rule.rate, rule.writes_bonds)
 
 
 def transform_for(rule: Rule, kinds: dict[str, int]) -> Transform:
@@ -119,9 +264,11 @@ def transform_for(rule: Rule, kinds: dict[str, int]) -> Transform:
 def compile_rules(model: Model) -> Plan:
     """Plans for every rule of a checked model."""
     kinds = {t.name: i for i, t in enumerate(model.types)}
-    contact, bonds, spont, sources = [], [], [], []
+    contact, bonds, spont, sources, graph = [], [], [], [], []
     for i, r in enumerate(model.rules):
-        if r.is_bonding:
+        if is_graph_rule(r):
+            graph.append(graph_plan(r, i, kinds))
+        elif r.is_bonding:
             min_ring, min_angle = 0, 0.0
             for g in r.guards:
                 if g.name == "ring":
@@ -149,4 +296,13 @@ def compile_rules(model: Model) -> Plan:
     bond_rules = {}
     for b in bonds:
         bond_rules.setdefault(b.kind, b)  # the first bonding rule of a kind governs it
-    return Plan(tuple(contact), tuple(bonds), tuple(spont), hub_rules, bond_rules, by_kind, tuple(sources))
+    graph_hubs: dict[int, tuple[GraphPlan, ...]] = {}
+    pairs: dict[tuple[int, int], tuple[GraphPlan, ...]] = {}
+    for g in graph:
+        if g.on_bond:
+            key = (min(g.slots), max(g.slots))
+            pairs[key] = pairs.get(key, ()) + (g,)
+        else:
+            graph_hubs[g.hub] = graph_hubs.get(g.hub, ()) + (g,)
+    return Plan(tuple(contact), tuple(bonds), tuple(spont), hub_rules, bond_rules, by_kind, tuple(sources),
+                graph=tuple(graph), graph_hub_rules=graph_hubs, pair_rules=pairs)

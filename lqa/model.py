@@ -103,6 +103,20 @@ class BondSpec:
 
 
 @dataclass(frozen=True)
+class AngleSpec:
+    """``angle stiffness K [rest D | min D]``: an angular spring at a body between each two of its bonds.
+
+    ``mode`` "formed": the rest angle is the angle the two bonds made when the
+    second formed (a chain keeps the angles its rules chose); "rest": a fixed
+    rest angle of ``degrees``; "min": no torque above ``degrees``, a spring below.
+    """
+
+    stiffness: float  # K in energy per radian squared: E = K (theta - theta0)^2 / 2
+    mode: str = "formed"
+    degrees: float = 0.0
+
+
+@dataclass(frozen=True)
 class ParticleType:
     """A kind of particle: its shape, mass and how it moves and bonds."""
 
@@ -119,6 +133,7 @@ class ParticleType:
     elasticity: float = 0.0
     color: str | None = None
     passes: tuple[str, ...] = ()  # types this one moves through without colliding (a permeable membrane)
+    angle: AngleSpec | None = None  # angle stiffness between each two bonds of a body of this type
     span: Span = NO_SPAN
     spans: dict = field(default_factory=dict, compare=False, hash=False)
 
@@ -254,6 +269,7 @@ class Term:
     chain: Linear | None = None  # None: a single free body
     span: Span = NO_SPAN
     type_span: Span = NO_SPAN
+    bond_next: bool = False  # 'A.B': this body is bonded to the next term's body
 
     def __str__(self) -> str:
         s = f"{self.count if self.count != 1 else ''}{self.type}"
@@ -261,6 +277,30 @@ class Term:
             e = str(self.chain)
             s += f"^{e}" if e.isalnum() else f"^({e})"
         return s
+
+
+def complexes(side: tuple[Term, ...]) -> list[tuple[int, ...]]:
+    """Term indices of one side grouped into complexes: terms joined by '.' are bonded.
+
+    >>> complexes((Term(1, "A", bond_next=True), Term(1, "B"), Term(1, "C")))
+    [(0, 1), (2,)]
+    """
+    groups: list[tuple[int, ...]] = []
+    current: list[int] = []
+    for i, t in enumerate(side):
+        current.append(i)
+        if not t.bond_next:
+            groups.append(tuple(current))
+            current = []
+    if current:
+        groups.append(tuple(current))
+    return groups
+
+
+def side_text(side: tuple[Term, ...]) -> str:
+    """A side as written: '+' between complexes, '.' inside one."""
+    return "".join(str(t) + ("." if t.bond_next else (" + " if i < len(side) - 1 else ""))
+                   for i, t in enumerate(side))
 
 
 @dataclass(frozen=True)
@@ -271,6 +311,13 @@ class Guard:
     op: str
     value: float
     span: Span = NO_SPAN
+    of: str | None = None  # 'bonds(A)', 'chain(A)': the reactant type the guard looks at
+    of_span: Span = NO_SPAN
+
+    @property
+    def subject(self) -> str:
+        """The guarded quantity as written: 'ring', 'bonds(A)'."""
+        return f"{self.name}({self.of})" if self.of is not None else self.name
 
 
 @dataclass(frozen=True)
@@ -315,6 +362,7 @@ class Rule:
             len(r) == 2 and len(p) == 1 and all(t.count == 1 for t in (*r, *p))
             and r[0].type == r[1].type == p[0].type
             and any(t.chain is not None for t in r) and p[0].chain is not None
+            and not any(t.bond_next for t in (*r, *p))
         )
 
     @property
@@ -332,15 +380,24 @@ class Rule:
         """May change the mass in the arena: marked ``open``, or with nothing (``0``) on one side."""
         return self.open or not self.reactants or not self.products
 
+    @property
+    def writes_bonds(self) -> bool:
+        """A '.' on either side: the rule names bonds, so its bodies correspond by position."""
+        return any(t.bond_next for t in (*self.reactants, *self.products))
+
+    @property
+    def is_pair_rule(self) -> bool:
+        """``A.B -> ...``: the reactants are one bonded pair, which reacts on its own."""
+        return len(self.reactants) == 2 and self.reactants[0].bond_next and self.n_reactant_bodies == 2
+
     def text(self) -> str:
-        side = lambda terms: " + ".join(map(str, terms)) or "0"  # noqa: E731
-        s = side(self.reactants) + " -> " + side(self.products)
+        s = (side_text(self.reactants) or "0") + " -> " + (side_text(self.products) or "0")
         if self.rate is not None:
             s += f" @ {self.rate:g}"
         if self.region is not None:
             s += f" in {self.region}"
         for g in self.guards:
-            s += f" where {g.name} {g.op} {g.value:g}"
+            s += f" where {g.subject} {g.op} {g.value:g}"
         if self.open:
             s += " open"
         return s
@@ -424,7 +481,13 @@ class Model:
         for r in self.rules:
             if r.is_bonding or r.n_reactant_bodies < 2:
                 continue
-            left = {t.type for t in r.reactants if t.chain is None}
-            right = {t.type for t in r.products if t.chain is None}
+            # A body in a bonded complex (A + B -> A.B) is a reactant that bonds, not a catalyst.
+            left = {t.type for t in _lone_bodies(r.reactants)}
+            right = {t.type for t in _lone_bodies(r.products)}
             names += [n for n in left & right if n not in names]
         return tuple(n for n in (t.name for t in self.types) if n in names)
+
+
+def _lone_bodies(side: tuple[Term, ...]) -> list[Term]:
+    """Terms that are single free bodies: no chain, no '.' to a neighbour."""
+    return [side[g[0]] for g in complexes(side) if len(g) == 1 and side[g[0]].chain is None]

@@ -24,8 +24,8 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput
 from lark import Tree
 
 from lqa.geometry import Obstacle
-from lqa.model import (BondSpec, Event, Guard, Linear, Model, Param, ParticleType, Placement, Region, Rule, Shape,
-                       Term, World)
+from lqa.model import (AngleSpec, BondSpec, Event, Guard, Linear, Model, Param, ParticleType, Placement, Region, Rule,
+                       Shape, Term, World)
 from lqa.source import LqaError, ModelErrors, Source, Span
 
 DEFAULT_WALL_THICKNESS = 0.2  # a wall without 'thickness'
@@ -223,6 +223,9 @@ class _Build(Transformer):
     elasticity = _item("elasticity")
     color = _item("color")
     passes = _item("passes")
+    angle_formed = _item("angle_formed")
+    angle_rest = _item("angle_rest")
+    angle_min = _item("angle_min")
 
     @v_args(meta=True)
     def type_brownian_off(self, meta, items):
@@ -366,7 +369,16 @@ class _Build(Transformer):
                                         f"{items[0]} bodies of A, or '0' for nothing", _span(meta)))
         return ("zero", _span(meta))
 
+    def complex(self, items):
+        # 'A.B': each term but the last is bonded to the next; a side stays a flat tuple of terms.
+        zeros = [t for t in items if isinstance(t, tuple)]
+        if zeros and len(items) > 1:
+            self.errors.append(LqaError("'0' stands for nothing and cannot be bonded", zeros[0][1]))
+            items = [t for t in items if not isinstance(t, tuple)]
+        return tuple(replace(t, bond_next=True) for t in items[:-1]) + tuple(items[-1:])
+
     def side(self, items):
+        items = [t for group in items for t in group]
         zeros = [t for t in items if isinstance(t, tuple)]
         if zeros and len(items) > 1:
             self.errors.append(LqaError("'0' stands for nothing and stands alone on its side of a rule", zeros[0][1]))
@@ -398,6 +410,11 @@ class _Build(Transformer):
     def condition(self, meta, items):
         name, op, value = items
         return Guard(str(name), str(op), value[0], _span(meta))
+
+    @v_args(meta=True)
+    def condition_of(self, meta, items):
+        name, of, op, value = items
+        return Guard(str(name), str(op), value[0], _span(meta), of=str(of), of_span=_span(of))
 
     def guard(self, items):
         return ("guard", tuple(items))
@@ -541,7 +558,7 @@ def _build_type(st: tuple, errors: list[LqaError]) -> ParticleType:
     values: dict = {}
     spans: dict[str, Span] = {}
     for key, args, item_span in items:
-        group = "bond" if key.startswith("bond") else key
+        group = "bond" if key.startswith("bond") else "angle" if key.startswith("angle") else key
         _once(group, item_span, spans, errors, f"type {name}")
         if key == "shape":
             values["shape"] = Shape(str(args[0]), args[1][0])
@@ -558,6 +575,9 @@ def _build_type(st: tuple, errors: list[LqaError]) -> ParticleType:
             values["bond"] = BondSpec("pin")
         elif key == "bond_slide":
             values["bond"] = BondSpec("slide", min=args[0][0], max=args[1][0])
+        elif key.startswith("angle_"):
+            mode = key[len("angle_"):]
+            values["angle"] = AngleSpec(args[0][0], mode, args[1][0] if len(args) > 1 else 0.0)
         else:
             values[key] = args[0][0]
     return ParticleType(name=str(name), label=label[1:-1] if label else "", span=span, spans=spans, **values)

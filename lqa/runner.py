@@ -140,6 +140,8 @@ def run(model: Model, opts: RunOptions) -> dict:
                 if opts.strict and inv.first_failure is not None:
                     status = "unstable"
                     error = f"invariant '{inv.first_failure}' failed at t = {inv.first_failure_t:g} s"
+                    if getattr(inv, "first_failure_detail", None):
+                        error += f": {inv.first_failure_detail}"
                     break
             if movie is not None and sim.steps % frame_steps == 0:
                 movie.add(sim.frame())

@@ -41,6 +41,7 @@ class Invariants:
     max_overlap: float | None = 0.0  # deepest penetration of two shapes seen at samples (None: sensors hide it)
     first_failure: str | None = None
     first_failure_t: float | None = None
+    first_failure_detail: str | None = None  # what failed and what to try, when the engine can say
 
     def as_dict(self) -> dict:
         return {k: v for k, v in self.__dict__.items()}

@@ -24,7 +24,7 @@ import pymunk
 import pymunk.batch as batch
 
 from lqa import bonds as bondgraph
-from lqa.compile import BondPlan, ContactPlan, Plan, SourcePlan, Transform, compile_rules
+from lqa.compile import BondPlan, ContactPlan, GraphPlan, Plan, SourcePlan, Transform, compile_rules
 from lqa.engines.base import Engine, Invariants
 from lqa.frame import Frame
 from lqa.geometry import clearance
@@ -34,9 +34,10 @@ from lqa.placement import place_all
 ALL_CATEGORIES = 0xFFFFFFFF
 MAX_SUBSTEPS = 1024  # adaptive sub-stepping never splits a step further
 EXP_POOL = 4096  # exponential waiting times drawn at once
-BROKEN_BOND = 1.0  # a bond stretched to twice its rest length means the solver has lost it
+BROKEN_BOND = 1.0  # a bond stretched to twice its rest length (|length/rest - 1| > 1) means the solver has lost it
 ANGLE_RECHECK = 0.25  # seconds between retries of touching pairs that an angle guard turned down
 SOURCE_TRIES = 32  # random spots a source tries for a new body before it counts the body as refused
+PAIR_EVENT = -2  # schedule tag of a bonded-pair rule's event (A.B -> ...); -1 is spontaneous
 _VEL = batch.BodyFields.VELOCITY
 _FORCE = batch.BodyFields.FORCE
 _ID_POS_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
@@ -191,8 +192,17 @@ class LiquidEngine(Engine):
         self._angle_recheck = max(1, int(round(ANGLE_RECHECK / self.dt)))
         self._rate_armed: dict[tuple[int, int], int] = {}  # (hub uid, plan index) -> schedule seq of its entry
         self._armed_by_uid: dict[int, list[int]] = {}  # hub uid -> plan indices armed, for O(1) disarming
-        self._plan_by_index = {p.index: p for p in (*self.plan.contact, *self.plan.bonds)}
+        self._plan_by_index = {p.index: p for p in (*self.plan.contact, *self.plan.bonds, *self.plan.graph)}
         self._rated_hubs = {p.hub for p in self.plan.contact if p.rate is not None}
+        self._rated_hubs |= {p.hub for p in self.plan.graph if p.rate is not None and not p.on_bond}
+        self._pair_events: dict[int, tuple] = {}  # schedule seq -> (other body, its version, the bond)
+        self._firing = False  # inside _fire_due: bonded pairs due "at once" wait for the next step
+        self._stretched: tuple | None = None  # the most stretched bond at the last sample (for messages)
+        self._angles = None
+        if any(t.angle is not None for t in model.types):
+            from lqa.angles import AngleSprings
+
+            self._angles = AngleSprings([t.angle for t in model.types])
         self._exp_pool = np.zeros(0)
         self._exp_next = 0
         self._spont_total = {k: sum(p.rate for p in ps) for k, ps in self.plan.spontaneous_by_kind.items()}
@@ -402,9 +412,17 @@ class LiquidEngine(Engine):
         self.count_by_kind[p.kind] -= 1
         self._rows_dirty = True
 
-    def _convert(self, p: Particle, kind: int) -> None:
-        """Change a body's type in place: same body and position, new shape and mass."""
-        self._detach(p)
+    def _convert(self, p: Particle, kind: int, keep_bonds: bool = False) -> None:
+        """Change a body's type in place: same body and position, new shape and mass.
+
+        It loses its bonds, except in rules that write bonds (``keep_bonds``), where a
+        body is an atom changing state: it keeps the bonds the rule does not break."""
+        if keep_bonds:
+            if p.tether is not None:
+                self.space.remove(p.tether)
+                p.tether = None
+        else:
+            self._detach(p)
         self.space.remove(*p.shapes)
         self.count_by_kind[p.kind] -= 1
         p.kind = kind
@@ -418,6 +436,12 @@ class LiquidEngine(Engine):
         self.count_by_kind[kind] += 1
         self._rows_dirty = True
         self._schedule_spontaneous(p)
+        if p.bonds:
+            if self._angles is not None:
+                self._angles.changed(p)
+            if self.plan.pair_rules:
+                for q in p.bonds:  # the old kinds' pair events are stale (version); the new kinds' start now
+                    self._schedule_pair(p, q)
 
     def _free_spot(self, kind: int, site: tuple[float, float], near: float) -> tuple[float, float]:
         """A position near ``site`` where a new body of ``kind`` overlaps nothing (or the site itself)."""
@@ -448,15 +472,24 @@ class LiquidEngine(Engine):
         return (x, y)
 
     # ---- bonds --------------------------------------------------------------
-    def _bond(self, a: Particle, b: Particle) -> None:
-        spec = self.types[a.kind].bond
+    def _bond(self, a: Particle, b: Particle, spec_kind: int | None = None) -> None:
+        """Join two bodies with the joint of ``spec_kind``'s type (a's, unless a rule says)."""
+        spec = self.types[a.kind if spec_kind is None else spec_kind].bond
         ba, bb = a.body, b.body
         # Rest length: the centre distance at which the two shapes just touch. The distance at
         # the moment of bonding would include the overlap of that step, so it shrinks as dt grows.
         rest = (ba.position - bb.position).length
-        contact = a.shapes[0].shapes_collide(b.shapes[0])
-        if contact.points:
-            rest += max(0.0, -min(pt.distance for pt in contact.points))
+        if b in a.touching:
+            try:
+                contact = a.shapes[0].shapes_collide(b.shapes[0])
+            except AssertionError:  # pymunk asserts when outlines do not meet (a sensor contact)
+                contact = None
+            if contact is not None and contact.points:
+                rest += max(0.0, -min(pt.distance for pt in contact.points))
+        else:
+            # Bodies a rule bonds without their touching (A.B + C -> A + B.C, created products): the
+            # bond pulls them to about touching distance (pymunk's shapes_collide fails on a gap).
+            rest = min(rest, self._radius[a.kind] + self._radius[b.kind])
         if spec.kind == "pin":
             c: pymunk.Constraint = pymunk.PinJoint(ba, bb)
         elif spec.kind == "slide":
@@ -472,8 +505,14 @@ class LiquidEngine(Engine):
         a.bonds[b] = c
         b.bonds[a] = c
         self.n_bonds += 1
+        if self._angles is not None:
+            self._angles.bonded(a, b)
+        if self.plan.pair_rules:
+            self._schedule_pair(a, b)
 
     def _unbond(self, a: Particle, b: Particle) -> None:
+        if self._angles is not None:
+            self._angles.unbonded(a, b)
         c = a.bonds.pop(b)
         del b.bonds[a]
         self.space.remove(c)
@@ -612,6 +651,172 @@ class LiquidEngine(Engine):
                     self._account(self.types[k].mass)
                 self.events[sp.index] += 1
 
+    # ---- rules that write bonds, chain members and body guards (GraphPlan) ----
+    def _slot_ok(self, gp: GraphPlan, slot: int, p: Particle) -> bool:
+        """Does body p pass the guards of its reactant slot, and has it the valence for the bonds made?"""
+        for g in gp.guards:
+            if g.slot == slot:
+                x = len(p.bonds) if g.what == "bonds" else bondgraph.cluster_size(p)
+                if not g.holds(x):
+                    return False
+        made = sum((a == slot) + (b == slot) for a, b, _ in gp.make)
+        if made:
+            broken = sum((a == slot) + (b == slot) for a, b in gp.breaks)
+            if len(p.bonds) - broken + made > self.types[gp.after_kind(slot)].valence:
+                return False
+        return True
+
+    def _fill(self, gp: GraphPlan, group: tuple[int, ...], bodies: list, used: set, reacted: set) -> bool:
+        """The rest of a complex: each body bonded to the one before, of its slot's kind."""
+        for prev, slot in zip(group, group[1:]):
+            kind = gp.slots[slot]
+            found = next((q for q in bodies[prev].bonds if q.kind == kind and q not in used and q.alive
+                          and q.uid not in reacted and self._slot_ok(gp, slot, q)), None)
+            if found is None:
+                return False
+            bodies[slot] = found
+            used.add(found)
+        return True
+
+    def _match_graph(self, gp: GraphPlan, hub: Particle, reacted: set) -> list[Particle] | None:
+        """Reactant bodies for a graph rule with this hub (heads in contact order), or None."""
+        if hub.kind != gp.hub or not self._slot_ok(gp, 0, hub):
+            return None
+        bodies: list = [None] * len(gp.slots)
+        bodies[0] = hub
+        used = {hub}
+        if not self._fill(gp, gp.complexes[0], bodies, used, reacted):
+            return None
+        for group in gp.complexes[1:]:
+            head = group[0]
+            kind = gp.slots[head]
+            for q in hub.touching:
+                if q.kind != kind or q in used or not q.alive or q.uid in reacted or not self._slot_ok(gp, head, q):
+                    continue
+                bodies[head] = q
+                used.add(q)
+                if self._fill(gp, group, bodies, used, reacted):
+                    break
+                used.discard(q)
+                for s in group:
+                    if bodies[s] is not None:
+                        used.discard(bodies[s])
+                        bodies[s] = None
+            else:
+                return None
+        return bodies
+
+    def _graph_combinations(self, gp: GraphPlan, hub: Particle) -> int:
+        """How many choices of heads a rated graph rule has now (its rate is per combination)."""
+        if self._match_graph(gp, hub, set()) is None:
+            return 0
+        total = 1
+        for group in gp.complexes[1:]:
+            kind = gp.slots[group[0]]
+            total *= sum(1 for q in hub.touching if q.kind == kind and self._slot_ok(gp, group[0], q))
+        return max(total, 1)
+
+    def _react_graph(self, hub: Particle, reacted: set) -> None:
+        """Fire the hub's graph rules that its contacts complete. A hub that a rule keeps as it is
+        (``A + B -> A.B``) may go on to react with other partners in the same step, so two
+        contacts that begin together both count; partners react once per step."""
+        for _ in range(len(hub.touching) + 1):
+            kind, version = hub.kind, hub.version
+            for gp in self.plan.graph_hub_rules.get(hub.kind, ()):
+                if gp.rate is not None:
+                    continue
+                bodies = self._match_graph(gp, hub, reacted)
+                if bodies is not None:
+                    reacted.update(p.uid for p in bodies[1:])
+                    self._apply_graph(gp, bodies)
+                    break
+            else:
+                return
+            if not hub.alive or hub.version != version or hub.kind != kind:
+                reacted.add(hub.uid)
+                if hub.alive and hub.touching:
+                    self._retry.append((hub, next(iter(hub.touching))))
+                return
+
+    def _apply_graph(self, gp: GraphPlan, bodies: list[Particle]) -> None:
+        """Break the rule's bonds, destroy, convert (keeping other bonds if the rule writes bonds),
+        create, then make the rule's bonds; momentum as in :meth:`_apply`."""
+        tr = gp.transform
+        for a, b in gp.breaks:
+            if bodies[b] in bodies[a].bonds:
+                self._unbond(bodies[a], bodies[b])
+        changed = [bodies[s] for s in range(len(bodies)) if s not in tr.keep]
+        mass = sum(p.body.mass for p in changed)
+        px = sum(p.body.mass * p.body.velocity.x for p in changed)
+        py = sum(p.body.mass * p.body.velocity.y for p in changed)
+        if mass:
+            site = (sum(p.body.mass * p.body.position.x for p in changed) / mass,
+                    sum(p.body.mass * p.body.position.y for p in changed) / mass)
+        else:
+            site = tuple(bodies[0].body.position)
+        new_mass = sum(self.types[k].mass for _, k in tr.convert) + sum(self.types[k].mass for k in tr.create)
+        v = (px / new_mass, py / new_mass) if new_mass else (0.0, 0.0)
+        if gp.index in self._open_rules:  # an open rule: the difference enters or leaves the system
+            self._account(new_mass - mass)
+        for s in tr.destroy:
+            self._destroy(bodies[s])
+        near = 0.0
+        for s, k in tr.convert:
+            p = bodies[s]
+            self._convert(p, k, keep_bonds=gp.keep_bonds)
+            p.body.velocity = v
+            near = max(near, self.types[k].shape.radius)
+        refs = list(bodies)
+        for k in tr.create:
+            pos = self._free_spot(k, site, near)
+            refs.append(self._new_particle(k, pos, float(self.rng.uniform(0, 2 * math.pi)), v))
+        for a, b, kind in gp.make:
+            pa, pb = refs[a], refs[b]
+            if pa.alive and pb.alive and pb not in pa.bonds:
+                self._bond(pa, pb, spec_kind=kind)
+        self.events[gp.index] += 1
+        for p in refs:
+            if p.alive and self._rate_armed:
+                self._rearm(p)
+
+    def _schedule_pair(self, a: Particle, b: Particle) -> None:
+        """A bond a-b exists between kinds that some 'A.B -> ...' rule names: schedule its event.
+        Without a rate it is due at once (at the end of this step, or of the next if it arose
+        from a scheduled event); with rates, after an exponential wait at their sum."""
+        plans = self.plan.pair_rules.get((min(a.kind, b.kind), max(a.kind, b.kind)))
+        if not plans:
+            return
+        if any(g.rate is None for g in plans):
+            when = self.t + (self.dt / 2 if self._firing else 0.0)
+        else:
+            when = self.t + self._waiting(sum(g.rate for g in plans))
+        self._seq += 1
+        heapq.heappush(self._schedule, (when, self._seq, PAIR_EVENT, a, a.version))
+        self._pair_events[self._seq] = (b, b.version, a.bonds[b])
+
+    def _fire_pair(self, seq: int, a: Particle, version: int) -> None:
+        b, b_version, bond = self._pair_events.pop(seq)
+        if not (a.alive and b.alive and a.version == version and b.version == b_version and a.bonds.get(b) is bond):
+            return  # the bond broke, or an end changed type (which scheduled a fresh event)
+        plans = self.plan.pair_rules[(min(a.kind, b.kind), max(a.kind, b.kind))]
+        at_once = [g for g in plans if g.rate is None]
+        if at_once:
+            gp = at_once[0]
+        else:
+            gp, u = plans[0], self.rng.random() * sum(g.rate for g in plans)
+            for gp in plans:
+                u -= gp.rate
+                if u < 0:
+                    break
+        if gp.slots[0] == gp.slots[1]:
+            bodies = [a, b] if self.rng.random() < 0.5 else [b, a]
+        else:
+            bodies = [a, b] if a.kind == gp.slots[0] else [b, a]
+        if all(self._slot_ok(gp, s, p) for s, p in enumerate(bodies)):
+            self._apply_graph(gp, bodies)
+        if a.bonds.get(b) is bond and a.version == version and b.version == b_version and not at_once:
+            self._schedule_pair(a, b)  # the pair is as it was: its clock starts again (memoryless)
+
     def _react_contacts(self) -> None:
         """Fire the contact rules that the contacts begun this step made possible."""
         reacted: set[int] = set()
@@ -645,6 +850,8 @@ class LiquidEngine(Engine):
                             if hub.alive and hub.touching:
                                 self._retry.append((hub, next(iter(hub.touching))))
                             break
+                    if plan.graph_hub_rules and hub.uid not in reacted and hub.alive:
+                        self._react_graph(hub, reacted)
 
     # ---- scheduled events: spontaneous rules and contact rules with a rate ----
     def _push(self, when: float, tag: int, p: Particle) -> None:
@@ -670,7 +877,7 @@ class LiquidEngine(Engine):
         key = (hub.uid, cp.index)
         if key in self._rate_armed:
             return
-        combos = self._combinations(cp, hub)
+        combos = self._graph_combinations(cp, hub) if isinstance(cp, GraphPlan) else self._combinations(cp, hub)
         if combos:
             self._push(self.t + self._waiting(cp.rate * combos), cp.index, hub)
             self._rate_armed[key] = self._seq  # only this entry of the schedule may fire
@@ -699,6 +906,9 @@ class LiquidEngine(Engine):
         for cp in self.plan.hub_rules.get(p.kind, ()):
             if cp.rate is not None:
                 self._arm(cp, p)
+        for gp in self.plan.graph_hub_rules.get(p.kind, ()):
+            if gp.rate is not None:
+                self._arm(gp, p)
         bp = self.plan.bond_rules.get(p.kind)
         if bp is not None and bp.rate is not None:
             self._arm_bond(bp, p)
@@ -716,9 +926,19 @@ class LiquidEngine(Engine):
         return total
 
     def _fire_due(self) -> None:
+        self._firing = True
+        try:
+            self._fire_due_events()
+        finally:
+            self._firing = False
+
+    def _fire_due_events(self) -> None:
         rules = self.model.rules
         while self._schedule and self._schedule[0][0] <= self.t:
             when, seq, tag, p, version = heapq.heappop(self._schedule)
+            if tag == PAIR_EVENT:
+                self._fire_pair(seq, p, version)
+                continue
             if not p.alive or p.version != version:
                 continue
             if tag < 0:  # spontaneous: pick one of the kind's rules in proportion to its rate
@@ -748,6 +968,13 @@ class LiquidEngine(Engine):
             if armed and tag in armed:
                 armed.remove(tag)
             plan = self._plan_by_index[tag]
+            if isinstance(plan, GraphPlan):
+                bodies = self._match_graph(plan, p, set())
+                if bodies is not None:
+                    self._apply_graph(plan, bodies)
+                if p.alive:
+                    self._arm(plan, p)
+                continue
             if rules[tag].is_bonding:
                 partners = self._bond_partners(plan, p)
                 if partners:
@@ -833,6 +1060,8 @@ class LiquidEngine(Engine):
         for i in range(n):
             if self.brownian:
                 self._kick()
+            if self._angles is not None:
+                self._angles.apply(self._particles.values())
             self.space.step(dt_sub)
             if n > 1 and self._candidates and i < n - 1:
                 # A contact that begins and ends within one step must still count.
@@ -911,6 +1140,7 @@ class LiquidEngine(Engine):
             inv.max_bond_stretch = max(inv.max_bond_stretch, self._bond_stretch())
             if inv.max_bond_stretch > BROKEN_BOND and inv.first_failure is None:
                 inv.first_failure, inv.first_failure_t = "bond_stretch", self.t
+                inv.first_failure_detail = self._stretch_message()
         if inv.max_overlap is not None:
             inv.max_overlap = max(inv.max_overlap, self._deepest_overlap())
         return {"ke": ke, "rings": rings, "enclosed": enclosed}
@@ -941,12 +1171,36 @@ class LiquidEngine(Engine):
         return rings_and_enclosed(pts, edges, mask)
 
     def _bond_stretch(self) -> float:
-        worst = 0.0
+        worst, which = 0.0, None
         for c in self.space.constraints:
             if isinstance(c, pymunk.DampedSpring) and c.a is not self.space.static_body and c.rest_length > 0:
                 d = (c.a.position - c.b.position).length
-                worst = max(worst, abs(d / c.rest_length - 1))
+                s = abs(d / c.rest_length - 1)
+                if s > worst:
+                    worst, which = s, (c, d)
+        if which is not None and worst > BROKEN_BOND:
+            c, d = which
+            self._stretched = (self._by_body.get(c.a), self._by_body.get(c.b), d, c.rest_length)
         return worst
+
+    def _stretch_message(self) -> str:
+        """Which bond broke the invariant, and what to try (the limit is BROKEN_BOND)."""
+        if self._stretched is None:
+            return ""
+        a, b, d, rest = self._stretched
+        name = lambda p: f"{self.types[p.kind].name} #{p.uid}" if p is not None else "a body"  # noqa: E731
+        spec = self.types[a.kind].bond if a is not None else None
+        half = 2 / self.dt
+        dt = f"1/{round(half)}" if abs(half - round(half)) < 1e-6 else f"{self.dt / 2:.3g}"
+        msg = (f"the bond {name(a)}-{name(b)} is {d:.3g} long, {d / rest:.2f} times its rest length {rest:.3g}; "
+               f"the limit is {1 + BROKEN_BOND:g} times (BROKEN_BOND), where the solver has lost the bond. ")
+        if spec is not None and spec.kind == "spring" and 2 * math.pi * spec.frequency * self.dt < 0.3:
+            msg += (f"Its joint 'bond spring {spec.frequency:g} {spec.damping_ratio:g}' is soft for the Brownian "
+                    f"kicks: try a stiffer spring (the default is 4 Hz, ratio 0.5), 'bond pin', or less Brownian motion")
+        else:
+            msg += (f"Try a smaller time step (--dt {dt}), more solver iterations "
+                    f"(--iterations {2 * self.space.iterations}), or a softer, better-damped 'bond spring'")
+        return msg
 
     def frame(self) -> Frame:
         """Positions, angles, kinds and bonds of every body (for drawing)."""
