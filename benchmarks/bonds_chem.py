@@ -103,15 +103,16 @@ def _angles(sim) -> list[float]:
     return out
 
 
-def measure_scl(time: float, seeds: list[int]) -> None:
+def measure_scl(time: float, seeds: list[int], figure: str | None = None) -> None:
     from lqa import load_text
     from lqa.engines.liquid import LiquidEngine
 
     stiff = (ROOT / "models" / "scl.lqa").read_text()
     loose = re.sub(r"; angle stiffness [^;}]*", "", stiff)
     assert loose != stiff
+    pooled: dict[str, np.ndarray] = {}
     for label, text in (("angle stiffness", stiff), ("no stiffness", loose)):
-        acute, below75, enclosed, first = [], [], [], []
+        acute, below75, enclosed, first, every = [], [], [], [], []
         for seed in seeds:
             sim = LiquidEngine(load_text(text), seed=seed)
             angles, enc, t = [], [], 0.0
@@ -121,6 +122,7 @@ def measure_scl(time: float, seeds: list[int]) -> None:
                 angles += _angles(sim)
                 enc.append(sim.observe()["enclosed"] > 0)
             a = np.array(angles)
+            every.append(a)
             acute.append(float(np.mean(a < 90)) if a.size else math.nan)
             below75.append(float(np.mean(a < 75)) if a.size else math.nan)
             window = enc[len(enc) // 2:]
@@ -129,64 +131,124 @@ def measure_scl(time: float, seeds: list[int]) -> None:
             print(f"{label:16s} seed {seed}: angles at links {a.size:5d}, below 90 deg {acute[-1]:.3f}, "
                   f"below 75 deg {below75[-1]:.3f}, first enclosure {first[-1]:g} s, enclosed in "
                   f"{enclosed[-1]:.2f} of the samples from {time / 2:g} s, invariants {sim.invariants.first_failure}")
+        pooled[label] = np.concatenate(every)
         print(f"{label:16s} mean: below 90 deg {np.nanmean(acute):.3f}, below 75 deg {np.nanmean(below75):.3f}, "
               f"enclosed {np.mean(enclosed):.2f}, closed in {sum(f < math.inf for f in first)}/{len(seeds)} seeds")
 
 
-def measure_template(time: float, seeds: list[int]) -> None:
+    if figure:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=120)
+        bins = np.arange(0, 181, 5)
+        for label, a in pooled.items():
+            ax.hist(a, bins=bins, density=True, histtype="step", linewidth=1.8,
+                    label=f"{label}: {np.mean(a < 90):.0%} below 90°, {np.mean(a < 75):.1%} below 75°")
+        ax.axvline(90, color="grey", linestyle=":", linewidth=1)
+        ax.set_xlabel("angle at a link between its two bonds (degrees)")
+        ax.set_ylabel("density")
+        ax.set_title(f"SCL bonds made at 90° or more: angles over {time:g} s, seeds {','.join(map(str, seeds))}")
+        ax.legend(fontsize=8, loc="upper left")
+        fig.tight_layout()
+        fig.savefig(figure)
+        print(f"wrote {figure}")
+
+
+def measure_template(time: float, seeds: list[int], figure: str | None = None) -> None:
     from lqa import load
     from lqa.engines.liquid import LiquidEngine
 
     model = load(ROOT / "models" / "template.lqa")
     names = [r.name for r in model.rules]
+    curves = {}
     for seed in seeds:
         sim = LiquidEngine(model, seed=seed)
-        series = []
-        for t in range(10, int(time) + 1, 10):
+        series, every = [], []
+        for t in range(0, int(time) + 1, 2):
             sim.run_until(float(t))
             c = sim.counts()
-            series.append(c["A1"] + c["A2"])
+            sim.observe()
+            every.append(c["A1"] + c["A2"])  # every template holds one A, in state 1 or 2
+            if t % 10 == 0 and t:
+                series.append(every[-1])
+        curves[seed] = every
         ev = dict(zip(names, sim.events.tolist()))
         print(f"seed {seed}: templates every 10 s {series}; copies made {ev['mature']}, "
-              f"mass {sim.total_mass():g} of {sim.invariants.mass_start:g}")
+              f"mass {sim.total_mass():g} of {sim.invariants.mass_start:g}; "
+              f"invariants {sim.invariants.first_failure or 'ok'}")
+    if figure:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=120)
+        for seed, every in curves.items():
+            ax.plot(np.arange(len(every)) * 2, every, label=f"seed {seed}")
+        ax.axhline(120, color="grey", linestyle=":", linewidth=1, label="all 120 A used")
+        ax.set_yscale("log")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("templates (A1 + A2)")
+        ax.set_title("Template replication: templates from 2 seeds")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(figure)
+        print(f"wrote {figure}")
 
 
 def measure_hutton(time: float, seeds: list[int]) -> None:
+    from collections import Counter
+
     from lqa import load
     from lqa.engines.liquid import LiquidEngine
 
     model = load(ROOT / "models" / "hutton.lqa")
     names = [r.name for r in model.rules]
-    e8 = model.type_index("e8")
+    totals: Counter = Counter()
     for seed in seeds:
         sim = LiquidEngine(model, seed=seed)
         series = []
         for t in range(30, int(time) + 1, 30):
             sim.run_until(float(t))
-            series.append(_whole_molecules(sim, e8))
+            sim.observe()  # checks the invariants, as lqa run does at every sample
+            series.append(sum(_idle_molecules(sim).values()))
         ev = dict(zip(names, sim.events.tolist()))
-        done = ev.get("R8_e_e", 0)
-        print(f"seed {seed}: whole idle molecules e8-a1-b1-f1 every 30 s {series}; copies unzipped (R8_e_e) {done}; "
-              f"copies begun (R1) {ev['R1']}; mass {sim.total_mass():g} of {sim.invariants.mass_start:g}")
+        found = _idle_molecules(sim)
+        totals.update(found)
+        wrong = sum(v for k, v in ev.items() if k.startswith("R4_") and k not in ("R4_ea", "R4_ab", "R4_bf"))
+        print(f"seed {seed}: idle molecules every 30 s {series}; at {time:g} s {dict(found)}; copies begun (R1) "
+              f"{ev['R1']}, unzipped at the head (R8_ee) {ev['R8_ee']}, joins out of sequence (R4 other than "
+              f"ea, ab, bf) {wrong}; mass {sim.total_mass():g} of {sim.invariants.mass_start:g}; "
+              f"invariants {sim.invariants.first_failure or 'ok'}")
+    print(f"all seeds at {time:g} s: {dict(totals)}")
 
 
-def _whole_molecules(sim, e8: int) -> int:
-    """Free chains e8-a1-b1-f1 (in that order, nothing else attached): finished molecules."""
+def _idle_molecules(sim) -> "Counter[str]":
+    """Free molecules at rest: a chain from an e8 head through atoms in state 1 to an f1 tail,
+    with nothing else bonded, counted by sequence ('eabf' is the original)."""
+    from collections import Counter
+
     names = [t.name for t in sim.model.types]
-    n = 0
+    out: Counter = Counter()
     for p in sim.particles:
-        if p.kind != e8 or len(p.bonds) != 1:
+        if names[p.kind] != "e8" or len(p.bonds) != 1:
             continue
-        chain, prev, cur = [names[p.kind]], p, next(iter(p.bonds))
+        seq, prev, cur = ["e"], p, next(iter(p.bonds))
         while True:
-            chain.append(names[cur.kind])
+            name = names[cur.kind]
             nxt = [q for q in cur.bonds if q is not prev]
-            if len(nxt) != 1:
+            if name == "f1" and not nxt:
+                seq.append("f")
+                out["".join(seq)] += 1
                 break
+            if name[1:] != "1" or len(nxt) != 1:
+                break
+            seq.append(name[0])
             prev, cur = cur, nxt[0]
-        if chain == ["e8", "a1", "b1", "f1"] and len(cur.bonds) == 1:
-            n += 1
-    return n
+    return out
 
 
 def main() -> None:
@@ -194,14 +256,15 @@ def main() -> None:
     ap.add_argument("what", choices=("hutton-model", "scl", "template", "hutton"))
     ap.add_argument("--time", type=float, default=None)
     ap.add_argument("--seeds", default="1,2,3,4")
+    ap.add_argument("--figure", default=None, help="scl, template: write the figure here")
     a = ap.parse_args()
     seeds = [int(s) for s in a.seeds.split(",")]
     if a.what == "hutton-model":
         print(hutton_model(), end="")
     elif a.what == "scl":
-        measure_scl(a.time or 200.0, seeds)
+        measure_scl(a.time or 200.0, seeds, a.figure)
     elif a.what == "template":
-        measure_template(a.time or 120.0, seeds)
+        measure_template(a.time or 120.0, seeds, a.figure)
     else:
         measure_hutton(a.time or 300.0, seeds)
 

@@ -486,10 +486,9 @@ class LiquidEngine(Engine):
                 contact = None
             if contact is not None and contact.points:
                 rest += max(0.0, -min(pt.distance for pt in contact.points))
-        else:
-            # Bodies a rule bonds without their touching (A.B + C -> A + B.C, created products): the
-            # bond pulls them to about touching distance (pymunk's shapes_collide fails on a gap).
-            rest = min(rest, self._radius[a.kind] + self._radius[b.kind])
+        # Bodies a rule bonds without their outlines touching (a sensor's reach, A.B + C -> A + B.C,
+        # created products) keep the distance they have: a shorter rest length would start the bond
+        # stretched past what the bond_stretch invariant allows, and pymunk's shapes_collide fails on a gap.
         if spec.kind == "pin":
             c: pymunk.Constraint = pymunk.PinJoint(ba, bb)
         elif spec.kind == "slide":
