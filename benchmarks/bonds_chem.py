@@ -220,8 +220,8 @@ def measure_hutton(time: float, seeds: list[int]) -> None:
         totals.update(found)
         wrong = sum(v for k, v in ev.items() if k.startswith("R4_") and k not in ("R4_ea", "R4_ab", "R4_bf"))
         print(f"seed {seed}: idle molecules every 30 s {series}; at {time:g} s {dict(found)}; copies begun (R1) "
-              f"{ev['R1']}, unzipped at the head (R8_ee) {ev['R8_ee']}, joins out of sequence (R4 other than "
-              f"ea, ab, bf) {wrong}; mass {sim.total_mass():g} of {sim.invariants.mass_start:g}; "
+              f"{ev['R1']}, unzipped at the head (R8_ee) {ev['R8_ee']}, joins other than ea, ab, bf "
+              f"{wrong}; mass {sim.total_mass():g} of {sim.invariants.mass_start:g}; "
               f"invariants {sim.invariants.first_failure or 'ok'}")
     print(f"all seeds at {time:g} s: {dict(totals)}")
 
