@@ -326,3 +326,47 @@ bind: A + B -> A.B
     assert err.startswith("invariant 'bond_stretch' failed at t = ")
     assert "the bond A #" in err and "B #" in err and "times its rest length" in err
     assert "the limit is 2 times (BROKEN_BOND)" in err and "try a stiffer spring" in err
+
+
+def test_rated_bind_fusion_and_same_type_cut_conserve_mass_exactly():
+    text = """world { size 20 x 20; brownian 2; damping 0.5 }
+type A { shape circle 0.5; mass 1; valence 1; sensor 0.8 }
+type B { shape circle 0.5; mass 2; valence 2 }
+type C { shape circle 0.6; mass 3 }
+type L { shape circle 0.5; mass 1; valence 2 }
+place 80 A random
+place 80 B random
+place 60 L random
+bind:  A + B -> A.B @ 1
+fuse:  A.B -> C @ 0.5
+split: C -> A + B @ 0.2
+grow:  L^n + L -> L^(n+1)
+cut:   L.L -> L + L @ 0.3
+"""
+    sim = LiquidEngine(load_text(text), seed=2)
+    mass0 = sim.total_mass()
+    sim.run_until(6.0)
+    ev = dict(zip([r.name for r in sim.model.rules], sim.events.tolist()))
+    assert all(ev[k] > 10 for k in ev), ev
+    c = sim.counts()
+    assert c["A"] + c["C"] == 80 and c["B"] + c["C"] == 80 and c["L"] == 60
+    assert bonded_kinds(sim) <= {("A", "B"), ("L", "L")}
+    assert sim.total_mass() == mass0
+
+
+@pytest.mark.parametrize("name, time, fired", [
+    ("template", 40.0, ("pairA", "ligate", "releaseA", "mature")),
+    ("hutton", 40.0, ("seed1", "seed3", "R1", "R2_ea", "R3_a")),
+    ("scl", 10.0, ("composition", "concatenation")),
+])
+def test_shipped_bond_models_run_their_chemistry(name, time, fired):
+    from tests.conftest import MODELS
+
+    sim = LiquidEngine(load_text((MODELS / f"{name}.lqa").read_text()), seed=1)
+    mass0 = sim.total_mass()
+    sim.run_until(time)
+    sim.observe()
+    ev = dict(zip([r.name for r in sim.model.rules], sim.events.tolist()))
+    assert all(ev[k] > 0 for k in fired), {k: ev[k] for k in fired}
+    assert sim.invariants.first_failure is None
+    assert sim.total_mass() == pytest.approx(mass0, rel=1e-12)
