@@ -117,6 +117,24 @@ def blame_parameters(model: Model, errors: list[LqaError]) -> list[LqaError]:
     return errors
 
 
+def _event_value_problems(model: Model, ev) -> list[LqaError]:
+    """``NAME = V`` must leave a valid model (mass conserved, damping in range, ...), checked like --set."""
+    from dataclasses import replace as _replace
+
+    from lqa.overrides import OverrideError, apply_overrides
+    from lqa.source import ModelErrors
+
+    try:
+        apply_overrides(_replace(model, events=()), {ev.name: ev.value})
+    except OverrideError as err:
+        return [LqaError(str(err), ev.span)]
+    except ModelErrors as err:
+        first = err.errors[0]
+        where = f" (line {first.span.line})" if first.span else ""
+        return [LqaError(f"after this event the model is not valid: {first.message}{where}", ev.span)]
+    return []
+
+
 def _check_events(model: Model) -> list[LqaError]:
     """``at T: ...`` statements: times, known types and names, amounts that make sense."""
     from lqa.overrides import OverrideError, resolve
@@ -148,6 +166,14 @@ def _check_events(model: Model) -> list[LqaError]:
                 resolve(model, ev.name)
             except OverrideError as err:
                 errs.append(LqaError(err.message, ev.name_span, err.hint))
+                continue
+            from lqa.events import fixed_during_run
+
+            why = fixed_during_run(model, ev.name)
+            if why:
+                errs.append(LqaError(why, ev.name_span))
+            elif ev.action == "set" and not ev.name.startswith("place."):
+                errs += _event_value_problems(model, ev)
     return errs
 
 

@@ -103,7 +103,8 @@ def resolve(model: Model, name: str) -> Target:
     head, dot, key = name.partition(".")
     if dot and head == "world" and key in WORLD_KEYS:
         return Target(name, "world", "", key, WORLD_KEYS[key] is int)
-    rules = {r.name for r in model.rules if not r.name.startswith("rule#")}
+    # Unnamed rules answer to their internal names (rule#2.rate) too: a parameter event may need them.
+    rules = {r.name for r in model.rules}
     if dot and head in rules and key == "rate":
         return Target(name, "rule", head, "rate", False)
     if dot and head == "place" and key in {p.type for p in model.placements}:
@@ -231,6 +232,8 @@ def apply_overrides(model: Model, overrides: dict, check_result: bool = True) ->
         out, errors = parse_partial(Source(model.path, model.text), merged)
         if errors:
             raise ModelErrors(Source(model.path, model.text), errors)
+        if not model.events:  # a model stripped of its events (to check one of them) stays without
+            out = replace(out, events=())
     for name, v in values.items():
         if targets[name].kind != "param":
             out = _set_one(out, targets[name], v)

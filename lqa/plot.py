@@ -44,8 +44,37 @@ def _figure(width: float = 8.0, height: float = 4.5) -> Any:
 
 def _save(fig: Any, path: Path) -> Path:
     fmt = path.suffix.lstrip(".")
+    mark_events(fig, Path(path).parent)
     fig.savefig(path, format=fmt, dpi=120)
     return path
+
+
+def mark_events(fig: Any, folder: Path) -> None:
+    """Dotted lines at the times of the run's perturbations (events.csv) on every time axis, labelled
+    with what happened when there are few enough to read."""
+    import csv
+
+    path = Path(folder) / "events.csv"
+    if not path.is_file():
+        return
+    with open(path, newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    times: dict[float, list[str]] = {}
+    for r in rows:
+        try:
+            times.setdefault(float(r["t"]), []).append(r["event"].split(":", 1)[-1].strip())
+        except (KeyError, ValueError):
+            continue
+    for ax in fig.axes:
+        if not ax.get_xlabel().startswith("time"):
+            continue
+        for i, (t, what) in enumerate(sorted(times.items())):
+            ax.axvline(t, color="0.3", ls=":", lw=1.0, zorder=0.5, label="events" if i == 0 else None)
+            if len(times) <= 8:
+                text = "; ".join(what)
+                ax.text(t, 0.98, " " + (text if len(text) <= 32 else text[:31] + "…").replace("$", r"\$"),
+                        transform=ax.get_xaxis_transform(), rotation=90, va="top", ha="right", fontsize=7,
+                        color="0.25", bbox={"facecolor": "white", "alpha": 0.7, "lw": 0, "pad": 0.4})
 
 
 def _label(run: Run, name: str) -> str:

@@ -97,8 +97,6 @@ def run(model: Model, opts: RunOptions) -> dict:
     KeyboardInterrupt ends the run cleanly: the rows so far stay and run.json
     says ``"status": "interrupted"``.
     """
-    if model.events:  # applied by the runner once the engines implement add/remove/set (issue 7, step 5)
-        raise NotImplementedError("this version of lqa parses 'at T: ...' events but cannot apply them yet")
     wall0 = clock.perf_counter()
     sim = make_engine(model, seed=opts.seed, dt=opts.dt, **_engine_options(model, opts))
     steps_per_sample = max(1, int(round(opts.every / sim.dt)))
@@ -120,12 +118,19 @@ def run(model: Model, opts: RunOptions) -> dict:
         from lqa.trajectory import TrajectoryWriter  # gsd is loaded only when a trajectory is asked for
 
         trajectory = TrajectoryWriter(opts.trajectory, model)
+    perturb = None
+    if model.events:
+        from lqa.events import EventRunner  # perturbations: applied between steps, before that step's sample
+
+        perturb = EventRunner(model, sim, opts.time)
     progress = Progress(opts.time, enabled=not opts.quiet and sys.stderr.isatty())
     ts: list[float] = []
     enclosed: list[float] = []
     status, error = "completed", None
     try:
         while True:
+            if perturb is not None:
+                perturb.apply_due()
             if sim.steps % steps_per_sample == 0:
                 counts = sim.counts()
                 obs = sim.observe()
@@ -164,6 +169,12 @@ def run(model: Model, opts: RunOptions) -> dict:
         save_snapshot(painter, sim.frame(), opts.snapshot)
     sim.invariants.mass_end = sim.total_mass()
     sim.invariants.check_mass(sim.invariants.mass_end, sim.t)
+    extra: dict = {}
+    if perturb is not None:
+        from lqa.events import recovery, write_events_csv
+
+        write_events_csv(Path(opts.out), perturb.rows)
+        extra = {"perturbations": len(perturb.rows), "recovery": recovery(perturb.rows, ts, enclosed)}
     summary = {
         "status": status,
         "error": error,
@@ -174,8 +185,9 @@ def run(model: Model, opts: RunOptions) -> dict:
         "events": {r.display_name: int(n) for r, n in zip(model.rules, sim.events)},
         **_open_summary(model, sim),
         "substeps_taken": getattr(sim, "substeps_taken", 0),
-        "invariants": sim.invariants.as_dict(),
+        "invariants": {**sim.invariants.as_dict(), "mass_expected": sim.invariants.expected_mass()},
         "closure": _closure(ts, enclosed),
+        **extra,
     }
     rec.close(**summary)
     return summary

@@ -268,12 +268,15 @@ def test_a_dask_cluster_gives_byte_identical_results(tmp_path, monkeypatch, dask
         grid:
           decay: [0.05, 0.5]
         out: local
+        events:
+          - 'at 1: place 3 S random'
+          - 'at 1.5: remove 2 S nearest K'
         """)
     local = run_sweep(p, workers=2)
     remote = run_sweep(p, scheduler=dask_cluster, out="remote")
     assert local.completed == remote.completed == 4 and remote.skipped == 0
     for r in _summary(tmp_path / "local" / "summary.csv"):
-        for name in ("counts.csv", "reactions.csv"):
+        for name in ("counts.csv", "events.csv", "reactions.csv"):
             a, b = tmp_path / "local" / r["run"] / name, tmp_path / "remote" / r["run"] / name
             assert a.read_bytes() == b.read_bytes(), (r["run"], name)
 

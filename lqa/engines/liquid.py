@@ -38,6 +38,7 @@ BROKEN_BOND = 1.0  # a bond stretched to twice its rest length (|length/rest - 1
 ANGLE_RECHECK = 0.25  # seconds between retries of touching pairs that an angle guard turned down
 SOURCE_TRIES = 32  # random spots a source tries for a new body before it counts the body as refused
 PAIR_EVENT = -2  # schedule tag of a bonded-pair rule's event (A.B -> ...); -1 is spontaneous
+ADD_TRIES = 400  # random spots 'at T: place N X random' tries per body before giving that body up
 _VEL = batch.BodyFields.VELOCITY
 _FORCE = batch.BodyFields.FORCE
 _ID_POS_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
@@ -618,14 +619,14 @@ class LiquidEngine(Engine):
         vx, vy = self.rng.standard_normal(2) * sigma
         return (float(vx), float(vy))
 
-    def _random_free_spot(self, kind: int, region) -> tuple[float, float] | None:
+    def _random_free_spot(self, kind: int, region, tries: int = SOURCE_TRIES) -> tuple[float, float] | None:
         """A uniform random point of the region where a body of this kind overlaps no outline, or None."""
         r = self.types[kind].shape.radius
         w, h = self.model.world.size
         probe_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
         probe = pymunk.Circle(probe_body, r)
         probe.filter = pymunk.ShapeFilter(categories=ALL_CATEGORIES)
-        xs, ys = region.sample(self.rng, SOURCE_TRIES, margin=r)
+        xs, ys = region.sample(self.rng, tries, margin=r)
         for x, y in zip(xs.tolist(), ys.tolist()):
             if abs(x) > w / 2 - r or abs(y) > h / 2 - r or not self._arena.contains(x, y, r):
                 continue
@@ -1218,6 +1219,110 @@ class LiquidEngine(Engine):
     @property
     def particles(self) -> list[Particle]:
         return list(self._particles.values())
+
+    # ---- perturbations (issue 7): called between steps by lqa.events, which keeps the books ----
+    def add_bodies(self, type_name: str, count: int, within: float | None = None,
+                   center: tuple[float, float] = (0.0, 0.0)) -> float:
+        """Place up to ``count`` bodies at uniform random free spots of the arena (or of the disc of
+        radius ``within`` about ``center``), at the stationary temperature; returns the mass added.
+        A body for which no free spot turns up in ``ADD_TRIES`` draws is not placed."""
+        from lqa.model import Region
+
+        kind = self.model.type_index(type_name)
+        region = Region("disc", tuple(center), radius=within) if within is not None else self._arena
+        added = 0.0
+        for _ in range(int(count)):
+            pos = self._random_free_spot(kind, region, tries=ADD_TRIES)
+            if pos is None:
+                continue
+            self._new_particle(kind, pos, float(self.rng.uniform(0, 2 * math.pi)), self._thermal_velocity(kind))
+            added += self.types[kind].mass
+        return added
+
+    def remove_bodies(self, type_name: str, count: int, nearest: str | None = None) -> float:
+        """Remove ``count`` bodies of a type, drawn at random or, with ``nearest``, those whose centres lie
+        closest to a body of that type (ties by age); their bonds go with them. Returns the mass removed."""
+        kind = self.model.type_index(type_name)
+        pool = [p for p in self._particles.values() if p.kind == kind]
+        count = min(int(count), len(pool))
+        if count <= 0:
+            return 0.0
+        if nearest is None:
+            chosen = [pool[i] for i in sorted(self.rng.choice(len(pool), size=count, replace=False).tolist())]
+        else:
+            near = self.model.type_index(nearest)
+            targets = np.array([tuple(p.body.position) for p in self._particles.values() if p.kind == near],
+                               dtype=float).reshape(-1, 2)
+            if targets.size == 0:
+                return 0.0
+            pos = np.array([tuple(p.body.position) for p in pool], dtype=float)
+            d = np.sqrt(((pos[:, None, :] - targets[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
+            chosen = [pool[i] for i in np.argsort(d, kind="stable")[:count].tolist()]
+        mass = 0.0
+        for p in chosen:
+            mass += p.body.mass
+            self._destroy(p)
+        return mass
+
+    def set_value(self, name: str, value: float) -> None:
+        """Change a world key, a rule's rate or a type's property from now on (names as for --set).
+
+        Rates take effect at once: every pending waiting time is redrawn (the
+        process is memoryless). A new mass applies to the bodies already there.
+        """
+        from lqa.overrides import apply_overrides, resolve
+
+        target = resolve(self.model, name)
+        if target.kind in ("param", "place") or name in ("world.dt", "world.seed") or (
+                target.kind == "type" and target.key in ("size", "sensor")):
+            raise ValueError(f"'{name}' cannot change during a run on the liquid engine")
+        self.model = apply_overrides(self.model, {name: value}, check_result=False)
+        self.types = self.model.types
+        w = self.model.world
+        if target.kind == "world":
+            if target.key == "iterations":
+                self.space.iterations = int(value)
+            elif target.key == "substeps":
+                self._substeps = max(1, int(value))
+            self.space.damping = w.damping
+            self.gamma = w.gamma
+        elif target.kind == "rule":
+            self._replan()
+            return
+        else:
+            kind = self.model.type_index(target.owner)
+            t = self.types[kind]
+            for p in [q for q in self._particles.values() if q.kind == kind]:
+                if target.key == "mass":
+                    p.body.mass = t.mass
+                    p.body.moment = self._moment(kind)
+                elif target.key in ("friction", "elasticity"):
+                    setattr(p.shapes[0], target.key, getattr(t, target.key))
+                elif target.key == "tether":
+                    if p.tether is not None:
+                        self.space.remove(p.tether)
+                        p.tether = None
+                    self._attach_tether(p)  # anchored where the body is now
+                elif target.key == "valence":
+                    self._candidates.extend((p, q) for q in p.touching)  # freed valence may bond at once
+        self._delta = np.array([t.delta(w) for t in self.types], float)
+        self._mass = np.array([t.mass for t in self.types], float)
+        self._kind_force = self._kick_forces(self.dt / self._substeps)
+        self.brownian = bool(np.any(self._kind_force > 0))
+        self._rows_dirty = True
+
+    def _replan(self) -> None:
+        """New rates: recompile the rules and redraw every pending waiting time."""
+        self.plan = compile_rules(self.model)
+        self._plan_by_index = {p.index: p for p in (*self.plan.contact, *self.plan.bonds)}
+        self._rated_hubs = {p.hub for p in self.plan.contact if p.rate is not None}
+        self._spont_total = {k: sum(p.rate for p in ps) for k, ps in self.plan.spontaneous_by_kind.items()}
+        self._rate_armed.clear()
+        self._armed_by_uid.clear()
+        for p in self._particles.values():
+            p.version += 1  # what is on the schedule for it is stale now
+            self._schedule_spontaneous(p)
+            self._rearm(p)
 
 
 Simulation = LiquidEngine  # the name earlier versions used

@@ -71,7 +71,8 @@ def run_row(folder: Path, types: list[str], window: tuple[float, float]) -> dict
         row["mean_repair_time"] = s["mean_repair_time"]
         on = np.flatnonzero(np.nan_to_num(enclosed) > 0)
         row["first_closure"] = float(t[on[0]]) if on.size else None
-    rec = [r.get("recovery_time") for r in info.get("recovery", []) if r.get("recovery_time") is not None]
+    # over the damage events that broke the enclosure and were mended
+    rec = [r["recovery_time"] for r in info.get("recovery", []) if r.get("broken") and r.get("recovery_time") is not None]
     row["mean_recovery_time"] = float(np.mean(rec)) if rec else None
     return row
 

@@ -1,0 +1,236 @@
+"""Perturbations during a run: ``at T [every P]: ACTION``, applied through the engine interface.
+
+What is engine-neutral lives here, once for every engine: when each event
+fires, what a name such as ``decay`` or ``place.S`` means (the vocabulary of
+:mod:`lqa.overrides`), the checks a changed model must pass, the mass books
+(``mass_added``, ``mass_removed``), events.csv, and the recovery time after a
+damage event. An engine only implements ``add_bodies``, ``remove_bodies`` and
+``set_value`` (see :class:`lqa.engines.base.Engine`).
+
+>>> from lqa import load_text
+>>> from lqa.engines import make_engine
+>>> m = load_text("world { size 10 x 10 }\\ntype A { mass 2 }\\nplace 10 A random\\nat 0.5: place 5 A random\\n"
+...               "at 1: remove 40% A\\n")
+>>> sim = make_engine(m, seed=1)
+>>> books = EventRunner(m, sim, time=2)
+>>> while sim.t < 2:
+...     books.apply_due(); sim.step()
+>>> [(r["t"], r["added"], r["removed"]) for r in books.rows], sim.counts()["A"]
+([(0.5, 5, 0), (1.0, 0, 6)], 9)
+>>> sim.invariants.mass_added, sim.invariants.mass_removed
+(10.0, 12.0)
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lqa.model import Event, Model
+
+EVENTS_CSV = "events.csv"
+EVENT_COLUMNS = ("t", "event", "added", "removed", "refused", "mass_added", "mass_removed", "mass")
+# Names that --set accepts but that cannot change while a run goes on (the time grid, the random stream,
+# the shapes that pymunk has built).
+FIXED_DURING_RUN = {"world.dt", "world.seed"}
+FIXED_TYPE_KEYS = {"size", "sensor"}
+
+
+class EventError(Exception):
+    """An event that cannot be applied: the run stops as failed, saying which event and why."""
+
+
+def fixed_during_run(model: Model, name: str) -> str | None:
+    """Why ``name`` cannot be an event's target, or None if it can."""
+    from lqa.overrides import resolve
+
+    t = resolve(model, name)
+    if name in FIXED_DURING_RUN or (t.kind == "type" and t.key in FIXED_TYPE_KEYS):
+        return f"'{name}' is fixed once a run has started; set it before the run with --set {name}=VALUE"
+    return None
+
+
+@dataclass(frozen=True)
+class Occurrence:
+    """One firing of an event: at which step (and time), in which order."""
+
+    step: int
+    t: float
+    order: int
+    event: Event
+
+
+def occurrences(events: tuple[Event, ...], dt: float, time: float) -> list[Occurrence]:
+    """Every firing of the events up to ``time``, on the step grid, in order (ties: file order).
+
+    >>> from lqa.model import Event
+    >>> [o.t for o in occurrences((Event(1.0, "set", every=0.5),), 0.25, 2.0)]
+    [1.0, 1.5, 2.0]
+    """
+    out = []
+    for i, ev in enumerate(events):
+        k = 0
+        while True:
+            when = ev.time + (k * ev.every if ev.every else 0.0)
+            if when > time + 1e-9:
+                break
+            step = int(math.ceil(when / dt - 1e-9))
+            out.append(Occurrence(step, step * dt, i, ev))
+            if not ev.every:
+                break
+            k += 1
+    return sorted(out, key=lambda o: (o.step, o.order, o.t))
+
+
+class EventRunner:
+    """Applies a model's events to an engine at their times, and keeps the books."""
+
+    def __init__(self, model: Model, engine, time: float):
+        self.model = model  # what the values are now: changed by each NAME = V event
+        self.engine = engine
+        self.queue = occurrences(model.events, engine.dt, time)
+        self._next = 0
+        self.rows: list[dict] = []
+
+    def apply_due(self) -> None:
+        """Apply every event whose step has come (call between steps, before sampling)."""
+        while self._next < len(self.queue) and self.queue[self._next].step <= self.engine.steps:
+            occ = self.queue[self._next]
+            self._next += 1
+            try:
+                self.apply(occ.event)
+            except EventError as err:
+                raise EventError(f"event '{occ.event.text}' at t = {self.engine.t:g}: {err}") from None
+
+    def apply(self, ev: Event) -> dict:
+        """Apply one event now; returns its events.csv row."""
+        eng, inv = self.engine, self.engine.invariants
+        before = eng.counts()
+        mass0 = eng.total_mass()
+        added_mass = removed_mass = 0.0
+        if ev.action == "place":
+            added_mass = self._add(ev.type, int(ev.count), ev.within, ev.center)
+        elif ev.action == "remove":
+            n = int(round(before[ev.type] * ev.count / 100)) if ev.percent else int(ev.count)
+            removed_mass = self._remove(ev.type, n, ev.nearest)
+        else:
+            added_mass, removed_mass = self._set(ev)
+        inv.mass_added += added_mass
+        inv.mass_removed += removed_mass
+        after = eng.counts()
+        added = sum(max(0, after[k] - before[k]) for k in after if k != "bonds")
+        removed = sum(max(0, before[k] - after[k]) for k in after if k != "bonds")
+        # 'place N X' in a crowded arena may find room for fewer than N: the rest are refused
+        refused = max(0, int(ev.count) - added) if ev.action == "place" else 0
+        row = {"t": eng.t, "event": ev.text, "added": added, "removed": removed, "refused": refused,
+               "mass_added": added_mass,
+               "mass_removed": removed_mass, "mass": eng.total_mass()}
+        self.rows.append(row)
+        # The books must close at once: mass now = before + added - removed.
+        if not math.isclose(row["mass"], mass0 + added_mass - removed_mass, rel_tol=1e-9, abs_tol=1e-9):
+            raise EventError(f"the engine's mass moved by {row['mass'] - mass0:g} but the event accounts "
+                             f"{added_mass - removed_mass:g}")
+        return row
+
+    def _add(self, type_name: str, count: int, within, center) -> float:
+        return float(self.engine.add_bodies(type_name, count, within=within, center=center)) if count else 0.0
+
+    def _remove(self, type_name: str, count: int, nearest) -> float:
+        n = min(count, self.engine.counts()[type_name])
+        return float(self.engine.remove_bodies(type_name, n, nearest=nearest)) if n > 0 else 0.0
+
+    def _set(self, ev: Event) -> tuple[float, float]:
+        """``NAME = V`` / ``NAME += V``: resolve the name, check the changed model, tell the engine."""
+        from lqa.overrides import OverrideError, apply_overrides, get_value, resolve
+        from lqa.source import ModelErrors
+
+        try:
+            target = resolve(self.model, ev.name)
+            if target.kind == "place":  # the count of a type's bodies: add or remove to reach it
+                have = self.engine.counts()[target.owner]
+                want = have + ev.value if ev.action == "step" else ev.value
+                if want < 0 or want != int(want):
+                    raise EventError(f"{ev.name} would become {want:g}, not a count of bodies")
+                diff = int(want) - have
+                if diff > 0:
+                    return self._add(target.owner, diff, None, (0.0, 0.0)), 0.0
+                return 0.0, self._remove(target.owner, -diff, None)
+            value = get_value(self.model, ev.name) + ev.value if ev.action == "step" else ev.value
+            new = apply_overrides(self.model, {ev.name: value})
+        except OverrideError as err:
+            raise EventError(str(err)) from None
+        except ModelErrors as err:
+            e = err.errors[0]
+            raise EventError(e.message + (f" ({e.hint})" if e.hint else "")) from None
+        # A parameter stands for every value it sets: tell the engine each of those that changed.
+        changes = [(ev.name, value)] if target.kind != "param" else _changed_values(self.model, new)
+        mass0 = self.engine.total_mass()
+        for name, v in changes:
+            try:
+                why = fixed_during_run(new, name)
+                if why:
+                    raise ValueError(why)
+                self.engine.set_value(name, v)
+            except (ValueError, NotImplementedError) as err:
+                raise EventError(str(err)) from None
+        self.model = new
+        dm = self.engine.total_mass() - mass0  # S.mass = V changes the mass of every S body
+        return (dm, 0.0) if dm >= 0 else (0.0, -dm)
+
+
+def _changed_values(old: Model, new: Model) -> list[tuple[str, float]]:
+    """The names (other than parameters) whose values differ between two models."""
+    from lqa.overrides import get_value, valid_names
+
+    params = {p.name for p in old.params}
+    out = []
+    unnamed = [f"{r.name}.rate" for r in old.rules if r.name.startswith("rule#")]
+    for name in valid_names(old) + unnamed:
+        if name in params or name.startswith("place."):
+            continue
+        a, b = get_value(old, name), get_value(new, name)
+        if not (a == b or (math.isnan(a) and math.isnan(b))):
+            out.append((name, b))
+    return out
+
+
+def write_events_csv(folder: Path, rows: list[dict]) -> None:
+    """events.csv beside counts.csv: a row per applied event."""
+    with open(Path(folder) / EVENTS_CSV, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(EVENT_COLUMNS)
+        for r in rows:
+            w.writerow([f"{round(r['t'], 9):.12g}", r["event"], r["added"], r["removed"], r["refused"],
+                        f"{r['mass_added']:.12g}", f"{r['mass_removed']:.12g}", f"{r['mass']:.12g}"])
+
+
+def recovery(rows: list[dict], t: list[float], enclosed: list[float]) -> list[dict]:
+    """For each damage event (a ``remove``): was the catalyst enclosed just before, did the event break the
+    enclosure, and how long until it was enclosed again: ``recovery_time`` is 0 if it held, None if it
+    was not enclosed before or never was again.
+
+    >>> rows = [{"t": 2.0, "event": "at 2: remove 3 L nearest K"}]
+    >>> recovery(rows, [0, 1, 2, 3, 4, 5], [0, 1, 0, 0, 1, 1])[0]["recovery_time"]
+    2.0
+    """
+    tt = np.asarray(t, dtype=float)
+    on = np.nan_to_num(np.asarray(enclosed, dtype=float)) > 0
+    out = []
+    for r in rows:
+        if not r["event"].split(":", 1)[-1].strip().startswith("remove"):
+            continue
+        te = r["t"]
+        before = np.flatnonzero(tt < te - 1e-9)
+        at = np.flatnonzero(tt >= te - 1e-9)
+        was = bool(on[before[-1]]) if before.size else False
+        # A break: enclosed at the last sample before the damage, not at the first one after it.
+        broken = bool(was and at.size and not on[at[0]])
+        rec: float | None = None if not was else 0.0
+        if broken:
+            again = at[on[at]]
+            rec = float(tt[again[0]] - te) if again.size else None
+        out.append({"t": te, "event": r["event"], "enclosed_before": was, "broken": broken, "recovery_time": rec})
+    return out
