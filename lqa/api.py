@@ -145,9 +145,12 @@ class Simulation:
 
     def __init__(self, model: Model | str | Path, seed: int | None = None, set: dict | None = None,
                  dt: float | None = None, **options: Any):
+        from lqa.events import EventRunner
+
         self.model = _model(model, set)
         self.engine = make_engine(self.model, seed=seed, dt=dt, **options)
         self._rows: list[dict] = []
+        self._events = EventRunner(self.model, self.engine, time=0.0)  # the model's own 'at T: ...'
 
     @property
     def t(self) -> float:
@@ -158,11 +161,31 @@ class Simulation:
         return self.engine.steps
 
     def step(self, n: int = 1) -> None:
+        """Advance ``n`` time steps, applying the model's events as they fall due."""
         for _ in range(n):
+            self._events.extend(self.engine.t + self.engine.dt)
+            self._events.apply_due()
             self.engine.step()
+        self._events.apply_due()
 
     def run_until(self, t: float) -> None:
-        self.engine.run_until(t)
+        """Step until the simulated time reaches ``t`` (to the nearest step)."""
+        n = int(round(t / self.engine.dt))
+        self.step(max(0, n - self.engine.steps))
+
+    def perturb(self, action: str) -> dict:
+        """Apply one event action now, in the words of the language: ``"remove 3 L nearest K"``,
+        ``"place 20 S random"``, ``"world.brownian += 1"``. Returns its events.csv row."""
+        from lqa.loader import load_text
+
+        text = self._events.model.text
+        probe = load_text(text + ("" if text.endswith("\n") else "\n") + f"at 0: {action}\n", self.model.path)
+        return self._events.apply(probe.events[-1])
+
+    @property
+    def event_rows(self) -> list[dict]:
+        """The events applied so far (the rows events.csv would have)."""
+        return list(self._events.rows)
 
     def counts(self) -> dict[str, int]:
         return self.engine.counts()

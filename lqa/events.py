@@ -91,15 +91,27 @@ class EventRunner:
     def __init__(self, model: Model, engine, time: float):
         self.model = model  # what the values are now: changed by each NAME = V event
         self.engine = engine
+        self.horizon = time
         self.queue = occurrences(model.events, engine.dt, time)
         self._next = 0
+        self._last: tuple[int, int] = (-1, -1)  # (step, order) of the last applied occurrence
         self.rows: list[dict] = []
+
+    def extend(self, time: float) -> None:
+        """Plan the occurrences up to ``time`` too (a simulation stepped from Python has no end)."""
+        if time <= self.horizon:
+            return
+        self.horizon = max(time, 2 * self.horizon + 10.0)
+        later = [o for o in occurrences(self.model.events, self.engine.dt, self.horizon)
+                 if (o.step, o.order) > self._last]
+        self.queue, self._next = later, 0
 
     def apply_due(self) -> None:
         """Apply every event whose step has come (call between steps, before sampling)."""
         while self._next < len(self.queue) and self.queue[self._next].step <= self.engine.steps:
             occ = self.queue[self._next]
             self._next += 1
+            self._last = (occ.step, occ.order)
             try:
                 self.apply(occ.event)
             except EventError as err:

@@ -67,3 +67,14 @@ def test_the_examples_in_docs_api_run(tmp_path, monkeypatch):
     namespace: dict = {"OUT": tmp_path}
     for block in BLOCKS:
         exec(compile(block.replace("runs/", f"{tmp_path}/runs/"), str(API_DOC), "exec"), namespace)
+
+
+def test_a_simulation_applies_the_models_events_and_takes_perturbations():
+    text = TINY.replace("@ 0.5", "@ 0.000001") + "at 0.5 every 0.5: world.brownian += 1\n"
+    sim = lqa.Simulation(text, seed=2)
+    sim.run_until(2.0)
+    assert sim.engine.model.world.brownian == pytest.approx(6.0)  # 2 + 4 x 1 (t = 0.5, 1, 1.5, 2)
+    row = sim.perturb("remove 5 A")
+    assert row["removed"] == 5 and sim.counts()["A"] == 10 and len(sim.event_rows) == 5
+    inv = sim.engine.invariants
+    assert inv.mass_removed == 5 and sim.engine.total_mass() == pytest.approx(inv.expected_mass())
