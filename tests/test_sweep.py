@@ -306,3 +306,25 @@ def test_the_sweep_accepts_a_dict_through_the_api(tmp_path, monkeypatch):
     assert list(df["place.S"]) == [10, 10, 20, 20] and (df["status"] == "completed").all()
     assert (df["S_mean"] + 2 * df["L_mean"]).round(6).tolist() == [10, 10, 20, 20]
     assert yaml  # pyyaml is what reads experiment files
+
+
+def test_a_worker_that_dies_fails_its_own_run_only(tmp_path, monkeypatch):
+    """A run whose worker process dies (here: os._exit in the worker) is failed; the others complete."""
+    import multiprocessing
+
+    if multiprocessing.get_start_method() != "fork":
+        pytest.skip("the stand-in for execute reaches the workers only when they are forked")
+    monkeypatch.chdir(tmp_path)
+    p = _write(tmp_path, "model: tiny.lqa\ntime: 1\nseeds: 4\nout: out\n")
+    real = sweep_module.execute
+
+    def dies_on_seed_3(spec):
+        if spec.seed == 3:
+            os._exit(1)
+        return real(spec)
+
+    monkeypatch.setattr(sweep_module, "execute", dies_on_seed_3)  # forked workers see it
+    o = run_sweep(p, workers=2)
+    rows = {r["run"]: r for r in _summary(tmp_path / "out" / "summary.csv")}
+    assert (o.completed, o.failed) == (3, 1)
+    assert rows["seed-3"]["status"] == "failed" and "worker process" in rows["seed-3"]["error"]

@@ -228,34 +228,85 @@ def _quiet_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _started_task(spec: RunSpec, marker: str) -> dict:
+    """A task as a local worker runs it: first a marker file (so a worker that dies can be traced to the
+    run it was making), then :func:`execute` (looked up when called, so tests can stand in for it)."""
+    Path(marker).write_text(str(os.getpid()))
+    return execute(spec)
+
+
 class LocalBackend:
-    """Worker processes on this machine, one run per task."""
+    """Worker processes on this machine, one run per task.
+
+    A worker that dies (killed, out of memory, a crash in native code) breaks a
+    ProcessPoolExecutor for every run in it. The runs it had started are then
+    tried again one at a time, each in a pool of its own: the one that kills
+    its worker again is recorded as failed, the others complete; the runs not
+    yet started go on in a fresh pool.
+    """
 
     def __init__(self, workers: int | None):
+        self.workers = workers or os.cpu_count() or 1
+        self.pool = self._pool(self.workers)
+        self.name = f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
+        self.markers = Path(tempfile.mkdtemp(prefix="lqa-sweep-"))
+
+    @staticmethod
+    def _pool(n: int):
         from concurrent.futures import ProcessPoolExecutor
 
-        self.workers = workers or os.cpu_count() or 1
-        self.pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_quiet_worker)
-        self.name = f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
+        return ProcessPoolExecutor(max_workers=n, initializer=_quiet_worker)
+
+    def _round(self, pool, specs: dict[int, RunSpec], done: dict) -> Iterator[tuple[int, dict]]:
+        """Run specs on a pool; yields results; leaves in ``done['broken']`` whether the pool broke."""
+        from concurrent.futures import as_completed
+        from concurrent.futures.process import BrokenProcessPool
+
+        futures = {pool.submit(_started_task, spec, str(self.markers / f"{i}.started")): i for i, spec in specs.items()}
+        done["broken"] = False
+        for fut in as_completed(futures):
+            i = futures[fut]
+            try:
+                result = fut.result()
+            except BrokenProcessPool:
+                done["broken"] = True
+                continue
+            except Exception as err:  # a result that would not pickle, ...
+                result = {"status": "failed", "error": f"{type(err).__name__}: {err}", "files": {}}
+            done[i] = True
+            yield i, result
 
     def run(self, specs: dict[int, RunSpec]) -> Iterator[tuple[int, dict]]:
-        from concurrent.futures import as_completed
-
-        futures = {self.pool.submit(execute, spec): i for i, spec in specs.items()}
-        for fut in as_completed(futures):
-            try:
-                yield futures[fut], fut.result()
-            except Exception as err:  # a worker that died, a result that would not pickle
-                yield futures[fut], {"status": "failed", "error": f"{type(err).__name__}: {err}", "files": {}}
+        pending = dict(specs)
+        while pending:
+            state: dict = {}
+            for i, result in self._round(self.pool, pending, state):
+                pending.pop(i, None)
+                yield i, result
+            if not state.get("broken"):
+                return
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            suspects = [i for i in pending if (self.markers / f"{i}.started").exists()]
+            for i in suspects:  # alone, so a death is this run's own
+                solo = self._pool(1)
+                state = {}
+                got = list(self._round(solo, {i: pending[i]}, state))
+                solo.shutdown(wait=True)
+                pending.pop(i)
+                yield i, got[0][1] if got else {"status": "failed", "files": {},
+                                                "error": "the worker process making this run died"}
+            self.pool = self._pool(self.workers)
 
     def stop(self) -> None:
         workers = list((getattr(self.pool, "_processes", None) or {}).values())  # the ones this sweep started
         self.pool.shutdown(wait=False, cancel_futures=True)
         for p in workers:
             p.terminate()
+        shutil.rmtree(self.markers, ignore_errors=True)
 
     def close(self) -> None:
         self.pool.shutdown(wait=True)
+        shutil.rmtree(self.markers, ignore_errors=True)
 
 
 class DaskBackend:
