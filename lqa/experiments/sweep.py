@@ -422,6 +422,10 @@ def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: 
             outcome.skipped += 1
         else:
             todo[i] = r.spec
+    # Seed by seed: every point gets its first seed before any gets its second, so a sweep cut short
+    # (Ctrl-C, a deadline) still covers the whole grid.
+    seed_rank = {s: k for k, s in enumerate(dict.fromkeys(r.seed for r in runs))}
+    todo = dict(sorted(todo.items(), key=lambda kv: (seed_rank[runs[kv[0]].seed], kv[0])))
     flush()
     progress = RunsProgress(len(todo), enabled=not quiet and sys.stderr.isatty())
     backend = None
