@@ -231,12 +231,13 @@ def dask_cluster(tmp_path):
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
-    procs = [subprocess.Popen([*dask, "--host", "127.0.0.1", "--port", str(port), "--dashboard-address", ":0"],
+    dask = [sys.executable, "-m", "dask"]  # the 'dask' command of this environment
+    procs = [subprocess.Popen([*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--dashboard-address", ":0"],
                               cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     try:
         for _ in range(2):
-            procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address,
+            procs.append(subprocess.Popen([*dask, "worker", address,
                                            "--nworkers", "1", "--nthreads", "1", "--dashboard-address", ":0"],
                                           cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
                                           stderr=subprocess.DEVNULL))
