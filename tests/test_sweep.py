@@ -329,3 +329,24 @@ def test_a_worker_that_dies_fails_its_own_run_only(tmp_path, monkeypatch):
     rows = {r["run"]: r for r in _summary(tmp_path / "out" / "summary.csv")}
     assert (o.completed, o.failed) == (3, 1)
     assert rows["seed-3"]["status"] == "failed" and "worker process" in rows["seed-3"]["error"]
+
+
+def test_every_experiment_file_and_the_docs_yaml_blocks_plan(tmp_path, monkeypatch):
+    import re
+
+    monkeypatch.chdir(ROOT)
+    files = sorted((ROOT / "models" / "experiments").glob("*.yaml"))
+    blocks = re.findall(r"```yaml\n(.*?)```", (ROOT / "docs" / "experiments.md").read_text(), re.S)
+    assert len(files) >= 5 and blocks
+    assert MINIMAL in blocks and (ROOT / "models" / "experiments" / "minimal.yaml").read_text().endswith(MINIMAL)
+    for i, text in enumerate(blocks):
+        p = tmp_path / f"block{i}.yaml"
+        p.write_text(text)
+        files.append(p)
+    for f in files:
+        e = read_experiment(f)
+        if f.name == "phase-diagram.yaml":  # the grid; planning all 24 points is slow, so check its shape
+            assert len(e.points()) * len(e.seeds) == 96 and e.time == 300
+            e.grid = {k: v[:1] for k, v in e.grid.items()}
+        runs, _ = plan(e)
+        assert runs and all(r.spec is not None for r in runs), f
