@@ -104,10 +104,16 @@ def _heat_maps(d: Path, s: dict, quantities: list[str], fmt: str) -> list[Path]:
                 grid[i, j], sds[i, j] = st["mean"], st["sd"] if st["sd"] is not None else np.nan
         fig = _figure(1.2 * len(xs) + 2.6, 0.8 * len(ys) + 1.8)
         ax = fig.add_subplot()
-        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis",
+        import matplotlib
+
+        cmap = matplotlib.colormaps["viridis"].copy()
+        cmap.set_bad("0.92")  # a point with no completed run yet
+        im = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto", cmap=cmap,
                        vmin=0 if q == "enclosed_fraction" else None, vmax=1 if q == "enclosed_fraction" else None)
         for i, j in itertools.product(range(len(ys)), range(len(xs))):
-            if np.isfinite(grid[i, j]):
+            if not np.isfinite(grid[i, j]):
+                ax.text(j, i, "no run", ha="center", va="center", fontsize=7, color="0.45")
+            else:
                 lo, hi = im.get_clim()
                 dark = (grid[i, j] - lo) / ((hi - lo) or 1) < 0.55
                 ax.text(j, i, f"{grid[i, j]:.3g}\n±{sds[i, j]:.2g}", ha="center", va="center", fontsize=7,

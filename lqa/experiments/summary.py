@@ -141,10 +141,12 @@ def point_stats(folder: Path) -> dict:
     for r in rows:
         key = tuple(r.get(n) for n in swept)
         if key not in index:
-            index[key] = {"values": dict(zip(swept, key)), "runs": [], "failed": 0}
+            index[key] = {"values": dict(zip(swept, key)), "runs": [], "failed": 0, "pending": 0}
             points.append(index[key])
         if r["status"] == "completed":
             index[key]["runs"].append(r)
+        elif r["status"] == "pending":  # not run yet (a sweep cut short)
+            index[key]["pending"] += 1
         else:
             index[key]["failed"] += 1
     for p in points:
@@ -182,7 +184,8 @@ def format_point_stats(s: dict) -> str:
     head = [*swept, "seeds", *[f"{n} mean" for n in obs], "enclosed", "first closure", "repair", "recovery"]
     body = []
     for p in s["points"]:
-        cells = [_num(p["values"][n]) for n in swept] + [str(p["seeds"]) + (f" ({p['failed']} failed)" if p["failed"] else "")]
+        notes = [f"{p[k]} {k}" for k in ("failed", "pending") if p[k]]
+        cells = [_num(p["values"][n]) for n in swept] + [str(p["seeds"]) + (f" ({', '.join(notes)})" if notes else "")]
         for q in [f"{n}_mean" for n in obs] + ["enclosed_fraction", "first_closure", "mean_repair_time", "mean_recovery_time"]:
             st = p["stats"][q]
             cells.append("-" if st["mean"] is None else f"{_num(st['mean'])} ± {_num(st['sd'], 2)}")
