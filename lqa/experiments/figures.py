@@ -106,8 +106,7 @@ def _heat_maps(d: Path, s: dict, quantities: list[str], fmt: str) -> list[Path]:
         ax = fig.add_subplot()
         import matplotlib
 
-        cmap = matplotlib.colormaps["viridis"].copy()
-        cmap.set_bad("0.92")  # a point with no completed run yet
+        cmap = matplotlib.colormaps["viridis"].with_extremes(bad="0.92")  # grey: a point with no completed run yet
         im = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto", cmap=cmap,
                        vmin=0 if q == "enclosed_fraction" else None, vmax=1 if q == "enclosed_fraction" else None)
         for i, j in itertools.product(range(len(ys)), range(len(xs))):
