@@ -15,6 +15,7 @@ import numpy as np
 
 from lqa.experiments.summary import observables, point_stats
 
+MAX_TIMESERIES_POINTS = 8  # beyond this many points a time-series figure is a tangle: the swept figures say more
 LABELS = {"enclosed_fraction": "enclosed fraction", "first_closure": "first closure (s)",
           "mean_repair_time": "mean repair time (s)", "mean_recovery_time": "mean recovery time (s)"}
 
@@ -51,6 +52,9 @@ def plot_sweep(folder: Path | str, fmt: str = "png") -> list[Path]:
     s = point_stats(d)
     swept, quantities = s["swept"], _quantities(s)
     out: list[Path] = []
+    if len(s["points"]) <= MAX_TIMESERIES_POINTS:
+        out += _timeseries(d, s, fmt)
+    out += _recovery(d, s, fmt)
     if not swept or not quantities:
         return out
     cols = min(3, len(quantities))
@@ -127,3 +131,92 @@ def _heat_maps(d: Path, s: dict, quantities: list[str], fmt: str) -> list[Path]:
         fig.savefig(path, format=fmt, dpi=110)
         out.append(path)
     return out
+
+
+def _runs_of(d: Path, p: dict) -> list[Path]:
+    return [d / r["run"] for r in p["runs"] if (d / r["run"] / "counts.csv").is_file()]
+
+
+def _timeseries(d: Path, s: dict, fmt: str) -> list[Path]:
+    """Each observable against time: per point the mean over its seeds, shaded ± sd, events marked."""
+    from lqa.experiments.summary import _read_counts
+    from lqa.plot import mark_events
+
+    series = [n for n in observables(s["types"])] + ["enclosed"]
+    data = []
+    for p in s["points"]:
+        runs = [_read_counts(f / "counts.csv") for f in _runs_of(d, p)]
+        if not runs:
+            continue
+        n = min(len(r["t"]) for r in runs)
+        data.append((p, runs[0]["t"][:n], {k: np.array([r[k][:n] for r in runs if k in r]) for k in series}))
+    if not data:
+        return []
+    shown = [k for k in series if any(v[k].size and np.nanmax(v[k]) != np.nanmin(v[k]) for _, _, v in data)]
+    if not shown:
+        return []
+    cols = min(2, len(shown))
+    rows = math.ceil(len(shown) / cols)
+    fig = _figure(6.0 * cols, 2.8 * rows)
+    for k, name in enumerate(shown):
+        ax = fig.add_subplot(rows, cols, k + 1)
+        for p, t, v in data:
+            m = np.nanmean(v[name], axis=0)
+            sd = np.nanstd(v[name], axis=0, ddof=1) if v[name].shape[0] > 1 else np.zeros_like(m)
+            label = ", ".join(f"{n} = {x:g}" for n, x in p["values"].items()) or f"{v[name].shape[0]} seeds"
+            line, = ax.plot(t, m, lw=1.2, label=label)
+            ax.fill_between(t, m - sd, m + sd, color=line.get_color(), alpha=0.18, lw=0)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("enclosed catalysts" if name == "enclosed" else f"{name} (count)")
+        ax.grid(alpha=0.3)
+        if k == 0:
+            ax.legend(fontsize=7, framealpha=0.8)
+    first = _runs_of(d, data[0][0])
+    if first:
+        mark_events(fig, first[0])  # every run of a sweep has the same events
+    n_seeds = max(p["seeds"] for p, _, _ in data)
+    fig.suptitle(f"{d.name}: mean over up to {n_seeds} seeds, shaded ± sd".replace("$", r"\$"))
+    path = d / f"timeseries.{fmt}"
+    fig.savefig(path, format=fmt, dpi=110)
+    return [path]
+
+
+def _recovery(d: Path, s: dict, fmt: str) -> list[Path]:
+    """Recovery after damage events: for each run, the time until the catalyst was enclosed again."""
+    import json
+
+    points = []
+    for p in s["points"]:
+        for f in _runs_of(d, p):
+            info = json.loads((f / "run.json").read_text(encoding="utf-8"))
+            for r in info.get("recovery", []):
+                points.append((r["t"], r, info.get("seed"), p["values"]))
+    if not points:
+        return []
+    fig = _figure(7.5, 4.0)
+    ax = fig.add_subplot()
+    broke = [(t, r["recovery_time"]) for t, r, _, _ in points if r["broken"] and r["recovery_time"] is not None]
+    never = [t for t, r, _, _ in points if r["broken"] and r["recovery_time"] is None]
+    held = [t for t, r, _, _ in points if r["enclosed_before"] and not r["broken"]]
+    open_before = sum(1 for _, r, _, _ in points if not r["enclosed_before"])
+    rng = np.random.default_rng(0)  # a little sideways jitter so equal times do not hide each other
+    if broke:
+        x, y = np.array(broke).T
+        ax.plot(x + rng.uniform(-1.5, 1.5, x.size), y, "o", color="tab:blue", ms=5, alpha=0.8,
+                label=f"broken and mended ({len(broke)}): mean {np.mean(y):.3g} s")
+    top = max([y for _, y in broke] + [10.0]) * 1.1
+    if never:
+        ax.plot(np.array(never) + rng.uniform(-1.5, 1.5, len(never)), [top] * len(never), "x", color="tab:red",
+                ms=7, label=f"broken, not mended by the end ({len(never)})")
+    if held:
+        ax.plot(held, [0] * len(held), "s", color="tab:green", ms=5, label=f"held ({len(held)})")
+    ax.set_xlabel("time of the damage event (s)")
+    ax.set_ylabel("time until enclosed again (s)")
+    ax.set_ylim(-2, top * 1.08)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False)
+    ax.set_title(f"{d.name}: recovery after damage ({len(points)} events, {open_before} when the catalyst "
+                 f"was not enclosed)".replace("$", r"\$"), fontsize=10)
+    path = d / f"recovery.{fmt}"
+    fig.savefig(path, format=fmt, dpi=110)
+    return [path]
