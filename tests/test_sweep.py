@@ -197,6 +197,8 @@ def test_stats_and_plot_of_a_sweep_folder(tmp_path, monkeypatch, capsys):
           decay: [0.05, 0.5]
           world.brownian: [5, 10]
         out: out
+        events:
+          - 'at 0.5: remove 1 S nearest K'
         """)
     assert main(["sweep", str(p), "--quiet"]) == 0
     capsys.readouterr()
@@ -215,7 +217,8 @@ def test_stats_and_plot_of_a_sweep_folder(tmp_path, monkeypatch, capsys):
                                                                          + (first[1] - ref) ** 2 / 2) ** 0.5)
     assert main(["plot", "out"]) == 0
     names = {Path(x).name for x in capsys.readouterr().out.split()}
-    assert {"sweep-decay.png", "sweep-world.brownian.png", "heatmap-enclosed_fraction.png"} <= names
+    assert {"sweep-decay.png", "sweep-world.brownian.png", "heatmap-enclosed_fraction.png", "timeseries.png",
+            "recovery.png"} <= names
 
 
 def _free_port() -> int:
