@@ -214,7 +214,11 @@ def _recovery(d: Path, s: dict, fmt: str) -> list[Path]:
     ax.set_ylabel("time until enclosed again (s)")
     ax.set_ylim(-2, top * 1.08)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False)
+    if broke or never or held:
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False)
+    else:
+        ax.text(0.5, 0.5, "the catalyst was not enclosed at any damage event", transform=ax.transAxes,
+                ha="center", va="center", color="0.4")
     ax.set_title(f"{d.name}: recovery after damage ({len(points)} events, {open_before} when the catalyst "
                  f"was not enclosed)".replace("$", r"\$"), fontsize=10)
     path = d / f"recovery.{fmt}"
