@@ -1321,8 +1321,13 @@ class LiquidEngine(Engine):
         self._armed_by_uid.clear()
         for p in self._particles.values():
             p.version += 1  # what is on the schedule for it is stale now
+        for p in self._particles.values():
             self._schedule_spontaneous(p)
             self._rearm(p)
+            if self.plan.pair_rules:  # bonded pairs' events ('A.B -> ...') are redrawn too
+                for q in p.bonds:
+                    if p.uid < q.uid:
+                        self._schedule_pair(p, q)
 
 
 Simulation = LiquidEngine  # the name earlier versions used
