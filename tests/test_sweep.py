@@ -206,6 +206,10 @@ def test_stats_and_plot_of_a_sweep_folder(tmp_path, monkeypatch, capsys):
     text = capsys.readouterr().out
     assert "4 points, 8 of 8 runs completed" in text and "homeostasis: RMSD and NRMSD" in text
     assert "S RMSD" in text and "bonds NRMSD" in text
+    assert main(["stats", "out", "--json"]) == 0
+    import json
+
+    assert len(json.loads(capsys.readouterr().out)["points"]) == 4
     from lqa.experiments.summary import point_stats
 
     s = point_stats(tmp_path / "out")

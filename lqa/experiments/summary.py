@@ -166,8 +166,19 @@ def point_stats(folder: Path) -> dict:
             p["homeostasis"][n] = {
                 "rmsd": rmsd_against(per_seed, ref) if ref is not None else None,
                 "nrmsd": nrmsd_against(per_seed, ref) if ref is not None else None}
-    return {"folder": str(folder), "swept": swept, "types": meta["types"], "window": meta["window"],
-            "points": points, "runs": len(rows), "completed": sum(p["seeds"] for p in points)}
+    return _no_nan({"folder": str(folder), "swept": swept, "types": meta["types"], "window": meta["window"],
+                    "points": points, "runs": len(rows), "completed": sum(p["seeds"] for p in points)})
+
+
+def _no_nan(x):
+    """NaN (a value no run has) as None, so ``lqa stats --json`` prints valid JSON."""
+    if isinstance(x, float) and math.isnan(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _no_nan(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_no_nan(v) for v in x]
+    return x
 
 
 def _num(v, digits: int = 4) -> str:

@@ -460,8 +460,3 @@ def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: 
     outcome.remaining = statuses.count("pending")
     outcome.failed = len(runs) - outcome.completed - outcome.remaining
     return outcome
-
-
-def clean_folder(path: Path) -> None:
-    """Remove a sweep's output folder (tests and benchmarks)."""
-    shutil.rmtree(path, ignore_errors=True)
