@@ -136,6 +136,9 @@ def test_sweep_runs_every_point_and_seed_and_resumes(tmp_path, monkeypatch):
         assert (d / "counts.csv").is_file() and (d / "run.json").is_file()
         assert float(r["S_mean"]) + 2 * float(r["L_mean"]) == pytest.approx(30)
     first = (tmp_path / "out" / rows[0]["run"] / "counts.csv").read_bytes()
+    # a sweep's run is the run 'lqa run' makes with the same model, seed and overrides
+    assert main(["run", "tiny.lqa", "--time", "3", "--seed", "1", "--set", "decay=0.05", "--quiet", "--out", "one"]) == 0
+    assert (tmp_path / "one" / "counts.csv").read_bytes() == first
     # Again: nothing left to do. With a third seed: only the two new runs.
     again = run_sweep(p, workers=2)
     assert (again.completed, again.skipped) == (4, 4)
