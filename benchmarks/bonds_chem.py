@@ -188,7 +188,7 @@ def measure_template(time: float, seeds: list[int], figure: str | None = None) -
         fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=120)
         for seed, every in curves.items():
             ax.plot(np.arange(len(every)) * 2, every, label=f"seed {seed}")
-        ax.axhline(120, color="grey", linestyle=":", linewidth=1, label="all 120 A used")
+        ax.axhline(122, color="grey", linestyle=":", linewidth=1, label="every A a template (122)")
         ax.set_yscale("log")
         ax.set_xlabel("time (s)")
         ax.set_ylabel("templates (A1 + A2)")
