@@ -164,7 +164,9 @@ class AngleSprings:
         one_sided = np.array([t[5] for t in triples], dtype=bool)
         u2 = np.einsum("ij,ij->i", pos[ii] - pos[jj], pos[ii] - pos[jj])
         w2 = np.einsum("ij,ij->i", pos[kk] - pos[jj], pos[kk] - pos[jj])
-        inv = np.where((u2 > 0) & (w2 > 0), 1 / (mass[ii] * np.maximum(u2, 1e-300)) + 1 / (mass[kk] * np.maximum(w2, 1e-300)), np.inf)
+        # The moment of the two ends turning about the vertex: 1/I = 1/(m_i r_i^2) + 1/(m_k r_k^2).
+        inv = np.where((u2 > 0) & (w2 > 0),
+                       1 / (mass[ii] * np.maximum(u2, 1e-300)) + 1 / (mass[kk] * np.maximum(w2, 1e-300)), np.inf)
         damping = 2 * DAMPING_RATIO * np.sqrt(stiff / inv)
         phi, fi, fj, fk = angle_forces(pos[ii], pos[jj], pos[kk], vel[ii], vel[jj], vel[kk], rest, stiff, damping,
                                        one_sided)

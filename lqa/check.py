@@ -15,7 +15,6 @@ import difflib
 import math
 import re
 
-from lqa.compile import is_graph_rule
 from lqa.geometry import UNSUPPORTED_BOUNDARIES, check_geometry
 from lqa.model import Model, Rule, Term, complexes
 from lqa.placement import capacity_problem
@@ -23,8 +22,9 @@ from lqa.source import LqaError, Span
 
 KNOWN_GUARDS = {"ring": "no bond that would close a ring of fewer bodies",
                 "angle": "no bond at an angle (degrees) below this to a bond either body already has",
-                "bonds": "the number of bonds a reactant body holds: 'bonds(A) < 2' (bare 'bonds': the first reactant's)",
-                "chain": "the number of bodies in the chain a reactant belongs to: 'chain(A) >= 3' (bare: the first reactant's)"}
+                "bonds": "the number of bonds a reactant body holds: 'bonds(A) < 2' (bare: the first reactant's)",
+                "chain": "the number of bodies in the chain a reactant belongs to: 'chain(A) >= 3' "
+                         "(bare: the first reactant's)"}
 BODY_GUARDS = ("bonds", "chain")
 BOUNDARIES = ("walls", "circle", "none")
 SHAPES = ("circle", "square", "triangle")
@@ -406,7 +406,8 @@ def _check_chain_members(r: Rule) -> list[LqaError]:
     if sorted(map(key, left)) != sorted(map(key, right)) or r.n_reactant_bodies < 2:
         errs.append(LqaError("a chain (X^n) may appear only in a bonding rule of the form X^n + X -> X^(n+1), "
                              "or kept on both sides of a contact rule (M^n + F -> M^n + P)", (left or right)[0].span,
-                             "a chain member reacts on contact with another body, e.g. M^n + F -> M^n + P where n >= 3"))
+                             "a chain member reacts on contact with another body, "
+                             "e.g. M^n + F -> M^n + P where n >= 3"))
     elif len({key(t)[1] for t in left}) != len(left):
         errs.append(LqaError("each chain in a rule needs its own variable (M^n + M^m)", left[-1].span))
     return errs

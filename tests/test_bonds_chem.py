@@ -27,13 +27,6 @@ bind:   A + B -> A.B            # on contact, if both have free valence
 """
 
 
-def errors(text: str) -> list[str]:
-    with pytest.raises(ModelErrors) as info:
-        load_text(text, "m.lqa")
-    return [e.render(info.value.source).splitlines()[0] if hasattr(e, "render") else str(e)
-            for e in info.value.errors]
-
-
 def messages(text: str) -> list[str]:
     with pytest.raises(ModelErrors) as info:
         load_text(text, "m.lqa")
@@ -94,7 +87,8 @@ def test_plans_match_bodies_by_position_in_rules_that_write_bonds():
      "4:5: a bonded complex joins two bodies (A.B); longer ones are not supported"),
     ("type A { valence 2 }\ntype B { valence 2 }\n2A.B -> A + A + B @ 1\n",
      "3:1: '2A' in a bonded pair: a count cannot be bonded"),
-    ("type A { valence 1 }\ntype B\nA + B -> A.B\n", "3:12: the rule 'A + B -> A.B' bonds B, but type B has no valence"),
+    ("type A { valence 1 }\ntype B\nA + B -> A.B\n",
+     "3:12: the rule 'A + B -> A.B' bonds B, but type B has no valence"),
     ("type A { valence 1 }\ntype B { valence 1 }\ntype Q\nA + B -> A.B where bonds(Q) < 1\n",
      "4:26: 'bonds(Q)' names type Q, which is not a reactant of the rule 'A + B -> A.B where bonds(Q) < 1'"),
     ("type A { valence 1 }\ntype B { valence 1 }\nA + B -> A.B where chain >= 2.5\n",

@@ -1196,7 +1196,8 @@ class LiquidEngine(Engine):
                f"the limit is {1 + BROKEN_BOND:g} times (BROKEN_BOND), where the solver has lost the bond. ")
         if spec is not None and spec.kind == "spring" and 2 * math.pi * spec.frequency * self.dt < 0.3:
             msg += (f"Its joint 'bond spring {spec.frequency:g} {spec.damping_ratio:g}' is soft for the Brownian "
-                    f"kicks: try a stiffer spring (the default is 4 Hz, ratio 0.5), 'bond pin', or less Brownian motion")
+                    "kicks: try a stiffer spring (the default is 4 Hz, ratio 0.5), 'bond pin', "
+                    "or less Brownian motion")
         else:
             msg += (f"Try a smaller time step (--dt {dt}), more solver iterations "
                     f"(--iterations {2 * self.space.iterations}), or a softer, better-damped 'bond spring'")
