@@ -95,6 +95,12 @@ def _title(run: Run, what: str) -> str:
     return f"{what} - {tail}".replace("$", r"\$")
 
 
+def _time_label(run: Run) -> str:
+    """``time (s)``, or ``time (steps)`` for an engine that counts steps (run.json ``time_unit``)."""
+    unit = run.meta.get("time_unit")
+    return f"time ({unit})" if isinstance(unit, str) and unit else "time (s)"
+
+
 def _series(run: Run, types: list[str] | None) -> list[str]:
     """The type columns to draw (all, or the chosen ones in that order), then bonds if any were made."""
     names = list(run.types) if types is None else [n for n in types if n in run.columns]
@@ -149,7 +155,7 @@ def plot_counts(run: Run, path: Path, types: list[str] | None = None) -> Path:
                                  label=_label(run, name))
         words = ", ".join(group)
         axis.set_ylabel(f"{words} (count)" if len(words) < 40 else "count")
-    ax.set_xlabel("time (s)")
+    ax.set_xlabel(_time_label(run))
     ax.set_title(_title(run, "Counts"))
     if len(t) == 0:
         _no_data(ax, "no samples")
@@ -201,7 +207,7 @@ def plot_rates(run: Run, path: Path, window: float = 20.0, types: list[str] | No
     else:
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=min(3, len(names) + 1), frameon=False,
                   fontsize=9, title=note, title_fontsize=9)
-    ax.set_xlabel("time (s)")
+    ax.set_xlabel(_time_label(run))
     ax.set_ylabel("rate of change (per s)")
     ax.set_title(_title(run, f"Rates of change ({window:g} s centred moving average)"))
     ax.grid(alpha=0.3)
@@ -225,7 +231,7 @@ def plot_reactions(run: Run, path: Path) -> Path:
     else:
         ax.legend(loc="upper left", framealpha=0.8, fontsize=8, title="rule: firings (mean rate)",
                   title_fontsize=8)
-    ax.set_xlabel("time (s)")
+    ax.set_xlabel(_time_label(run))
     ax.set_ylabel("firings since t = 0")
     ax.set_title(_title(run, "Reactions"))
     ax.grid(alpha=0.3)
@@ -337,7 +343,7 @@ def plot_closure(run: Run, path: Path) -> Path:
                 and np.isfinite(run.columns[k]).any()), default=1.0)
     ax.set_ylim(0, max(1.0, float(peak)) * 1.15)  # headroom, so a step at the top is not clipped
     ax.yaxis.get_major_locator().set_params(integer=True)
-    ax.set_xlabel("time (s)")
+    ax.set_xlabel(_time_label(run))
     ax.set_ylabel("count")
     ax.set_title(_title(run, "Structural closure"))
     if handles:
