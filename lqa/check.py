@@ -16,6 +16,7 @@ import math
 import re
 
 from lqa.geometry import UNSUPPORTED_BOUNDARIES, check_geometry
+from lqa.limits import LIMITS, MAX_BODIES, MAX_RULE_COUNT
 from lqa.model import Model, Rule, Term, complexes
 from lqa.placement import capacity_problem
 from lqa.source import LqaError, Span
@@ -74,12 +75,74 @@ def check(model: Model) -> list[LqaError]:
     errors: list[LqaError] = []
     errors += _check_world(model)
     errors += _check_types(model)
-    errors += _check_placements(model)
     errors += _check_rules(model)
     errors += check_open(model)
     errors += check_geometry(model)
     errors += _check_events(model)
-    return errors
+    limits = _check_limits(model)
+    # Placement is tried only on numbers in range: a body of 1e-9 in a big arena is refused, not laid out.
+    errors += _check_placements(model, place=not limits)
+    # An item already refused by a specific check above needs no second, generic message.
+    flagged = {e.span for e in errors}
+    return errors + [e for e in limits if e.span not in flagged]
+
+
+def _check_limits(model: Model) -> list[LqaError]:
+    """Every number against its range in :data:`lqa.limits.LIMITS`, located at its item."""
+    errs: list[LqaError] = []
+
+    def need(key: str, value: float, span, what: str) -> None:
+        problem = LIMITS[key].problem(value)
+        if problem is not None:
+            errs.append(LqaError(f"{what} {problem}", span))
+
+    w = model.world
+    ws = w.spans.get
+    for side, value in zip(("width", "height"), w.size):
+        need("size", value, ws("size"), f"the arena's {side}")
+    for key in ("brownian", "damping", "dt", "seed", "iterations", "substeps"):
+        need(key, getattr(w, key), ws(key), key)
+    for g in w.gravity:
+        need("gravity", g, ws("gravity"), "gravity")
+    for t in model.types:
+        ts = lambda key: t.spans.get(key, t.span)  # noqa: E731
+        need("shape", t.shape.size, ts("shape"), f"the size of the {t.shape.kind} of type {t.name}")
+        for key in ("mass", "valence", "tether", "sensor", "friction", "elasticity"):
+            need(key, getattr(t, key), ts(key), f"{key} of type {t.name}")
+        if t.brownian is not None:
+            need("brownian", t.brownian, ts("brownian"), f"brownian of type {t.name}")
+        b = t.bond
+        if b.kind == "spring":
+            need("bond_frequency", b.frequency, ts("bond"), f"the bond frequency of type {t.name}")
+            need("bond_damping", b.damping_ratio, ts("bond"), f"the bond damping ratio of type {t.name}")
+        elif b.kind == "slide":
+            need("bond_length", b.min, ts("bond"), f"the bond MIN of type {t.name}")
+            need("bond_length", b.max, ts("bond"), f"the bond MAX of type {t.name}")
+    total = 0
+    for p in model.placements:
+        need("count", p.count, p.span, "a placement's count")
+        if p.within is not None:
+            need("within", p.within, p.span, "the radius of 'random within'")
+        total += max(p.count, 0)
+        if total > MAX_BODIES and 0 <= p.count <= MAX_BODIES:
+            errs.append(LqaError(f"the placements add up to {total} bodies; a model holds at most {MAX_BODIES}",
+                                 p.span))
+            total = -10**30  # said once
+    for r in model.rules:
+        for t in (*r.reactants, *r.products):
+            if t.count > MAX_RULE_COUNT:  # counts below 1 have their own message
+                need("rule_count", t.count, t.span, "a count in a rule")
+            if t.chain is not None:
+                coefs = [t.chain.const] + [c for _, c in t.chain.terms]
+                if any(abs(c) > MAX_RULE_COUNT for c in coefs):
+                    errs.append(LqaError(f"the numbers in a chain's exponent must lie within ±{MAX_RULE_COUNT}",
+                                         t.span))
+        if r.rate is not None and r.rate > 0:
+            need("rate", r.rate, r.rate_span, "a rate")
+        for g in r.guards:
+            if g.name in ("ring", "angle"):
+                need(g.name, g.value, g.span, f"the {g.name} guard's value")
+    return errs
 
 
 def _inside(inner: Span, outer: Span) -> bool:
@@ -259,7 +322,7 @@ def _unknown_type(model: Model, name: str, span: Span) -> LqaError:
     return LqaError(msg, span, _did_you_mean(name, names) or "declared types: " + ", ".join(names))
 
 
-def _check_placements(model: Model) -> list[LqaError]:
+def _check_placements(model: Model, place: bool = True) -> list[LqaError]:
     errs: list[LqaError] = []
     names = {t.name for t in model.types}
     w, h = model.world.size
@@ -274,7 +337,7 @@ def _check_placements(model: Model) -> list[LqaError]:
                                  f"{-w / 2:g}..{w / 2:g} x {-h / 2:g}..{h / 2:g}", p.span))
         if p.within is not None and p.within <= 0:
             errs.append(LqaError("'random within R' needs a positive radius", p.span))
-    if not errs and w > 0 and h > 0:
+    if place and not errs and w > 0 and h > 0:
         problem = capacity_problem(model)
         if problem is not None:
             errs.append(problem)

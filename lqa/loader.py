@@ -11,7 +11,7 @@ from pathlib import Path
 from lqa.check import blame_parameters, check
 from lqa.model import Model
 from lqa.parser import parse_partial
-from lqa.source import LqaError, ModelErrors, Source
+from lqa.source import LqaError, ModelErrors, Source, Span
 
 
 def load_text(text: str, path: str = "<model>") -> Model:
@@ -29,7 +29,29 @@ def load(path: str | Path) -> Model:
     """Read a ``.lqa`` file and return its checked Model."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise ModelErrors(Source(str(path), ""), [LqaError(f"cannot read the model: {err.strerror if isinstance(err, OSError) else err}")]) from None
+        data = p.read_bytes()
+    except OSError as err:
+        raise ModelErrors(Source(str(path), ""), [LqaError(f"cannot read the model: {err.strerror}")]) from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ModelErrors(*_not_utf8(str(path), data, err.start)) from None
     return load_text(text, str(path))
+
+
+def _not_utf8(path: str, data: bytes, start: int) -> tuple[Source, list[LqaError]]:
+    """A located error for the byte at ``start`` that is not UTF-8, shown on its line.
+
+    >>> src, [e] = _not_utf8("m.lqa", b"type A\\ntype \\xff\\n", 12)
+    >>> print(e.render(src).replace(chr(0xfffd), "?"))
+    m.lqa:2:6: the model is not UTF-8 text: byte 0xff cannot be read
+        type ?
+             ^
+        hint: save the file as UTF-8
+    """
+    line = data.count(b"\n", 0, start) + 1
+    line_start = data.rfind(b"\n", 0, start) + 1
+    column = len(data[line_start:start].decode("utf-8", errors="replace")) + 1
+    text = data.decode("utf-8", errors="replace")
+    msg = f"the model is not UTF-8 text: byte 0x{data[start]:02x} cannot be read"
+    return Source(path, text), [LqaError(msg, Span(line, column, line, column + 1), "save the file as UTF-8")]

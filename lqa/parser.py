@@ -12,6 +12,7 @@ instead of stopping at the first.
 from __future__ import annotations
 
 import difflib
+import math
 import re
 from dataclasses import replace
 from functools import lru_cache
@@ -24,6 +25,7 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput
 from lark import Tree
 
 from lqa.geometry import Obstacle
+from lqa.limits import INT_MAX, NUMBER_MAX
 from lqa.model import (AngleSpec, BondSpec, Event, Guard, Linear, Model, Param, ParticleType, Placement, Region, Rule,
                        Shape, Term, World)
 from lqa.source import LqaError, ModelErrors, Source, Span
@@ -94,6 +96,11 @@ class _Build(Transformer):
                 self.errors.append(LqaError("division by zero in a fraction", _span(meta)))
                 return (1.0, _span(meta))
             value /= den
+        # Every number passes here, so no later stage meets an infinity, a NaN or an overflow.
+        if not math.isfinite(value) or abs(value) > NUMBER_MAX:
+            self.errors.append(LqaError(f"this number is too large: numbers in a model lie within "
+                                        f"±{NUMBER_MAX:g}", _span(meta)))
+            return (1.0, _span(meta))
         return (value, _span(meta))
 
     @v_args(meta=True)
@@ -113,18 +120,28 @@ class _Build(Transformer):
         return (p.value, span)
 
     def count(self, items):
-        return int(items[0])
+        return self._whole(items[0])
 
     @v_args(meta=True)
     def count_param(self, meta, items):
         """A parameter where a whole number goes (a count, valence, seed): it must be whole."""
         value, span = self.param_ref(meta, items)
         name = str(items[0])
+        if not math.isfinite(value) or abs(value) > INT_MAX:
+            self.errors.append(LqaError(f"'{name}' is {value:g} here, too large for a whole number", span))
+            return 1
         if value != int(value):
             p = self.params.get(name)
             self.errors.append(LqaError(f"'{name}' is {value:g} here, but a whole number goes here", span,
                                         param_hint(p) if p else None))
         return int(value)
+
+    def _whole(self, tok: Token) -> int:
+        """A whole number (count, valence, seed...): one that fits in 64 bits, or a located error."""
+        if len(tok) > 19 or int(tok) > INT_MAX:
+            self.errors.append(LqaError(f"this whole number is too large: at most {INT_MAX}", _span(tok)))
+            return 1
+        return int(tok)
 
     def point(self, items):
         return (items[0][0], items[1][0])
@@ -192,6 +209,7 @@ class _Build(Transformer):
         @v_args(meta=True)
         def method(self, meta, items):
             self._spaced(meta)
+            items = [self._whole(i) if isinstance(i, Token) and i.type == "INT" else i for i in items]
             return (key, items, _span(meta))
         return method
 
@@ -335,17 +353,17 @@ class _Build(Transformer):
         return Linear(0, ((str(items[0]), 1),))
 
     def exp_int(self, items):
-        return Linear(int(items[0]))
+        return Linear(self._whole(items[0]))
 
     def exponent(self, items):  # "(" linear ")"
         return items[0]
 
     def lin_int(self, items):
-        return Linear(int(items[0]))
+        return Linear(self._whole(items[0]))
 
     def lin_var(self, items):
         coef, name = items
-        return Linear(0, ((str(name), int(coef) if coef is not None else 1),))
+        return Linear(0, ((str(name), self._whole(coef) if coef is not None else 1),))
 
     def linear(self, items):
         total = items[0]
@@ -358,7 +376,7 @@ class _Build(Transformer):
     @v_args(meta=True)
     def term(self, meta, items):
         count, name, chain = items
-        return Term(count=int(count) if count is not None else 1, type=str(name), chain=chain,
+        return Term(count=self._whole(count) if count is not None else 1, type=str(name), chain=chain,
                     span=_span(meta), type_span=_span(name))
 
     @v_args(meta=True)

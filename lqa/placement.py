@@ -20,7 +20,8 @@ import math
 import numpy as np
 
 from lqa.geometry import Obstacle, clearance, inner_area
-from lqa.model import Model, Placement, Region
+from lqa.limits import MAX_LATTICE_CELLS
+from lqa.model import Model, Placement, Region, Shape
 from lqa.source import LqaError
 
 # Above this covered fraction of the free area, random addition is slow to find room: use the lattice.
@@ -54,6 +55,31 @@ class _Grid:
         return True
 
 
+Box = tuple[float, float, float, float]  # x0, x1, y0, y1: where a body's centre may go
+
+
+def centre_box(shape: Shape, w: float, h: float) -> tuple[Box, bool]:
+    """Where the centre of a body of this shape may lie so that the body stays in the arena,
+    and whether it must keep angle 0 to fit.
+
+    Bodies are kept one enclosing radius from the walls. A square or triangle
+    whose enclosing circle is wider than the arena may still fit upright: then
+    the box comes from its corners at angle 0.
+
+    >>> centre_box(Shape("circle", 1), 4, 4)
+    ((-1.0, 1.0, -1.0, 1.0), False)
+    >>> box, upright = centre_box(Shape("triangle", 1.5), 2.8, 2.8)
+    >>> upright, [round(v, 3) for v in box]
+    (True, [-0.101, 0.101, -0.65, -0.1])
+    """
+    r = shape.radius
+    if shape.kind == "circle" or (2 * r <= w and 2 * r <= h):
+        return (-w / 2 + r, w / 2 - r, -h / 2 + r, h / 2 - r), False
+    xs = [x for x, _ in shape.vertices()]
+    ys = [y for _, y in shape.vertices()]
+    return (-w / 2 - min(xs), w / 2 - max(xs), -h / 2 - min(ys), h / 2 - max(ys)), True
+
+
 def place_all(model: Model, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Type index, position and angle of every initial body, in placement order.
 
@@ -74,22 +100,23 @@ def place_all(model: Model, rng: np.random.Generator) -> tuple[np.ndarray, np.nd
     for p in order:
         r = radii[p.type]
         k = model.type_index(p.type)
+        box, upright = centre_box(model.types[k].shape, w, h)
         if p.at is not None:
-            pts = _around(p, r, w, h, grid)
+            pts = _around(p, r, w, h, grid, box)
         else:
-            free_area = _region_area(p, r, w, h, grid)
+            free_area = _region_area(p, r, w, h, grid, box)
             pts = None
             # In a region, only the bodies already inside it crowd it.
             already = _covered_in(grid, p) if p.region is not None else covered
             if free_area > 0 and (already + p.count * math.pi * r * r) / free_area < RANDOM_FILL_LIMIT:
-                pts = _random_addition(p, r, w, h, grid, rng)
+                pts = _random_addition(p, r, w, h, grid, rng, box)
             if pts is None:
                 try:
-                    pts = _lattice(p, r, w, h, grid, rng)
+                    pts = _lattice(p, r, w, h, grid, rng, box)
                 except PlacementError:
                     # Bodies placed at random before leave few whole lattice cells in a region:
                     # random addition may still find room between them.
-                    pts = _random_addition(p, r, w, h, grid, rng) if p.region is not None else None
+                    pts = _random_addition(p, r, w, h, grid, rng, box) if p.region is not None else None
                     if pts is None:
                         raise
             covered += p.count * math.pi * r * r
@@ -98,7 +125,7 @@ def place_all(model: Model, rng: np.random.Generator) -> tuple[np.ndarray, np.nd
         kinds += [k] * len(pts)
         xy += pts
         shape = model.types[k].shape.kind
-        if p.at is None and shape != "circle":
+        if p.at is None and shape != "circle" and not upright:
             angles += list(rng.uniform(0, 2 * math.pi, len(pts)))
         else:
             angles += [0.0] * len(pts)
@@ -115,26 +142,32 @@ def _covered_in(grid: _Grid, p: Placement) -> float:
     return float(np.sum(math.pi * xyr[inside, 2] ** 2))
 
 
-def _region_area(p: Placement, r: float, w: float, h: float, grid: _Grid | None = None) -> float:
+def _region_area(p: Placement, r: float, w: float, h: float, grid: _Grid | None = None,
+                 box: Box | None = None) -> float:
     if p.within is not None:
         area = math.pi * max(p.within - r, 0) ** 2
     elif p.region is not None:
         area = inner_area(p.region, r)
     elif grid is not None and grid.arena is not None:
         area = inner_area(grid.arena, r)
+    elif box is not None:
+        area = max(box[1] - box[0], 0) * max(box[3] - box[2], 0)
     else:
         area = max(w - 2 * r, 0) * max(h - 2 * r, 0)
     if grid is not None and (grid.obstacles or p.region is not None) and area > 0:
         # Obstacles and the arena's edge take part of a region: estimate the free part from a
         # fixed sample (its own generator, so the model's random stream is untouched).
         xs, ys = (p.region or grid.arena).sample(np.random.default_rng(0), 4000, r)
-        area *= float(np.mean(_inside(p, r, w, h, xs, ys, grid)))
+        area *= float(np.mean(_inside(p, r, w, h, xs, ys, grid, box)))
     return max(area, 0.0)
 
 
 def _inside(p: Placement, r: float, w: float, h: float, x: np.ndarray, y: np.ndarray,
-            grid: _Grid | None = None) -> np.ndarray:
-    ok = (np.abs(x) <= w / 2 - r) & (np.abs(y) <= h / 2 - r)
+            grid: _Grid | None = None, box: Box | None = None) -> np.ndarray:
+    if box is None:
+        ok = (np.abs(x) <= w / 2 - r) & (np.abs(y) <= h / 2 - r)
+    else:
+        ok = (x >= box[0]) & (x <= box[1]) & (y >= box[2]) & (y <= box[3])
     if p.within is not None:
         ok &= (x - p.center[0]) ** 2 + (y - p.center[1]) ** 2 <= (p.within - r) ** 2
     elif p.region is not None:
@@ -147,7 +180,8 @@ def _inside(p: Placement, r: float, w: float, h: float, x: np.ndarray, y: np.nda
     return ok
 
 
-def _random_addition(p: Placement, r: float, w: float, h: float, grid: _Grid, rng: np.random.Generator):
+def _random_addition(p: Placement, r: float, w: float, h: float, grid: _Grid, rng: np.random.Generator,
+                     box: Box | None = None):
     """Uniform random positions without overlap, or None if room runs short."""
     pts: list[tuple[float, float]] = []
     tries = 0
@@ -161,8 +195,9 @@ def _random_addition(p: Placement, r: float, w: float, h: float, grid: _Grid, rn
         elif p.region is not None or (grid.arena is not None and grid.arena.kind != "box"):
             xs, ys = (p.region or grid.arena).sample(rng, n, r)
         else:
-            xs, ys = rng.uniform(-w / 2 + r, w / 2 - r, n), rng.uniform(-h / 2 + r, h / 2 - r, n)
-        ok = _inside(p, r, w, h, xs, ys, grid)
+            x0, x1, y0, y1 = box if box is not None else (-w / 2 + r, w / 2 - r, -h / 2 + r, h / 2 - r)
+            xs, ys = rng.uniform(x0, x1, n), rng.uniform(y0, y1, n)
+        ok = _inside(p, r, w, h, xs, ys, grid, box)
         for x, y, good in zip(xs.tolist(), ys.tolist(), ok.tolist()):
             tries += 1
             if good and grid.free(x, y, r):
@@ -176,26 +211,58 @@ def _random_addition(p: Placement, r: float, w: float, h: float, grid: _Grid, rn
     return pts if len(pts) == p.count else None
 
 
-def _lattice_cells(p: Placement, r: float, w: float, h: float, grid: _Grid) -> tuple[np.ndarray, float]:
-    """Free cells of a hexagonal lattice of pitch just over one diameter."""
+def _lattice_cells(p: Placement, r: float, w: float, h: float, grid: _Grid, window: Box | None = None,
+                   box: Box | None = None) -> tuple[np.ndarray, float]:
+    """Free cells of a hexagonal lattice of pitch just over one diameter, centred in the allowed box.
+
+    Only the cells inside ``window`` (and inside the placement's disc or region)
+    are laid out, so tiny bodies in a big arena cost what they need, not the
+    whole arena's cells.
+    """
     s = 2 * r * GAP
-    rows = np.arange(-h / 2 + r, h / 2 - r + 1e-9, s * math.sqrt(3) / 2)
-    cols = np.arange(-w / 2 + r, w / 2 - r + 1e-9, s)
-    if rows.size == 0 or cols.size == 0:
+    dy = s * math.sqrt(3) / 2
+    x0, x1, y0, y1 = box if box is not None else (-w / 2 + r, w / 2 - r, -h / 2 + r, h / 2 - r)
+    if x1 < x0 or y1 < y0:
         return np.zeros((0, 2)), s
-    # Centre the lattice in the arena so the margins are even.
-    rows += (h / 2 - r - rows[-1]) / 2
-    cols += (w / 2 - r - cols[-1]) / 2
-    xs = cols[None, :] + (np.arange(rows.size)[:, None] % 2) * s / 2
+    # The same cells, to the last bit, as np.arange(y0, y1 + 1e-9, dy) shifted to centre (np.arange fills
+    # start + i * ((start + step) - start)): placements, and so runs, stay as they were.
+    n_rows, n_cols = math.ceil((y1 + 1e-9 - y0) / dy), math.ceil((x1 + 1e-9 - x0) / s)
+    ddy, ds = (y0 + dy) - y0, (x0 + s) - x0
+    row_shift = (y1 - (y0 + (n_rows - 1) * ddy)) / 2
+    col_shift = (x1 - (x0 + (n_cols - 1) * ds)) / 2
+    row0, col0 = y0 + row_shift, x0 + col_shift
+    wx0, wx1, wy0, wy1 = window if window is not None else (x0, x1, y0, y1)
+    limit = None
+    if p.within is not None:
+        cx, cy = p.center
+        reach = p.within - r
+        limit = (cx - reach, cx + reach, cy - reach, cy + reach)
+    elif p.region is not None:
+        bx0, by0, bx1, by1 = p.region.bounds
+        limit = (bx0, bx1, by0, by1)
+    if limit is not None:
+        wx0, wx1, wy0, wy1 = max(wx0, limit[0]), min(wx1, limit[1]), max(wy0, limit[2]), min(wy1, limit[3])
+    i0, i1 = max(0, math.ceil((wy0 - row0) / dy - 1e-9)), min(n_rows - 1, math.floor((wy1 - row0) / dy + 1e-9))
+    j0, j1 = max(0, math.floor((wx0 - col0) / s) - 1), min(n_cols - 1, math.ceil((wx1 - col0) / s) + 1)
+    if i1 < i0 or j1 < j0:
+        return np.zeros((0, 2)), s
+    if (i1 - i0 + 1) * (j1 - j0 + 1) > MAX_LATTICE_CELLS:
+        raise PlacementError(f"cannot place {p.count} {p.type}: the bodies are too small for the region they "
+                             f"are placed in (more than {MAX_LATTICE_CELLS} lattice cells)", p.span)
+    rows = (y0 + np.arange(i0, i1 + 1) * ddy) + row_shift
+    cols = (x0 + np.arange(j0, j1 + 1) * ds) + col_shift
+    xs = cols[None, :] + (np.arange(i0, i1 + 1)[:, None] % 2) * s / 2
     ys = np.broadcast_to(rows[:, None], xs.shape)
     xs, ys = xs.ravel(), ys.ravel()
-    ok = _inside(p, r, w, h, xs, ys, grid)
+    ok = _inside(p, r, w, h, xs, ys, grid, box) & (xs >= wx0 - 1e-9) & (xs <= wx1 + 1e-9)
+    ok &= (ys >= wy0 - 1e-9) & (ys <= wy1 + 1e-9)
     cells = [(x, y) for x, y in zip(xs[ok].tolist(), ys[ok].tolist()) if grid.free(x, y, r)]
     return np.array(cells, dtype=float).reshape(-1, 2), s
 
 
-def _lattice(p: Placement, r: float, w: float, h: float, grid: _Grid, rng: np.random.Generator):
-    cells, s = _lattice_cells(p, r, w, h, grid)
+def _lattice(p: Placement, r: float, w: float, h: float, grid: _Grid, rng: np.random.Generator,
+             box: Box | None = None):
+    cells, s = _lattice_cells(p, r, w, h, grid, box=box)
     if len(cells) < p.count:
         raise PlacementError(f"cannot place {p.count} {p.type} here: at most {len(cells)} fit "
                              f"without overlapping", p.span)
@@ -206,21 +273,29 @@ def _lattice(p: Placement, r: float, w: float, h: float, grid: _Grid, rng: np.ra
     return [tuple(c) for c in chosen.tolist()]
 
 
-def _around(p: Placement, r: float, w: float, h: float, grid: _Grid):
+def _around(p: Placement, r: float, w: float, h: float, grid: _Grid, box: Box | None = None):
     """``place N T at (x, y)``: the first exactly at the point (overlap or not: the user said so),
     the others at the nearest free lattice cells."""
     pts = [p.at] if p.count else []
     if len(pts) < p.count:
         for x, y in pts:
             grid.add(x, y, r)
-        cells, _ = _lattice_cells(p, r, w, h, grid)
+        need = p.count - len(pts)
+        # Lay out the lattice in a window around the point, widened until the nearest cells lie inside it.
+        half = 2 * r * GAP * (math.sqrt(need) + 3)
+        whole = max(w, h)
+        while True:
+            window = (p.at[0] - half, p.at[0] + half, p.at[1] - half, p.at[1] + half)
+            cells, _ = _lattice_cells(p, r, w, h, grid, window, box)
+            d = (cells[:, 0] - p.at[0]) ** 2 + (cells[:, 1] - p.at[1]) ** 2
+            if half > 2 * whole or (len(cells) >= need and np.sort(d)[need - 1] <= half * half):
+                break
+            half *= 2
         for x, y in pts:
             grid.cells[(int(math.floor(x / grid.cell)), int(math.floor(y / grid.cell)))].remove((x, y, r))
-        need = p.count - len(pts)
         if len(cells) < need:
             raise PlacementError(f"cannot place {p.count} {p.type} at ({p.at[0]:g}, {p.at[1]:g}): "
                                  f"at most {len(cells) + len(pts)} fit", p.span)
-        d = (cells[:, 0] - p.at[0]) ** 2 + (cells[:, 1] - p.at[1]) ** 2
         pts += [tuple(c) for c in cells[np.argsort(d, kind="stable")[:need]].tolist()]
     return pts[: p.count]
 

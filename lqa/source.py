@@ -32,8 +32,16 @@ class Source:
     text: str
 
     def line(self, number: int) -> str:
-        lines = self.text.splitlines()
-        return lines[number - 1] if 0 < number <= len(lines) else ""
+        """Line ``number`` (1-based) as lark counts lines: only ``\\n`` ends one.
+
+        ``str.splitlines`` also splits on form feeds, ``\\x0b``, ``\\x1c``-``\\x1e``,
+        ``\\x85``, ``\\u2028`` and ``\\u2029``; lark does not, so neither do we.
+
+        >>> Source("m", "a # \\x0c form feed\\nb\\n").line(2)
+        'b'
+        """
+        lines = self.text.split("\n")
+        return lines[number - 1].removesuffix("\r") if 0 < number <= len(lines) else ""
 
 
 class LqaError(Exception):
@@ -53,7 +61,8 @@ class LqaError(Exception):
         out = [f"{source.path}:{sp.line}:{sp.column}: {self.message}"]
         text = source.line(sp.line)
         if text or sp.line:
-            out.append("    " + text.expandtabs(1))
+            # One column per character: tabs and other control characters show as a space.
+            out.append("    " + "".join(c if c.isprintable() else " " for c in text))
             width = 1
             if sp.end_line == sp.line and sp.end_column > sp.column:
                 width = sp.end_column - sp.column

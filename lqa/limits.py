@@ -1,0 +1,92 @@
+"""The ranges every number of a model must lie in, in one place.
+
+A number outside them would crash or hang a run (an infinity, a NaN, a count
+that does not fit in memory, a rate whose events never let time advance), so
+each is refused where it is read, with a located error. ``docs/language.md``
+("Limits") lists the same table; ``tests/test_robustness.py`` checks both.
+
+>>> LIMITS["mass"].problem(1e400)
+'must be a finite number, not inf'
+>>> LIMITS["mass"].problem(0) is not None, LIMITS["mass"].problem(5) is None
+(True, True)
+>>> LIMITS["iterations"].describe()
+'a whole number from 1 to 1000'
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+# Read-time bounds, applied by the parser to every number and whole number it reads.
+NUMBER_MAX = 1e12  # |x| of any number in a model; larger products of two numbers stay finite
+INT_MAX = 2**63 - 1  # any whole number (seeds reach up to here)
+
+MAX_BODIES = 1_000_000  # bodies placed, and bodies alive at once during a run (about 1 KiB each in pymunk)
+MAX_RULE_COUNT = 1000  # a count in a rule (2S) and a coefficient in a chain exponent
+MAX_LATTICE_CELLS = 20_000_000  # cells placement may lay over a region (160 MiB of positions)
+MAX_STEPS = 10**9  # steps of one run: --time / dt
+
+
+@dataclass(frozen=True)
+class Range:
+    """Allowed values: lo..hi, each end open or closed, whole numbers only if ``whole``."""
+
+    lo: float
+    hi: float
+    lo_open: bool = False
+    whole: bool = False
+    unit: str = ""
+
+    def problem(self, value: float) -> str | None:
+        """Why ``value`` is out of range, or None if it is fine."""
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"must be a finite number, not {value:g}"
+        if self.whole and value != int(value):
+            return f"must be a whole number, not {value:g}"
+        too_low = value <= self.lo if self.lo_open else value < self.lo
+        if too_low or value > self.hi:
+            return f"must be {self.describe()}, not {_show(value)}"
+        return None
+
+    def describe(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        if self.whole:
+            return f"a whole number from {_show(self.lo)} to {_show(self.hi)}{unit}"
+        if self.lo_open:
+            return f"above {_show(self.lo)} and at most {_show(self.hi)}{unit}"
+        return f"from {_show(self.lo)} to {_show(self.hi)}{unit}"
+
+
+def _show(x: float) -> str:
+    if isinstance(x, int) or (isinstance(x, float) and x.is_integer() and abs(x) < 1e7):
+        return f"{int(x):,}".replace(",", " ") if abs(x) >= 10000 else str(int(x))
+    return f"{x:g}"
+
+
+# What each number of the language may be. Keys are the items' names (world, type, placement, rule).
+LIMITS: dict[str, Range] = {
+    "size": Range(1e-3, 1e5, unit="(each side)"),
+    "brownian": Range(0, 1e6),
+    "damping": Range(0, 1, lo_open=True),
+    "gravity": Range(-1e6, 1e6),
+    "dt": Range(1e-5, 1, unit="s"),
+    "seed": Range(0, INT_MAX, whole=True),
+    "iterations": Range(1, 1000, whole=True),
+    "substeps": Range(1, 1024, whole=True),
+    "shape": Range(1e-3, 1e4),
+    "mass": Range(1e-6, 1e6),
+    "valence": Range(0, 1000, whole=True),
+    "tether": Range(0, 1e9),
+    "sensor": Range(0, 1e4),
+    "friction": Range(0, 1e3),
+    "elasticity": Range(0, 1),
+    "bond_frequency": Range(0, 1e4, lo_open=True, unit="Hz"),
+    "bond_damping": Range(0, 1e3),
+    "bond_length": Range(0, 1e5),
+    "count": Range(0, MAX_BODIES, whole=True),
+    "within": Range(0, 1e5, lo_open=True),
+    "rule_count": Range(1, MAX_RULE_COUNT, whole=True),
+    "rate": Range(0, 1e6, lo_open=True, unit="per second"),
+    "ring": Range(0, MAX_BODIES, whole=True),
+    "angle": Range(0, 180, unit="degrees"),
+}
