@@ -7,7 +7,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
+import shutil
 import sys
+import tempfile
 from fractions import Fraction
 from pathlib import Path
 
@@ -15,17 +19,46 @@ from lqa import __version__
 from lqa.source import ModelErrors
 
 
-def _positive(kind):
+def _positive(kind, most: float = 1e9):
     def parse(text: str):
         try:
             # Fraction reads "1/60" as the language does, without evaluating arbitrary text.
             value = kind(Fraction(text)) if "/" in text else kind(text)
-        except (ValueError, ZeroDivisionError):
+        except (ValueError, ZeroDivisionError, OverflowError):
             raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be a finite number, not {text}")
         if value <= 0:
             raise argparse.ArgumentTypeError(f"must be positive, not {text}")
+        if value > most:
+            raise argparse.ArgumentTypeError(f"must be at most {most:g}, not {text}")
         return value
     return parse
+
+
+def _limited(key: str):
+    """A value with the range the language gives the same world item (lqa/limits.py)."""
+    from lqa.limits import LIMITS
+
+    rng = LIMITS[key]
+
+    def parse(text: str):
+        try:
+            value = int(text) if rng.whole else float(Fraction(text)) if "/" in text else float(text)
+        except (ValueError, ZeroDivisionError, OverflowError):
+            kind = "a whole number" if rng.whole else "a number"
+            raise argparse.ArgumentTypeError(f"'{text}' is not {kind}") from None
+        problem = rng.problem(value)
+        if problem is not None:
+            raise argparse.ArgumentTypeError(problem)
+        return value
+    return parse
+
+
+def _threads(text: str) -> int:
+    if text not in ("1", "2"):
+        raise argparse.ArgumentTypeError(f"pymunk's solver runs on 1 or 2 threads, not {text}")
+    return int(text)
 
 
 def _max_move(text: str):
@@ -35,6 +68,8 @@ def _max_move(text: str):
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"'{text}' is not a number or 'auto'") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number or 'auto', not {text}")
     if value < 0:
         raise argparse.ArgumentTypeError("must be 0 (off), positive, or 'auto'")
     return value or None
@@ -54,10 +89,13 @@ def _parser() -> argparse.ArgumentParser:
                        description="Run a model, writing counts.csv (a row per sample) and run.json in --out.")
     r.add_argument("model", metavar="MODEL")
     r.add_argument("--time", type=_positive(float), default=100.0, help="simulated seconds to run (default 100)")
-    r.add_argument("--seed", type=int, default=None, help="random seed (default: the model's)")
-    r.add_argument("--dt", type=_positive(float), default=None, help="time step in s, e.g. 1/60 (default: the model's)")
+    r.add_argument("--seed", type=_limited("seed"), default=None, help="random seed (default: the model's)")
+    r.add_argument("--dt", type=_limited("dt"), default=None,
+                   help="time step in s, e.g. 1/60, at most 1 and at most --time (default: the model's)")
     r.add_argument("--every", type=_positive(float), default=1.0, help="seconds between rows of counts.csv (default 1)")
-    r.add_argument("--out", default=None, help="output folder (default runs/MODEL-NAME)")
+    r.add_argument("--out", default=None, help="output folder (default runs/MODEL-NAME); an existing run folder "
+                   "is refused unless --force")
+    r.add_argument("--force", action="store_true", help="replace the --out folder if it holds an earlier run")
     r.add_argument("--snapshot", metavar="FILE.png", help="draw the final state to a PNG")
     r.add_argument("--movie", metavar="FILE.gif", help="record a movie (.gif, or .mp4 where ffmpeg exists)")
     r.add_argument("--trajectory", metavar="FILE.gsd",
@@ -67,8 +105,11 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--max-move", type=_max_move, default="auto", metavar="R",
                    help="sub-step when a body would move more than R times the smallest radius in one step; "
                         "0 turns it off; default 'auto': at 1 radius, only for scenes hot or coarse enough to need it")
-    r.add_argument("--iterations", type=int, default=None, help="pymunk solver iterations (default: the model's)")
-    r.add_argument("--threads", type=int, default=1, help="pymunk solver threads (default 1)")
+    r.add_argument("--iterations", type=_limited("iterations"), default=None,
+                   help="pymunk solver iterations, 1 to 1000 (default: the model's)")
+    r.add_argument("--threads", type=_threads, default=1,
+                   help="pymunk solver threads, 1 or 2 (default 1). With 2 threads a run is NOT reproducible: "
+                        "the same seed can give different counts")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="overrides",
                    help="override a parameter or setting, repeatable: decay=0.01, world.brownian=10, "
@@ -93,12 +134,14 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--types", default=None, metavar="X,Y", help="type columns to report (default: all)")
     st.add_argument("--roles", default=None, metavar="S=substrate,...",
                     help="roles for the substrate/link check, where the model does not imply them")
+    st.add_argument("--mixed", action="store_true",
+                    help="average runs of different models too (refused by default)")
 
     v = sub.add_parser("view", help="watch a model run live in a window",
                        description="Open a window where the model runs. Keys: space pause, s step, +/- speed, q quit.")
     v.add_argument("model", metavar="MODEL")
-    v.add_argument("--seed", type=int, default=None)
-    v.add_argument("--dt", type=_positive(float), default=None)
+    v.add_argument("--seed", type=_limited("seed"), default=None)
+    v.add_argument("--dt", type=_limited("dt"), default=None)
 
     sw = sub.add_parser("sweep", help="run an experiment: parameter grid x seeds, on every core or a Dask cluster",
                         description="Run every point x seed of an experiment file (YAML; see docs/experiments.md) as "
@@ -166,9 +209,15 @@ def cmd_run(args) -> int:
     from lqa.api import run
     from lqa.overrides import OverrideError, parse_assignment
 
+    out = args.out or str(Path("runs") / Path(args.model).stem)
+    problem = _check_run_values(args, model) or _check_output_file(args.snapshot, "--snapshot") \
+        or _check_output_file(args.movie, "--movie") or _check_output_file(args.trajectory, "--trajectory") \
+        or _prepare_out(out, args.force)
+    if problem:
+        print(f"lqa run: {problem}", file=sys.stderr)
+        return 2
     try:
         overrides = dict(parse_assignment(a) for a in args.overrides)
-        out = args.out or str(Path("runs") / Path(args.model).stem)
         result = run(model, time=args.time, seed=args.seed, set=overrides, out=out, every=args.every,
                      quiet=args.quiet, dt=args.dt, snapshot=args.snapshot, movie=args.movie,
                      trajectory=args.trajectory,
@@ -232,10 +281,83 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def _check_run_values(args, model) -> str | None:
+    """Values that are each fine but do not go together: a run shorter than one step, or too many steps."""
+    from lqa.limits import MAX_STEPS
+
+    dt = args.dt if args.dt is not None else model.world.dt
+    if args.time < dt:
+        return (f"--time {args.time:g} is shorter than one step (dt = {dt:g} s): nothing would run; "
+                f"give a --time of at least dt, or a smaller --dt")
+    if args.time / dt > MAX_STEPS:
+        return f"--time {args.time:g} at dt = {dt:g} s is {args.time / dt:.3g} steps; a run takes at most {MAX_STEPS:.0e}"
+    return None
+
+
+def _probe_folder(folder: Path) -> str | None:
+    """Can a file be written in this existing folder? Tried for real: permissions alone can mislead."""
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".lqa-probe-"):
+            pass
+    except OSError as err:
+        return f"cannot write in {folder}: {err.strerror}"
+    return None
+
+
+def _check_output_file(target: str | None, flag: str) -> str | None:
+    """--snapshot and --movie: checked before the run, so a long run is not lost at the end."""
+    if not target:
+        return None
+    path = Path(target)
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        return f"{flag} {target}: is a folder; give a file name"
+    if not folder.exists():
+        return f"{flag} {target}: the folder {folder} does not exist"
+    if not folder.is_dir():
+        return f"{flag} {target}: {folder} is a file, not a folder"
+    problem = _probe_folder(folder)
+    return f"{flag} {target}: {problem}" if problem else None
+
+
+def _prepare_out(out: str, force: bool) -> str | None:
+    """Make the --out folder, or say why not. An earlier run there is replaced only with --force."""
+    d = Path(out)
+    if d.exists() and not d.is_dir():
+        return f"--out {out}: is a file, not a folder"
+    for parent in d.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                return f"--out {out}: {parent} is a file, not a folder"
+            break
+    if d.is_dir() and any(d.iterdir()):
+        is_run = (d / "run.json").exists() or (d / "counts.csv").exists()
+        if not is_run:
+            return f"--out {out}: the folder exists and does not hold a run; not writing into it"
+        if not force:
+            return f"--out {out}: holds an earlier run; give --force to replace it, or another --out"
+        try:
+            shutil.rmtree(d)
+        except OSError as err:
+            return f"--out {out}: cannot remove the earlier run: {err.strerror}"
+        print(f"lqa run: replacing the earlier run in {out}", file=sys.stderr)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        return f"--out {out}: cannot make the folder: {err.strerror}"
+    problem = _probe_folder(d)
+    return f"--out {out}: {problem}" if problem else None
+
+
 def _run_dir(path: str) -> Path | None:
+    """A folder written by ``lqa run`` whose files can be read, or None after saying why not."""
     d = Path(path)
     if not (d / "counts.csv").is_file():
         print(f"{path}: no counts.csv here: give a folder written by 'lqa run'", file=sys.stderr)
+        return None
+    problem = _unreadable_run(d)
+    if problem:
+        print(f"{path}: {problem}", file=sys.stderr)
         return None
     return d
 
@@ -259,6 +381,56 @@ def _analysis_options(args, dirs: list[Path]) -> tuple[list[str] | None, dict | 
     return types, roles
 
 
+def _unreadable_run(d: Path) -> str | None:
+    """Why counts.csv or run.json cannot be read (binary, truncated, not a table), or None."""
+    try:
+        data = (d / "counts.csv").read_bytes()
+    except OSError as err:
+        return f"cannot read counts.csv: {err.strerror}"
+    bad = data.find(b"\x00")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        bad = err.start if bad < 0 else min(bad, err.start)
+        text = ""
+    if bad >= 0:
+        return f"counts.csv is not a text table: binary data at byte {bad}"
+    if not text.startswith("t,") and text.strip() != "t":
+        return "counts.csv does not start with the header 't,...' that 'lqa run' writes"
+    js = d / "run.json"
+    if js.exists():
+        try:
+            meta = json.loads(js.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, OSError) as err:
+            return f"cannot read run.json: {err}"
+        except json.JSONDecodeError as err:
+            return (f"run.json is not valid JSON (line {err.lineno}, column {err.colno}: {err.msg}); "
+                    "it may have been cut short: move it away to use counts.csv alone")
+        if not isinstance(meta, dict):
+            return "run.json does not hold a JSON object"
+    return None
+
+
+def _run_meta(d: Path) -> dict:
+    js = d / "run.json"
+    return json.loads(js.read_text(encoding="utf-8")) if js.exists() else {}
+
+
+def _mixed_models(dirs: list[Path]) -> str | None:
+    """Runs of different models (by the model file's sha256, else its title) must not be averaged unasked."""
+    seen: dict[str, Path] = {}
+    for d in dirs:
+        meta = _run_meta(d)
+        key = meta.get("model_sha256") or meta.get("title")
+        if key:
+            seen.setdefault(str(key), d)
+    if len(seen) > 1:
+        names = ", ".join(f"{d} ({_run_meta(d).get('model', '?')})" for d in seen.values())
+        return (f"these runs are of {len(seen)} different models: {names}; "
+                "give --mixed to average them anyway")
+    return None
+
+
 def cmd_plot(args) -> int:
     sweep = _sweep_dir(args.run_dir)
     if sweep is not None:
@@ -276,7 +448,12 @@ def cmd_plot(args) -> int:
     from lqa.plot import plot_run
 
     notes: list[str] = []
-    for f in plot_run(d, window=args.window, fmt=args.format, types=chosen[0], roles=chosen[1], notes=notes):
+    try:
+        files = plot_run(d, window=args.window, fmt=args.format, types=chosen[0], roles=chosen[1], notes=notes)
+    except (ValueError, OSError) as err:
+        print(f"{args.run_dir}: cannot plot: {err}", file=sys.stderr)
+        return 1
+    for f in files:
         print(f)
     for note in notes:
         print(f"lqa plot: {note}", file=sys.stderr)
@@ -294,12 +471,21 @@ def cmd_stats(args) -> int:
     dirs = [_run_dir(p) for p in args.run_dirs]
     if any(d is None for d in dirs):
         return 1
+    if not args.mixed:
+        problem = _mixed_models(dirs)
+        if problem:
+            print(f"lqa stats: {problem}", file=sys.stderr)
+            return 1
     chosen = _analysis_options(args, dirs)
     if chosen is None:
         return 2
     from lqa.stats import format_stats, jsonable, run_stats
 
-    result = run_stats(dirs, window=args.window, types=chosen[0], roles=chosen[1])
+    try:
+        result = run_stats(dirs, window=args.window, types=chosen[0], roles=chosen[1])
+    except (ValueError, OSError) as err:
+        print(f"lqa stats: {err}", file=sys.stderr)
+        return 1
     print(json.dumps(jsonable(result), indent=2, default=_jsonable) if args.json else format_stats(result))
     return 0
 
