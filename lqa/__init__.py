@@ -13,5 +13,16 @@ the notation of Battle's "Simulated Autopoiesis in Liquid Automata"::
 
 __version__ = "0.1.0"
 
-from lqa.loader import load_text  # noqa: E402,F401
-from lqa.api import Result, Simulation, load, run, sweep  # noqa: E402,F401
+# What ``import lqa`` offers, imported on first use: ``import lqa.cli`` then stays light (no pandas,
+# numpy or pymunk), so a Ctrl-C while the command starts reaches its handler, not an import traceback.
+_LAZY = {"load_text": "lqa.loader", "Result": "lqa.api", "Simulation": "lqa.api", "load": "lqa.api",
+         "run": "lqa.api", "sweep": "lqa.api"}
+__all__ = ["Result", "Simulation", "load", "load_text", "run", "sweep"]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'lqa' has no attribute {name!r}")

@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import shutil
 import sys
 import tempfile
@@ -238,7 +237,12 @@ def cmd_run(args) -> int:
         print(line)
     if summary["error"]:
         print(f"lqa run: {summary['error']}", file=sys.stderr)
-    return {"completed": 0, "interrupted": 130}.get(summary["status"], 1)
+    if summary["status"] == "interrupted":
+        import signal
+
+        # As a shell reports a process ended by a signal: 128 + its number (130 for Ctrl-C).
+        return 128 + int(getattr(signal, summary.get("signal") or "SIGINT", signal.SIGINT))
+    return 0 if summary["status"] == "completed" else 1
 
 
 def _sweep_dir(path: str) -> Path | None:
@@ -285,6 +289,8 @@ def _check_run_values(args, model) -> str | None:
     """Values that are each fine but do not go together: a run shorter than one step, or too many steps."""
     from lqa.limits import MAX_STEPS
 
+    if getattr(model.world, "kind", "liquid") != "liquid":
+        return None  # the lattice counts time in whole steps
     dt = args.dt if args.dt is not None else model.world.dt
     if args.time < dt:
         return (f"--time {args.time:g} is shorter than one step (dt = {dt:g} s): nothing would run; "
@@ -529,13 +535,38 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     handler = {"check": cmd_check, "run": cmd_run, "plot": cmd_plot, "stats": cmd_stats,
                "view": cmd_view, "bench": cmd_bench, "sweep": cmd_sweep}[args.command]
+    _terminate_like_ctrl_c()
     try:
         return handler(args)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
         print("interrupted", file=sys.stderr)
-        return 130
+        return 128 + getattr(err, "signum", 2)
     except BrokenPipeError:
         return 0
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where Ctrl-C would be: the command ends the same way."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _terminate_like_ctrl_c() -> None:
+    """Before a run has its own handlers (lqa.runner.StopOnSignal), SIGTERM and SIGHUP end lqa as
+    Ctrl-C does: a message and exit code 128 + the signal, not a silent kill."""
+    import signal
+
+    def raise_it(signum, frame):
+        raise _Terminated(signum)
+
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            try:
+                signal.signal(getattr(signal, name), raise_it)
+            except ValueError:  # not the main thread (lqa.cli.main called from a thread)
+                return
 
 
 if __name__ == "__main__":

@@ -59,7 +59,7 @@ class Range:
 
 def _show(x: float) -> str:
     if isinstance(x, int) or (isinstance(x, float) and x.is_integer() and abs(x) < 1e7):
-        return f"{int(x):,}".replace(",", " ") if abs(x) >= 10000 else str(int(x))
+        return str(int(x))
     return f"{x:g}"
 
 

@@ -11,7 +11,9 @@
 from __future__ import annotations
 
 import math
+import signal
 import sys
+import threading
 import time as clock
 from dataclasses import dataclass
 from pathlib import Path
@@ -91,12 +93,59 @@ class Progress:
             sys.stderr.write("\n")
 
 
+class StopOnSignal:
+    """While a run goes on, Ctrl-C (SIGINT), SIGTERM and SIGHUP ask it to stop after the current step.
+
+    The handler only notes the signal: raising inside pymunk's callbacks would be
+    lost in C. A second Ctrl-C stops at once (KeyboardInterrupt). Outside the
+    main thread signals cannot be caught, and nothing is installed.
+    """
+
+    SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+    def __init__(self):
+        self.signal: str | None = None
+        self._old: dict = {}
+
+    def _note(self, signum, frame) -> None:
+        if self.signal is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.signal = signal.Signals(signum).name
+
+    def __enter__(self) -> "StopOnSignal":
+        if threading.current_thread() is threading.main_thread():
+            for s in self.SIGNALS:
+                self._old[s] = signal.signal(s, self._note)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._old.items():
+            signal.signal(s, handler)
+
+
 def run(model: Model, opts: RunOptions) -> dict:
     """Run and record; returns the summary that also lands in run.json.
 
-    KeyboardInterrupt ends the run cleanly: the rows so far stay and run.json
-    says ``"status": "interrupted"``.
+    Ctrl-C, SIGTERM and SIGHUP end the run cleanly: the rows so far stay and
+    run.json says ``"status": "interrupted"`` (and which ``signal``).
     """
+    with StopOnSignal() as stop:
+        try:
+            return _run(model, opts, stop)
+        except KeyboardInterrupt:  # a second Ctrl-C before the run had its record
+            return _interrupted_at_start(model, opts, stop.signal or "SIGINT")
+
+
+def _interrupted_at_start(model: Model, opts: RunOptions, signame: str) -> dict:
+    """The summary, and run.json if the output folder exists, of a run stopped while it was set up."""
+    summary = {"status": "interrupted", "signal": signame, "error": "interrupted while setting up the run",
+               "t_end": 0.0, "steps": 0, "wall_seconds": 0.0, "counts": {}}
+    if Path(opts.out).is_dir():
+        RunRecorder(Path(opts.out), model, {"time": opts.time, "seed": opts.seed}).close(**summary)
+    return summary
+
+
+def _run(model: Model, opts: RunOptions, stop: StopOnSignal) -> dict:
     wall0 = clock.perf_counter()
     sim = make_engine(model, seed=opts.seed, dt=opts.dt, **_engine_options(model, opts))
     steps_per_sample = max(1, int(round(opts.every / sim.dt)))
@@ -144,13 +193,15 @@ def run(model: Model, opts: RunOptions) -> dict:
                 inv.check_mass(sim.total_mass(), sim.t)  # mass = start + in - out, open or closed
                 if opts.strict and inv.first_failure is not None:
                     status = "unstable"
-                    error = f"invariant '{inv.first_failure}' failed at t = {inv.first_failure_t:g} s"
-                    if getattr(inv, "first_failure_detail", None):
-                        error += f": {inv.first_failure_detail}"
+                    error = explain_unstable(model, sim.frame(), inv.first_failure, inv.first_failure_t,
+                                             getattr(inv, "first_failure_detail", None))
                     break
             if movie is not None and sim.steps % frame_steps == 0:
                 movie.add(sim.frame())
             if sim.steps >= total_steps:
+                break
+            if stop.signal is not None:
+                status = "interrupted"
                 break
             sim.step()
     except KeyboardInterrupt:
@@ -166,7 +217,10 @@ def run(model: Model, opts: RunOptions) -> dict:
     if painter is not None and opts.snapshot:
         from lqa.draw import save_snapshot
 
-        save_snapshot(painter, sim.frame(), opts.snapshot)
+        try:
+            save_snapshot(painter, sim.frame(), opts.snapshot)
+        except (OSError, ValueError) as err:  # the record must still be closed
+            error = (error + "; " if error else "") + f"the snapshot was not written: {err}"
     sim.invariants.mass_end = sim.total_mass()
     sim.invariants.check_mass(sim.invariants.mass_end, sim.t)
     extra: dict = {}
@@ -175,8 +229,11 @@ def run(model: Model, opts: RunOptions) -> dict:
 
         write_events_csv(Path(opts.out), perturb.rows)
         extra = {"perturbations": len(perturb.rows), "recovery": recovery(perturb.rows, ts, enclosed)}
+    if status == "interrupted":
+        stop.signal = stop.signal or "SIGINT"
     summary = {
         "status": status,
+        "signal": stop.signal if status == "interrupted" else None,
         "error": error,
         "t_end": sim.t,
         "steps": sim.steps,
@@ -216,3 +273,69 @@ def _closure(ts: list[float], enclosed: list[float]) -> dict:
     out = closure_summary(t, np.array(enclosed, dtype=float), start=start)
     out["window_start"] = start
     return out
+
+
+_UNSTABLE_HINTS = {
+    "nonfinite": "the physics produced an infinite or NaN position: try a smaller --dt, a softer bond "
+                 "(a lower 'bond spring' frequency), a weaker tether or brownian, or more --iterations",
+    "escaped": "bodies crossed a wall: try a smaller --dt, '--max-move 1' to sub-step fast bodies, "
+               "weaker brownian motion, or fewer or smaller bodies",
+    "bond_stretch": "a bond stretched to more than twice its rest length: try a smaller --dt (a spring needs "
+                    "frequency x dt well below 0.1), 'bond pin' or 'bond slide', or more --iterations",
+}
+
+
+def explain_unstable(model: Model, frame, invariant: str, t: float | None, detail: str | None = None) -> str:
+    """The unstable message: which invariant, which bodies, what to try.
+
+    >>> from lqa import load_text
+    >>> from lqa.frame import Frame
+    >>> m = load_text("world { size 10 x 10 }\\ntype A\\n")
+    >>> f = Frame(1.0, np.array([[0.0, 0.0], [40.0, 0.0]]), np.zeros(2), np.zeros(2, dtype=np.int64),
+    ...           np.zeros((0, 2), dtype=np.int64))
+    >>> print(explain_unstable(m, f, "escaped", 1.0).split(";")[0])
+    invariant 'escaped' failed at t = 1 s: 1 body outside the walls (1 A, e.g. at (40, 0))
+    """
+    head = f"invariant '{invariant}' failed at t = {t:g} s" if t is not None else f"invariant '{invariant}' failed"
+    if detail:  # what the engine itself knows (the mass account of an open model, say)
+        head += f" ({detail})"
+    names = [ty.name for ty in model.types]
+    pos = np.asarray(frame.positions, dtype=float).reshape(-1, 2)
+    kinds = np.asarray(frame.kinds, dtype=np.int64)
+    if invariant == "nonfinite":
+        bad = ~np.isfinite(pos).all(axis=1)
+        what = "not finite"
+    elif invariant == "escaped":
+        w, h = model.world.size
+        radius = np.array([ty.shape.radius for ty in model.types] or [0.0])[kinds] if kinds.size else np.zeros(0)
+        bad = (np.abs(pos[:, 0]) > w / 2 + radius) | (np.abs(pos[:, 1]) > h / 2 + radius)
+        arena = getattr(model.world, "arena", None)
+        if arena is not None and getattr(model.world, "boundary", "walls") == "circle":
+            bad = ~arena.contains(pos[:, 0], pos[:, 1], -radius)
+        what = "outside the walls"
+    elif invariant == "bond_stretch" and len(frame.bonds):
+        b = np.asarray(frame.bonds, dtype=np.int64)
+        length = np.linalg.norm(pos[b[:, 0]] - pos[b[:, 1]], axis=1)
+        bad = np.zeros(len(pos), dtype=bool)
+        worst = int(np.nanargmax(length)) if np.isfinite(length).any() else 0
+        bad[b[worst]] = True
+        what = f"bonded {float(length[worst]):.3g} apart, the longest bond"
+    else:
+        bad = np.zeros(len(pos), dtype=bool)
+        what = ""
+    detail = ""
+    n = int(bad.sum())
+    if n:
+        by_type = np.bincount(kinds[bad], minlength=len(names))
+        kinds_text = ", ".join(f"{c} {names[k]}" for k, c in enumerate(by_type.tolist()) if c)
+        first = pos[np.flatnonzero(bad)[0]]
+        at = f", e.g. at ({first[0]:.3g}, {first[1]:.3g})" if np.isfinite(first).all() else ""
+        detail = f": {n} bod{'y' if n == 1 else 'ies'} {what} ({kinds_text}{at})"
+    hint = _UNSTABLE_HINTS.get(invariant, "try a smaller --dt or more --iterations")
+    if invariant == "escaped" and kinds.size:
+        w, h = model.world.size
+        area = np.array([ty.shape.area for ty in model.types])[kinds].sum()
+        if area > 0.75 * w * h:  # denser than discs can pack at random: no physics keeps them in
+            hint = (f"the bodies cover {area / (w * h):.0%} of the arena, more than fits (rules that turn "
+                    f"bodies into larger ones can do this): make the arena larger or the bodies smaller")
+    return f"{head}{detail}; {hint}"

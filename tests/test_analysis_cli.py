@@ -59,7 +59,7 @@ def test_only_snapshot_or_movie_make_a_run_draw(tmp_path):
 
 
 def test_progress_bar_on_a_terminal_and_quiet_otherwise(tmp_path):
-    args = [sys.executable, "-m", "lqa", "run", str(MODELS / "decay.lqa"), "--time", "3", "--out", "p"]
+    args = [sys.executable, "-m", "lqa", "run", str(MODELS / "decay.lqa"), "--time", "3", "--out", "p", "--force"]
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     piped = subprocess.run(args, cwd=tmp_path, env=env, capture_output=True, text=True)
     assert piped.returncode == 0 and "real" not in piped.stderr and "[" not in piped.stderr

@@ -28,6 +28,7 @@ from lqa.compile import BondPlan, ContactPlan, GraphPlan, Plan, SourcePlan, Tran
 from lqa.engines.base import Engine, Invariants
 from lqa.frame import Frame
 from lqa.geometry import clearance
+from lqa.limits import MAX_BODIES
 from lqa.model import Model, ParticleType
 from lqa.placement import place_all
 
@@ -42,6 +43,10 @@ ADD_TRIES = 400  # random spots 'at T: place N X random' tries per body before g
 _VEL = batch.BodyFields.VELOCITY
 _FORCE = batch.BodyFields.FORCE
 _ID_POS_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
+
+
+class BodyLimit(RuntimeError):
+    """A run would hold more bodies than fit in memory."""
 
 
 class Particle:
@@ -160,7 +165,10 @@ class LiquidEngine(Engine):
         space = pymunk.Space(threaded=threads > 1)
         if threads > 1:
             space.threads = threads
-        space.iterations = int(w.iterations if iterations is None else iterations)
+        iterations = int(w.iterations if iterations is None else iterations)
+        if not 1 <= iterations <= 1000:  # Chipmunk aborts the process on 0
+            raise ValueError(f"iterations must be from 1 to 1000, not {iterations}")
+        space.iterations = iterations
         space.damping = w.damping
         space.gravity = w.gravity
         self.space = space
@@ -368,6 +376,9 @@ class LiquidEngine(Engine):
         return pymunk.moment_for_poly(t.mass, t.shape.vertices())
 
     def _new_particle(self, kind: int, pos, angle: float, velocity) -> Particle:
+        if len(self._particles) >= MAX_BODIES:
+            raise BodyLimit(f"the rules made more than {MAX_BODIES} bodies, the most a run holds "
+                            f"(lqa/limits.py); the run stops here")
         t = self.types[kind]
         body = pymunk.Body(t.mass, self._moment(kind))
         body.position = pos
@@ -426,13 +437,17 @@ class LiquidEngine(Engine):
             self._detach(p)
         self.space.remove(*p.shapes)
         self.count_by_kind[p.kind] -= 1
+        old_kind = p.kind
         p.kind = kind
         p.version += 1
         t = self.types[kind]
         p.body.mass = t.mass
         p.body.moment = self._moment(kind)
+        grew = t.shape.radius > self.types[old_kind].shape.radius
         p.shapes = self._shapes_for(kind, p.body)
         self.space.add(*p.shapes)
+        if grew:
+            self._make_room(p)
         self._attach_tether(p)
         self.count_by_kind[kind] += 1
         self._rows_dirty = True
@@ -443,6 +458,59 @@ class LiquidEngine(Engine):
             if self.plan.pair_rules:
                 for q in p.bonds:  # the old kinds' pair events are stale (version); the new kinds' start now
                     self._schedule_pair(p, q)
+
+    def _clamp_inside(self, body: pymunk.Body, r: float) -> None:
+        """Keep a centre at least r from the walls (or at the arena's middle if it is narrower than 2r)."""
+        if self.model.world.boundary == "circle":
+            c, radius = pymunk.Vec2d(*self._arena.center), max(self._arena.radius - r, 0.0)
+            d = body.position - c
+            if d.length > radius:
+                body.position = c + (d.normalized() * radius if d.length > 0 else d)
+                self.space.reindex_shapes_for_body(body)
+            return
+        if self.model.world.boundary != "walls":
+            return
+        w, h = self.model.world.size
+        x, y = body.position
+        hx, hy = max(w / 2 - r, 0.0), max(h / 2 - r, 0.0)
+        cx, cy = min(max(x, -hx), hx), min(max(y, -hy), hy)
+        if (cx, cy) != (x, y):
+            body.position = (cx, cy)
+            self.space.reindex_shapes_for_body(body)
+
+    def _overlapping(self, p: Particle) -> list[Particle]:
+        """Bodies whose outlines overlap p's outline (sensors and walls aside)."""
+        hits = self.space.shape_query(p.shapes[0])
+        out = []
+        for q in hits:
+            other = self._by_body.get(q.shape.body)
+            if other is not None and other is not p and not q.shape.sensor and other not in out:
+                out.append(other)
+        return out
+
+    def _make_room(self, p: Particle) -> None:
+        """A body that grew in place: keep it inside the walls, and out of the bodies it swallowed.
+
+        A neighbour whose centre the grown outline now covers has no sensible way
+        out, and the solver would throw it hard (through a wall, in a crowd): it is
+        put at touching distance on its own side instead, inside the walls.
+        Shallower overlaps are left to the solver, which undoes them gently.
+        """
+        r = self.types[p.kind].shape.radius
+        self._clamp_inside(p.body, r)
+        inner = self.types[p.kind].shape.inradius
+        pos = p.body.position
+        for q in self._overlapping(p):
+            d = q.body.position - pos
+            if d.length >= inner:
+                continue
+            if d.length < 1e-9:
+                a = float(self.rng.uniform(0, 2 * math.pi))
+                d = pymunk.Vec2d(math.cos(a), math.sin(a))
+            rq = self.types[q.kind].shape.radius
+            q.body.position = pos + d.normalized() * (r + rq)
+            self.space.reindex_shapes_for_body(q.body)
+            self._clamp_inside(q.body, rq)
 
     def _free_spot(self, kind: int, site: tuple[float, float], near: float) -> tuple[float, float]:
         """A position near ``site`` where a new body of ``kind`` overlaps nothing (or the site itself)."""
@@ -997,7 +1065,8 @@ class LiquidEngine(Engine):
                             count=ids.size)
         self._row_kind = kinds
         self._row_real = kinds >= 0
-        force = np.where(self._row_real, self._kind_force[kinds], 0.0)
+        # (kind -1 picks the appended 0: the static body, also in a model with no types at all)
+        force = np.where(self._row_real, np.append(self._kind_force, 0.0)[kinds], 0.0)
         self._row_scale = np.repeat(force, 2)
         kicked = np.flatnonzero(self._row_scale)
         # Index only when it saves draws: the static body row alone is not worth it.
@@ -1048,7 +1117,8 @@ class LiquidEngine(Engine):
             v = self._velocities()
             vmax = float(np.abs(v).max()) * math.sqrt(2) if v.size else 0.0
             limit = self.max_move * self._min_radius()
-            n = max(n, min(MAX_SUBSTEPS, math.ceil(vmax * self.dt / limit))) if limit > 0 else n
+            if limit > 0 and math.isfinite(vmax):  # a non-finite speed is left to the 'nonfinite' invariant
+                n = max(n, min(MAX_SUBSTEPS, math.ceil(vmax * self.dt / limit)))
             if n != self._substeps:
                 self.substeps_taken += n - self._substeps
         dt_sub = self.dt / n
