@@ -537,12 +537,40 @@ def main(argv: list[str] | None = None) -> int:
                "view": cmd_view, "bench": cmd_bench, "sweep": cmd_sweep}[args.command]
     _terminate_like_ctrl_c()
     try:
+        _import_deferring_signals({"check": ("lqa.loader",), "run": ("lqa.loader", "lqa.runner", "lqa.api"),
+                                   "view": ("lqa.loader",)}.get(args.command, ()))
         return handler(args)
     except KeyboardInterrupt as err:
         print("interrupted", file=sys.stderr)
         return 128 + getattr(err, "signum", 2)
     except BrokenPipeError:
         return 0
+
+
+def _import_deferring_signals(modules: tuple[str, ...]) -> None:
+    """Import the heavy modules a command needs with Ctrl-C, SIGTERM and SIGHUP held back.
+
+    A KeyboardInterrupt raised inside an extension's import (numpy's, pymunk's)
+    comes out as an ImportError with a traceback; held back, it is raised here,
+    between imports, and ends the command cleanly.
+    """
+    import importlib
+    import signal
+
+    held: list[int] = []
+    names = [n for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)]
+    try:
+        old = {n: signal.signal(getattr(signal, n), lambda signum, frame: held.append(signum)) for n in names}
+    except ValueError:  # not the main thread: signals are not ours to handle
+        old = {}
+    try:
+        for name in modules:
+            importlib.import_module(name)
+    finally:
+        for n, handler in old.items():
+            signal.signal(getattr(signal, n), handler)
+    if held:
+        raise _Terminated(held[0])
 
 
 class _Terminated(KeyboardInterrupt):

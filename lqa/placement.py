@@ -173,8 +173,8 @@ def _inside(p: Placement, r: float, w: float, h: float, x: np.ndarray, y: np.nda
     elif p.region is not None:
         ok &= p.region.contains(x, y, r)
     if grid is not None:
-        if grid.arena is not None:
-            ok &= grid.arena.contains(x, y, r)
+        if grid.arena is not None and not (box is not None and grid.arena.kind == "box"):
+            ok &= grid.arena.contains(x, y, r)  # (a box arena is the box already, upright shapes included)
         if grid.obstacles:
             ok &= clearance(grid.obstacles, x, y) >= r
     return ok
