@@ -208,8 +208,18 @@ def cmd_run(args) -> int:
     from lqa.api import run
     from lqa.overrides import OverrideError, parse_assignment
 
+    from lqa.overrides import OverrideError, apply_overrides, parse_assignment
+
+    try:  # the model as it will run, --set applied: its errors come before any about the outputs
+        checked = apply_overrides(model, dict(parse_assignment(a) for a in args.overrides))
+    except OverrideError as err:
+        print(f"lqa run: --set {err.name or ''}: {err}".replace("--set : ", "--set: "), file=sys.stderr)
+        return 2
+    except ModelErrors as err:
+        print(err.render(), file=sys.stderr)
+        return 1
     out = args.out or str(Path("runs") / Path(args.model).stem)
-    problem = _check_run_values(args, model) or _check_output_file(args.snapshot, "--snapshot") \
+    problem = _check_run_values(args, checked) or _check_output_file(args.snapshot, "--snapshot") \
         or _check_output_file(args.movie, "--movie") or _check_output_file(args.trajectory, "--trajectory") \
         or _prepare_out(out, args.force)
     if problem:

@@ -1,0 +1,254 @@
+"""Property-based tests: random valid models and random mutations of them (hypothesis).
+
+The generator knows the grammar: it writes world blocks, types, placements and
+rules (spontaneous, contact, bonding with guards) with numbers drawn across
+and beyond their ranges. ``mutate`` then damages the text the way hands and
+tools do: extreme numbers, deleted or inserted characters, odd line breaks,
+swapped or cut lines. Properties:
+
+- ``check`` never raises anything but ModelErrors, and every error it reports
+  has a line and column inside the text;
+- a model it accepts runs one second without a traceback (``unstable`` is
+  allowed: it is a clear, deliberate stop);
+- mass is exact: a closed model's total mass at the end equals its mass at the
+  start, to the last bit (the masses are whole numbers, so sums are exact).
+
+The CI budget is small (tens of examples per property, tiny worlds); the long
+run is ``benchmarks/fuzz.py``, with its figures in docs/reliability.md.
+"""
+from __future__ import annotations
+
+import math
+import random
+import tempfile
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from lqa.loader import load_text
+from lqa.source import ModelErrors
+
+SHAPES = ("circle", "square", "triangle")
+EXTREMES = ("1e400", "-1e400", "1e400/1e400", "1e308", "1e-320", "0", "-0", "-1", "1e12", "1e13", "1/0",
+            "99999999999999999999", "9" * 400, "1e-9", "0.0000001", "nan", "inf", "1e6", "1000001", "2.5")
+INSERTS = ("\x0c", "\x0b", "\x1c", "\x85", "\u2028", "\u2029", "\r", "\t", "{", "}", "@", "->", "^", "(", ")",
+           ";", "\n", "#", '"', "0", "-", "/", "x", "+", " ", "\x00", "é", "→")
+
+
+def _num(rnd: random.Random, lo: float, hi: float, whole: bool = False) -> str:
+    """A number in [lo, hi], written as the language allows (int, decimal, exponent or fraction)."""
+    if whole:
+        return str(rnd.randint(int(lo), int(hi)))
+    x = rnd.uniform(lo, hi)
+    form = rnd.random()
+    if form < 0.15 and lo <= round(x) <= hi:
+        return str(round(x))
+    if form < 0.25 and x > 0:
+        den = rnd.choice((2, 3, 4, 60))
+        num = max(1, round(x * den))
+        if lo <= num / den <= hi:
+            return f"{num}/{den}"
+    if form < 0.35:
+        return f"{x:.3e}"
+    return f"{x:.4g}"
+
+
+def random_model(rnd: random.Random, max_bodies: int = 30) -> str:
+    """The text of a random model that is valid by construction (small, so it runs fast).
+
+    All masses are whole numbers and every rule has as many bodies on each side,
+    of types of one mass, so every rule conserves mass and sums of masses are exact.
+    """
+    lines: list[str] = []
+    if rnd.random() < 0.3:
+        lines.append('model "fuzz"')
+    size = rnd.uniform(6, 25)
+    world = [f"size {size:.3g} x {rnd.uniform(6, 25):.3g}"]
+    if rnd.random() < 0.5:
+        world.append(f"brownian {_num(rnd, 0, 20)}" if rnd.random() < 0.8 else "brownian off")
+    if rnd.random() < 0.4:
+        world.append(f"damping {_num(rnd, 0.05, 0.95)}")
+    if rnd.random() < 0.3:
+        world.append(f"dt {rnd.choice(('1/60', '1/30', '1/120', '0.05', '0.01'))}")
+    if rnd.random() < 0.2:
+        world.append(f"gravity {_num(rnd, -5, 5)} {_num(rnd, -5, 5)}")
+    if rnd.random() < 0.2:
+        world.append(f"iterations {rnd.randint(1, 30)}")
+    if rnd.random() < 0.2:
+        world.append(f"substeps {rnd.randint(1, 3)}")
+    if rnd.random() < 0.2:
+        world.append(f"seed {rnd.randint(0, 10**6)}")
+    rnd.shuffle(world)
+    sep = rnd.choice(("; ", "\n    "))
+    lines.append("world { " + sep.join(world) + " }")
+    n_types = rnd.randint(1, 4)
+    names = rnd.sample(["A", "B", "C", "S", "L", "K", "x", "mass", "T2"], n_types)
+    mass = rnd.choice((1, 2, 5))  # one mass for all: any rule with equal counts conserves it
+    bonding = [n for n in names if rnd.random() < 0.4]
+    sensors = set()
+    for name in names:
+        kind = rnd.choice(SHAPES)
+        r = rnd.uniform(0.15, 0.8)
+        items = [f"shape {kind} {r:.3g}", f"mass {mass}"]
+        if name in bonding:
+            items.append(f"valence {rnd.randint(1, 3)}")
+            items.append(rnd.choice(("bond spring 4 0.5", f"bond spring {_num(rnd, 0.5, 20)} {_num(rnd, 0, 2)}",
+                                     "bond pin", f"bond slide 0 {_num(rnd, 1, 3)}")))
+        if rnd.random() < 0.2:
+            items.append(f"sensor {r * rnd.uniform(1.3, 3):.3g}")
+            sensors.add(name)
+        if rnd.random() < 0.2:
+            items.append(f"friction {_num(rnd, 0, 2)}")
+        if rnd.random() < 0.2:
+            items.append(f"elasticity {_num(rnd, 0, 1)}")
+        if rnd.random() < 0.15:
+            items.append(f"tether {_num(rnd, 0, 20)}")
+        if rnd.random() < 0.2:
+            items.append(f"brownian {_num(rnd, 0, 10)}" if rnd.random() < 0.7 else "brownian off")
+        if rnd.random() < 0.1:
+            items.append(f"passes {rnd.choice(names)}")
+        rnd.shuffle(items)
+        label = ' "a label"' if rnd.random() < 0.2 else ""
+        lines.append(f"type {name}{label} {{ " + "; ".join(items) + " }")
+    budget = max_bodies
+    for name in names:
+        if budget <= 0 or rnd.random() < 0.2:
+            continue
+        n = rnd.randint(0, min(budget, 15))
+        budget -= n
+        where = rnd.random()
+        if where < 0.2:
+            lines.append(f"place {n} {name} at ({rnd.uniform(-2, 2):.2g}, {rnd.uniform(-2, 2):.2g})")
+        elif where < 0.35:
+            lines.append(f"place {n} {name} random within {rnd.uniform(2, 4):.2g} of (0, 0)")
+        else:
+            lines.append(f"place {n} {name} random")
+    for _ in range(rnd.randint(0, 4)):
+        a, b = rnd.choice(names), rnd.choice(names)
+        kind = rnd.random()
+        if kind < 0.4:
+            lines.append(f"{a} -> {b} @ {_num(rnd, 0.01, 5)}")
+        elif kind < 0.7:
+            c = rnd.choice(names)
+            rate = f" @ {_num(rnd, 0.1, 5)}" if rnd.random() < 0.4 else ""
+            lines.append(f"{a} + {b} -> {c} + {rnd.choice(names)}{rate}")
+        elif kind < 0.8:
+            lines.append(f"{a} + 2{b} -> {a} + {b} + {rnd.choice(names)}")
+        elif bonding:
+            x = rnd.choice(bonding)
+            guards = []
+            if rnd.random() < 0.5:
+                guards.append(f"ring >= {rnd.randint(3, 8)}")
+            if rnd.random() < 0.3:
+                guards.append(f"angle >= {rnd.randint(0, 120)}")
+            guard = (" where " + ", ".join(guards)) if guards else ""
+            rate = f" @ {_num(rnd, 0.5, 5)}" if rnd.random() < 0.3 else ""
+            lines.append(f"{x}^n + {x} -> {x}^(n+1){guard}{rate}")
+    if rnd.random() < 0.3:
+        lines.insert(rnd.randint(0, len(lines)), "# a comment")
+    return "\n".join(lines) + "\n"
+
+
+def mutate(rnd: random.Random, text: str, edits: int | None = None) -> str:
+    """The text with a few random edits: extreme numbers, characters in and out, lines moved or cut."""
+    for _ in range(edits if edits is not None else rnd.randint(1, 3)):
+        kind = rnd.random()
+        if kind < 0.4:  # a number replaced by an extreme
+            import re
+
+            nums = list(re.finditer(r"-?\d+(\.\d+)?(e-?\d+)?(/\d+)?", text))
+            if nums:
+                m = rnd.choice(nums)
+                text = text[:m.start()] + rnd.choice(EXTREMES) + text[m.end():]
+                continue
+        if kind < 0.6 and text:  # a character inserted
+            i = rnd.randint(0, len(text))
+            text = text[:i] + rnd.choice(INSERTS) + text[i:]
+        elif kind < 0.75 and text:  # a character deleted
+            i = rnd.randrange(len(text))
+            text = text[:i] + text[i + 1:]
+        elif kind < 0.9:  # lines swapped or duplicated
+            lines = text.split("\n")
+            i, j = rnd.randrange(len(lines)), rnd.randrange(len(lines))
+            if rnd.random() < 0.5:
+                lines[i], lines[j] = lines[j], lines[i]
+            else:
+                lines.insert(i, lines[j])
+            text = "\n".join(lines)
+        else:  # cut short
+            text = text[: rnd.randint(0, len(text))]
+    return text
+
+
+def errors_are_located(text: str) -> list[str]:
+    """Load the text; return what is wrong with the errors it reports (empty if all fine or accepted)."""
+    try:
+        load_text(text, "m.lqa")
+    except ModelErrors as err:
+        lines = text.split("\n")
+        problems = []
+        for e in err.errors:
+            sp = e.span
+            if sp is None:
+                problems.append(f"no location: {e.message}")
+            elif not (1 <= sp.line <= len(lines) + 1 and 1 <= sp.column <= len(lines[sp.line - 1]
+                                                                             if sp.line <= len(lines) else "") + 1):
+                problems.append(f"location {sp.line}:{sp.column} outside the text: {e.message}")
+        err.render()  # rendering must work too
+        return problems
+    return []
+
+
+def run_one_second(text: str) -> dict:
+    """Run an accepted model for one simulated second through the runner; its summary."""
+    from lqa.runner import RunOptions, run
+
+    model = load_text(text, "m.lqa")
+    with tempfile.TemporaryDirectory() as d:
+        return run(model, RunOptions(time=1.0, every=0.5, out=d, quiet=True))
+
+
+FAST = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@FAST
+@given(st.randoms(use_true_random=False))
+def test_generated_models_are_accepted(rnd):
+    text = random_model(rnd)
+    assert errors_are_located(text) == []
+    load_text(text)  # valid by construction: accepted
+
+
+@FAST
+@given(st.randoms(use_true_random=False))
+def test_check_never_raises_and_locates_every_error(rnd):
+    assert errors_are_located(mutate(rnd, random_model(rnd))) == []
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.randoms(use_true_random=False), st.booleans())
+def test_an_accepted_model_runs_one_second_and_keeps_its_mass_exactly(rnd, mutated):
+    text = random_model(rnd)
+    if mutated:
+        text = mutate(rnd, text, edits=1)
+        try:
+            load_text(text)
+        except ModelErrors:
+            return  # refused (and located: the property above): nothing to run
+    summary = run_one_second(text)
+    assert summary["status"] in ("completed", "unstable"), summary["error"]
+    if summary["status"] == "unstable":
+        assert "invariant" in summary["error"] and "try" in summary["error"]
+    else:
+        assert summary["t_end"] == 1.0 or math.isclose(summary["t_end"], 1.0)
+    inv = summary["invariants"]
+    assert inv["mass_end"] == inv["mass_start"]  # whole masses: exact
+
+
+def test_the_generator_covers_the_grammar():
+    rnd = random.Random(7)
+    texts = "".join(random_model(rnd) for _ in range(200))
+    for piece in ("world {", "shape circle", "shape square", "shape triangle", "valence", "bond pin",
+                  "bond slide", "sensor", "place", "at (", "within", "->", "@", "^n", "where ring", "angle >=",
+                  "brownian off", "passes", "/"):
+        assert piece in texts, piece
