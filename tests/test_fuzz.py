@@ -10,8 +10,9 @@ swapped or cut lines. Properties:
   has a line and column inside the text;
 - a model it accepts runs one second without a traceback (``unstable`` is
   allowed: it is a clear, deliberate stop);
-- mass is exact: a closed model's total mass at the end equals its mass at the
-  start, to the last bit (the masses are whole numbers, so sums are exact).
+- mass is exact: a model's total mass at the end equals its mass at the start
+  (plus what open rules such as a sink 'A ->' took or made), to the last bit:
+  the masses are whole numbers, so the sums are exact.
 
 The CI budget is small (tens of examples per property, tiny worlds); the long
 run is ``benchmarks/fuzz.py``, with its figures in docs/reliability.md.
@@ -30,7 +31,8 @@ from lqa.source import ModelErrors
 
 SHAPES = ("circle", "square", "triangle")
 EXTREMES = ("1e400", "-1e400", "1e400/1e400", "1e308", "1e-320", "0", "-0", "-1", "1e12", "1e13", "1/0",
-            "99999999999999999999", "9" * 400, "1e-9", "0.0000001", "nan", "inf", "1e6", "1000001", "2.5")
+            "99999999999999999999", "9" * 400, "1e-9", "0.0000001", "nan", "inf", "1e6", "1000001", "2.5",
+            "1e-5", "1000", "1024", "10000", "0.001", "1e-6", "100000", "180", "1e9")  # and the limits themselves
 INSERTS = ("\x0c", "\x0b", "\x1c", "\x85", "\u2028", "\u2029", "\r", "\t", "{", "}", "@", "->", "^", "(", ")",
            ";", "\n", "#", '"', "0", "-", "/", "x", "+", " ", "\x00", "é", "→")
 
@@ -244,8 +246,14 @@ def test_an_accepted_model_runs_one_second_and_keeps_its_mass_exactly(rnd, mutat
         assert "invariant" in summary["error"] and "try" in summary["error"]
     else:
         assert summary["t_end"] == 1.0 or math.isclose(summary["t_end"], 1.0)
-    inv = summary["invariants"]
-    assert inv["mass_end"] == inv["mass_start"]  # whole masses: exact
+    assert mass_change(summary["invariants"]) == 0.0  # whole masses: exact
+
+
+def mass_change(inv: dict) -> float:
+    """The end mass minus what the account predicts (start + in - out; closed models: start)."""
+    expected = (inv["mass_start"] + inv.get("mass_in", 0.0) - inv.get("mass_out", 0.0)
+                + inv.get("mass_added", 0.0) - inv.get("mass_removed", 0.0))
+    return inv["mass_end"] - expected
 
 
 def test_the_generator_covers_the_grammar():
