@@ -138,6 +138,7 @@ def random_model(rnd: random.Random, max_bodies: int = 30) -> str:
             lines.append(f"{a} + 2{b} -> {a} + {b} + {rnd.choice(names)}")
         elif bonding:
             x = rnd.choice(bonding)
+            bonding.remove(x)  # one bonding rule per type
             guards = []
             if rnd.random() < 0.5:
                 guards.append(f"ring >= {rnd.randint(3, 8)}")
