@@ -49,8 +49,8 @@ def infer_roles(model: Model) -> dict[str, str]:
     links = {r.products[0].type for r in model.rules if r.is_bonding}
     catalysts: set[str] = set()
     for r in model.rules:
-        if r.is_bonding or r.n_reactant_bodies < 2:
-            continue
+        if r.is_bonding or r.n_reactant_bodies < 2 or getattr(r, "writes_bonds", False):
+            continue  # a body that bonds or unbonds (A + B -> A.B) is changed, not a catalyst
         left, right = tally(r.reactants), tally(r.products)
         catalysts |= {n for n, c in left.items() if right.get(n) == c}
     catalysts -= links

@@ -74,6 +74,9 @@ def test_roles_only_where_the_structure_implies_them():
     # Two catalysts for one rule: neither is singled out.
     two = load_text("type A\ntype B\ntype S\ntype P\nA + B + S -> A + B + P\n")
     assert infer_roles(two) == {"S": "substrate"}
+    # A body that bonds is changed by the rule, not a catalyst of it.
+    bind = load_text("type A { valence 1 }\ntype B { valence 1 }\ntype S\nA + B -> A.B\nA + S -> A + B\n")
+    assert infer_roles(bind) == {"A": "catalyst", "S": "substrate"}
 
 
 def test_reactions_csv_counts_each_rule_over_time(runs):
