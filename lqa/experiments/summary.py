@@ -113,8 +113,9 @@ def nrmsd_against(values, reference: float) -> float:
     return rmsd_against(values, reference) / abs(reference) if reference else math.nan
 
 
-def read_sweep(folder: Path) -> tuple[dict, list[dict]]:
+def read_sweep(folder: Path | str) -> tuple[dict, list[dict]]:
     """experiment.json and summary.csv's rows (values as floats where they are numbers)."""
+    folder = Path(folder)
     meta = json.loads((folder / EXPERIMENT_JSON).read_text(encoding="utf-8"))
     with open(folder / SUMMARY_CSV, newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
@@ -129,7 +130,7 @@ def read_sweep(folder: Path) -> tuple[dict, list[dict]]:
     return meta, rows
 
 
-def point_stats(folder: Path) -> dict:
+def point_stats(folder: Path | str) -> dict:
     """Per point: mean and sd across its completed seeds of every summary quantity, and the
     homeostasis figures: RMSD and NRMSD of each point's per-seed means against the first point's mean."""
     meta, rows = read_sweep(folder)
