@@ -139,18 +139,18 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         print(f"| Model ({args.label}) | `lqa check` | `lqa run --time 1` | message |\n|---|---|---|---|")
-        for name, text in MODEL_CASES.items():
+        for i, (name, text) in enumerate(MODEL_CASES.items()):
             f = d / "m.lqa"
             f.write_bytes(text if isinstance(text, bytes) else text.encode("utf-8"))
             rc_check, said_check = lqa(["check", str(f)], d, 30)
-            rc_run, said_run = lqa(["run", str(f), "--time", "1", "--quiet", "--out", "r", "--force"], d, 30)
-            said = said_check if not rc_check.startswith("0") else said_run
+            rc_run, said_run = lqa(["run", str(f), "--time", "1", "--quiet", "--out", f"r{i}"], d, 30)
+            said = (said_check if not rc_check.startswith("0") else said_run).replace(str(d) + "/", "")
             print(f"| {name} | {rc_check} | {rc_run} | {said} |")
         prepare(d)
         print(f"\n| Command line ({args.label}) | exit | message |\n|---|---|---|")
         for name, cmd in CLI_CASES.items():
             rc, said = lqa(cmd, d)
-            print(f"| {name} | {rc} | {said} |")
+            print(f"| {name} | {rc} | {said.replace(str(d) + '/', '')} |")
         print(f"\n| Signal ({args.label}) | exit | record |\n|---|---|---|")
         for sig in ("SIGINT", "SIGTERM", "SIGHUP"):
             for when in ("start-up", "running"):

@@ -116,7 +116,11 @@ def place_all(model: Model, rng: np.random.Generator) -> tuple[np.ndarray, np.nd
                 except PlacementError:
                     # Bodies placed at random before leave few whole lattice cells in a region:
                     # random addition may still find room between them.
-                    pts = _random_addition(p, r, w, h, grid, rng, box) if p.region is not None else None
+                    # Not when the bodies could not fit at any packing (discs cover at most 0.907 of a plane):
+                    # 200 tries a body would take minutes to say so.
+                    hopeless = already + p.count * math.pi * r * r > 0.907 * free_area
+                    pts = (_random_addition(p, r, w, h, grid, rng, box, tries_per_body=20)
+                           if p.region is not None and not hopeless else None)
                     if pts is None:
                         raise
             covered += p.count * math.pi * r * r
@@ -181,11 +185,11 @@ def _inside(p: Placement, r: float, w: float, h: float, x: np.ndarray, y: np.nda
 
 
 def _random_addition(p: Placement, r: float, w: float, h: float, grid: _Grid, rng: np.random.Generator,
-                     box: Box | None = None):
+                     box: Box | None = None, tries_per_body: int = 200):
     """Uniform random positions without overlap, or None if room runs short."""
     pts: list[tuple[float, float]] = []
     tries = 0
-    budget = 200 * p.count + 1000
+    budget = tries_per_body * p.count + 1000
     while len(pts) < p.count and tries < budget:
         n = max(64, 2 * (p.count - len(pts)))
         if p.within is not None:

@@ -242,3 +242,14 @@ def test_numbers_inside_the_limits_stay_finite_through_the_physics():
     inv = sim.invariants
     assert inv.first_failure in (None, "nonfinite", "escaped")
     assert math.isfinite(sim.total_mass())
+
+
+def test_an_impossible_crowd_in_a_disc_is_refused_at_once():
+    # Found by benchmarks/fuzz.py: 100 000 bodies in a disc that holds 390 took minutes to refuse.
+    import time
+
+    t0 = time.perf_counter()
+    with pytest.raises(ModelErrors, match="cannot place 100000 M here: at most 3[0-9][0-9] fit"):
+        load_text("world { size 20 x 14 }\ntype M { shape triangle 0.154 }\n"
+                  "place 100000 M random within 3.4 of (0, 0)\n")
+    assert time.perf_counter() - t0 < 10
