@@ -73,6 +73,9 @@ def check(model: Model) -> list[LqaError]:
     from lqa.open import check_open
 
     errors: list[LqaError] = []
+    if model.world.kind != "liquid":
+        return errors + _check_kind(model)
+    errors += _check_liquid_only(model)
     errors += _check_world(model)
     errors += _check_types(model)
     errors += _check_rules(model)
@@ -337,7 +340,7 @@ def _check_placements(model: Model, place: bool = True) -> list[LqaError]:
                                  f"{-w / 2:g}..{w / 2:g} x {-h / 2:g}..{h / 2:g}", p.span))
         if p.within is not None and p.within <= 0:
             errs.append(LqaError("'random within R' needs a positive radius", p.span))
-    if place and not errs and w > 0 and h > 0:
+    if place and not errs and w > 0 and h > 0 and model.world.kind == "liquid":
         problem = capacity_problem(model)
         if problem is not None:
             errs.append(problem)
@@ -503,3 +506,59 @@ def _check_bond_notation(r: Rule, types: dict) -> list[LqaError]:
             errs.append(LqaError(f"{r.label} bonds {t.type}, but type {t.type} has no valence", t.span,
                                  f"give it one: 'type {t.type} {{ valence 1 }}'"))
     return errs
+
+
+# ---- the two engines: what each world kind accepts --------------------------------------------
+WORLD_KINDS = ("liquid", "lattice")
+# Settings of continuous space and pymunk that a lattice has no use for, and the lattice's own.
+LIQUID_WORLD_KEYS = ("brownian", "damping", "gravity", "dt", "iterations", "substeps")
+LIQUID_TYPE_KEYS = ("shape", "brownian", "tether", "sensor", "bond", "friction", "elasticity")
+LATTICE_TYPE_KEYS = ("moves", "displaces")
+LATTICE_RULE_OPTIONS = {"near": "in", "put": "put in", "rebond": "rebond"}
+MOTIONS = ("holes", "step", "fixed")
+NEIGHBOURHOODS = ("moore", "vonneumann", "anywhere")
+
+
+def _check_kind(model: Model) -> list[LqaError]:
+    """A world kind other than liquid: the lattice's checks, or an unknown kind."""
+    if model.world.kind == "lattice":
+        from lqa.engines.lattice import check_lattice
+
+        errs = check_lattice(model)
+        return errs + _check_types(model) + _check_placements(model) + _check_rules(model)
+    kind = model.world.kind
+    return [LqaError(f"unknown world kind '{kind}'; the kinds are {', '.join(WORLD_KINDS)}",
+                     model.world.spans.get("kind"), _did_you_mean(kind, WORLD_KINDS))]
+
+
+def _check_liquid_only(model: Model) -> list[LqaError]:
+    """Lattice-only forms in a liquid model: located errors that say where they belong."""
+    errs: list[LqaError] = []
+    for t in model.types:
+        for key in LATTICE_TYPE_KEYS:
+            if key in t.spans:
+                errs.append(LqaError(f"'{key}' is a lattice setting; it has no meaning in continuous space",
+                                     t.spans[key], "use 'world lattice { ... }' to run the model on a lattice"))
+    for r in model.rules:
+        for key, word in LATTICE_RULE_OPTIONS.items():
+            if key in r.option_spans:
+                errs.append(LqaError(f"'{word}' is a lattice option of a rule; in continuous space bodies react "
+                                     "on contact", r.option_spans[key],
+                                     "use 'world lattice { ... }' to run the model on a lattice"))
+    return errs
+
+
+def check_neighbourhood(n, allow_anywhere: bool = False, max_radius: int | None = None) -> list[LqaError]:
+    """A neighbourhood names a known kind with a radius of at least 1."""
+    kinds = NEIGHBOURHOODS if allow_anywhere else NEIGHBOURHOODS[:2]
+    if n.kind not in kinds:
+        return [LqaError(f"unknown neighbourhood '{n.kind}'; the neighbourhoods are {', '.join(kinds)}",
+                         n.span, _did_you_mean(n.kind, kinds))]
+    if n.kind != "anywhere" and n.radius < 1:
+        return [LqaError("a neighbourhood's radius must be at least 1", n.span)]
+    if n.kind == "anywhere" and n.radius != 1:
+        return [LqaError("'anywhere' takes no radius", n.span)]
+    if max_radius is not None and n.radius > max_radius:
+        return [LqaError(f"bonds join neighbouring cells: the neighbourhood must have radius {max_radius}, "
+                         f"not {n.radius}", n.span)]
+    return []

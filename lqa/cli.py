@@ -87,7 +87,8 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run a model and record counts.csv and run.json",
                        description="Run a model, writing counts.csv (a row per sample) and run.json in --out.")
     r.add_argument("model", metavar="MODEL")
-    r.add_argument("--time", type=_positive(float), default=100.0, help="simulated seconds to run (default 100)")
+    r.add_argument("--time", type=_positive(float), default=None,
+                   help="simulated seconds to run (default 100; on a lattice, steps: default 200)")
     r.add_argument("--seed", type=_limited("seed"), default=None, help="random seed (default: the model's)")
     r.add_argument("--dt", type=_limited("dt"), default=None,
                    help="time step in s, e.g. 1/60, at most 1 and at most --time (default: the model's)")
@@ -205,6 +206,8 @@ def cmd_run(args) -> int:
         if ffmpeg_exe() is None:
             print("lqa run: mp4 needs ffmpeg, which is not installed here; use --movie FILE.gif", file=sys.stderr)
             return 2
+    if args.time is None:  # a lattice counts steps: 200 of them show Varela's automaton settle
+        args.time = 200.0 if model.world.kind == "lattice" else 100.0
     from lqa.api import run
     from lqa.overrides import OverrideError, parse_assignment
 
@@ -241,8 +244,9 @@ def cmd_run(args) -> int:
     summary = result.info
     counts = " ".join(f"{k}={v}" for k, v in summary["counts"].items())
     speed = summary["t_end"] / max(summary["wall_seconds"], 1e-9)
-    line = (f"{args.model}: {summary['status']} t={summary['t_end']:g} s in {summary['wall_seconds']:.2f} s "
-            f"({speed:.0f}x real time), {counts} -> {out}")
+    unit = "steps" if model.world.kind == "lattice" else "s"
+    line = (f"{args.model}: {summary['status']} t={summary['t_end']:g} {unit} in {summary['wall_seconds']:.2f} s "
+            + (f"({speed:.0f} steps/s), " if unit == "steps" else f"({speed:.0f}x real time), ") + f"{counts} -> {out}")
     if not args.quiet or summary["status"] != "completed":
         print(line)
     if summary["error"]:

@@ -134,6 +134,8 @@ class ParticleType:
     color: str | None = None
     passes: tuple[str, ...] = ()  # types this one moves through without colliding (a permeable membrane)
     angle: AngleSpec | None = None  # angle stiffness between each two bonds of a body of this type
+    moves: str = "holes"  # lattice only: "holes" (pulled into holes), "step" (also steps itself), "fixed"
+    displaces: tuple[str, ...] = ()  # lattice only: types a stepping body of this type pushes aside
     span: Span = NO_SPAN
     spans: dict = field(default_factory=dict, compare=False, hash=False)
 
@@ -229,6 +231,39 @@ def arena_region(world: "World") -> Region:
 
 
 # ---- Reaction rules R --------------------------------------------------
+@dataclass(frozen=True)
+class Neighbourhood:
+    """Cells around a cell on a lattice: ``moore R`` (|dx|, |dy| <= R), ``vonneumann R``
+    (|dx| + |dy| <= R) or ``anywhere``. ``offsets`` are (row, column) steps, rows down.
+
+    >>> len(Neighbourhood("moore").offsets()), len(Neighbourhood("vonneumann", 2).offsets())
+    (8, 12)
+    >>> Neighbourhood("vonneumann").offsets()
+    ((0, -1), (-1, 0), (0, 1), (1, 0))
+    """
+
+    kind: str = "moore"
+    radius: int = 1
+    span: Span = field(default=NO_SPAN, compare=False)
+
+    def offsets(self) -> tuple[tuple[int, int], ...]:
+        """Every (dr, dc) != (0, 0) inside, nearest first (orthogonal before diagonal)."""
+        if self.kind == "anywhere":
+            return ()
+        r = self.radius
+        cells = [(dr, dc) for dr in range(-r, r + 1) for dc in range(-r, r + 1) if (dr, dc) != (0, 0)]
+        if self.kind == "vonneumann":
+            cells = [(dr, dc) for dr, dc in cells if abs(dr) + abs(dc) <= r]
+        # The reference's order: W, N, E, S, then the diagonals, then further out.
+        first = [(0, -1), (-1, 0), (0, 1), (1, 0), (1, -1), (-1, -1), (-1, 1), (1, 1)]
+        rank = {c: i for i, c in enumerate(first)}
+        return tuple(sorted(cells, key=lambda c: (max(abs(c[0]), abs(c[1])), abs(c[0]) + abs(c[1]),
+                                                   rank.get(c, 99), c)))
+
+    def __str__(self) -> str:
+        return self.kind if self.kind == "anywhere" or self.radius == 1 else f"{self.kind} {self.radius}"
+
+
 @dataclass(frozen=True)
 class Linear:
     """An exponent ``const + sum(coef * var)``, such as ``n + 1``.
@@ -334,6 +369,13 @@ class Rule:
     open: bool = False  # marked 'open': the model says this rule may create or destroy mass
     region: Region | None = None  # 'in REGION': a source creates there; a spontaneous rule fires only there
     open_span: Span | None = None
+    # Lattice options (world lattice): where partners are found, where new products go,
+    # and which broken chain ends join up again after this rule fires.
+    near: Neighbourhood | None = None  # 'in moore'
+    put: tuple[Neighbourhood, ...] = ()  # 'put in moore, vonneumann 2, anywhere'
+    rebond: Neighbourhood | None = None  # 'rebond moore'
+    rebond_pairs: Neighbourhood | None = None  # 'rebond moore pairs vonneumann'
+    option_spans: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property
     def display_name(self) -> str:
@@ -400,6 +442,12 @@ class Rule:
             s += f" where {g.subject} {g.op} {g.value:g}"
         if self.open:
             s += " open"
+        if self.near is not None:
+            s += f" in {self.near}"
+        if self.put:
+            s += " put in " + ", ".join(map(str, self.put))
+        if self.rebond is not None:
+            s += f" rebond {self.rebond}" + (f" pairs {self.rebond_pairs}" if self.rebond_pairs else "")
         return s
 
 

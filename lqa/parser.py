@@ -26,7 +26,8 @@ from lark import Tree
 
 from lqa.geometry import Obstacle
 from lqa.limits import INT_MAX, NUMBER_MAX
-from lqa.model import (AngleSpec, BondSpec, Event, Guard, Linear, Model, Param, ParticleType, Placement, Region, Rule,
+from lqa.model import (AngleSpec, BondSpec, Event, Guard, Linear, Model, Neighbourhood, Param, ParticleType, Placement,
+                       Region, Rule,
                        Shape, Term, World)
 from lqa.source import LqaError, ModelErrors, Source, Span
 
@@ -203,7 +204,8 @@ class _Build(Transformer):
     # ---- world
     @v_args(meta=True)
     def world(self, meta, items):
-        return ("world", [i for i in items if i is not None], _span(meta))
+        kind, *rest = items  # 'world lattice { ... }': the engine; None for plain 'world { ... }'
+        return ("world", [i for i in rest if i is not None], _span(meta), kind)
 
     def _item(key):
         @v_args(meta=True)
@@ -244,6 +246,8 @@ class _Build(Transformer):
     angle_formed = _item("angle_formed")
     angle_rest = _item("angle_rest")
     angle_min = _item("angle_min")
+    moves = _item("moves")
+    displaces = _item("displaces")
 
     @v_args(meta=True)
     def type_brownian_off(self, meta, items):
@@ -437,12 +441,31 @@ class _Build(Transformer):
     def guard(self, items):
         return ("guard", tuple(items))
 
+    # ---- lattice options of a rule
+    @v_args(meta=True)
+    def neighbourhood(self, meta, items):
+        name, radius = items
+        return Neighbourhood(str(name), int(radius) if radius is not None else 1, span=_span(meta))
+
+    @v_args(meta=True)
+    def near(self, meta, items):
+        return ("near", items[0], _span(meta))
+
+    @v_args(meta=True)
+    def put(self, meta, items):
+        return ("put", tuple(items), _span(meta))
+
+    @v_args(meta=True)
+    def rebond(self, meta, items):
+        return ("rebond", (items[0], items[1]), _span(meta))
+
     @v_args(meta=True)
     def rule(self, meta, items):
         name, reactants, _arrow, products, *options = items
         rate = rate_span = None
         guards: tuple[Guard, ...] = ()
         extra: dict = {}
+        option_spans: dict = {}
         for opt in options:
             if opt[0] == "rate":
                 if rate is not None:
@@ -454,11 +477,17 @@ class _Build(Transformer):
                 extra["region"] = opt[1]
             elif opt[0] == "open":
                 extra.update(open=True, open_span=opt[1])
-            else:
+            elif opt[0] == "guard":
                 guards += opt[1]
+            else:  # lattice options: 'in moore', 'put in ...', 'rebond ...'
+                _once(opt[0], opt[2], option_spans, self.errors, "rule")
+                if opt[0] == "rebond":
+                    extra["rebond"], extra["rebond_pairs"] = opt[1]
+                else:
+                    extra[opt[0]] = opt[1]
         return ("rule", Rule(name=str(name) if name is not None else "", reactants=reactants or (),
                              products=products or (), rate=rate, guards=guards, span=_span(meta),
-                             rate_span=rate_span, **extra))
+                             rate_span=rate_span, option_spans=option_spans, **extra))
 
     def start(self, items):
         return [i for i in items if i is not None]
@@ -528,6 +557,9 @@ def _assemble(source: Source, statements: list, errors: list[LqaError], params: 
                 errors.append(LqaError("a model has one world block; merge this one into the first", st[2]))
             seen_world = st[2]
             world = _build_world(st[1], errors)
+            if st[3] is not None:  # 'world lattice { ... }'
+                spans = dict(world.spans, kind=_span(st[3]))
+                world = replace(world, kind=str(st[3]), spans=spans)
         elif kind == "type":
             types.append(_build_type(st, errors))
         elif kind == "place":
@@ -587,6 +619,11 @@ def _build_type(st: tuple, errors: list[LqaError]) -> ParticleType:
         elif key == "passes":
             values["passes"] = tuple(str(a) for a in args)
             spans["passes_names"] = tuple(Span(a.line, a.column, a.end_line, a.end_column) for a in args)
+        elif key == "displaces":
+            values["displaces"] = tuple(str(a) for a in args)
+            spans["displaces_names"] = tuple(Span(a.line, a.column, a.end_line, a.end_column) for a in args)
+        elif key == "moves":
+            values["moves"] = str(args[0])
         elif key == "bond_spring":
             values["bond"] = BondSpec("spring", frequency=args[0][0], damping_ratio=args[1][0])
         elif key == "bond_pin":

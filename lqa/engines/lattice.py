@@ -1,0 +1,926 @@
+"""Varela's tessellation automaton from the model's own rules: the lattice engine (``world lattice``).
+
+The world is a W x H grid with walls. A cell holds at most one body or is a
+*hole*. Time is discrete: one step is 1 time unit, and each step runs four
+phases in this order (the order of Varela's automaton and of the reference
+program ``VarelaCA/ca.py``):
+
+1. **Holes pull.** Every hole picks one of its 4 orthogonal neighbours at
+   random. A free body of a type that moves (``moves holes`` or ``moves step``)
+   is pulled into the hole. A bonded body, or one of a ``moves fixed`` type,
+   stays; if its type ``passes`` the type of the body directly behind it (two
+   cells from the hole, in the same direction), that body is pulled through it.
+2. **Steppers step.** Every free body of a ``moves step`` type takes one random
+   orthogonal step: into a hole, or into a body of a type it ``displaces``,
+   which goes to a hole among its 8 neighbours, else through a neighbouring
+   permeable (``passes``) bonded body into the hole behind it, else swaps
+   places with the stepper.
+3. **Contact rules** (``K + 2S -> K + L``), in the order written: each hub (the
+   first reactant) finds its partners among the free bodies of its
+   neighbourhood (``in moore`` by default, ``in vonneumann 2`` is Varela's
+   production neighbourhood); two or more partners must form a group of
+   orthogonal neighbours. At most one firing per hub, rule and step.
+4. **Spontaneous rules** (``L -> 2S @ k``): each body fires with probability
+   ``p = 1 - exp(-k)`` per step (the chance that an Exp(k) waiting time ends
+   within one step; Varela's 0.01 per step is ``k = -ln 0.99 = 0.0100503``).
+
+Bodies made by a rule beyond those converted in place go to a hole chosen by
+``put in moore, vonneumann 2, anywhere`` (the first neighbourhood with a hole
+wins; default ``moore, anywhere``). A rule with ``rebond moore`` joins the
+chain ends around each bonded body it removes, as Varela's rebonding does.
+
+**Bonds** (``L^n + L -> L^(n+1) where ring >= 4, angle >= 90``) join Moore
+neighbours (``in moore``, the default, or ``in vonneumann``). A bond forms when
+a body arrives in a cell (moved, or made by a rule), the lattice's moment at
+which a contact begins: it bonds to neighbouring chain ends first, else to free
+neighbours, up to its valence, under the ring and angle guards of
+:mod:`lqa.bonds`. Bonded bodies never move.
+
+**Update order.** The reference visits each phase's actors one by one in row
+order. Here phase 1 is one vectorised batch: every hole chooses on the state at
+the start of the phase; when two holes pull the same body the first in row
+order wins (as in the reference, where the second then finds a hole); the
+bonds of the moved bodies are then made in row order. The one difference: in
+the reference a hole can pull a body out of a hole filled earlier in the same
+sweep, and a bond made by an earlier arrival can freeze a link a later hole
+would pull; here neither happens within one sweep. Phases 2 to 4 run actor by
+actor in row order as the reference does, over actor lists found with numpy.
+docs/lattice.md shows the statistics agree with the reference's.
+
+>>> from lqa import load_text
+>>> m = load_text('''world lattice { size 4 x 4; seed 3 }
+... type A { mass 1 }
+... type B { mass 1 }
+... place 5 A random
+... A -> B @ 1
+... ''')
+>>> sim = LatticeEngine(m)
+>>> sim.run_until(10)
+>>> sim.t, sim.time_unit, sum(sim.counts()[n] for n in "AB")
+(10.0, 'steps', 5)
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lqa import bonds as bondlib
+from lqa.compile import BondPlan, ContactPlan, SpontaneousPlan, Transform, compile_rules
+from lqa.engines.base import Engine, Invariants
+from lqa.frame import Frame
+from lqa.model import Model, Neighbourhood
+from lqa.observe import rings_and_enclosed
+from lqa.source import LqaError
+
+# The 8 Moore directions as (row, column) steps, rows down, in the reference's order
+# W, N, E, S, SW, NW, NE, SE; a cell's bonds are a bit mask over these.
+MOORE = ((0, -1), (-1, 0), (0, 1), (1, 0), (1, -1), (-1, -1), (-1, 1), (1, 1))
+ORTHOGONAL = MOORE[:4]
+DIRECTION = {d: j for j, d in enumerate(MOORE)}
+OPPOSITE = (2, 3, 0, 1, 6, 7, 4, 5)
+HALF = (2, 3, 4, 7)  # E, S, SW, SE: each bond is listed once, from the end that sees the other here
+POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.int8)
+DEFAULT_NEAR = Neighbourhood("moore", 1)
+DEFAULT_PUT = (Neighbourhood("moore", 1), Neighbourhood("anywhere"))
+
+UPDATE_ORDER = ("holes: one batch on the state at the start of the phase, first hole in row order wins a "
+                "contested body, bonds of the moved bodies in row order; steppers, contact hubs and "
+                "spontaneous bodies: one by one in row order")
+
+
+def probability(rate: float) -> float:
+    """The chance per step that a rule of rate ``k`` fires: ``1 - exp(-k)`` (one step is 1 time unit).
+
+    >>> round(probability(-math.log(0.99)), 12)
+    0.01
+    """
+    return -math.expm1(-rate)
+
+
+@dataclass
+class LatticeInvariants(Invariants):
+    """The shared invariants plus the lattice's own: holes, and types that track them."""
+
+    holes_start: int = 0
+    holes_end: int = 0
+    # Types whose count equalled the number of holes at every sample (Varela: L, since 2 S -> L + hole).
+    holes_equal: list = field(default_factory=list)
+    mass_drift_max: float = 0.0  # largest |mass - expected mass| seen at a sample
+
+
+class _Node:
+    """A cell seen as a node of the bond graph, so :mod:`lqa.bonds`' guards can walk it."""
+
+    __slots__ = ("engine", "i")
+
+    def __init__(self, engine: "LatticeEngine", i: int):
+        self.engine, self.i = engine, i
+
+    @property
+    def bonds(self) -> dict:
+        e = self.engine
+        return {e._node(j): None for j in e.partners(self.i)}
+
+
+class LatticeEngine(Engine):
+    """Runs a ``world lattice`` model on numpy arrays: a kind and a bond mask per cell."""
+
+    time_unit = "steps"
+
+    def __init__(self, model: Model, seed: int | None = None, dt: float | None = None, **options):
+        if dt is not None and float(dt) != 1.0:
+            raise ValueError(f"a lattice advances in whole steps (dt is 1), not dt = {dt:g}")
+        if options:
+            raise TypeError(f"the lattice engine takes no options {sorted(options)}")
+        self.model = model
+        self.seed = model.world.seed if seed is None else int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.dt, self.t, self.steps = 1.0, 0.0, 0
+        self.W, self.H = int(model.world.size[0]), int(model.world.size[1])
+        self.N = self.W * self.H
+        self.plan = compile_rules(model)
+        types = model.types
+        n = len(types)
+        self._ntypes = n
+        # Per-type lookups with one more entry at index n for holes (kind -1 is mapped there).
+        self.mass = np.array([t.mass for t in types] + [0.0])
+        self._movable = np.array([t.moves != "fixed" for t in types] + [False])
+        self._stepper = np.array([t.moves == "step" for t in types] + [False])
+        self._valence = np.array([t.valence for t in types] + [0], dtype=np.int64)
+        names = {t.name: i for i, t in enumerate(types)}
+        self._passes = np.zeros((n + 1, n + 1), dtype=bool)
+        self._displaces = np.zeros((n + 1, n + 1), dtype=bool)
+        for i, t in enumerate(types):
+            for other in t.passes:
+                self._passes[i, names[other]] = True
+            for other in t.displaces:
+                self._displaces[i, names[other]] = True
+        self._bond_plan: dict[int, BondPlan] = dict(self.plan.bond_rules)
+        self._bonding = np.array([k in self._bond_plan for k in range(n)] + [False])
+        self._bond_offsets = {k: (bp.rule.near or DEFAULT_NEAR).offsets() for k, bp in self._bond_plan.items()}
+        self._rates = {i: r.rate for i, r in enumerate(model.rules)}
+        self._tables: dict[tuple[int, int], np.ndarray] = {}
+        self._nodes: dict[int, _Node] = {}
+        rows, cols = np.divmod(np.arange(self.N), self.W)
+        self._rows, self._cols = rows, cols
+
+        self.kind = np.full(self.N, -1, dtype=np.int64)
+        self.bmask = np.zeros(self.N, dtype=np.uint8)
+        for cell, k in place_cells(model, self.rng):
+            self.kind[cell] = k
+        self.events = np.zeros(len(model.rules), dtype=np.int64)
+        self.invariants = LatticeInvariants()
+        self.invariants.mass_start = self.total_mass()
+        self._mass_expected = self.invariants.mass_start
+        self.invariants.holes_start = self.holes()
+        self._holes_equal = [t.name for t in types]
+        self._catalyst = np.array([t.name in model.catalysts for t in types], dtype=bool)
+
+    # ---- geometry -------------------------------------------------------------------------
+    def table(self, off: tuple[int, int]) -> np.ndarray:
+        """Flat index of the cell ``off`` = (dr, dc) away from each cell; -1 beyond the walls."""
+        t = self._tables.get(off)
+        if t is None:
+            rr, cc = self._rows + off[0], self._cols + off[1]
+            ok = (rr >= 0) & (rr < self.H) & (cc >= 0) & (cc < self.W)
+            t = np.where(ok, rr * self.W + cc, -1)
+            self._tables[off] = t
+        return t
+
+    def around(self, i: int, offsets) -> list[int]:
+        """The cells at ``offsets`` from cell ``i`` that lie inside the walls."""
+        r, c = divmod(i, self.W)
+        W, H = self.W, self.H
+        return [(r + dr) * W + c + dc for dr, dc in offsets if 0 <= r + dr < H and 0 <= c + dc < W]
+
+    def _step_to(self, i: int, off: tuple[int, int]) -> int:
+        r, c = divmod(i, self.W)
+        r, c = r + off[0], c + off[1]
+        return r * self.W + c if 0 <= r < self.H and 0 <= c < self.W else -1
+
+    def centre(self, i: int) -> tuple[float, float]:
+        """The world point (x right, y up, origin at the middle) of cell ``i``'s centre."""
+        r, c = divmod(i, self.W)
+        return (c - self.W / 2 + 0.5, self.H / 2 - 0.5 - r)
+
+    def _rc(self, i: int) -> tuple[int, int]:
+        return divmod(i, self.W)
+
+    # ---- bonds ----------------------------------------------------------------------------
+    def partners(self, i: int) -> list[int]:
+        """The cells bonded to cell ``i``."""
+        m = int(self.bmask[i])
+        return [self._step_to(i, MOORE[j]) for j in range(8) if m >> j & 1]
+
+    def nbonds(self, i: int) -> int:
+        return int(POPCOUNT[self.bmask[i]])
+
+    def _node(self, i: int) -> _Node:
+        node = self._nodes.get(i)
+        if node is None:
+            node = self._nodes[i] = _Node(self, i)
+        return node
+
+    def _bond(self, a: int, b: int) -> None:
+        ra, ca = divmod(a, self.W)
+        rb, cb = divmod(b, self.W)
+        j = DIRECTION[(rb - ra, cb - ca)]
+        self.bmask[a] |= np.uint8(1 << j)
+        self.bmask[b] |= np.uint8(1 << OPPOSITE[j])
+
+    def _unbond_all(self, i: int) -> list[int]:
+        """Break every bond of cell ``i``; returns the former partners."""
+        out = self.partners(i)
+        m = int(self.bmask[i])
+        for j in range(8):
+            if m >> j & 1:
+                other = self._step_to(i, MOORE[j])
+                self.bmask[other] &= np.uint8(~(1 << OPPOSITE[j]) & 0xFF)
+        self.bmask[i] = 0
+        return out
+
+    def _angle_ok(self, at: int, new: int, min_angle: float, extra: tuple[int, ...] = ()) -> bool:
+        """Would a bond at->new make at least ``min_angle`` with at's bonds (and those in ``extra``)?"""
+        if not min_angle:
+            return True
+        others = [self._rc(o) for o in (*self.partners(at), *extra)]
+        return bondlib.angle_ok(self._rc(at), self._rc(new), others, min_angle)
+
+    def _ring_ok(self, a: int, b: int, min_ring: int) -> bool:
+        if self.bmask[a] and self.bmask[b] and b in self.partners(a):
+            return False  # never a second bond between the same two bodies
+        return not bondlib.closes_small_ring(self._node(a), self._node(b), min_ring)
+
+    def _free_valence(self, i: int) -> int:
+        return int(self._valence[self.kind[i]]) - self.nbonds(i)
+
+    def arrive(self, i: int) -> None:
+        """A body has just arrived in cell ``i`` (moved or made): bond it as Varela's rule 6 does.
+
+        Neighbouring chain ends (bonded, with free valence, whose own angle guard
+        allows it) come first: two of them if a pair fits the guards at ``i``
+        (closing a ring if they belong to one chain), else one and then free
+        neighbours; with no chain end, free neighbours. Up to ``i``'s valence.
+        """
+        k = int(self.kind[i])
+        bp = self._bond_plan.get(k)
+        if bp is None or self.bmask[i]:
+            return
+        rate = self._rates[bp.index]
+        if rate is not None and self.rng.random() >= probability(rate):
+            return
+        valence = int(self._valence[k])
+        near = [q for q in self.around(i, self._bond_offsets[k]) if self.kind[q] == k]
+        ends = [q for q in near if self.bmask[q] and self._free_valence(q) > 0
+                and self._angle_ok(q, i, bp.min_angle)]
+        free = [q for q in near if not self.bmask[q]]
+        made = 0
+        if len(ends) >= 2 and valence >= 2:
+            order = self.rng.permutation(len(ends)).tolist()
+            ends = [ends[o] for o in order]
+            for x in range(len(ends)):
+                for y in range(x + 1, len(ends)):
+                    a, b = ends[x], ends[y]
+                    if not self._angle_ok(i, b, bp.min_angle, extra=(a,)):
+                        continue
+                    # a ring through i closes over the path a..b: refuse it if too small
+                    if bp.min_ring and bondlib.path_within(self._node(a), self._node(b), bp.min_ring - 3):
+                        continue
+                    self._bond(i, a)
+                    self._bond(i, b)
+                    self.events[bp.index] += 2
+                    made = 2
+                    break
+                if made:
+                    break
+            if made:
+                return
+            # Varela's quirk: two chain ends but no pair fits -> bond to free neighbours only.
+        elif len(ends) == 1:
+            self._bond(i, ends[0])
+            self.events[bp.index] += 1
+            made = 1
+        if not made:
+            if not free:
+                return
+            f = free[int(self.rng.integers(len(free)))]
+            self._bond(i, f)
+            self.events[bp.index] += 1
+            free = [q for q in free if q != f]
+            made = 1
+        while made < valence:
+            ok = [q for q in free if not self.bmask[q] and self._angle_ok(i, q, bp.min_angle)]
+            if not ok:
+                return
+            f = ok[int(self.rng.integers(len(ok)))]
+            self._bond(i, f)
+            self.events[bp.index] += 1
+            free.remove(f)
+            made += 1
+
+    def _bond_arrivals(self, cells) -> None:
+        """Bond each arrival in order; a numpy pass first drops those with no possible partner."""
+        cells = np.asarray(cells, dtype=np.int64)
+        if not cells.size or not self._bond_plan:
+            return
+        k = self.kind[cells]
+        cells = cells[(k >= 0) & self._bonding[np.where(k < 0, self._ntypes, k)]]
+        if not cells.size:
+            return
+        hope = np.zeros(cells.size, dtype=bool)
+        kc = self.kind[cells]
+        offs = set().union(*self._bond_offsets.values())
+        for off in offs:
+            nb = self.table(off)[cells]
+            ok = nb >= 0
+            nk = np.where(ok, self.kind[np.where(ok, nb, 0)], -1)
+            nbb = POPCOUNT[self.bmask[np.where(ok, nb, 0)]]
+            hope |= ok & (nk == kc) & (nbb < self._valence[np.where(nk < 0, self._ntypes, nk)])
+        for i in cells[hope].tolist():
+            self.arrive(i)
+
+    def _rebond(self, site: int, kind: int, around: Neighbourhood, pairs: Neighbourhood | None) -> None:
+        """Varela's rule 7 after a bonded body left ``site``: join the chain ends around it, then
+        the ends left over with free bodies, in as many disjoint neighbouring pairs as possible.
+
+        No randomness and no angle guard (as the reference); the ring guard and valence hold.
+        """
+        bp = self._bond_plan[kind]
+        pair_offsets = set((pairs or bp.rule.near or DEFAULT_NEAR).offsets())
+        cells = [q for q in self.around(site, around.offsets()) if self.kind[q] == kind]
+
+        def join(group: list[int]) -> set[int]:
+            cand = []
+            for x in range(len(group)):
+                for y in range(x + 1, len(group)):
+                    a, b = group[x], group[y]
+                    (ra, ca), (rb, cb) = self._rc(a), self._rc(b)
+                    if (rb - ra, cb - ca) in pair_offsets and self._ring_ok(a, b, bp.min_ring):
+                        cand.append((a, b))
+            done: set[int] = set()
+            for a, b in max_matching(cand):
+                if self._free_valence(a) > 0 and self._free_valence(b) > 0 and self._ring_ok(a, b, bp.min_ring):
+                    self._bond(a, b)
+                    self.events[bp.index] += 1
+                    done |= {a, b}
+            return done
+
+        ends = [q for q in cells if self.bmask[q] and self._free_valence(q) > 0]
+        joined = join(ends)
+        rest = [q for q in cells if (q not in joined and self._free_valence(q) > 0)]
+        join([q for q in rest if self.bmask[q]] + [q for q in rest if not self.bmask[q]])
+
+    # ---- reactions ------------------------------------------------------------------------
+    def _put_cells(self, site: int, n: int, tiers: tuple[Neighbourhood, ...]) -> list[int] | None:
+        """``n`` holes for new bodies: uniformly from the first tier with room, then the next."""
+        chosen: list[int] = []
+        looked: set[int] = set()
+        for tier in tiers:
+            if tier.kind == "anywhere":
+                holes = [int(h) for h in np.flatnonzero(self.kind < 0) if int(h) not in chosen]
+            else:
+                holes = [q for q in self.around(site, tier.offsets()) if q not in looked and self.kind[q] < 0]
+                looked |= set(holes)
+                holes = [q for q in holes if q not in chosen]
+            while holes and len(chosen) < n:
+                q = holes.pop(int(self.rng.integers(len(holes))))
+                chosen.append(q)
+            if len(chosen) == n:
+                return chosen
+        return None
+
+    def _apply(self, rule_index: int, tr: Transform, cells: list[int], site: int) -> bool:
+        """Do what a firing does to its reactant cells; False (and nothing done) if new bodies find no hole."""
+        rule = self.model.rules[rule_index]
+        tiers = rule.put or DEFAULT_PUT
+        if tr.create and not self._room(site, len(tr.create), tiers, [cells[s] for s in tr.destroy]):
+            return False
+        broken: list[tuple[int, int]] = []  # (cell, kind) of bonded bodies that left
+        for slot, new in tr.convert:
+            c = cells[slot]
+            if self.bmask[c]:
+                broken.append((c, int(self.kind[c])))
+                self._unbond_all(c)
+            self.kind[c] = new
+        for slot in tr.destroy:
+            c = cells[slot]
+            if self.bmask[c]:
+                broken.append((c, int(self.kind[c])))
+                self._unbond_all(c)
+            self.kind[c] = -1
+        if rule.rebond is not None:
+            for c, k in broken:
+                if k in self._bond_plan:
+                    self._rebond(c, k, rule.rebond, rule.rebond_pairs)
+        arrived = [cells[s] for s, _ in tr.convert]
+        if tr.create:
+            spots = self._put_cells(site, len(tr.create), tiers)
+            for c, k in zip(spots, tr.create):
+                self.kind[c] = k
+            arrived += spots
+        self.events[rule_index] += 1
+        self._bond_arrivals(arrived)
+        return True
+
+    def _room(self, site: int, n: int, tiers, destroyed: list[int]) -> bool:
+        free = set(destroyed)
+        for tier in tiers:
+            if tier.kind == "anywhere":
+                return int(np.count_nonzero(self.kind < 0)) + len(destroyed) >= n
+            free |= {q for q in self.around(site, tier.offsets()) if self.kind[q] < 0}
+        return len(free) >= n
+
+    def _group(self, hub: int, cp: ContactPlan, offsets) -> list[int] | None:
+        """The hub's partners: free bodies of the rule's kinds in its neighbourhood; two or more must
+        form a group of orthogonal neighbours. The first is drawn uniformly among the cells that can
+        start a group, each next one uniformly among the group's orthogonal neighbours."""
+        need = Counter(dict(cp.partners))
+        kinds = set(need)
+        cand = [q for q in self.around(hub, offsets) if int(self.kind[q]) in kinds and not self.bmask[q]]
+        total = sum(need.values())
+        if len(cand) < total:
+            return None
+        cset = set(cand)
+
+        def adjacent(q: int) -> list[int]:
+            return [p for p in self.around(q, ORTHOGONAL) if p in cset]
+
+        def can_start(q: int) -> bool:  # some orthogonal neighbour is still wanted once q is taken
+            kq = int(self.kind[q])
+            return any(need[int(self.kind[p])] - (int(self.kind[p]) == kq) > 0 for p in adjacent(q))
+
+        first = cand if total == 1 else [q for q in cand if can_start(q)]
+        if not first:
+            return None
+        group = [first[int(self.rng.integers(len(first)))]]
+        left = need.copy()
+        left[int(self.kind[group[0]])] -= 1
+        while len(group) < total:
+            frontier = sorted({p for q in group for p in adjacent(q) if p not in group and left[int(self.kind[p])] > 0})
+            if not frontier:
+                return None
+            p = frontier[int(self.rng.integers(len(frontier)))]
+            group.append(p)
+            left[int(self.kind[p])] -= 1
+        # Map the group onto the rule's slots by kind, in the order they were drawn.
+        slots: list[int] = []
+        pool = list(group)
+        for k in cp.transform.slots[1:]:
+            q = next(c for c in pool if int(self.kind[c]) == k)
+            pool.remove(q)
+            slots.append(q)
+        return slots
+
+    def _contact(self, cp: ContactPlan) -> None:
+        offsets = (cp.rule.near or DEFAULT_NEAR).offsets()
+        hubs = np.flatnonzero(self.kind == cp.hub)
+        if not hubs.size:
+            return
+        # numpy first: drop hubs without enough free partner bodies in reach
+        partner_kinds = np.array([k for k, _ in cp.partners])
+        have = np.zeros(hubs.size, dtype=np.int64)
+        for off in offsets:
+            nb = self.table(off)[hubs]
+            ok = nb >= 0
+            safe = np.where(ok, nb, 0)
+            have += ok & np.isin(self.kind[safe], partner_kinds) & (self.bmask[safe] == 0)
+        hubs = hubs[have >= sum(n for _, n in cp.partners)]
+        rate = self._rates[cp.index]
+        p = probability(rate) if rate is not None else 1.0
+        for h in hubs.tolist():
+            if self.kind[h] != cp.hub or (p < 1.0 and self.rng.random() >= p):
+                continue
+            group = self._group(h, cp, offsets)
+            if group is not None:
+                self._apply(cp.index, cp.transform, [h] + group, site=h)
+
+    def _spontaneous(self, sp: SpontaneousPlan) -> None:
+        cells = np.flatnonzero(self.kind == sp.kind)
+        if not cells.size:
+            return
+        fire = cells[self.rng.random(cells.size) < probability(self._rates[sp.index])]
+        for c in fire.tolist():
+            if self.kind[c] == sp.kind:
+                self._apply(sp.index, sp.transform, [c], site=c)
+
+    # ---- motion ---------------------------------------------------------------------------
+    def _kinds_of(self, cells: np.ndarray) -> np.ndarray:
+        k = self.kind[cells]
+        return np.where(k < 0, self._ntypes, k)
+
+    def _holes_pull(self) -> None:
+        """Phase 1, one numpy batch: each hole pulls a random orthogonal neighbour (or, through a
+        permeable body that cannot move, the body behind it); contested bodies go to the first hole."""
+        holes = np.flatnonzero(self.kind < 0)
+        if not holes.size:
+            return
+        d = self.rng.integers(0, 4, holes.size)
+        if not hasattr(self, "_orth"):
+            self._orth = np.stack([self.table(o) for o in ORTHOGONAL])
+            self._orth2 = np.stack([self.table((2 * o[0], 2 * o[1])) for o in ORTHOGONAL])
+        near = self._orth[d, holes]
+        far = self._orth2[d, holes]
+        inside = near >= 0
+        safe = np.where(inside, near, 0)
+        kn = np.where(inside, self._kinds_of(safe), self._ntypes)
+        free_n = self.bmask[safe] == 0
+        pull = inside & (kn < self._ntypes) & self._movable[kn] & free_n
+        stuck = inside & (kn < self._ntypes) & ~pull
+        far_in = stuck & (far >= 0)
+        safe_f = np.where(far_in, far, 0)
+        kf = np.where(far_in, self._kinds_of(safe_f), self._ntypes)
+        through = far_in & (kf < self._ntypes) & self._passes[kn, kf] & self._movable[kf] & (self.bmask[safe_f] == 0)
+        src = np.where(pull, near, np.where(through, far, -1))
+        sel = src >= 0
+        dst, src = holes[sel], src[sel]
+        if not dst.size:
+            return
+        _, first = np.unique(src, return_index=True)  # holes are in row order: the first wins
+        first.sort()
+        dst, src = dst[first], src[first]
+        self.kind[dst] = self.kind[src]
+        self.kind[src] = -1
+        self._bond_arrivals(dst)
+
+    def _steppers_step(self) -> None:
+        """Phase 2: free bodies of 'moves step' types each take one random orthogonal step, in row order."""
+        k = self.kind
+        cand = np.flatnonzero((k >= 0) & self._stepper[np.where(k < 0, self._ntypes, k)] & (self.bmask == 0))
+        if not cand.size:
+            return
+        dirs = self.rng.integers(0, 4, cand.size).tolist()
+        moved: list[int] = []
+        for i, d in zip(cand.tolist(), dirs):
+            ki = int(k[i])
+            if ki < 0 or self.bmask[i]:
+                continue
+            t = self._step_to(i, ORTHOGONAL[d])
+            if t < 0:
+                continue
+            kt = int(k[t])
+            if kt < 0:
+                k[t], k[i] = ki, -1
+            elif self._displaces[ki, kt] and not self.bmask[t] and self._movable[kt]:
+                to = self._displace_target(t, kt)
+                if to is None:  # no room: the two swap places
+                    k[t], k[i] = ki, kt
+                else:
+                    k[to], k[t], k[i] = kt, ki, -1
+            else:
+                continue
+            moved.append(t)
+        self._bond_arrivals([m for m in moved if not self.bmask[m]])
+
+    def _displace_target(self, t: int, kt: int) -> int | None:
+        """Where a body pushed out of cell ``t`` goes: a hole among its 8 neighbours, else the hole
+        behind a neighbouring body that cannot move and lets it through (``passes``)."""
+        holes = [q for q in self.around(t, MOORE) if self.kind[q] < 0]
+        if not holes:
+            for o in ORTHOGONAL:
+                u = self._step_to(t, o)
+                if u < 0:
+                    continue
+                ku = int(self.kind[u])
+                if ku < 0 or (self._movable[ku] and not self.bmask[u]) or not self._passes[ku, kt]:
+                    continue
+                beyond = self._step_to(t, (2 * o[0], 2 * o[1]))
+                if beyond >= 0 and self.kind[beyond] < 0:
+                    holes.append(beyond)
+        if not holes:
+            return None
+        return holes[int(self.rng.integers(len(holes)))]
+
+    # ---- the Engine interface -------------------------------------------------------------
+    def step(self) -> None:
+        """One step: holes pull, steppers step, contact rules, spontaneous rules."""
+        self._holes_pull()
+        self._steppers_step()
+        for cp in self.plan.contact:
+            self._contact(cp)
+        for sp in self.plan.spontaneous:
+            self._spontaneous(sp)
+        self.steps += 1
+        self.t = float(self.steps)
+
+    def fire(self, rule: str, cells: list[int]) -> bool:
+        """Fire a rule now on given reactant cells (hub first, then partners in rule order), as a step
+        would; for hand-built states and perturbations. False if its new bodies find no hole."""
+        for i, r in enumerate(self.model.rules):
+            if rule in (r.name, r.display_name):
+                plans = [p for p in (*self.plan.contact, *self.plan.spontaneous) if p.index == i]
+                if not plans:
+                    raise ValueError(f"{r.label} is a bonding rule: bonds form when bodies arrive")
+                tr = plans[0].transform
+                if len(cells) != len(tr.slots) or any(int(self.kind[c]) != k for c, k in zip(cells, tr.slots)):
+                    raise ValueError(f"{r.label} needs cells holding {[self.model.types[k].name for k in tr.slots]}")
+                return self._apply(i, tr, list(cells), site=cells[0])
+        raise ValueError(f"no rule named '{rule}'")
+
+    def set_cells(self, picture: str, legend: dict[str, str] | None = None) -> None:
+        """Replace the whole grid by a picture: one text row per grid row (top first), one
+        character per cell, '.' a hole, else a type name (or ``legend[char]``). No bonds.
+
+        >>> from lqa import load_text
+        >>> sim = LatticeEngine(load_text("world lattice { size 3 x 2 }\\ntype S\\ntype K\\n"))
+        >>> sim.set_cells("S.K\\n.SS")
+        >>> sim.counts()
+        {'S': 3, 'K': 1, 'bonds': 0}
+        """
+        rows = [line.strip() for line in picture.strip().splitlines()]
+        if len(rows) != self.H or any(len(r) != self.W for r in rows):
+            raise ValueError(f"the picture must be {self.H} rows of {self.W} cells")
+        names = {t.name: i for i, t in enumerate(self.model.types)}
+        legend = legend or {}
+        flat = "".join(rows)
+        self.kind[:] = [-1 if ch == "." else names[legend.get(ch, ch)] for ch in flat]
+        self.bmask[:] = 0
+        self._mass_expected = self.total_mass()
+
+    def bond(self, a: int, b: int) -> None:
+        """Bond two neighbouring cells directly (hand-built states; no guards)."""
+        self._bond(a, b)
+
+    def cell(self, row: int, col: int) -> int:
+        """Flat index of (row, column), rows counted from the top as the reference does."""
+        return row * self.W + col
+
+    def holes(self) -> int:
+        return int(np.count_nonzero(self.kind < 0))
+
+    def counts(self) -> dict[str, int]:
+        occ = self.kind[self.kind >= 0]
+        n = np.bincount(occ, minlength=self._ntypes)
+        out = {t.name: int(n[i]) for i, t in enumerate(self.model.types)}
+        out["bonds"] = int(POPCOUNT[self.bmask].sum()) // 2
+        return out
+
+    def frame(self) -> Frame:
+        occ = np.flatnonzero(self.kind >= 0)
+        r, c = np.divmod(occ, self.W)
+        pos = np.column_stack((c - self.W / 2 + 0.5, self.H / 2 - 0.5 - r)).astype(float)
+        index = np.full(self.N, -1, dtype=np.int64)
+        index[occ] = np.arange(occ.size)
+        pairs = []
+        for j in HALF:
+            a = np.flatnonzero(self.bmask & np.uint8(1 << j))
+            if a.size:
+                pairs.append(np.column_stack((index[a], index[self.table(MOORE[j])[a]])))
+        bonds = np.vstack(pairs) if pairs else np.zeros((0, 2), dtype=np.int64)
+        return Frame(t=self.t, positions=pos.reshape(-1, 2), angles=np.zeros(occ.size),
+                     kinds=self.kind[occ].copy(), bonds=bonds.astype(np.int64))
+
+    def total_mass(self) -> float:
+        return float(np.dot(np.bincount(self.kind[self.kind >= 0], minlength=self._ntypes), self.mass[:-1]))
+
+    def observe(self) -> dict[str, float]:
+        f = self.frame()
+        rings, enclosed = rings_and_enclosed(f.positions, f.bonds, self._catalyst[f.kinds])
+        self._check_invariants(f)
+        return {"ke": 0.0, "rings": rings, "enclosed": enclosed}
+
+    def _check_invariants(self, f: Frame) -> None:
+        inv = self.invariants
+        drift = abs(self.total_mass() - self._mass_expected)
+        inv.mass_drift_max = max(inv.mass_drift_max, drift)
+        holes = self.holes()
+        inv.holes_end = holes
+        counts = self.counts()
+        self._holes_equal = [n for n in self._holes_equal if counts[n] == holes]
+        inv.holes_equal = list(self._holes_equal)
+        problem = None
+        if drift > 1e-6 * max(1.0, abs(self._mass_expected)):
+            problem = "mass"
+        elif not self._bonds_consistent():
+            problem = "bonds"
+        if problem and inv.first_failure is None:
+            inv.first_failure, inv.first_failure_t = problem, self.t
+
+    def _bonds_consistent(self) -> bool:
+        """Every bond is held at both ends, joins two bodies of a bonding type, and no valence is exceeded."""
+        for j in range(8):
+            a = np.flatnonzero(self.bmask & np.uint8(1 << j))
+            if not a.size:
+                continue
+            b = self.table(MOORE[j])[a]
+            if (b < 0).any() or not (self.bmask[b] & np.uint8(1 << OPPOSITE[j])).all():
+                return False
+            if (self.kind[a] != self.kind[b]).any() or (self.kind[a] < 0).any():
+                return False
+        bonded = np.flatnonzero(self.bmask)
+        return bool((POPCOUNT[self.bmask[bonded]] <= self._valence[self.kind[bonded]]).all())
+
+    def meta(self) -> dict:
+        return {"grid": [self.W, self.H], "update_order": UPDATE_ORDER}
+
+    # ---- perturbations --------------------------------------------------------------------
+    def add_bodies(self, type_name: str, count: int, within: float | None = None,
+                   center: tuple[float, float] = (0.0, 0.0)) -> float:
+        """Put ``count`` new bodies into random holes (within ``within`` of ``center``); bonds form on arrival."""
+        k = self.model.type_index(type_name)
+        holes = np.flatnonzero(self.kind < 0)
+        if within is not None:
+            r, c = np.divmod(holes, self.W)
+            x, y = c - self.W / 2 + 0.5, self.H / 2 - 0.5 - r
+            holes = holes[(x - center[0]) ** 2 + (y - center[1]) ** 2 <= within ** 2]
+        if count > holes.size:
+            raise ValueError(f"no room for {count} {type_name}: {holes.size} holes there")
+        cells = np.sort(self.rng.choice(holes, size=count, replace=False)) if count else holes[:0]
+        self.kind[cells] = k
+        self._bond_arrivals(cells)
+        added = float(count * self.mass[k])
+        self._mass_expected += added
+        return added
+
+    def remove_bodies(self, type_name: str, count: int, nearest: str | None = None) -> float:
+        """Empty the cells of ``count`` bodies of a type (at random, or those nearest a type's bodies)."""
+        k = self.model.type_index(type_name)
+        cells = np.flatnonzero(self.kind == k)
+        count = min(count, cells.size)
+        if nearest is not None:
+            targets = np.flatnonzero(self.kind == self.model.type_index(nearest))
+            if targets.size and cells.size:
+                rc = np.column_stack(np.divmod(cells, self.W)).astype(float)
+                tc = np.column_stack(np.divmod(targets, self.W)).astype(float)
+                d = np.min(((rc[:, None, :] - tc[None, :, :]) ** 2).sum(axis=2), axis=1)
+                chosen = cells[np.argsort(d, kind="stable")[:count]]
+            else:
+                chosen = cells[:0]
+        else:
+            chosen = self.rng.choice(cells, size=count, replace=False) if count else cells[:0]
+        for c in chosen.tolist():
+            self._unbond_all(c)
+            self.kind[c] = -1
+        removed = float(len(chosen) * self.mass[k])
+        self._mass_expected -= removed
+        return removed
+
+    def set_value(self, name: str, value: float) -> None:
+        """``RULE.rate`` (per step rate k, p = 1 - exp(-k)) or ``TYPE.mass`` from now on."""
+        target, _, key = name.rpartition(".")
+        if key == "rate":
+            for i, r in enumerate(self.model.rules):
+                if r.name == target or r.display_name == target:
+                    if value <= 0:
+                        raise ValueError(f"a rate must be positive, not {value:g}")
+                    self._rates[i] = float(value)
+                    return
+            raise ValueError(f"no rule named '{target}'")
+        if key == "mass":
+            k = self.model.type_index(target)
+            before = self.total_mass()
+            self.mass[k] = float(value)
+            self._mass_expected += self.total_mass() - before
+            return
+        raise ValueError(f"'{name}' cannot be changed on a lattice: the values are RULE.rate and TYPE.mass")
+
+
+def max_matching(pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """The first largest set of pairs sharing no member, in the order the pairs are listed.
+
+    The reference's rebonding wants this; its own test accepted overlapping
+    pairs (a bug: it could give a body a bond too many and crash).
+
+    >>> max_matching([(1, 2), (2, 3), (3, 4)])
+    [(1, 2), (3, 4)]
+    """
+    best: list[tuple[int, int]] = []
+
+    def go(i: int, used: frozenset, chosen: list) -> None:
+        nonlocal best
+        if len(chosen) + len(pairs) - i <= len(best):
+            return
+        if i == len(pairs):
+            best = list(chosen)
+            return
+        a, b = pairs[i]
+        if a not in used and b not in used:
+            chosen.append((a, b))
+            go(i + 1, used | {a, b}, chosen)
+            chosen.pop()
+        go(i + 1, used, chosen)
+
+    go(0, frozenset(), [])
+    return best
+
+
+# ---- placing the initial bodies --------------------------------------------------------------
+class LatticePlacementError(LqaError):
+    """A placement that does not fit on the grid."""
+
+
+def cell_of(model: Model, x: float, y: float) -> int:
+    """The flat index (row-major, row 0 at the top) of the cell holding the world point (x, y).
+
+    >>> from lqa import load_text
+    >>> m = load_text("world lattice { size 10 x 10 }\\ntype K\\n")
+    >>> divmod(cell_of(m, -0.5, 0.5), 10)   # the reference's (x=4, y=4), rows counted downwards
+    (4, 4)
+    """
+    W, H = int(model.world.size[0]), int(model.world.size[1])
+    c = min(max(int(math.floor(x + W / 2)), 0), W - 1)
+    r = min(max(int(math.floor(H / 2 - y)), 0), H - 1)
+    return r * W + c
+
+
+def place_cells(model: Model, rng: np.random.Generator) -> list[tuple[int, int]]:
+    """(cell, type index) of every initial body: fixed points first, then random free cells."""
+    W, H = int(model.world.size[0]), int(model.world.size[1])
+    taken = np.zeros(W * H, dtype=bool)
+    rows, cols = np.divmod(np.arange(W * H), W)
+    xs, ys = cols - W / 2 + 0.5, H / 2 - 0.5 - rows
+    out: list[tuple[int, int]] = []
+    for p in sorted(model.placements, key=lambda p: p.at is None):
+        k = model.type_index(p.type)
+        if p.count <= 0:
+            continue
+        if p.at is not None:
+            d = (xs - p.at[0]) ** 2 + (ys - p.at[1]) ** 2
+            d[taken] = np.inf
+            first = cell_of(model, *p.at)
+            order = [first] if not taken[first] else []
+            order += [int(c) for c in np.argsort(d, kind="stable") if int(c) != first][: p.count]
+            cells = [c for c in order if not taken[c]][: p.count]
+        else:
+            free = ~taken
+            if p.within is not None:
+                free &= (xs - p.center[0]) ** 2 + (ys - p.center[1]) ** 2 <= p.within ** 2
+            pool = np.flatnonzero(free)
+            cells = np.sort(rng.choice(pool, size=min(p.count, pool.size), replace=False)).tolist()
+        if len(cells) < p.count:
+            room = int(np.count_nonzero(~taken))
+            raise LatticePlacementError(f"cannot place {p.count} {p.type} here: {len(cells)} free cells "
+                                        f"({room} in the whole {W} x {H} grid)", p.span)
+        taken[cells] = True
+        out += [(c, k) for c in cells]
+    return out
+
+
+# ---- checks that only a lattice needs ----------------------------------------------------------
+def check_lattice(model: Model) -> list[LqaError]:
+    """``lqa check`` for ``world lattice``: settings of continuous space are errors, lattice forms are checked."""
+    from lqa.check import (LIQUID_TYPE_KEYS, LIQUID_WORLD_KEYS, MOTIONS, _did_you_mean, _unknown_type,
+                           check_neighbourhood)
+
+    errs: list[LqaError] = []
+    w = model.world
+    hint = "a lattice has cells, holes and whole steps; remove it or use 'world { ... }'"
+    for key in LIQUID_WORLD_KEYS:
+        if key in w.spans:
+            errs.append(LqaError(f"'{key}' is a setting of continuous space; it has no meaning on a lattice",
+                                 w.spans[key], hint))
+    sw, sh = w.size
+    if sw != int(sw) or sh != int(sh) or sw < 1 or sh < 1:
+        errs.append(LqaError(f"a lattice's size is whole numbers of cells, at least 1 x 1, not {sw:g} x {sh:g}",
+                             w.spans.get("size") or w.spans.get("kind")))
+    if w.boundary != "walls":
+        errs.append(LqaError(f"a lattice has walls ('boundary walls'), not '{w.boundary}'", w.spans.get("boundary")))
+    names = {t.name for t in model.types}
+    for t in model.types:
+        for key in LIQUID_TYPE_KEYS:
+            if key in t.spans:
+                errs.append(LqaError(f"'{key}' is a setting of continuous space; it has no meaning on a lattice",
+                                     t.spans[key], hint))
+        if t.moves not in MOTIONS:
+            errs.append(LqaError(f"unknown motion '{t.moves}'; a type moves {', '.join(MOTIONS)}", t.spans.get("moves"),
+                                 _did_you_mean(t.moves, MOTIONS)))
+        if t.displaces and t.moves != "step":
+            errs.append(LqaError(f"type {t.name} displaces bodies only when it steps: add 'moves step'",
+                                 t.spans.get("displaces")))
+        for name, span in zip(t.displaces, t.spans.get("displaces_names", ())):
+            if name not in names:
+                errs.append(_unknown_type(model, name, span))
+    bonding = {r.products[0].type for r in model.rules if r.is_bonding}
+    for r in model.rules:
+        if r.near is not None:
+            errs += check_neighbourhood(r.near, max_radius=1 if r.is_bonding else None)
+            if r.is_spontaneous:
+                errs.append(LqaError("'in' says where a rule finds its partners; a spontaneous rule has none",
+                                     r.option_spans.get("near")))
+        for n in r.put:
+            errs += check_neighbourhood(n, allow_anywhere=True)
+        if r.put and r.is_bonding:
+            errs.append(LqaError("'put in' places new bodies; a bonding rule makes none", r.option_spans.get("put")))
+        elif r.put:
+            made = sum(t.count for t in r.products) - r.n_reactant_bodies
+            if made <= 0:
+                errs.append(LqaError(f"'put in' places new bodies, but {r.label} makes no more bodies than it uses",
+                                     r.option_spans.get("put")))
+        if r.rebond is not None:
+            errs += check_neighbourhood(r.rebond)
+            if r.rebond_pairs is not None:
+                errs += check_neighbourhood(r.rebond_pairs, max_radius=1)
+            if r.is_bonding or not any(t.type in bonding for t in r.reactants):
+                errs.append(LqaError("'rebond' joins the chain ends a rule leaves behind; this rule removes no "
+                                     "body that bonds", r.option_spans.get("rebond"),
+                                     "put it on the rule that breaks bonds, e.g. 'L -> 2S @ 0.01 rebond moore'"))
+    if not errs and sw >= 1 and sh >= 1 and sw == int(sw) and sh == int(sh):
+        try:
+            place_cells(model, np.random.default_rng(w.seed))
+        except LatticePlacementError as err:
+            errs.append(err)
+        except KeyError:
+            pass  # an unknown type: reported by the placement checks
+    return errs
