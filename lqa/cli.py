@@ -523,12 +523,12 @@ def cmd_view(args) -> int:
     except ModelErrors as err:
         print(err.render(), file=sys.stderr)
         return 1
-    from lqa.draw import Painter
+    from lqa.draw import make_painter
     from lqa.engines import make_engine
     from lqa.view import NoDisplay, view
 
     try:
-        view(make_engine(model, seed=args.seed, dt=args.dt), Painter(model, resample="box"))
+        view(make_engine(model, seed=args.seed, dt=args.dt), make_painter(model, resample="box"))
     except NoDisplay as err:
         print(f"lqa view: {err}", file=sys.stderr)
         return 1

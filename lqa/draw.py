@@ -35,6 +35,7 @@ from lqa.model import Model, ParticleType
 
 __all__ = [
     "Painter",
+    "make_painter",
     "MovieWriter",
     "save_snapshot",
     "type_colors",
@@ -306,11 +307,14 @@ class Painter:
             pts = [(cx + r * math.cos(a), cy - r * math.sin(a)) for a in (math.pi / 2, math.pi * 7 / 6, math.pi * 11 / 6)]
             d.polygon(pts, fill=fill, outline=edge)
 
+    def _time_text(self, t: float) -> str:
+        return f"t = {t:.1f} s"
+
     def _draw_strip(self, im: Image.Image, t: float, counts: Mapping[str, int]) -> None:
         d = ImageDraw.Draw(im)
         width = self.size[0]
         cy0 = self._pad + self._line_h / 2
-        time = f"t = {t:.1f} s"
+        time = self._time_text(t)
         d.text((self._pad, cy0), time, font=self.font, fill=TEXT_COLOR, anchor="lm")
         title = self._title(width * 0.62)
         if title:
@@ -430,6 +434,15 @@ class Painter:
         p = Image.new("P", (1, 1))
         p.putpalette(flat)
         return p
+
+
+def make_painter(model: Model, **options) -> Painter:
+    """The painter for a model's world: :class:`Painter` for liquid, the paper's Figure 2 style for a lattice."""
+    if getattr(model.world, "kind", "liquid") == "lattice":
+        from lqa.lattice_draw import LatticePainter
+
+        return LatticePainter(model, **options)
+    return Painter(model, **options)
 
 
 def save_snapshot(painter: Painter, frame: Frame, path: str | os.PathLike,

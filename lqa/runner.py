@@ -157,9 +157,9 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal) -> dict:
     painter = movie = None
     frame_steps = max(1, int(round(opts.frame_every / sim.dt)))
     if opts.snapshot or opts.movie:
-        from lqa.draw import MovieWriter, Painter  # drawing costs nothing unless asked for
+        from lqa.draw import MovieWriter, make_painter  # drawing costs nothing unless asked for
 
-        painter = Painter(model)
+        painter = make_painter(model)
         if opts.movie:
             movie = MovieWriter(opts.movie, painter)
     trajectory = None

@@ -377,3 +377,27 @@ def test_cli_run_plot_stats_and_snapshot_on_a_lattice(tmp_path):
     stats = lqa("stats", "r", "--json")
     assert stats.returncode == 0, stats.stderr
     assert json.loads(stats.stdout)
+
+
+# ---- pictures --------------------------------------------------------------------------------------
+def test_snapshot_draws_the_lattice_as_figure_2(tmp_path):
+    from lqa.draw import make_painter, save_snapshot
+    from lqa.lattice_draw import LatticePainter, glyphs
+
+    sim = still()
+    sim.set_cells(".....\n.LL..\n..K..\n.S...\n.....")
+    sim.bond(sim.cell(1, 1), sim.cell(1, 2))
+    painter = make_painter(sim.model, pixels=300)
+    assert isinstance(painter, LatticePainter) and glyphs(sim.model) == ["circle", "boxed", "asterisk"]
+    frame = sim.frame()
+    im = save_snapshot(painter, frame, tmp_path / "s.png")
+    pic = np.asarray(__import__("PIL.Image", fromlist=["Image"]).open(im).convert("RGB")).astype(int)
+    px = painter.world_to_pixel(frame.positions).round().astype(int)
+    k = int(np.flatnonzero(frame.kinds == 2)[0])
+    x, y = px[k]
+    assert pic[y, x, 0] > 150 and pic[y, x, 1] < 100  # the asterisk's red centre
+    a, b = px[frame.bonds[0]]
+    mid = (a + b) // 2
+    assert pic[mid[1], mid[0]].max() < 80  # the bond: a dark line between the two cell centres
+    s = int(np.flatnonzero(frame.kinds == 0)[0])
+    assert pic[px[s][1], px[s][0]].min() > 200  # a substrate is an open circle: its centre is paper
