@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 from lqa.geometry import Obstacle
 from lqa.source import Span
@@ -231,6 +232,20 @@ def arena_region(world: "World") -> Region:
 
 
 # ---- Reaction rules R --------------------------------------------------
+@lru_cache(maxsize=None)
+def _neighbourhood_offsets(kind: str, radius: int) -> tuple[tuple[int, int], ...]:
+    if kind == "anywhere":
+        return ()
+    r = radius
+    cells = [(dr, dc) for dr in range(-r, r + 1) for dc in range(-r, r + 1) if (dr, dc) != (0, 0)]
+    if kind == "vonneumann":
+        cells = [(dr, dc) for dr, dc in cells if abs(dr) + abs(dc) <= r]
+    # The reference's order: W, N, E, S, then the diagonals, then further out.
+    first = [(0, -1), (-1, 0), (0, 1), (1, 0), (1, -1), (-1, -1), (-1, 1), (1, 1)]
+    rank = {c: i for i, c in enumerate(first)}
+    return tuple(sorted(cells, key=lambda c: (max(abs(c[0]), abs(c[1])), abs(c[0]) + abs(c[1]), rank.get(c, 99), c)))
+
+
 @dataclass(frozen=True)
 class Neighbourhood:
     """Cells around a cell on a lattice: ``moore R`` (|dx|, |dy| <= R), ``vonneumann R``
@@ -248,17 +263,7 @@ class Neighbourhood:
 
     def offsets(self) -> tuple[tuple[int, int], ...]:
         """Every (dr, dc) != (0, 0) inside, nearest first (orthogonal before diagonal)."""
-        if self.kind == "anywhere":
-            return ()
-        r = self.radius
-        cells = [(dr, dc) for dr in range(-r, r + 1) for dc in range(-r, r + 1) if (dr, dc) != (0, 0)]
-        if self.kind == "vonneumann":
-            cells = [(dr, dc) for dr, dc in cells if abs(dr) + abs(dc) <= r]
-        # The reference's order: W, N, E, S, then the diagonals, then further out.
-        first = [(0, -1), (-1, 0), (0, 1), (1, 0), (1, -1), (-1, -1), (-1, 1), (1, 1)]
-        rank = {c: i for i, c in enumerate(first)}
-        return tuple(sorted(cells, key=lambda c: (max(abs(c[0]), abs(c[1])), abs(c[0]) + abs(c[1]),
-                                                   rank.get(c, 99), c)))
+        return _neighbourhood_offsets(self.kind, self.radius)
 
     def __str__(self) -> str:
         return self.kind if self.kind == "anywhere" or self.radius == 1 else f"{self.kind} {self.radius}"

@@ -163,6 +163,7 @@ class LatticeEngine(Engine):
         self._bond_offsets = {k: (bp.rule.near or DEFAULT_NEAR).offsets() for k, bp in self._bond_plan.items()}
         self._rates = {i: r.rate for i, r in enumerate(model.rules)}
         self._tables: dict[tuple[int, int], np.ndarray] = {}
+        self._touched: set[int] | None = None  # cells changed during a batched contact pass
         self._nodes: dict[int, _Node] = {}
         rows, cols = np.divmod(np.arange(self.N), self.W)
         self._rows, self._cols = rows, cols
@@ -228,12 +229,16 @@ class LatticeEngine(Engine):
         ra, ca = divmod(a, self.W)
         rb, cb = divmod(b, self.W)
         j = DIRECTION[(rb - ra, cb - ca)]
+        if self._touched is not None:
+            self._touched |= {a, b}
         self.bmask[a] |= np.uint8(1 << j)
         self.bmask[b] |= np.uint8(1 << OPPOSITE[j])
 
     def _unbond_all(self, i: int) -> list[int]:
         """Break every bond of cell ``i``; returns the former partners."""
         out = self.partners(i)
+        if self._touched is not None:
+            self._touched |= {i, *out}
         m = int(self.bmask[i])
         for j in range(8):
             if m >> j & 1:
@@ -323,9 +328,15 @@ class LatticeEngine(Engine):
 
     def _bond_arrivals(self, cells) -> None:
         """Bond each arrival in order; a numpy pass first drops those with no possible partner."""
-        cells = np.asarray(cells, dtype=np.int64)
-        if not cells.size or not self._bond_plan:
+        if not self._bond_plan:
             return
+        if len(cells) <= 4:  # a few cells: numpy's set-up costs more than it saves
+            for i in cells:
+                i = int(i)
+                if self.kind[i] >= 0 and self._bonding[self.kind[i]]:
+                    self.arrive(i)
+            return
+        cells = np.asarray(cells, dtype=np.int64)
         k = self.kind[cells]
         cells = cells[(k >= 0) & self._bonding[np.where(k < 0, self._ntypes, k)]]
         if not cells.size:
@@ -380,7 +391,12 @@ class LatticeEngine(Engine):
         looked: set[int] = set()
         for tier in tiers:
             if tier.kind == "anywhere":
-                holes = [int(h) for h in np.flatnonzero(self.kind < 0) if int(h) not in chosen]
+                pool = np.flatnonzero(self.kind < 0)
+                if chosen:
+                    pool = pool[~np.isin(pool, chosen)]
+                need = min(n - len(chosen), pool.size)
+                chosen += [int(q) for q in self.rng.choice(pool, size=need, replace=False)]
+                holes = []
             else:
                 holes = [q for q in self.around(site, tier.offsets()) if q not in looked and self.kind[q] < 0]
                 looked |= set(holes)
@@ -398,6 +414,8 @@ class LatticeEngine(Engine):
         tiers = rule.put or DEFAULT_PUT
         if tr.create and not self._room(site, len(tr.create), tiers, [cells[s] for s in tr.destroy]):
             return False
+        if self._touched is not None:
+            self._touched |= set(cells)
         broken: list[tuple[int, int]] = []  # (cell, kind) of bonded bodies that left
         for slot, new in tr.convert:
             c = cells[slot]
@@ -418,6 +436,8 @@ class LatticeEngine(Engine):
         arrived = [cells[s] for s, _ in tr.convert]
         if tr.create:
             spots = self._put_cells(site, len(tr.create), tiers)
+            if self._touched is not None:
+                self._touched |= set(spots)
             for c, k in zip(spots, tr.create):
                 self.kind[c] = k
             arrived += spots
@@ -465,37 +485,92 @@ class LatticeEngine(Engine):
             p = frontier[int(self.rng.integers(len(frontier)))]
             group.append(p)
             left[int(self.kind[p])] -= 1
-        # Map the group onto the rule's slots by kind, in the order they were drawn.
-        slots: list[int] = []
-        pool = list(group)
+        return self._to_slots(cp, group)
+
+    def _stack(self, offsets) -> tuple[np.ndarray, np.ndarray]:
+        """Neighbour tables for a tuple of offsets, stacked (M, N), and which offsets are orthogonal
+        neighbours of each other (M, M)."""
+        key = ("stack", offsets)
+        got = self._tables.get(key)
+        if got is None:
+            o = np.array(offsets, dtype=np.int64).reshape(-1, 2)
+            adj = np.abs(o[:, None, :] - o[None, :, :]).sum(axis=2) == 1
+            got = self._tables[key] = (np.stack([self.table(off) for off in offsets]), adj)
+        return got
+
+    def _contact(self, cp: ContactPlan) -> None:
+        """One pass of a contact rule over its hubs in row order.
+
+        With one or two partners the choices are made for all hubs at once with
+        numpy on the state at the start of the pass; a hub whose neighbourhood
+        an earlier firing of the pass has changed chooses again on the current
+        state. For rules whose firings only use partners up (Varela's production)
+        this is distributed exactly as the one-by-one sweep; a hub that could
+        fire only thanks to an earlier firing of the same pass waits a step.
+        """
+        offsets = (cp.rule.near or DEFAULT_NEAR).offsets()
+        hubs = np.flatnonzero(self.kind == cp.hub)
+        if not hubs.size:
+            return
+        rate = self._rates[cp.index]
+        p = probability(rate) if rate is not None else 1.0
+        need = [k for k, n in cp.partners for _ in range(n)]
+        table, adj = self._stack(offsets)
+        cells = table[:, hubs].T  # (hubs, M)
+        inside = cells >= 0
+        safe = np.where(inside, cells, 0)
+        kc = np.where(inside & (self.bmask[safe] == 0), self.kind[safe], -1)  # -1: no free body there
+        if len(need) == 1:
+            start = kc == need[0]
+            pair = None
+        elif len(need) == 2:
+            a, b = kc[:, :, None], kc[:, None, :]
+            k1, k2 = need
+            pair = adj[None] & (((a == k1) & (b == k2)) | ((a == k2) & (b == k1)))
+            start = pair.any(axis=2)
+        else:  # larger groups: one by one, after a count of the bodies in reach
+            enough = np.isin(kc, need).sum(axis=1) >= len(need)
+            for h in hubs[enough].tolist():
+                if self.kind[h] == cp.hub and (p >= 1.0 or self.rng.random() < p):
+                    group = self._group(h, cp, offsets)
+                    if group is not None:
+                        self._apply(cp.index, cp.transform, [h] + group, site=h)
+            return
+        can = np.flatnonzero(start.any(axis=1))
+        if p < 1.0:
+            can = can[self.rng.random(can.size) < p]
+        if not can.size:
+            return
+        first = np.argmax(np.where(start[can], self.rng.random((can.size, len(offsets))), -1.0), axis=1)
+        if pair is not None:
+            second = np.argmax(np.where(pair[can, first], self.rng.random((can.size, len(offsets))), -1.0), axis=1)
+        self._touched = set()
+        try:
+            for j, n in enumerate(can.tolist()):
+                h = int(hubs[n])
+                mine = cells[n][inside[n]].tolist()
+                if self._touched and (h in self._touched or not self._touched.isdisjoint(mine)):
+                    if self.kind[h] != cp.hub:
+                        continue
+                    group = self._group(h, cp, offsets)  # the state near h changed: choose again
+                    if group is None:
+                        continue
+                else:
+                    drawn = [int(cells[n, first[j]])] + ([int(cells[n, second[j]])] if pair is not None else [])
+                    group = self._to_slots(cp, drawn)
+                self._apply(cp.index, cp.transform, [h] + group, site=h)
+        finally:
+            self._touched = None
+
+    def _to_slots(self, cp: ContactPlan, drawn: list[int]) -> list[int]:
+        """Partner cells in the order drawn, placed on the rule's slots by kind."""
+        pool = list(drawn)
+        slots = []
         for k in cp.transform.slots[1:]:
             q = next(c for c in pool if int(self.kind[c]) == k)
             pool.remove(q)
             slots.append(q)
         return slots
-
-    def _contact(self, cp: ContactPlan) -> None:
-        offsets = (cp.rule.near or DEFAULT_NEAR).offsets()
-        hubs = np.flatnonzero(self.kind == cp.hub)
-        if not hubs.size:
-            return
-        # numpy first: drop hubs without enough free partner bodies in reach
-        partner_kinds = np.array([k for k, _ in cp.partners])
-        have = np.zeros(hubs.size, dtype=np.int64)
-        for off in offsets:
-            nb = self.table(off)[hubs]
-            ok = nb >= 0
-            safe = np.where(ok, nb, 0)
-            have += ok & np.isin(self.kind[safe], partner_kinds) & (self.bmask[safe] == 0)
-        hubs = hubs[have >= sum(n for _, n in cp.partners)]
-        rate = self._rates[cp.index]
-        p = probability(rate) if rate is not None else 1.0
-        for h in hubs.tolist():
-            if self.kind[h] != cp.hub or (p < 1.0 and self.rng.random() >= p):
-                continue
-            group = self._group(h, cp, offsets)
-            if group is not None:
-                self._apply(cp.index, cp.transform, [h] + group, site=h)
 
     def _spontaneous(self, sp: SpontaneousPlan) -> None:
         cells = np.flatnonzero(self.kind == sp.kind)
