@@ -401,3 +401,25 @@ def test_snapshot_draws_the_lattice_as_figure_2(tmp_path):
     assert pic[mid[1], mid[0]].max() < 80  # the bond: a dark line between the two cell centres
     s = int(np.flatnonzero(frame.kinds == 0)[0])
     assert pic[px[s][1], px[s][0]].min() > 200  # a substrate is an open circle: its centre is paper
+
+
+def test_sources_sinks_and_regions_on_a_lattice():
+    m = load_text("""
+        world lattice { size 20 x 20; seed 3 }
+        type A { mass 1; moves fixed }
+        type B { mass 1; moves fixed }
+        place 100 A random in box 10 x 10 at (-5, 0)
+        0 -> B @ 0.01 in disc 4 at (5, 0)
+        A -> 0 @ 0.05
+    """)
+    sim = make_engine(m)
+    assert (sim.frame().positions[:, 0] < 0).all()  # placed in the left half only
+    sim.run_until(40)
+    f = sim.frame()
+    b = f.positions[f.kinds == 1]
+    assert len(b) > 10 and (((b[:, 0] - 5) ** 2 + b[:, 1] ** 2) <= 16).all()  # made inside the disc only
+    assert sim.counts()["A"] < 40 and sim.events[0] == len(b)
+    sim.observe()
+    assert sim.invariants.first_failure is None  # the books follow the open rules
+    with pytest.raises(ModelErrors):
+        load_text("world lattice { size 5 x 5 }\nobstacle circle 1 at (0, 0)\n")

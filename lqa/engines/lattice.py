@@ -442,6 +442,9 @@ class LatticeEngine(Engine):
                 self.kind[c] = k
             arrived += spots
         self.events[rule_index] += 1
+        if getattr(rule, "is_open", False):  # a sink or an 'open' rule: the books follow it
+            self._mass_expected += float(self.mass[list(tr.create) + [k for _, k in tr.convert]].sum()
+                                         - self.mass[[tr.slots[s] for s, _ in tr.convert] + [tr.slots[s] for s in tr.destroy]].sum())
         self._bond_arrivals(arrived)
         return True
 
@@ -574,12 +577,35 @@ class LatticeEngine(Engine):
 
     def _spontaneous(self, sp: SpontaneousPlan) -> None:
         cells = np.flatnonzero(self.kind == sp.kind)
+        region = getattr(sp.rule, "region", None)
+        if region is not None and cells.size:  # 'A -> B @ k in REGION': only bodies whose cell centre is inside
+            r, c = np.divmod(cells, self.W)
+            cells = cells[np.asarray(region.contains(c - self.W / 2 + 0.5, self.H / 2 - 0.5 - r), dtype=bool)]
         if not cells.size:
             return
         fire = cells[self.rng.random(cells.size) < probability(self._rates[sp.index])]
         for c in fire.tolist():
             if self.kind[c] == sp.kind:
                 self._apply(sp.index, sp.transform, [c], site=c)
+
+    def _source(self, src) -> None:
+        """``0 -> A @ k [in REGION]``: Poisson(k x cells of the region) firings a step, each making its
+        bodies in random holes of the region (a cell is one unit of area); fewer if the holes run out."""
+        r, c = self._rows, self._cols
+        inside = np.asarray(src.region.contains(c - self.W / 2 + 0.5, self.H / 2 - 0.5 - r), dtype=bool)
+        n = int(self.rng.poisson(self._rates[src.index] * np.count_nonzero(inside)))
+        if not n:
+            return
+        holes = np.flatnonzero(inside & (self.kind < 0))
+        per = len(src.create)
+        n = min(n, holes.size // max(per, 1))
+        if not n:
+            return
+        cells = self.rng.choice(holes, size=n * per, replace=False)
+        self.kind[cells] = np.tile(np.array(src.create, dtype=np.int64), n)
+        self.events[src.index] += n
+        self._mass_expected += float(self.mass[self.kind[cells]].sum())
+        self._bond_arrivals(np.sort(cells))
 
     # ---- motion ---------------------------------------------------------------------------
     def _kinds_of(self, cells: np.ndarray) -> np.ndarray:
@@ -677,6 +703,8 @@ class LatticeEngine(Engine):
             self._contact(cp)
         for sp in self.plan.spontaneous:
             self._spontaneous(sp)
+        for src in getattr(self.plan, "sources", ()):
+            self._source(src)
         self.steps += 1
         self.t = float(self.steps)
 
@@ -920,7 +948,10 @@ def place_cells(model: Model, rng: np.random.Generator) -> list[tuple[int, int]]
             cells = [c for c in order if not taken[c]][: p.count]
         else:
             free = ~taken
-            if p.within is not None:
+            region = getattr(p, "region", None)
+            if region is not None:
+                free &= np.asarray(region.contains(xs, ys), dtype=bool)
+            elif p.within is not None:
                 free &= (xs - p.center[0]) ** 2 + (ys - p.center[1]) ** 2 <= p.within ** 2
             pool = np.flatnonzero(free)
             cells = np.sort(rng.choice(pool, size=min(p.count, pool.size), replace=False)).tolist()
@@ -946,6 +977,9 @@ def check_lattice(model: Model) -> list[LqaError]:
         if key in w.spans:
             errs.append(LqaError(f"'{key}' is a setting of continuous space; it has no meaning on a lattice",
                                  w.spans[key], hint))
+    for ob in getattr(model, "obstacles", ()):
+        errs.append(LqaError("obstacles are geometry of continuous space; a lattice has only its walls",
+                             ob.span, "leave cells empty or fill them with a 'moves fixed' type instead"))
     sw, sh = w.size
     if sw != int(sw) or sh != int(sh) or sw < 1 or sh < 1:
         errs.append(LqaError(f"a lattice's size is whole numbers of cells, at least 1 x 1, not {sw:g} x {sh:g}",
