@@ -74,7 +74,8 @@ def check(model: Model) -> list[LqaError]:
 
     errors: list[LqaError] = []
     if model.world.kind != "liquid":
-        return errors + _check_kind(model)
+        errors += _check_kind(model)
+        return errors + check_open(model) if model.world.kind == "lattice" else errors
     errors += _check_liquid_only(model)
     errors += _check_world(model)
     errors += _check_types(model)

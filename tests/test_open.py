@@ -142,7 +142,10 @@ def test_chain_rule_mass_error_has_no_open_hint():
     assert "mark it open" not in "\n".join(out)
 
 
-def test_an_engine_without_sources_refuses_them_at_the_rule():
+def test_an_engine_without_sources_refuses_them_at_the_rule(monkeypatch):
+    from lqa.engines.lattice import LatticeEngine
+
+    monkeypatch.setattr(LatticeEngine, "features", frozenset())  # the lattice has them: pretend it has not
     m = parse(Source("m.lqa", "type A\nfeed: 0 -> A @ 1\nA -> 0 @ 1 in disc 2\n"))
     lattice = replace(m, world=replace(m.world, kind="lattice"))
     msgs = sorted((e.span.line, e.span.column, e.message) for e in check(lattice))

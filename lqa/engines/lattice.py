@@ -129,6 +129,7 @@ class LatticeEngine(Engine):
     """Runs a ``world lattice`` model on numpy arrays: a kind and a bond mask per cell."""
 
     time_unit = "steps"
+    features = frozenset({"sources", "sinks", "open rules", "regions"})
 
     def __init__(self, model: Model, seed: int | None = None, dt: float | None = None, **options):
         if dt is not None and float(dt) != 1.0:
