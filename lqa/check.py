@@ -513,7 +513,7 @@ def _check_bond_notation(r: Rule, types: dict) -> list[LqaError]:
 WORLD_KINDS = ("liquid", "lattice")
 # Settings of continuous space and pymunk that a lattice has no use for, and the lattice's own.
 LIQUID_WORLD_KEYS = ("brownian", "damping", "gravity", "dt", "iterations", "substeps")
-LIQUID_TYPE_KEYS = ("shape", "brownian", "tether", "sensor", "bond", "friction", "elasticity")
+LIQUID_TYPE_KEYS = ("shape", "brownian", "tether", "sensor", "bond", "friction", "elasticity", "angle")
 LATTICE_TYPE_KEYS = ("moves", "displaces")
 LATTICE_RULE_OPTIONS = {"near": "in", "put": "put in", "rebond": "rebond"}
 MOTIONS = ("holes", "step", "fixed")

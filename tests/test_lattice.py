@@ -353,6 +353,9 @@ def test_check_rejects_liquid_settings_on_a_lattice_and_lattice_forms_in_liquid(
     assert _errors("world lattis { }\n") == ["1:7: unknown world kind 'lattis'; the kinds are liquid, lattice"]
     errs = _errors("world lattice { size 2 x 2 }\ntype S\nplace 5 S random\n")
     assert errs == ["3:1: cannot place 5 S here: 4 free cells (4 in the whole 2 x 2 grid)"]
+    errs = _errors("world lattice { size 4 x 4 }\ntype A { valence 1 }\ntype B { valence 1 }\nA + B -> A.B\n")
+    assert errs == ["4:1: the rule 'A + B -> A.B' names bonds (A.B), chain members or body guards; the lattice "
+                    "engine runs contact, bonding, spontaneous and source rules only"]
     errs = _errors("world lattice { size 4 x 4 }\ntype L { valence 2 }\nL^n + L -> L^(n+1) in moore 2\n")
     assert errs == ["3:23: bonds join neighbouring cells: the neighbourhood must have radius 1, not 2"]
 

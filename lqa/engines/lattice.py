@@ -1026,6 +1026,13 @@ def check_lattice(model: Model) -> list[LqaError]:
                 errs.append(LqaError("'rebond' joins the chain ends a rule leaves behind; this rule removes no "
                                      "body that bonds", r.option_spans.get("rebond"),
                                      "put it on the rule that breaks bonds, e.g. 'L -> 2S @ 0.01 rebond moore'"))
+    for r in model.rules:
+        graph = r.writes_bonds or r.is_pair_rule or any(getattr(g, "of", None) is not None for g in r.guards) or (
+            not r.is_bonding and any(t.chain is not None for t in (*r.reactants, *r.products)))
+        if graph:
+            errs.append(LqaError(f"{r.label} names bonds (A.B), chain members or body guards; the lattice engine "
+                                 "runs contact, bonding, spontaneous and source rules only", r.span,
+                                 "run this model in the liquid engine (a 'world { ... }' block)"))
     if not errs and sw >= 1 and sh >= 1 and sw == int(sw) and sh == int(sh):
         try:
             place_cells(model, np.random.default_rng(w.seed))
