@@ -822,15 +822,15 @@ class LatticeEngine(Engine):
     # ---- perturbations --------------------------------------------------------------------
     def add_bodies(self, type_name: str, count: int, within: float | None = None,
                    center: tuple[float, float] = (0.0, 0.0)) -> float:
-        """Put ``count`` new bodies into random holes (within ``within`` of ``center``); bonds form on arrival."""
+        """Put up to ``count`` new bodies into random holes (within ``within`` of ``center``), as many as
+        there are holes; bonds form on arrival. Returns the mass added."""
         k = self.model.type_index(type_name)
         holes = np.flatnonzero(self.kind < 0)
         if within is not None:
             r, c = np.divmod(holes, self.W)
             x, y = c - self.W / 2 + 0.5, self.H / 2 - 0.5 - r
             holes = holes[(x - center[0]) ** 2 + (y - center[1]) ** 2 <= within ** 2]
-        if count > holes.size:
-            raise ValueError(f"no room for {count} {type_name}: {holes.size} holes there")
+        count = min(int(count), holes.size)
         cells = np.sort(self.rng.choice(holes, size=count, replace=False)) if count else holes[:0]
         self.kind[cells] = k
         self._bond_arrivals(cells)
