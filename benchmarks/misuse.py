@@ -92,8 +92,9 @@ def lqa(args: list[str], cwd: Path, timeout: float = 60) -> tuple[str, str]:
         return f"hangs (> {timeout:g} s)", ""
     tb = " **traceback**" if "Traceback" in p.stderr else ""
     lines = [ln.strip() for ln in p.stderr.splitlines() if ln.strip()]
-    said = next((ln for ln in lines if ": " in ln and not ln.startswith(("File ", "^", "hint"))), lines[-1] if lines
-                else (p.stdout.strip().splitlines() or [""])[-1])
+    said = next((ln for ln in lines if "error: " in ln), None) or next(
+        (ln for ln in lines if ": " in ln and not ln.startswith(("File ", "^", "hint", "usage"))),
+        lines[-1] if lines else (p.stdout.strip().splitlines() or [""])[-1])
     if p.returncode < 0:
         said = f"killed by {signal.Signals(-p.returncode).name}: {lines[-1] if lines else ''}"
     return f"{p.returncode}{tb}", said.replace("|", "\\|")[:150]
