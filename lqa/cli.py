@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
 import sys
 import tempfile
@@ -551,14 +552,28 @@ def main(argv: list[str] | None = None) -> int:
                "view": cmd_view, "bench": cmd_bench, "sweep": cmd_sweep}[args.command]
     _terminate_like_ctrl_c()
     try:
-        _import_deferring_signals({"check": ("lqa.loader",), "run": ("lqa.loader", "lqa.runner", "lqa.api"),
+        _import_deferring_signals({"check": ("lqa.loader",), "run": ("lqa.loader", "lqa.runner", "lqa.overrides"),
                                    "view": ("lqa.loader",)}.get(args.command, ()))
-        return handler(args)
+        code = handler(args)
     except KeyboardInterrupt as err:
         print("interrupted", file=sys.stderr)
         return 128 + getattr(err, "signum", 2)
     except BrokenPipeError:
         return 0
+    if argv is None and args.command == "run":
+        _leave(code)
+    return code
+
+
+def _leave(code: int) -> None:
+    """End the ``lqa run`` process now that its outputs are closed: freeing a pymunk space of N bodies
+    costs chipmunk far more than linear time (70 s of cpu at 100 000 bodies), and nothing is left to do."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 def _import_deferring_signals(modules: tuple[str, ...]) -> None:

@@ -304,10 +304,39 @@ def _around(p: Placement, r: float, w: float, h: float, grid: _Grid, box: Box | 
     return pts[: p.count]
 
 
+# The placement ``lqa check`` made of the last model it checked, and the random state after it: a run
+# of that model with its own seed starts from exactly these bodies, so it need not place them again.
+_checked: tuple[Model, int, tuple[np.ndarray, np.ndarray, np.ndarray], dict] | None = None
+
+
 def capacity_problem(model: Model) -> LqaError | None:
     """The placement error a run would meet, if any (used by ``lqa check``)."""
+    global _checked
+    rng = np.random.default_rng(model.world.seed)
     try:
-        place_all(model, np.random.default_rng(model.world.seed))
+        placed = place_all(model, rng)
     except PlacementError as err:
         return err
+    _checked = (model, model.world.seed, placed, rng.bit_generator.state)
     return None
+
+
+def place_seeded(model: Model, seed: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``place_all(model, rng)`` for a fresh ``rng = default_rng(seed)``, reusing the check's placement
+    when it was made for this very model and seed (``rng`` is then left where placing would leave it).
+
+    >>> from lqa import load_text
+    >>> m = load_text("world { size 10 x 10; seed 4 }\ntype A\nplace 30 A random\n")
+    >>> rng = np.random.default_rng(4)
+    >>> a = place_seeded(m, 4, rng)
+    >>> b = place_all(m, np.random.default_rng(4))
+    >>> all(np.array_equal(x, y) for x, y in zip(a, b))
+    True
+    """
+    global _checked
+    if _checked is not None and _checked[0] is model and _checked[1] == seed:
+        _, _, placed, state = _checked
+        _checked = None  # hand it out once: the arrays are the caller's now
+        rng.bit_generator.state = state
+        return placed
+    return place_all(model, rng)

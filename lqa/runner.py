@@ -161,7 +161,9 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal) -> dict:
 
         painter = make_painter(model)
         if opts.movie:
-            movie = MovieWriter(opts.movie, painter)
+            # A 2x2 average instead of LANCZOS: it looks alike, costs a third, and its few blend
+            # levels make a GIF half the size (docs/performance.md, "Pictures").
+            movie = MovieWriter(opts.movie, Painter(model, resample="box"))
     trajectory = None
     if opts.trajectory:
         from lqa.trajectory import TrajectoryWriter  # gsd is loaded only when a trajectory is asked for

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from itertools import repeat
 
 import numpy as np
 import pymunk
@@ -30,7 +31,7 @@ from lqa.frame import Frame
 from lqa.geometry import clearance
 from lqa.limits import MAX_BODIES
 from lqa.model import Model, ParticleType
-from lqa.placement import place_all
+from lqa.placement import place_seeded
 
 ALL_CATEGORIES = 0xFFFFFFFF
 MAX_SUBSTEPS = 1024  # adaptive sub-stepping never splits a step further
@@ -160,6 +161,7 @@ class LiquidEngine(Engine):
         self._seq = 0
         self._by_body: dict[pymunk.Body, Particle] = {}
         self._by_id: dict[int, Particle] = {}  # pymunk body id -> particle
+        self._kind_by_id: dict[int, int] = {}  # pymunk body id -> kind, for building kick rows in bulk
         self._particles: dict[int, Particle] = {}  # uid -> particle, in creation order
 
         space = pymunk.Space(threaded=threads > 1)
@@ -187,6 +189,11 @@ class LiquidEngine(Engine):
         self._row_real = np.zeros(0, dtype=bool)
         self._row_kicked: np.ndarray | None = None
         self._row_ids = np.zeros(0, dtype=np.int64)
+        self._row_lookup: tuple[np.ndarray, np.ndarray] | None = None  # (argsort of ids, sorted ids)
+        self._row_scale_by_n: dict[int, np.ndarray] = {}  # sub-step count -> row kick scales
+        self._pending_rows: list[int] = []  # body ids whose kind changed in place since the rows were built
+        self._retyped: list[tuple[Particle, int]] = []  # converted in place: contacts to settle after a step
+        self._handled: set[tuple[int, int]] = set()  # collision-type pairs with lqa's contact callbacks
         self._get = batch.Buffer()
         self._set = batch.Buffer()
 
@@ -228,7 +235,7 @@ class LiquidEngine(Engine):
             self._add_circle_wall()
         self._add_obstacles()
 
-        kinds, xy, angles = place_all(model, self.rng)
+        kinds, xy, angles = place_seeded(model, self.seed, self.rng)  # once: lqa check placed them
         for k, (x, y), a in zip(kinds.tolist(), xy.tolist(), angles.tolist()):
             self._new_particle(k, (x, y), a, (0.0, 0.0))
         # Brownian start: each body begins at the stationary temperature, not at rest.
@@ -318,6 +325,7 @@ class LiquidEngine(Engine):
                 pairs.append((a + 1, n + a + 1))
             for ca, cb in pairs:
                 self.space.on_collision(ca, cb, begin=self._begin, separate=self._separate)
+                self._handled.update(((ca, cb), (cb, ca)))
 
     # ---- contact bookkeeping (called from inside pymunk's step) -------------
     def _begin(self, arbiter: pymunk.Arbiter, space, data) -> None:
@@ -389,6 +397,7 @@ class LiquidEngine(Engine):
         p.shapes = self._shapes_for(kind, body)
         self._by_body[body] = p
         self._by_id[body.id] = p
+        self._kind_by_id[body.id] = kind
         self._particles[p.uid] = p
         self.space.add(body, *p.shapes)
         self._attach_tether(p)
@@ -420,37 +429,38 @@ class LiquidEngine(Engine):
         p.version += 1
         del self._by_body[p.body]
         del self._by_id[p.body.id]
+        del self._kind_by_id[p.body.id]
         del self._particles[p.uid]
         self.count_by_kind[p.kind] -= 1
         self._rows_dirty = True
 
     def _convert(self, p: Particle, kind: int, keep_bonds: bool = False) -> None:
-        """Change a body's type in place: same body and position, new shape and mass.
+        """Change a body's type: same body and position, new shape and mass.
 
         It loses its bonds, except in rules that write bonds (``keep_bonds``), where a
-        body is an atom changing state: it keeps the bonds the rule does not break."""
+        body is an atom changing state: it keeps the bonds the rule does not break.
+        When the old and new kinds have the same geometry the shapes are retyped in
+        place (:meth:`_retype`); otherwise they are removed and new ones added, which
+        makes chipmunk scan every cached contact of the space. Either way the body
+        keeps its row in pymunk's body order, so only its kick row is patched.
+        """
         if keep_bonds:
             if p.tether is not None:
                 self.space.remove(p.tether)
                 p.tether = None
         else:
             self._detach(p)
-        self.space.remove(*p.shapes)
-        self.count_by_kind[p.kind] -= 1
-        old_kind = p.kind
-        p.kind = kind
-        p.version += 1
-        t = self.types[kind]
-        p.body.mass = t.mass
-        p.body.moment = self._moment(kind)
-        grew = t.shape.radius > self.types[old_kind].shape.radius
-        p.shapes = self._shapes_for(kind, p.body)
-        self.space.add(*p.shapes)
-        if grew:
-            self._make_room(p)
+        if self._same_geometry(p.kind, kind):
+            self._retype(p, kind)
+        else:
+            old_kind = p.kind
+            self.space.remove(*p.shapes)
+            self._set_kind(p, kind)
+            p.shapes = self._shapes_for(kind, p.body)
+            self.space.add(*p.shapes)
+            if self.types[kind].shape.radius > self.types[old_kind].shape.radius:
+                self._make_room(p)
         self._attach_tether(p)
-        self.count_by_kind[kind] += 1
-        self._rows_dirty = True
         self._schedule_spontaneous(p)
         if p.bonds:
             if self._angles is not None:
@@ -511,6 +521,83 @@ class LiquidEngine(Engine):
             q.body.position = pos + d.normalized() * (r + rq)
             self.space.reindex_shapes_for_body(q.body)
             self._clamp_inside(q.body, rq)
+
+    def _set_kind(self, p: Particle, kind: int) -> None:
+        self.count_by_kind[p.kind] -= 1
+        p.kind = kind
+        p.version += 1
+        p.body.mass = self.types[kind].mass
+        p.body.moment = self._moment(kind)
+        self.count_by_kind[kind] += 1
+        self._kind_by_id[p.body.id] = kind
+        self._pending_rows.append(p.body.id)
+
+    def _same_geometry(self, a: int, b: int) -> bool:
+        ta, tb = self.types[a], self.types[b]
+        return ta.shape == tb.shape and ta.sensor == tb.sensor
+
+    def _retype(self, p: Particle, kind: int) -> None:
+        """Convert in place: new collision types, filters, friction and mass on the same shapes.
+
+        The contact bookkeeping is made to read as if the shapes had been removed and
+        added again: the old kind's contacts end now (as ``separate`` would report),
+        and the contacts that the new kind's rules watch begin after the next step
+        (as ``begin`` would report), in :meth:`_settle_retyped`. Chipmunk keeps the
+        contacts themselves, with their warm-started impulses, so the trajectory
+        after the conversion differs from that of a removal, not its statistics.
+        """
+        for q in list(p.touching):
+            del p.touching[q]
+            q.touching.pop(p, None)
+            if self._rate_armed:
+                self._rearm(q)
+        self._disarm(p)
+        self._set_kind(p, kind)
+        t = self.types[kind]
+        body_shape = p.shapes[0]
+        body_shape.friction = t.friction
+        body_shape.elasticity = t.elasticity
+        body_shape.collision_type = kind + 1
+        body_shape.filter = self._body_filter[kind]
+        if t.sensor:
+            sensor = p.shapes[1]
+            sensor.collision_type = len(self.types) + kind + 1
+            sensor.filter = pymunk.ShapeFilter(categories=self._category(kind), mask=self._sensor_mask[kind])
+        if self._handled:
+            self._retyped.append((p, p.version))
+
+    def _settle_retyped(self) -> None:
+        """After a step: the watched contacts of bodies retyped before it, as ``begin`` would give them.
+
+        A contact that lasted through the conversion raises no ``begin`` (chipmunk
+        updates its handler silently), and one that ended in that step was reported
+        to the old kind's handler: both are read here from the body's arbiters.
+        """
+        handled = self._handled
+        by_body = self._by_body
+        for p, version in self._retyped:
+            if not p.alive or p.version != version:
+                continue
+            found: dict[Particle, int] = {}
+
+            def note(arb: pymunk.Arbiter) -> None:
+                sa, sb = arb.shapes
+                if (sa.collision_type, sb.collision_type) in handled:
+                    q = by_body.get(sb.body if sa.body is p.body else sa.body)
+                    if q is not None and q is not p:
+                        found[q] = found.get(q, 0) + 1
+
+            p.body.each_arbiter(note)
+            for q in list(p.touching):
+                if q not in found:
+                    del p.touching[q]
+                    q.touching.pop(p, None)
+            for q, n in found.items():
+                if q not in p.touching:
+                    self._candidates.append((p, q))
+                p.touching[q] = n
+                q.touching[p] = n
+        self._retyped.clear()
 
     def _free_spot(self, kind: int, site: tuple[float, float], near: float) -> tuple[float, float]:
         """A position near ``site`` where a new body of ``kind`` overlaps nothing (or the site itself)."""
@@ -1059,20 +1146,62 @@ class LiquidEngine(Engine):
     # ---- stepping -----------------------------------------------------------
     def _rebuild_rows(self, ids: np.ndarray) -> None:
         """Per-row kick scale and mass, in pymunk's body order (which changes when bodies come and go)."""
-        by_id = self._by_id
         # pymunk's batch also lists the space's static body (it holds the walls): kind -1, never kicked.
-        kinds = np.fromiter((by_id[i].kind if i in by_id else -1 for i in ids.tolist()), dtype=np.int64,
+        kinds = np.fromiter(map(self._kind_by_id.get, ids.tolist(), repeat(-1, ids.size)), dtype=np.int64,
                             count=ids.size)
         self._row_kind = kinds
         self._row_real = kinds >= 0
+        self._row_ids = ids.copy()
+        self._row_lookup = None
+        self._pending_rows.clear()
+        self._rows_dirty = False
+        self._rescale_rows()
+
+    def _rescale_rows(self) -> None:
         # (kind -1 picks the appended 0: the static body, also in a model with no types at all)
-        force = np.where(self._row_real, np.append(self._kind_force, 0.0)[kinds], 0.0)
+        force = np.where(self._row_real, np.append(self._kind_force, 0.0)[self._row_kind], 0.0)
         self._row_scale = np.repeat(force, 2)
+        self._row_scale_by_n = {}
         kicked = np.flatnonzero(self._row_scale)
         # Index only when it saves draws: the static body row alone is not worth it.
         self._row_kicked = kicked if kicked.size < 0.9 * self._row_scale.size else None
-        self._row_ids = ids.copy()
-        self._rows_dirty = False
+
+    def _patch_rows(self) -> None:
+        """Bodies converted in place keep their rows: change only those rows' kinds and scales."""
+        if self._row_lookup is None:
+            order = np.argsort(self._row_ids, kind="stable")
+            self._row_lookup = (order, self._row_ids[order])
+        order, sorted_ids = self._row_lookup
+        ids = np.array(self._pending_rows, dtype=np.int64)
+        self._pending_rows.clear()
+        rows = order[np.searchsorted(sorted_ids, ids)]
+        kinds = np.fromiter(map(self._kind_by_id.__getitem__, ids.tolist()), dtype=np.int64, count=ids.size)
+        kicked_before = self._row_scale[2 * rows] != 0
+        self._row_kind[rows] = kinds
+        force = self._kind_force[kinds]
+        self._row_scale[2 * rows] = force
+        self._row_scale[2 * rows + 1] = force
+        self._row_scale_by_n = {}
+        if not np.array_equal(kicked_before, force != 0):
+            kicked = np.flatnonzero(self._row_scale)
+            self._row_kicked = kicked if kicked.size < 0.9 * self._row_scale.size else None
+
+    def _rows_current(self) -> None:
+        if self._rows_dirty:
+            self._rebuild_rows(np.frombuffer(self._ids_buffer(), dtype=np.int64))
+        elif self._pending_rows:
+            self._patch_rows()
+
+    def _scale_for(self, n: int) -> np.ndarray:
+        """Row kick scales for a step split into n sub-steps (cached: rows change rarely)."""
+        if n == self._substeps:
+            return self._row_scale
+        scale = self._row_scale_by_n.get(n)
+        if scale is None:
+            force = self._kick_forces(self.dt / n)
+            scale = np.repeat(np.where(self._row_real, np.append(force, 0.0)[self._row_kind], 0.0), 2)
+            self._row_scale_by_n[n] = scale
+        return scale
 
     def _velocities(self) -> np.ndarray:
         buf = self._get
@@ -1080,16 +1209,19 @@ class LiquidEngine(Engine):
         batch.get_space_bodies(self.space, _VEL, buf)
         return np.frombuffer(buf.float_buf(), dtype=np.float64)
 
-    def _kick(self) -> None:
-        """Brownian kicks for all bodies at once, as one step's force: no read-back needed."""
-        if self._rows_dirty:
-            self._rebuild_rows(np.frombuffer(self._ids_buffer(), dtype=np.int64))
+    def _kick(self, n: int | None = None) -> None:
+        """Brownian kicks for all bodies at once, as one step's force: no read-back needed.
+
+        ``n`` is the number of sub-steps this step is split into (default: the model's).
+        """
+        self._rows_current()
+        scale = self._scale_for(self._substeps if n is None else n)
         if self._row_kicked is None:
-            noise = self.rng.standard_normal(self._row_scale.size)
-            noise *= self._row_scale
+            noise = self.rng.standard_normal(scale.size)
+            noise *= scale
         else:  # some bodies have no Brownian motion: draw numbers only for those that do
-            noise = np.zeros(self._row_scale.size)
-            noise[self._row_kicked] = self.rng.standard_normal(self._row_kicked.size) * self._row_scale[self._row_kicked]
+            noise = np.zeros(scale.size)
+            noise[self._row_kicked] = self.rng.standard_normal(self._row_kicked.size) * scale[self._row_kicked]
         self._set.set_float_buf(noise)
         batch.set_space_bodies(self.space, _FORCE, self._set)
 
@@ -1122,24 +1254,18 @@ class LiquidEngine(Engine):
             if n != self._substeps:
                 self.substeps_taken += n - self._substeps
         dt_sub = self.dt / n
-        scale_changed = n != self._substeps
-        if scale_changed and self.brownian:
-            saved = self._kind_force
-            self._kind_force = self._kick_forces(dt_sub)
-            self._rows_dirty = True
         for i in range(n):
             if self.brownian:
-                self._kick()
+                self._kick(n)
             if self._angles is not None:
                 self._angles.apply(self._particles.values())
             self.space.step(dt_sub)
+            if self._retyped:
+                self._settle_retyped()
             if n > 1 and self._candidates and i < n - 1:
                 # A contact that begins and ends within one step must still count.
                 self.t = (self.steps + (i + 1) / n) * self.dt
                 self._react_contacts()
-        if scale_changed and self.brownian:
-            self._kind_force = saved
-            self._rows_dirty = True
         self.steps += 1
         self.t = self.steps * self.dt
         if self._retry:
@@ -1184,6 +1310,8 @@ class LiquidEngine(Engine):
         ids, pos, vel = self.state()
         if ids.size and (self._rows_dirty or not np.array_equal(ids, self._row_ids)):
             self._rebuild_rows(ids)
+        elif self._pending_rows:
+            self._patch_rows()
         real = self._row_real
         ids, pos, vel = ids[real], pos[real], vel[real]
         mass = self._mass[self._row_kind[real]]

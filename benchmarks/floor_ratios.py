@@ -1,0 +1,118 @@
+"""lqa against its floors, as whole processes, interleaved, median of 5: the ratio table of docs/performance.md.
+
+Usage:
+    nice -n 10 python benchmarks/floor_ratios.py [--repeats 5] [--only varela,reactive-20000,...]
+        [--threads] [--movie] [--markdown]
+
+Each case runs its commands in turn (A B C A B C ...), so that all of them
+see the same load, and reports the median wall time of each (start-up, set-up,
+stepping, sampling, output and exit included), the ratio of the medians and the
+median of the per-round ratios. The load average is printed before and after.
+
+Cases (``floor_scenes.py`` writes the scenes):
+  varela           models/varela.lqa, 100 s: lqa, its same-scene floor, the plain-discs floor
+  reactive-20000   A -> B @ 0.05 and B + C -> A + C at 20 000 bodies, 5 s
+  reactive-100000  the same at 100 000 bodies, 1 s
+  varela-100000    Varela's scene at 100 000 bodies, 0.5 s (exit included)
+  threads          varela at 701 and 20 000 bodies with --threads 1 and 2 (--threads)
+  movie            varela 100 s without and with --movie (--movie)
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+
+import floor_scenes  # noqa: E402
+
+PY = sys.executable
+
+
+def wall(cmd: list[str]) -> float:
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    seconds = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({done.returncode}): {done.stderr.strip()[-800:]}")
+    return seconds
+
+
+def lqa_run(model: Path, t: float, out: Path, *extra: str) -> list[str]:
+    return [PY, "-m", "lqa", "run", str(model), "--time", f"{t:g}", "--quiet", "--out", str(out), *extra]
+
+
+def same_floor(model: Path, t: float) -> list[str]:
+    return [PY, str(HERE / "bare_pymunk.py"), str(model), "--time", f"{t:g}"]
+
+
+def plain_floor(n: int, t: float) -> list[str]:
+    return [PY, str(HERE / "floor_plain.py"), str(n), str(int(round(t * 60)))]
+
+
+def cases(tmp: Path, names: set[str]) -> list[tuple[str, dict[str, list[str]]]]:
+    out = []
+    varela = ROOT / "models" / "varela.lqa"
+    if "varela" in names:
+        out.append(("varela 701 bodies, 100 s", {"lqa": lqa_run(varela, 100, tmp / "v"),
+                                                "same-scene floor": same_floor(varela, 100),
+                                                "plain floor": plain_floor(701, 100)}))
+    for n, t in ((20000, 5), (100000, 1)):
+        if f"reactive-{n}" in names:
+            m = floor_scenes.write("reactive", n, tmp)
+            out.append((f"reactive {n} bodies, {t} s", {"lqa": lqa_run(m, t, tmp / f"r{n}"),
+                                                        "same-scene floor": same_floor(m, t)}))
+    if "varela-100000" in names:
+        m = floor_scenes.write("varela", 100000, tmp)
+        out.append(("varela 100 000 bodies, 0.5 s", {"lqa": lqa_run(m, 0.5, tmp / "v100k"),
+                                                     "same-scene floor": same_floor(m, 0.5),
+                                                     "plain floor": plain_floor(100000, 0.5)}))
+    if "threads" in names:
+        m = floor_scenes.write("varela", 20001, tmp)
+        for label, model, t in (("701", varela, 100), ("20 001", m, 5)):
+            out.append((f"varela {label} bodies, {t} s: threads", {
+                "threads 1": lqa_run(model, t, tmp / "t1"), "threads 2": lqa_run(model, t, tmp / "t2", "--threads", "2")}))
+    if "movie" in names:
+        out.append(("varela 701 bodies, 100 s: movie", {
+            "no movie": lqa_run(varela, 100, tmp / "m0"),
+            "movie": lqa_run(varela, 100, tmp / "m1", "--movie", str(tmp / "m1.gif"))}))
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--only", default="varela,reactive-20000,reactive-100000,varela-100000")
+    args = p.parse_args(argv)
+    names = set(args.only.split(","))
+    print(f"load average before: {os.getloadavg()}", flush=True)
+    with tempfile.TemporaryDirectory(prefix="lqa-floor-") as d:
+        tmp = Path(d)
+        for title, cmds in cases(tmp, names):
+            times: dict[str, list[float]] = {k: [] for k in cmds}
+            for _ in range(args.repeats):
+                for k, cmd in cmds.items():
+                    times[k].append(wall(cmd))
+            base = next(iter(cmds))
+            print(f"\n{title}  (load average now {os.getloadavg()[0]:.2f})")
+            print("| command | median s | runs (s) | first / this, median of rounds | first / this, of medians |")
+            print("|---|---:|---|---:|---:|")
+            for k, ts in times.items():
+                ratios = [a / b for a, b in zip(times[base], ts)]
+                print(f"| {k} | {statistics.median(ts):.2f} | {', '.join(f'{x:.2f}' for x in ts)} | "
+                      f"{statistics.median(ratios):.3f} | {statistics.median(times[base]) / statistics.median(ts):.3f} |",
+                      flush=True)
+    print(f"\nload average after: {os.getloadavg()}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
