@@ -5,9 +5,11 @@ Usage:
         [--threads] [--movie] [--markdown]
 
 Each case runs its commands in turn (A B C A B C ...), so that all of them
-see the same load, and reports the median wall time of each (start-up, set-up,
-stepping, sampling, output and exit included), the ratio of the medians and the
-median of the per-round ratios. The load average is printed before and after.
+see the same load, and reports for each the median cpu time (user + system of
+the whole process: start-up, set-up, stepping, sampling, output and exit) and
+the median wall time, the ratio of the medians and the median of the
+per-round ratios. On a shared machine the cpu time is the steadier of the two.
+The load average is printed before and after.
 
 Cases (``floor_scenes.py`` writes the scenes):
   varela           models/varela.lqa, 100 s: lqa, its same-scene floor, the plain-discs floor
@@ -37,13 +39,18 @@ import floor_scenes  # noqa: E402
 PY = sys.executable
 
 
-def wall(cmd: list[str]) -> float:
-    t0 = time.perf_counter()
-    done = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    seconds = time.perf_counter() - t0
-    if done.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed ({done.returncode}): {done.stderr.strip()[-800:]}")
-    return seconds
+def measure(cmd: list[str]) -> tuple[float, float]:
+    """Wall seconds and cpu seconds (user + system, the process and the children it waited for)."""
+    with tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err)
+        _, status, usage = os.wait4(proc.pid, 0)
+        seconds = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0:
+            err.seek(0)
+            raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}): {err.read().decode()[-800:]}")
+    return seconds, usage.ru_utime + usage.ru_stime
 
 
 def lqa_run(model: Path, t: float, out: Path, *extra: str) -> list[str]:
@@ -73,8 +80,7 @@ def cases(tmp: Path, names: set[str]) -> list[tuple[str, dict[str, list[str]]]]:
     if "varela-100000" in names:
         m = floor_scenes.write("varela", 100000, tmp)
         out.append(("varela 100 000 bodies, 0.5 s", {"lqa": lqa_run(m, 0.5, tmp / "v100k"),
-                                                     "same-scene floor": same_floor(m, 0.5),
-                                                     "plain floor": plain_floor(100000, 0.5)}))
+                                                     "same-scene floor": same_floor(m, 0.5)}))
     if "threads" in names:
         m = floor_scenes.write("varela", 20001, tmp)
         for label, model, t in (("701", varela, 100), ("20 001", m, 5)):
@@ -97,19 +103,24 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="lqa-floor-") as d:
         tmp = Path(d)
         for title, cmds in cases(tmp, names):
-            times: dict[str, list[float]] = {k: [] for k in cmds}
+            walls: dict[str, list[float]] = {k: [] for k in cmds}
+            cpus: dict[str, list[float]] = {k: [] for k in cmds}
             for _ in range(args.repeats):
                 for k, cmd in cmds.items():
-                    times[k].append(wall(cmd))
-            base = next(iter(cmds))
+                    w, c = measure(cmd)
+                    walls[k].append(w)
+                    cpus[k].append(c)
             print(f"\n{title}  (load average now {os.getloadavg()[0]:.2f})")
-            print("| command | median s | runs (s) | first / this, median of rounds | first / this, of medians |")
-            print("|---|---:|---|---:|---:|")
-            for k, ts in times.items():
-                ratios = [a / b for a, b in zip(times[base], ts)]
-                print(f"| {k} | {statistics.median(ts):.2f} | {', '.join(f'{x:.2f}' for x in ts)} | "
-                      f"{statistics.median(ratios):.3f} | {statistics.median(times[base]) / statistics.median(ts):.3f} |",
-                      flush=True)
+            for what, times in (("cpu", cpus), ("wall", walls)):
+                base = next(iter(cmds))
+                print(f"| command | median {what} s | runs ({what} s) | first / this, median of rounds |"
+                      " first / this, of medians |")
+                print("|---|---:|---|---:|---:|")
+                for k, ts in times.items():
+                    ratios = [a / b for a, b in zip(times[base], ts)]
+                    print(f"| {k} | {statistics.median(ts):.2f} | {', '.join(f'{x:.2f}' for x in ts)} | "
+                          f"{statistics.median(ratios):.3f} | "
+                          f"{statistics.median(times[base]) / statistics.median(ts):.3f} |", flush=True)
     print(f"\nload average after: {os.getloadavg()}")
     return 0
 

@@ -326,7 +326,7 @@ def place_seeded(model: Model, seed: int, rng: np.random.Generator) -> tuple[np.
     when it was made for this very model and seed (``rng`` is then left where placing would leave it).
 
     >>> from lqa import load_text
-    >>> m = load_text("world { size 10 x 10; seed 4 }\ntype A\nplace 30 A random\n")
+    >>> m = load_text("world { size 10 x 10; seed 4 }\\ntype A\\nplace 30 A random\\n")
     >>> rng = np.random.default_rng(4)
     >>> a = place_seeded(m, 4, rng)
     >>> b = place_all(m, np.random.default_rng(4))
