@@ -14,8 +14,13 @@ VARELA = ROOT / "models" / "varela.lqa"
 
 
 def side_for(n: int) -> float:
-    """The arena side that gives n bodies the density of the paper's 701 in 30 x 30."""
-    return 30.0 * math.sqrt(n / 701)
+    """The arena side that gives n bodies the density of the paper's 701 in 30 x 30; below 200
+    bodies one body width more, or the lattice start does not fit in so small an arena.
+
+    >>> side_for(701), round(side_for(50), 2)
+    (30.0, 9.01)
+    """
+    return 30.0 * math.sqrt(n / 701) + (1.0 if n < 200 else 0.0)
 
 
 def varela_text(n: int) -> str:

@@ -9,6 +9,7 @@ steps 1/60 and 1/10·1/n̄, where n̄ is the mean number of sub-steps the auto
 run took per step (the equally fine plain dt). CPU seconds of the process
 (not wall: the machine is shared), interleaved, median of the repeats, with
 each run's mean kinetic energy against delta²/(2 gamma m) = 32.46.
+``LQA_CODE=/path/to/checkout`` measures another version of lqa (e.g. before a change).
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, os.environ.get("LQA_CODE", str(Path(__file__).resolve().parent.parent)))
 
 from lqa.bench import temperature_model  # noqa: E402
 from lqa.engines.liquid import LiquidEngine  # noqa: E402

@@ -198,3 +198,25 @@ def test_same_scene_floor_is_lqa_without_rules(dt):
     for _ in range(30):
         sim.step()
     assert np.array_equal(bare_pymunk.positions(space), bare_pymunk.positions(sim.space))
+
+
+@pytest.mark.parametrize("kick", ["force", "velocity"])
+def test_both_kick_schemes_hold_a_free_body_at_the_thermostat(kick):
+    """Free bodies (they pass through each other): mean KE = delta²/(2 gamma m) = 2.885 at dt 0.1.
+
+    500 bodies, a sample a second for 80 s after 5 s: the standard error of the mean is about
+    1/sqrt(500 * 80 / 1.4) = 0.6 %, so 3 % is five standard errors."""
+    m = load_text("world { size 200 x 200; brownian 2; damping 0.5; dt 0.1; boundary none }\n"
+                  "type A { shape circle 0.3; mass 1; passes A }\nplace 500 A random\n")
+    sim = LiquidEngine(m, seed=2, kick=kick)
+    assert sim.meta()["kick"] == kick
+    ke = []
+    for t in range(5, 86):
+        sim.run_until(float(t))
+        ke.append(sim.observe()["ke"])
+    assert np.mean(ke) == pytest.approx(4 / (2 * np.log(2)), rel=0.03)
+
+
+def test_unknown_kick_scheme_is_refused():
+    with pytest.raises(ValueError, match="kick must be one of force, velocity"):
+        LiquidEngine(load_text("type A\nplace 1 A random\n"), kick="impulse")

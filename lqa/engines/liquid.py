@@ -98,6 +98,7 @@ def stationary_sigma(delta: float, mass: float, gamma: float) -> float:
     return delta / (mass * math.sqrt(2 * gamma)) if delta > 0 and 0 < gamma < math.inf else 0.0
 
 
+KICKS = ("force", "velocity")
 AUTO_MAX_MOVE = 1.0  # radii per sub-step when sub-stepping is switched on by "auto"
 
 
@@ -138,10 +139,16 @@ class LiquidEngine(Engine):
     features = frozenset({"sources", "sinks", "open rules", "regions"})
 
     def __init__(self, model: Model, seed: int | None = None, dt: float | None = None,
-                 iterations: int | None = None, max_move: float | str | None = None, threads: int = 1):
+                 iterations: int | None = None, max_move: float | str | None = None, threads: int = 1,
+                 kick: str | None = None):
         self.model = model
         self.threads = threads
         w = model.world
+        # "force": the OU kick as a one-step force (the solver may absorb it against a neighbour);
+        # "velocity": added to the velocities before the step (a true thermostat in a crowd).
+        self.kick = kick or getattr(w, "kick", "force")
+        if self.kick not in KICKS:
+            raise ValueError(f"kick must be one of {', '.join(KICKS)}, not {self.kick!r}")
         self.seed = w.seed if seed is None else int(seed)
         self.dt = float(w.dt if dt is None else dt)
         self.rng = np.random.default_rng(self.seed)
@@ -244,7 +251,16 @@ class LiquidEngine(Engine):
 
     # ---- set-up -------------------------------------------------------------
     def _kick_forces(self, dt: float) -> np.ndarray:
-        """Per kind, the standard deviation of the force that delivers the velocity kick in a step of dt."""
+        """Per kind, the standard deviation of the force that delivers the velocity kick in a step of dt.
+
+        With ``kick velocity`` it is instead the velocity added before the step: pymunk then damps
+        it with the rest, ``v' = a (v + u)``, so ``u = s / a`` keeps the step the exact OU step.
+        """
+        if self.kick == "velocity":
+            a = math.exp(-self.gamma * dt) if self.gamma > 0 else 1.0
+            if a == 0:
+                return np.zeros(len(self._delta))
+            return np.array([kick_scale(d, m, self.gamma, dt) / a for d, m in zip(self._delta, self._mass)])
         return np.array([kick_scale(d, m, self.gamma, dt) * m / dt for d, m in zip(self._delta, self._mass)])
 
     def _sensor_masks(self, watched: set[tuple[int, int]]) -> dict[int, int]:
@@ -1222,6 +1238,11 @@ class LiquidEngine(Engine):
         else:  # some bodies have no Brownian motion: draw numbers only for those that do
             noise = np.zeros(scale.size)
             noise[self._row_kicked] = self.rng.standard_normal(self._row_kicked.size) * scale[self._row_kicked]
+        if self.kick == "velocity":
+            noise += self._velocities()
+            self._set.set_float_buf(noise)
+            batch.set_space_bodies(self.space, _VEL, self._set)
+            return
         self._set.set_float_buf(noise)
         batch.set_space_bodies(self.space, _FORCE, self._set)
 
@@ -1287,7 +1308,8 @@ class LiquidEngine(Engine):
         return min(t.shape.radius for t in self.types)
 
     def meta(self) -> dict:
-        return {"iterations": self.space.iterations, "max_move": self.max_move, "threads": self.threads}
+        return {"iterations": self.space.iterations, "max_move": self.max_move, "threads": self.threads,
+                "kick": self.kick}
 
     # ---- observation (at sample times only) ---------------------------------
     def counts(self) -> dict[str, int]:
