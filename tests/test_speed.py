@@ -59,6 +59,7 @@ def test_in_place_conversion_keeps_shapes_counts_mass_and_momentum():
     assert sim.events[0] > 150  # most A became B
     assert sum(sim.counts()[k] for k in "ABC") == 220
     assert sim.total_mass() == mass0
+    assert sim.total_mass() == pytest.approx(sum(p.body.mass for p in sim.particles), rel=1e-15)
     for p in sim.particles:  # the same shape objects, retyped
         assert p.shapes[0] is shapes[p.uid]
         assert p.shapes[0].collision_type == p.kind + 1

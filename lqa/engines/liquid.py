@@ -1435,7 +1435,9 @@ class LiquidEngine(Engine):
         return Frame(self.t, pos, ang, kinds, np.array(bonds, dtype=np.int64).reshape(-1, 2), ids)
 
     def total_mass(self) -> float:
-        return float(sum(p.body.mass for p in self._particles.values()))
+        """Bodies of each kind times the kind's mass: every body carries its type's mass (set where
+        it is made or converted), and a sum over kinds costs nothing per body at each sample."""
+        return math.fsum(c * m for c, m in zip(self.count_by_kind.tolist(), self._mass.tolist()))
 
     @property
     def particles(self) -> list[Particle]:
