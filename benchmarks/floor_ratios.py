@@ -75,7 +75,7 @@ def cases(tmp: Path, names: set[str]) -> list[tuple[str, dict[str, list[str]]]]:
     for n, t in ((20000, 5), (100000, 1)):
         if f"reactive-{n}" in names:
             m = floor_scenes.write("reactive", n, tmp)
-            out.append((f"reactive {n} bodies, {t} s", {"lqa": lqa_run(m, t, tmp / f"r{n}"),
+            out.append((f"reactive {n:,} bodies, {t} s".replace(",", " "), {"lqa": lqa_run(m, t, tmp / f"r{n}"),
                                                         "same-scene floor": same_floor(m, t)}))
     if "varela-100000" in names:
         m = floor_scenes.write("varela", 100000, tmp)
@@ -96,6 +96,7 @@ def cases(tmp: Path, names: set[str]) -> list[tuple[str, dict[str, list[str]]]]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--repeats-big", type=int, default=None, help="repeats for the 100 000-body cases (default --repeats)")
     p.add_argument("--only", default="varela,reactive-20000,reactive-100000,varela-100000")
     args = p.parse_args(argv)
     names = set(args.only.split(","))
@@ -105,12 +106,14 @@ def main(argv=None) -> int:
         for title, cmds in cases(tmp, names):
             walls: dict[str, list[float]] = {k: [] for k in cmds}
             cpus: dict[str, list[float]] = {k: [] for k in cmds}
-            for _ in range(args.repeats):
+            big = "100 000" in title
+            repeats = args.repeats_big if (big and args.repeats_big) else args.repeats
+            for _ in range(repeats):
                 for k, cmd in cmds.items():
                     w, c = measure(cmd)
                     walls[k].append(w)
                     cpus[k].append(c)
-            print(f"\n{title}  (load average now {os.getloadavg()[0]:.2f})")
+            print(f"\n{title}  ({len(walls[next(iter(cmds))])} rounds, load average now {os.getloadavg()[0]:.2f})")
             for what, times in (("cpu", cpus), ("wall", walls)):
                 base = next(iter(cmds))
                 print(f"| command | median {what} s | runs ({what} s) | first / this, median of rounds |"

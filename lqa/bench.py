@@ -736,12 +736,12 @@ def big_varela_text(n: int) -> str:
 
 
 def speed_pair(lqa_cmd: list[str], bare_cmd: list[str], repeats: int) -> tuple[float, float]:
-    """Best of ``repeats`` for each command, run alternately so that both see the same load."""
+    """Median of ``repeats`` for each command, run alternately so that both see the same load."""
     a, b = [], []
     for _ in range(repeats):
         a.append(_process_seconds(lqa_cmd))
         b.append(_process_seconds(bare_cmd))
-    return min(a), min(b)
+    return float(np.median(a)), float(np.median(b))
 
 
 def bench_speed(cfg: Config) -> list[Result]:
@@ -758,15 +758,14 @@ def bench_speed(cfg: Config) -> list[Result]:
             big.write_text(big_varela_text(cfg.speed_big_n))
             cases.append((cfg.speed_big_n + 1, big, cfg.speed_big_time))
         for n, path, t in cases:
-            steps = int(round(t * 60))
             lqa_cmd = [py, "-m", "lqa", "run", str(path), "--time", f"{t:g}", "--quiet", "--out",
                        str(Path(tmp) / f"run{n}")]
-            bare_cmd = [py, str(BARE), str(n), str(steps)]
+            bare_cmd = [py, str(BARE), str(path), "--time", f"{t:g}"]  # the same scene without its rules
             lqa_s, bare_s = speed_pair(lqa_cmd, bare_cmd, cfg.speed_repeats)
             ratio = lqa_s / bare_s
             out.append(Result("speed", "process_s", f"{n} bodies, {t:g} s at dt=1/60", 1 / 60, BASE_ITERATIONS, None,
                               lqa_s / t, lqa_s, bare_s, math.nan,
-                              note=f"lqa/bare = {ratio:.2f} (best of {cfg.speed_repeats}, interleaved)"))
+                              note=f"lqa/bare = {ratio:.2f} (median of {cfg.speed_repeats}, interleaved)"))
     return out
 
 
