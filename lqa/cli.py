@@ -209,10 +209,10 @@ def cmd_run(args) -> int:
             return 2
     if args.time is None:  # a lattice counts steps: 200 of them show Varela's automaton settle
         args.time = 200.0 if model.world.kind == "lattice" else 100.0
-    from lqa.api import run
-    from lqa.overrides import OverrideError, parse_assignment
-
+    # The runner itself, as lqa.api.run calls it, without lqa.api: it would import pandas (half a
+    # second of every run's start-up) only to read back the summary that the runner returns.
     from lqa.overrides import OverrideError, apply_overrides, parse_assignment
+    from lqa.runner import RunOptions, run as run_folder
 
     try:  # the model as it will run, --set applied: its errors come before any about the outputs
         checked = apply_overrides(model, dict(parse_assignment(a) for a in args.overrides))
@@ -231,18 +231,17 @@ def cmd_run(args) -> int:
         return 2
     try:
         overrides = dict(parse_assignment(a) for a in args.overrides)
-        result = run(model, time=args.time, seed=args.seed, set=overrides, out=out, every=args.every,
-                     quiet=args.quiet, dt=args.dt, snapshot=args.snapshot, movie=args.movie,
-                     trajectory=args.trajectory,
-                     frame_every=args.frame_every, max_move=args.max_move, iterations=args.iterations,
-                     threads=args.threads)
+        summary = run_folder(checked, RunOptions(
+            time=args.time, seed=args.seed, every=args.every, out=out, quiet=args.quiet,
+            overrides={k: float(v) for k, v in overrides.items()}, dt=args.dt, snapshot=args.snapshot,
+            movie=args.movie, trajectory=args.trajectory, frame_every=args.frame_every,
+            max_move=args.max_move, iterations=args.iterations, threads=args.threads))
     except OverrideError as err:
         print(f"lqa run: --set {err.name or ''}: {err}".replace("--set : ", "--set: "), file=sys.stderr)
         return 2
     except ModelErrors as err:
         print(err.render(), file=sys.stderr)
         return 1
-    summary = result.info
     counts = " ".join(f"{k}={v}" for k, v in summary["counts"].items())
     speed = summary["t_end"] / max(summary["wall_seconds"], 1e-9)
     unit = "steps" if model.world.kind == "lattice" else "s"
