@@ -13,7 +13,7 @@ The load average is printed before and after.
 
 Cases (``floor_scenes.py`` writes the scenes):
   varela           models/varela.lqa, 100 s: lqa, its same-scene floor, the plain-discs floor
-  reactive-20000   A -> B @ 0.05 and B + C -> A + C at 20 000 bodies, 5 s
+  reactive-20000   A -> B @ 0.05 and B + C -> A + C at 20 000 bodies, 2 s
   reactive-100000  the same at 100 000 bodies, 1 s
   varela-100000    Varela's scene at 100 000 bodies, 0.5 s (exit included)
   threads          varela at 701 and 20 000 bodies with --threads 1 and 2 (--threads)
@@ -72,7 +72,7 @@ def cases(tmp: Path, names: set[str]) -> list[tuple[str, dict[str, list[str]]]]:
         out.append(("varela 701 bodies, 100 s", {"lqa": lqa_run(varela, 100, tmp / "v"),
                                                 "same-scene floor": same_floor(varela, 100),
                                                 "plain floor": plain_floor(701, 100)}))
-    for n, t in ((20000, 5), (100000, 1)):
+    for n, t in ((20000, 2), (100000, 1)):
         if f"reactive-{n}" in names:
             m = floor_scenes.write("reactive", n, tmp)
             out.append((f"reactive {n:,} bodies, {t} s".replace(",", " "), {"lqa": lqa_run(m, t, tmp / f"r{n}"),
