@@ -127,7 +127,7 @@ def cmd_table(args) -> int:
     if args.kick:
         rows = [r for r in rows if r["kick"] == args.kick]
     table = summarise(rows, args.ref)
-    print("| dt | runs | closed | mean L | bonds | enclosed fraction | first closure (s) | KE of S | wall s/run |")
+    print("| dt | runs | closed | mean L | bonds | enclosed fraction | first closure (s) | ke, all bodies | wall s/run |")
     print("|---|---:|---:|---|---|---|---|---:|---:|")
     for e in table:
         cells = []
