@@ -54,7 +54,7 @@ def measure(cmd: list[str]) -> tuple[float, float]:
 
 
 def lqa_run(model: Path, t: float, out: Path, *extra: str) -> list[str]:
-    return [PY, "-m", "lqa", "run", str(model), "--time", f"{t:g}", "--quiet", "--out", str(out), *extra]
+    return [PY, "-m", "lqa", "run", str(model), "--time", f"{t:g}", "--quiet", "--out", str(out), "--force", *extra]
 
 
 def same_floor(model: Path, t: float) -> list[str]:

@@ -758,7 +758,7 @@ def bench_speed(cfg: Config) -> list[Result]:
             big.write_text(big_varela_text(cfg.speed_big_n))
             cases.append((cfg.speed_big_n + 1, big, cfg.speed_big_time))
         for n, path, t in cases:
-            lqa_cmd = [py, "-m", "lqa", "run", str(path), "--time", f"{t:g}", "--quiet", "--out",
+            lqa_cmd = [py, "-m", "lqa", "run", str(path), "--time", f"{t:g}", "--quiet", "--force", "--out",
                        str(Path(tmp) / f"run{n}")]
             bare_cmd = [py, str(BARE), str(path), "--time", f"{t:g}"]  # the same scene without its rules
             lqa_s, bare_s = speed_pair(lqa_cmd, bare_cmd, cfg.speed_repeats)
