@@ -163,7 +163,8 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal) -> dict:
         if opts.movie:
             # A 2x2 average instead of LANCZOS: it looks alike, costs a third, and its few blend
             # levels make a GIF half the size (docs/performance.md, "Pictures").
-            movie = MovieWriter(opts.movie, Painter(model, resample="box"))
+            liquid = getattr(model.world, "kind", "liquid") == "liquid"
+            movie = MovieWriter(opts.movie, make_painter(model, resample="box") if liquid else painter)
     trajectory = None
     if opts.trajectory:
         from lqa.trajectory import TrajectoryWriter  # gsd is loaded only when a trajectory is asked for
