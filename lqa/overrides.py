@@ -252,11 +252,21 @@ def apply_overrides(model: Model, overrides: dict, check_result: bool = True) ->
     return out
 
 
+def _is_default(f: dataclasses.Field, value) -> bool:
+    if f.default is not dataclasses.MISSING:
+        return value == f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return value == f.default_factory()
+    return False
+
+
 def _canonical(x):
-    """Plain data for hashing: dataclasses as dicts without source positions."""
+    """Plain data for hashing: dataclasses as dicts without source positions, and without fields at their
+    defaults, so a later version that adds a field (at its default) keeps the hashes of unchanged models."""
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         return {f.name: _canonical(getattr(x, f.name)) for f in dataclasses.fields(x)
-                if f.name not in ("span", "spans", "path", "text", "param_uses") and not f.name.endswith("_span")}
+                if f.name not in ("span", "spans", "path", "text", "param_uses") and not f.name.endswith("_span")
+                and not _is_default(f, getattr(x, f.name))}
     if isinstance(x, (tuple, list)):
         return [_canonical(i) for i in x]
     if isinstance(x, float):
@@ -274,6 +284,6 @@ def model_hash(model: Model) -> str:
     data = _canonical(model)
     # Parameters are substituted already; they matter only if an event sets one during the run.
     if not any(e.name in {p.name for p in model.params} for e in model.events):
-        data.pop("params")
+        data.pop("params", None)
     data = json.dumps(data, sort_keys=True, default=str)
     return hashlib.sha256(data.encode()).hexdigest()

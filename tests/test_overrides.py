@@ -98,3 +98,12 @@ def test_lqa_run_set_is_repeatable_and_recorded(tmp_path, capsys):
     assert "unknown name 'decy'; did you mean 'decay'?" in capsys.readouterr().err
     assert main(["run", str(p), "--time", "1", "--quiet", "--out", str(out), "--set", "S.mass=6"]) == 1
     assert "does not conserve mass" in capsys.readouterr().err
+
+
+def test_fields_at_their_defaults_do_not_enter_the_hash():
+    # so a later version of lqa that adds a field (at its default) keeps the keys of unchanged runs
+    from lqa.model import World
+    from lqa.overrides import _canonical
+
+    assert _canonical(World()) == {}
+    assert _canonical(World(brownian=3.0)) == {"brownian": "3.0"}
