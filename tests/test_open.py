@@ -50,6 +50,7 @@ def located(text: str) -> list[str]:
     ("0 -> A @ 0.1 in disc 3 at (1, -2)", "0 -> A @ 0.1 in disc 3 at (1, -2)", "source"),
     ("0 -> A @ 0.1 in box 4 x 2", "0 -> A @ 0.1 in box 4 x 2 at (0, 0)", "source"),
     ("A -> 0 @ 1 in disc 5", "A -> 0 @ 1 in disc 5 at (0, 0)", "sink"),
+    ("0 -> A @ 1 in box (-5, -5) (0, 5)", "0 -> A @ 1 in box 5 x 10 at (-2.5, 0)", "source"),
 ])
 def test_open_forms_parse(rule, text, kind):
     m = load_text(CALM + "type A\ntype B { mass 2 }\n" + rule + "\n")
