@@ -95,6 +95,12 @@ def _title(run: Run, what: str) -> str:
     return f"{what} - {tail}".replace("$", r"\$")
 
 
+def _unit(run) -> str:
+    """The run's time unit: ``s``, or ``steps`` for an engine that counts steps (run.json ``time_unit``)."""
+    unit = run.meta.get("time_unit")
+    return unit if isinstance(unit, str) and unit else "s"
+
+
 def _time_label(run: Run) -> str:
     """``time (s)``, or ``time (steps)`` for an engine that counts steps (run.json ``time_unit``)."""
     unit = run.meta.get("time_unit")
@@ -208,8 +214,9 @@ def plot_rates(run: Run, path: Path, window: float = 20.0, types: list[str] | No
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=min(3, len(names) + 1), frameon=False,
                   fontsize=9, title=note, title_fontsize=9)
     ax.set_xlabel(_time_label(run))
-    ax.set_ylabel("rate of change (per s)")
-    ax.set_title(_title(run, f"Rates of change ({window:g} s centred moving average)"))
+    unit = _unit(run)
+    ax.set_ylabel(f"rate of change (per {unit.rstrip('s') if unit == 'steps' else unit})")
+    ax.set_title(_title(run, f"Rates of change ({window:g} {unit} centred moving average)"))
     ax.grid(alpha=0.3)
     return _save(fig, path)
 
