@@ -619,22 +619,19 @@ class LiquidEngine(Engine):
         """A position near ``site`` where a new body of ``kind`` overlaps nothing (or the site itself)."""
         r = self.types[kind].shape.radius
         w, h = self.model.world.size
-        probe_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        probe = pymunk.Circle(probe_body, r)
-        probe.filter = pymunk.ShapeFilter(categories=ALL_CATEGORIES)
         start = float(self.rng.uniform(0, 2 * math.pi))
-        for ring in range(4):
-            dist = near + r * (1.05 + 0.9 * ring)
-            n = 8 + 4 * ring
-            for j in range(n):
-                a = start + 2 * math.pi * j / n
-                x, y = site[0] + dist * math.cos(a), site[1] + dist * math.sin(a)
-                if abs(x) > w / 2 - r or abs(y) > h / 2 - r or not self._arena.contains(x, y, r):
-                    continue
-                probe_body.position = (x, y)
-                probe.cache_bb()
-                if not any(not q.shape.sensor for q in self.space.shape_query(probe)):
-                    return (x, y)
+
+        def rings():  # 8, 12, 16, 20 points on rings ever further from the site
+            for ring in range(4):
+                dist = near + r * (1.05 + 0.9 * ring)
+                n = 8 + 4 * ring
+                for j in range(n):
+                    a = start + 2 * math.pi * j / n
+                    yield site[0] + dist * math.cos(a), site[1] + dist * math.sin(a)
+
+        spot = self._first_free(kind, rings())
+        if spot is not None:
+            return spot
         x, y = min(max(site[0], -w / 2 + r), w / 2 - r), min(max(site[1], -h / 2 + r), h / 2 - r)
         a = self._arena
         if a.kind == "disc" and not a.contains(x, y, r):  # pull it in along the radius
@@ -792,13 +789,17 @@ class LiquidEngine(Engine):
 
     def _random_free_spot(self, kind: int, region, tries: int = SOURCE_TRIES) -> tuple[float, float] | None:
         """A uniform random point of the region where a body of this kind overlaps no outline, or None."""
+        xs, ys = region.sample(self.rng, tries, margin=self.types[kind].shape.radius)
+        return self._first_free(kind, zip(xs.tolist(), ys.tolist()))
+
+    def _first_free(self, kind: int, points) -> tuple[float, float] | None:
+        """The first of ``points`` inside the arena where a body of this kind would overlap no outline."""
         r = self.types[kind].shape.radius
         w, h = self.model.world.size
         probe_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
         probe = pymunk.Circle(probe_body, r)
         probe.filter = pymunk.ShapeFilter(categories=ALL_CATEGORIES)
-        xs, ys = region.sample(self.rng, tries, margin=r)
-        for x, y in zip(xs.tolist(), ys.tolist()):
+        for x, y in points:
             if abs(x) > w / 2 - r or abs(y) > h / 2 - r or not self._arena.contains(x, y, r):
                 continue
             probe_body.position = (x, y)
