@@ -215,7 +215,8 @@ def cmd_run(args) -> int:
     from lqa.runner import RunOptions, run as run_folder
 
     try:  # the model as it will run, --set applied: its errors come before any about the outputs
-        checked = apply_overrides(model, dict(parse_assignment(a) for a in args.overrides))
+        overrides = dict(parse_assignment(a) for a in args.overrides)
+        checked = apply_overrides(model, overrides)
     except OverrideError as err:
         print(f"lqa run: --set {err.name or ''}: {err}".replace("--set : ", "--set: "), file=sys.stderr)
         return 2
@@ -229,19 +230,12 @@ def cmd_run(args) -> int:
     if problem:
         print(f"lqa run: {problem}", file=sys.stderr)
         return 2
-    try:
-        overrides = dict(parse_assignment(a) for a in args.overrides)
-        summary = run_folder(checked, RunOptions(
-            time=args.time, seed=args.seed, every=args.every, out=out, quiet=args.quiet,
-            overrides={k: float(v) for k, v in overrides.items()}, dt=args.dt, snapshot=args.snapshot,
-            movie=args.movie, trajectory=args.trajectory, frame_every=args.frame_every,
-            max_move=args.max_move, iterations=args.iterations, threads=args.threads))
-    except OverrideError as err:
-        print(f"lqa run: --set {err.name or ''}: {err}".replace("--set : ", "--set: "), file=sys.stderr)
-        return 2
-    except ModelErrors as err:
-        print(err.render(), file=sys.stderr)
-        return 1
+    # The overrides were applied and checked above; a run's own failures land in run.json.
+    summary = run_folder(checked, RunOptions(
+        time=args.time, seed=args.seed, every=args.every, out=out, quiet=args.quiet,
+        overrides={k: float(v) for k, v in overrides.items()}, dt=args.dt, snapshot=args.snapshot,
+        movie=args.movie, trajectory=args.trajectory, frame_every=args.frame_every,
+        max_move=args.max_move, iterations=args.iterations, threads=args.threads))
     counts = " ".join(f"{k}={v}" for k, v in summary["counts"].items())
     speed = summary["t_end"] / max(summary["wall_seconds"], 1e-9)
     unit = "steps" if model.world.kind == "lattice" else "s"
