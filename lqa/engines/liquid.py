@@ -741,6 +741,17 @@ class LiquidEngine(Engine):
 
     def _apply(self, index: int, tr: Transform, bodies: list[Particle]) -> None:
         """Carry out a reaction on its reactant bodies: keep, convert, destroy, create."""
+        self._transform(index, tr, bodies)
+        self.events[index] += 1
+
+    def _transform(self, index: int, tr: Transform, bodies: list[Particle], keep_bonds: bool = False,
+                   thermal_start: bool = True) -> list[Particle]:
+        """Destroy, convert and create as ``tr`` says, carrying the changed bodies' momentum to the
+        products and accounting an open rule's mass; returns the bodies created.
+
+        ``thermal_start``: a body made from nothing (no reactant changed) starts at the temperature
+        rather than at rest.
+        """
         changed = [bodies[s] for s in range(len(bodies)) if s not in tr.keep]
         momentum_x = momentum_y = mass = cx = cy = 0.0
         for p in changed:
@@ -762,15 +773,16 @@ class LiquidEngine(Engine):
         near = 0.0
         for s, k in tr.convert:
             p = bodies[s]
-            self._convert(p, k)
+            self._convert(p, k, keep_bonds=keep_bonds)
             p.body.velocity = v
             near = max(near, self.types[k].shape.radius)
+        created = []
         for k in tr.create:
             pos = self._free_spot(k, site, near)
             # Made from nothing (X -> 2X open): no momentum to share, so it starts at the temperature.
-            vel = v if mass else self._thermal_velocity(k)
-            self._new_particle(k, pos, float(self.rng.uniform(0, 2 * math.pi)), vel)
-        self.events[index] += 1
+            vel = v if mass or not thermal_start else self._thermal_velocity(k)
+            created.append(self._new_particle(k, pos, float(self.rng.uniform(0, 2 * math.pi)), vel))
+        return created
 
     # ---- open systems: sources, and the mass that enters and leaves -----------
     def _account(self, dm: float) -> None:
@@ -917,31 +929,7 @@ class LiquidEngine(Engine):
         for a, b in gp.breaks:
             if bodies[b] in bodies[a].bonds:
                 self._unbond(bodies[a], bodies[b])
-        changed = [bodies[s] for s in range(len(bodies)) if s not in tr.keep]
-        mass = sum(p.body.mass for p in changed)
-        px = sum(p.body.mass * p.body.velocity.x for p in changed)
-        py = sum(p.body.mass * p.body.velocity.y for p in changed)
-        if mass:
-            site = (sum(p.body.mass * p.body.position.x for p in changed) / mass,
-                    sum(p.body.mass * p.body.position.y for p in changed) / mass)
-        else:
-            site = tuple(bodies[0].body.position)
-        new_mass = sum(self.types[k].mass for _, k in tr.convert) + sum(self.types[k].mass for k in tr.create)
-        v = (px / new_mass, py / new_mass) if new_mass else (0.0, 0.0)
-        if gp.index in self._open_rules:  # an open rule: the difference enters or leaves the system
-            self._account(new_mass - mass)
-        for s in tr.destroy:
-            self._destroy(bodies[s])
-        near = 0.0
-        for s, k in tr.convert:
-            p = bodies[s]
-            self._convert(p, k, keep_bonds=gp.keep_bonds)
-            p.body.velocity = v
-            near = max(near, self.types[k].shape.radius)
-        refs = list(bodies)
-        for k in tr.create:
-            pos = self._free_spot(k, site, near)
-            refs.append(self._new_particle(k, pos, float(self.rng.uniform(0, 2 * math.pi)), v))
+        refs = list(bodies) + self._transform(gp.index, tr, bodies, keep_bonds=gp.keep_bonds, thermal_start=False)
         for a, b, kind in gp.make:
             pa, pb = refs[a], refs[b]
             if pa.alive and pb.alive and pb not in pa.bonds:
