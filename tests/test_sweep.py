@@ -95,6 +95,14 @@ def test_schema_errors_are_located_in_the_yaml(tmp_path):
     assert "exp.yaml:6:1: the lists of 'zip' are taken together and must be of one length" in out
 
 
+def test_values_may_be_written_as_the_language_writes_them(tmp_path):
+    # world.dt: [1/60, 1/480] is how a user writes time steps; YAML reads them as strings.
+    e = read_experiment(_write(tmp_path, "model: tiny.lqa\ngrid:\n  world.dt: [1/60, '1/480', 1e-3]\n"))
+    runs, _ = plan(e)
+    assert sorted({r.spec.overrides["world.dt"] for r in runs}) == [1e-3, 1 / 480, 1 / 60]
+    assert "'world.dt' needs a number, not '1/0'" in _errors(tmp_path, "model: tiny.lqa\ngrid:\n  world.dt: [1/0]\n")
+
+
 def test_an_unknown_name_is_located_at_its_key(tmp_path):
     out = _errors(tmp_path, "model: tiny.lqa\ngrid:\n  disintegraton.rate: [0.1]\n")
     assert "exp.yaml:3:3: unknown name 'disintegraton.rate' in model tiny.lqa" in out

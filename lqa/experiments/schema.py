@@ -21,6 +21,7 @@ from typing import Any
 import yaml
 
 from lqa.source import LqaError, ModelErrors, Source, Span
+from lqa.overrides import parse_value
 
 # key -> what it holds, for messages and the docs
 KEYS = {
@@ -145,6 +146,11 @@ def parse_experiment(data: Any, path: str = "<experiment>", text: str = "", mark
 
     def number(value, where, positive=False, whole=False, minimum=None):
         label = where[1] if where[0] in ("grid", "zip", "set") else where[0]
+        if isinstance(value, str):  # '1/60' and '1e-3' as the language and --set write them
+            try:
+                value = parse_value(value)
+            except ValueError:
+                pass
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             err(f"'{label}' needs a number, not {value!r}", where)
             return None
