@@ -55,6 +55,16 @@ def _limited(key: str):
     return parse
 
 
+def _pixels(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
+    if not 100 <= value <= 4000:
+        raise argparse.ArgumentTypeError(f"must be from 100 to 4000, not {text}")
+    return value
+
+
 def _threads(text: str) -> int:
     if text not in ("1", "2"):
         raise argparse.ArgumentTypeError(f"pymunk's solver runs on 1 or 2 threads, not {text}")
@@ -103,6 +113,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="write positions, orientations, types and bonds at every sample to a GSD file "
                         "(HOOMD-blue's format, read by OVITO, freud, MDAnalysis)")
     r.add_argument("--frame-every", type=_positive(float), default=0.5, help="seconds between movie frames (default 0.5)")
+    r.add_argument("--pixels", type=_pixels, default=600,
+                   help="width of --snapshot and --movie pictures, 100 to 4000 (default 600)")
     r.add_argument("--max-move", type=_max_move, default="auto", metavar="R",
                    help="sub-step when a body would move more than R times the smallest radius in one step; "
                         "0 turns it off; default 'auto': at 1 radius, only for scenes hot or coarse enough to need it")
@@ -234,7 +246,7 @@ def cmd_run(args) -> int:
     summary = run_folder(checked, RunOptions(
         time=args.time, seed=args.seed, every=args.every, out=out, quiet=args.quiet,
         overrides={k: float(v) for k, v in overrides.items()}, dt=args.dt, snapshot=args.snapshot,
-        movie=args.movie, trajectory=args.trajectory, frame_every=args.frame_every,
+        movie=args.movie, trajectory=args.trajectory, frame_every=args.frame_every, pixels=args.pixels,
         max_move=args.max_move, iterations=args.iterations, threads=args.threads))
     counts = " ".join(f"{k}={v}" for k, v in summary["counts"].items())
     speed = summary["t_end"] / max(summary["wall_seconds"], 1e-9)

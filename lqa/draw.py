@@ -58,6 +58,8 @@ WALL_COLOR: RGB = (34, 38, 44)
 ARENA_BG: RGB = (252, 252, 249)
 STRIP_BG: RGB = (236, 237, 240)
 TEXT_COLOR: RGB = (20, 22, 26)
+TITLE_COLOR: RGB = (90, 94, 102)
+STRIP_LINE: RGB = (200, 202, 208)
 
 SS = 2  # supersampling: draw bodies at 2x, downsample for smooth edges
 
@@ -141,7 +143,11 @@ class Painter:
 
     The height follows the arena's aspect plus the top strip; both are even so
     the images also suit H.264. ``resample="box"`` trades LANCZOS for a plain
-    2x2 average, about 20 ms a frame less at 600 pixels. ``world_to_pixel`` maps world points (y up,
+    2x2 average, about 20 ms a frame less at 600 pixels. ``resample="none"``
+    draws once at full size without antialiasing, into a palette ("P") image
+    of the painter's own colours: the flat style of movies, a fifth of the
+    drawing time and a GIF a third the size (docs/performance.md, "Pictures").
+    ``world_to_pixel`` maps world points (y up,
     origin at the arena's centre) to image pixels (y down).
 
     >>> from lqa.model import Model, World, ParticleType
@@ -154,11 +160,13 @@ class Painter:
     def __init__(self, model: Model, pixels: int = 600, resample: str = "lanczos") -> None:
         if pixels < 100:
             raise ValueError(f"pixels must be at least 100, got {pixels}")
-        if resample not in ("lanczos", "box"):
-            raise ValueError(f"resample must be 'lanczos' or 'box', got {resample!r}")
+        if resample not in ("lanczos", "box", "none"):
+            raise ValueError(f"resample must be 'lanczos', 'box' or 'none', got {resample!r}")
         # "box" (a 2x2 average) looks alike and is ~8x quicker to downsample:
-        # for a live view of many bodies.
+        # for a live view of many bodies. "none" is flat: drawn at 1x into palette indices.
         self.resample = resample
+        self.flat = resample == "none"
+        self._ss = 1 if self.flat else SS
         self.model = model
         self.colors = type_colors(model)
         self._fill: list[RGB] = [_rgb(self.colors[t.name], t.name) for t in model.types]
@@ -189,33 +197,55 @@ class Painter:
         self._strip_h = strip_h
 
         # The static parts, drawn once: strip, walls, and an empty 2x arena.
-        self._base = Image.new("RGB", self.size, ARENA_BG)
+        self._base = self._blank(self.size, ARENA_BG)
         d = ImageDraw.Draw(self._base)
         d.rectangle((0, 0, width, strip_h - 1), fill=STRIP_BG)
-        d.line((0, strip_h - 1, width, strip_h - 1), fill=(200, 202, 208))
+        d.line((0, strip_h - 1, width, strip_h - 1), fill=STRIP_LINE)
         w = self._wall
         d.rectangle((x0 - w, y0 - w, x0 + arena_w + w - 1, y0 + arena_h + w - 1), fill=WALL_COLOR)
-        self._arena_bg = Image.new("RGB", (arena_w * SS, arena_h * SS), ARENA_BG)
+        self._arena_bg = self._blank((arena_w * self._ss, arena_h * self._ss), ARENA_BG)
         self._draw_geometry(self._arena_bg)
         # Unit-size polygon corners per type, rotated per body at draw time.
         self._verts = [np.asarray(t.shape.vertices(), dtype=float).reshape(-1, 2) for t in model.types]
-        s2 = self.scale * SS
-        self._bond_w = max(2, round(min(6.0, max(1.5, 0.14 * self.scale)) * SS))
+        s2 = self.scale * self._ss
+        self._bond_w = max(2, round(min(6.0, max(1.5, 0.14 * self.scale)) * self._ss))
         self._edge_w = max(1, round(0.06 * s2)) if s2 > 12 else 1
+
+    # -- images
+    def palette_colors(self) -> list[RGB]:
+        """Every colour this painter draws with when flat: the palette of its "P" images."""
+        keys: list[RGB] = [ARENA_BG, STRIP_BG, WALL_COLOR, TEXT_COLOR, BOND_COLOR, TITLE_COLOR, STRIP_LINE]
+        for f, e in zip(self._fill, self._edge):
+            keys += [f, e]
+        return list(dict.fromkeys(keys))[:256]
+
+    def _blank(self, size: tuple[int, int], color: RGB) -> Image.Image:
+        """A new image of one colour: RGB, or a "P" image of :meth:`palette_colors` when flat.
+
+        ImageDraw maps RGB inks to palette indices itself, so every drawing
+        method serves both kinds of image.
+        """
+        if not self.flat:
+            return Image.new("RGB", size, color)
+        colors = self.palette_colors()
+        im = Image.new("P", size, colors.index(color) if color in colors else 0)
+        im.putpalette([v for c in colors for v in c])
+        return im
 
     # -- geometry
     def _draw_geometry(self, arena: Image.Image) -> None:
         """The static scene, once: outside a circular arena in the wall's colour, then the obstacles."""
         d = ImageDraw.Draw(arena)
-        s2 = self.scale * SS
+        ss = self._ss
+        s2 = self.scale * ss
         region = self.model.world.arena
         if region.kind == "disc":
             d.rectangle((0, 0, arena.size[0], arena.size[1]), fill=WALL_COLOR)
-            (cx, cy), = self._to_canvas(np.array([region.center]), SS).tolist()
+            (cx, cy), = self._to_canvas(np.array([region.center]), ss).tolist()
             r = region.radius * s2
             d.ellipse((cx - r, cy - r, cx + r, cy + r), fill=ARENA_BG)
         for ob in getattr(self.model, "obstacles", ()):
-            pts = self._to_canvas(np.array(ob.points, dtype=float), SS)
+            pts = self._to_canvas(np.array(ob.points, dtype=float), ss)
             if ob.kind == "circle":
                 (x, y), r = pts[0].tolist(), ob.radius * s2
                 d.ellipse((x - r, y - r, x + r, y + r), fill=WALL_COLOR)
@@ -318,7 +348,7 @@ class Painter:
         d.text((self._pad, cy0), time, font=self.font, fill=TEXT_COLOR, anchor="lm")
         title = self._title(width * 0.62)
         if title:
-            d.text((width - self._pad, cy0), title, font=self.font, fill=(90, 94, 102), anchor="rm")
+            d.text((width - self._pad, cy0), title, font=self.font, fill=TITLE_COLOR, anchor="rm")
         max_rows = (self._strip_h - 2 * self._pad) // self._line_h - 1
         rows = self._flow(self._entries(counts), width)
         if len(rows) > max_rows:  # big counts: the labels go first, to keep the counts
@@ -334,8 +364,8 @@ class Painter:
         arena = self._arena_bg.copy()
         d = ImageDraw.Draw(arena)
         kinds = np.asarray(frame.kinds, dtype=np.int64)
-        xy = self._to_canvas(frame.positions, SS) if frame.n else np.zeros((0, 2))
-        s2 = self.scale * SS
+        xy = self._to_canvas(frame.positions, self._ss) if frame.n else np.zeros((0, 2))
+        s2 = self.scale * self._ss
         ew = self._edge_w
         for k, t in enumerate(self.model.types):
             sel = np.flatnonzero(kinds == k)
@@ -388,7 +418,9 @@ class Painter:
         im = self._base.copy()
         x0, y0, x1, y1 = self.arena_box
         arena = self._draw_bodies(frame)
-        if self.resample == "box":
+        if self.flat:
+            pass  # drawn at its own size
+        elif self.resample == "box":
             arena = arena.reduce(SS)
         else:
             arena = arena.resize((x1 - x0, y1 - y0), Image.Resampling.LANCZOS)
@@ -408,11 +440,13 @@ class Painter:
 
         One fixed palette for a whole GIF: no flicker between frames and a
         cheap nearest-colour mapping per frame instead of a fresh quantisation.
+        A flat painter's palette is just its own colours: its frames need no mapping.
         """
-        keys: list[RGB] = [ARENA_BG, STRIP_BG, WALL_COLOR, TEXT_COLOR, BOND_COLOR]
-        for f, e in zip(self._fill, self._edge):
-            keys += [f, e]
-        keys = list(dict.fromkeys(keys))[:128]
+        if self.flat:
+            p = Image.new("P", (1, 1))
+            p.putpalette([v for c in self.palette_colors() for v in c])
+            return p
+        keys = self.palette_colors()[:128]
         # Blends that antialiasing makes: every key with every other, at a few steps.
         blends = []
         steps = np.linspace(0, 1, 9)[1:-1]
@@ -509,6 +543,7 @@ class MovieWriter:
     # -- GIF: a global palette and one image block per frame, streamed
     def _open_gif(self) -> None:
         self._palette = self.painter.palette_image()
+        self._palette_list = self._palette.getpalette()
         # GIF counts in 1/100 s and viewers slow anything under 2/100 s down to 1/10 s.
         self._delay_cs = max(2, round(100 / self.fps))
         self._fp = open(self.path, "wb")
@@ -520,7 +555,10 @@ class MovieWriter:
         self._fp.write(b"!\xff\x0bNETSCAPE2.0\x03\x01\x00\x00\x00")
 
     def _add_gif(self, im: Image.Image) -> None:
-        q = im.quantize(palette=self._palette, dither=Image.Dither.NONE)
+        if im.mode == "P" and im.getpalette() == self._palette_list:
+            q = im  # a flat painter's frame is already in the movie's palette
+        else:
+            q = im.convert("RGB").quantize(palette=self._palette, dither=Image.Dither.NONE)
         offset = (0, 0)
         part = q
         if self._prev is not None:
@@ -570,7 +608,7 @@ class MovieWriter:
         if im.size != self.painter.size:
             raise ValueError(f"image is {im.size}, the movie is {self.painter.size}")
         if self._fp is not None:
-            self._add_gif(im.convert("RGB"))
+            self._add_gif(im)
         else:
             self._add_mp4(im.convert("RGB"))
         self.frames += 1

@@ -22,7 +22,7 @@ import math
 import numpy as np
 from PIL import Image, ImageDraw
 
-from lqa.draw import SS, TEXT_COLOR, Painter
+from lqa.draw import TEXT_COLOR, Painter
 from lqa.frame import Frame
 from lqa.model import Model
 from lqa.record import infer_roles
@@ -57,15 +57,18 @@ class LatticePainter(Painter):
         w, h = (int(v) for v in model.world.size)
         # The empty arena: white paper with a faint line between cells.
         aw, ah = self._arena_bg.size
-        self._arena_bg = Image.new("RGB", (aw, ah), PAPER)
+        self._arena_bg = self._blank((aw, ah), PAPER)
         d = ImageDraw.Draw(self._arena_bg)
-        cell = self.scale * SS
+        cell = self.scale * self._ss
         if cell >= 6:
             for c in range(1, w):
                 d.line((c * cell, 0, c * cell, ah), fill=GRID, width=1)
             for r in range(1, h):
                 d.line((0, r * cell, aw, r * cell), fill=GRID, width=1)
         self._stroke = max(1, round(cell * 0.06))
+
+    def palette_colors(self) -> list:
+        return list(dict.fromkeys(super().palette_colors() + [PAPER, GRID, INK, CATALYST_INK]))[:256]
 
     def _time_text(self, t: float) -> str:
         return f"t = {t:g} step" + ("" if t == 1 else "s")
@@ -98,8 +101,8 @@ class LatticePainter(Painter):
     def _draw_bodies(self, frame: Frame) -> Image.Image:
         arena = self._arena_bg.copy()
         d = ImageDraw.Draw(arena)
-        xy = self._to_canvas(frame.positions, SS) if frame.n else np.zeros((0, 2))
-        cell = self.scale * SS
+        xy = self._to_canvas(frame.positions, self._ss) if frame.n else np.zeros((0, 2))
+        cell = self.scale * self._ss
         bonds = np.asarray(frame.bonds, dtype=np.int64).reshape(-1, 2)
         bw = max(2, round(cell * 0.1))
         for a, b in bonds.tolist():  # bonds first: the link glyphs sit on top of their ends

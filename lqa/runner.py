@@ -35,6 +35,7 @@ class RunOptions:
     snapshot: str | None = None
     movie: str | None = None
     frame_every: float = 0.5
+    pixels: int = 600  # width of the snapshot and the movie
     quiet: bool = False
     max_move: float | str | None = "auto"  # "auto": sub-step only scenes that need it
     iterations: int | None = None
@@ -159,12 +160,11 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal) -> dict:
     if opts.snapshot or opts.movie:
         from lqa.draw import MovieWriter, make_painter  # drawing costs nothing unless asked for
 
-        painter = make_painter(model)
+        painter = make_painter(model, pixels=opts.pixels)
         if opts.movie:
-            # A 2x2 average instead of LANCZOS: it looks alike, costs a third, and its few blend
-            # levels make a GIF half the size (docs/performance.md, "Pictures").
-            liquid = getattr(model.world, "kind", "liquid") == "liquid"
-            movie = MovieWriter(opts.movie, make_painter(model, resample="box") if liquid else painter)
+            # Flat frames (1x, no antialiasing, drawn in the GIF's own palette): a fifth of the
+            # drawing, no quantising, and a third of the bytes (docs/performance.md, "Pictures").
+            movie = MovieWriter(opts.movie, make_painter(model, pixels=opts.pixels, resample="none"))
     trajectory = None
     if opts.trajectory:
         from lqa.trajectory import TrajectoryWriter  # gsd is loaded only when a trajectory is asked for

@@ -40,6 +40,16 @@ def test_run_with_pictures_then_plot_and_stats(tmp_path):
     assert "r(S, L) = -1.000" in text
 
 
+def test_pixels_sets_the_width_of_snapshot_and_movie(tmp_path):
+    out = lqa("run", str(MODELS / "decay.lqa"), "--time", "2", "--out", "D", "--snapshot", "s.png",
+              "--movie", "m.gif", "--pixels", "300", "--quiet", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    with Image.open(tmp_path / "s.png") as snap, Image.open(tmp_path / "m.gif") as gif:
+        assert snap.size[0] == 300 and gif.size == snap.size and gif.n_frames == 5
+    bad = lqa("run", str(MODELS / "decay.lqa"), "--pixels", "20000", "--out", "E", cwd=tmp_path)
+    assert bad.returncode == 2 and "--pixels: must be from 100 to 4000" in bad.stderr
+
+
 def test_plot_and_stats_refuse_a_folder_without_counts(tmp_path):
     for cmd in ("plot", "stats"):
         out = lqa(cmd, str(tmp_path), cwd=tmp_path)

@@ -148,3 +148,37 @@ def test_box_resample_and_tall_world(tmp_path: Path) -> None:
     assert tall.size[0] == 240 and tall.size[1] < 300  # the arena fits the square, not taller
     x0, y0, x1, y1 = tall.arena_box
     assert abs((y1 - y0) - 2 * (x1 - x0)) <= 2
+
+
+def test_flat_painter_draws_in_its_own_palette_and_the_gif_keeps_it_exactly(tmp_path: Path) -> None:
+    flat = Painter(small_model(), pixels=240, resample="none")
+    im = flat.render(small_frame())
+    colors = flat.palette_colors()
+    assert im.mode == "P" and im.size == flat.size
+    assert im.getpalette() == [v for c in colors for v in c]
+    assert int(np.asarray(im).max()) < len(colors)  # nothing drawn outside the palette
+    # It is the same picture as the smooth one, but for antialiased edges.
+    smooth = np.asarray(Painter(small_model(), pixels=240).render(small_frame())).astype(int)
+    assert np.abs(np.asarray(im.convert("RGB")).astype(int) - smooth).mean() < 6
+    path = tmp_path / "flat.gif"
+    with MovieWriter(path, flat) as movie:
+        for k in range(5):
+            movie.add(small_frame(t=k * 0.5, shift=k * 0.7))
+    with Image.open(path) as gif:
+        assert gif.n_frames == 5
+        gif.seek(4)
+        got = np.asarray(gif.convert("RGB"))
+    want = np.asarray(flat.render(small_frame(t=2.0, shift=2.8)).convert("RGB"))
+    assert (got == want).all()  # no quantising: the movie is exactly the frames
+
+
+def test_flat_lattice_painter_has_its_glyph_colours_in_the_palette() -> None:
+    import lqa
+
+    sim = lqa.Simulation(Path(__file__).resolve().parent.parent / "models" / "varela-ca.lqa", seed=1)
+    sim.step(3)
+    from lqa.draw import make_painter
+
+    p = make_painter(sim.model, pixels=200, resample="none")
+    im = p.render(sim.engine.frame())
+    assert im.mode == "P" and len(im.getpalette()) == 3 * len(p.palette_colors())
