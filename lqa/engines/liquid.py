@@ -159,6 +159,9 @@ class LiquidEngine(Engine):
         n_kinds = len(model.types)
         self.count_by_kind = np.zeros(n_kinds, dtype=np.int64)
         self.n_bonds = 0
+        # Bumped when a bond or a body's kind changes: what the closure sample may keep between samples.
+        self._graph_version = 0
+        self._closure_cache: tuple | None = None
         self.events = np.zeros(len(model.rules), dtype=np.int64)  # firings per rule
         # Sensor shapes overlap by design, so a model with sensors cannot report overlaps.
         self.invariants = Invariants(max_overlap=None if any(t.sensor for t in model.types) else 0.0)
@@ -419,6 +422,7 @@ class LiquidEngine(Engine):
         self._attach_tether(p)
         self.count_by_kind[kind] += 1
         self._rows_dirty = True
+        self._graph_version += 1
         self._schedule_spontaneous(p)
         return p
 
@@ -449,6 +453,7 @@ class LiquidEngine(Engine):
         del self._particles[p.uid]
         self.count_by_kind[p.kind] -= 1
         self._rows_dirty = True
+        self._graph_version += 1
 
     def _convert(self, p: Particle, kind: int, keep_bonds: bool = False) -> None:
         """Change a body's type: same body and position, new shape and mass.
@@ -547,6 +552,7 @@ class LiquidEngine(Engine):
         self.count_by_kind[kind] += 1
         self._kind_by_id[p.body.id] = kind
         self._pending_rows.append(p.body.id)
+        self._graph_version += 1
 
     def _same_geometry(self, a: int, b: int) -> bool:
         ta, tb = self.types[a], self.types[b]
@@ -673,6 +679,7 @@ class LiquidEngine(Engine):
         a.bonds[b] = c
         b.bonds[a] = c
         self.n_bonds += 1
+        self._graph_version += 1
         if self._angles is not None:
             self._angles.bonded(a, b)
         if self.plan.pair_rules:
@@ -685,6 +692,7 @@ class LiquidEngine(Engine):
         del b.bonds[a]
         self.space.remove(c)
         self.n_bonds -= 1
+        self._graph_version += 1
         # Freed valence can let touching pairs bond, and guards blocked before may pass now.
         for p in (a, b):
             for q in p.touching:
@@ -1369,15 +1377,22 @@ class LiquidEngine(Engine):
     def _closure(self) -> tuple[int, int]:
         if self.n_bonds < 3:
             return 0, 0
-        from lqa.observe import rings_and_enclosed
+        from lqa.observe import rings_and_enclosed, ring_cycles
 
-        bonded, edges = self._bonded_graph()
-        catalyst_kinds = {self.model.type_index(n) for n in self.model.catalysts}
-        cats = [p for p in self._particles.values() if p.kind in catalyst_kinds and not p.bonds]
-        pts = np.array([tuple(p.body.position) for p in bonded + cats], dtype=float).reshape(-1, 2)
-        mask = np.zeros(len(pts), dtype=bool)
-        mask[len(bonded):] = True
-        return rings_and_enclosed(pts, edges, mask)
+        # The graph, its rings and the catalysts change only with a bond or a kind: a sample
+        # between two such changes reads just the positions of the few bodies involved.
+        cache = self._closure_cache
+        if cache is None or cache[0] != self._graph_version:
+            bonded, edges = self._bonded_graph()
+            catalyst_kinds = {self.model.type_index(n) for n in self.model.catalysts}
+            cats = [p for p in self._particles.values() if p.kind in catalyst_kinds and not p.bonds]
+            mask = np.zeros(len(bonded) + len(cats), dtype=bool)
+            mask[len(bonded):] = True
+            cache = self._closure_cache = (self._graph_version, bonded + cats, edges, mask,
+                                           ring_cycles(edges) if edges.size else [])
+        _, bodies, edges, mask, cycles = cache
+        pts = np.array([tuple(p.body.position) for p in bodies], dtype=float).reshape(-1, 2)
+        return rings_and_enclosed(pts, edges, mask, cycles)
 
     def _bond_stretch(self) -> float:
         worst, which = 0.0, None
