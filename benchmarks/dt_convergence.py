@@ -1,21 +1,21 @@
-"""Is Varela's chemistry converged in dt? Many seeds per dt, one row per run, then a table.
+"""Is Varela's chemistry converged in dt? The table of docs/performance.md from a sweep.
 
 Usage:
-    nice -n 10 python benchmarks/dt_convergence.py run OUT.csv [--time 300] [--seeds 32]
-        [--dts 1/60,1/480] [--workers 2] [--model models/varela.lqa] [--kick force]
-    python benchmarks/dt_convergence.py table OUT.csv [--ref 1/480]
+    lqa sweep models/experiments/dt-convergence.yaml          # 4 dt x 32 seeds x 300 s
+    python benchmarks/dt_convergence.py table runs/dt-convergence [--ref 1/480]
+    python benchmarks/dt_convergence.py table OLD.csv          # the rows of the earlier runner
 
-``run`` appends one CSV row per (dt, seed) as each run ends, so an interrupted
-sweep keeps what it did and a re-run skips the pairs already there. The jobs
-are interleaved (dt A seed 1, dt B seed 1, ...) so a sweep cut short still
-has comparable seed sets. Observables, over the window [start, end] with
-start = 100 s when the run is longer than 100 s (as ``lqa run`` uses):
-mean L, mean bonds, the enclosed fraction, and the first closure (runs that
-never close are counted, and left out of that mean).
+The sweep (``lqa sweep``, resumable, on every core) writes one row per run to
+summary.csv: over the window [100, 300] the mean L and mean bonds, the
+enclosed fraction (share of samples with the catalyst inside a ring), and the
+first closure over the whole run (runs that never close are counted, and left
+out of that mean). ``table`` prints, per dt, mean ± standard error of each
+observable over the seeds and its relative difference from the reference dt
+with the standard error of that difference, as a markdown table.
 
-``table`` prints, per dt, mean ± standard error of each observable and its
-relative difference from the reference dt with the standard error of that
-difference, as a markdown table.
+``run`` is the earlier stand-alone runner (one CSV row per (dt, seed)), kept so
+that the 100 s rows in docs/data/ can be re-made:
+    nice -n 10 python benchmarks/dt_convergence.py run OUT.csv --time 100 --dts 1/60,1/480
 """
 from __future__ import annotations
 
@@ -121,9 +121,28 @@ def summarise(rows: list[dict], ref: str) -> list[dict]:
     return out
 
 
+def _dt_text(value: str) -> str:
+    """'0.01666666667' as the fraction it stands for ('1/60'); other values unchanged."""
+    f = Fraction(value).limit_denominator(100000)
+    return f"{f.numerator}/{f.denominator}" if abs(float(f) - float(value)) < 1e-9 else value
+
+
+def read_rows(path: str) -> list[dict]:
+    """Rows of either format, in the runner's field names: a sweep folder's summary.csv, or a runner CSV."""
+    p = Path(path)
+    if p.is_dir():
+        with open(p / "summary.csv") as f:
+            rows = [r for r in csv.DictReader(f) if r["status"] == "completed"]
+        return [{"dt": _dt_text(r["world.dt"]), "seed": r["seed"], "mean_L": r["L_mean"],
+                 "mean_bonds": r["bonds_mean"], "enclosed_fraction": r["enclosed_fraction"],
+                 "first_closure": r["first_closure"], "ke_S": "", "wall_s": r["wall_seconds"],
+                 "kick": "default"} for r in rows]
+    with open(p) as f:
+        return list(csv.DictReader(f))
+
+
 def cmd_table(args) -> int:
-    with open(args.out) as f:
-        rows = list(csv.DictReader(f))
+    rows = read_rows(args.out)
     if args.kick:
         rows = [r for r in rows if r["kick"] == args.kick]
     table = summarise(rows, args.ref)
@@ -135,8 +154,8 @@ def cmd_table(args) -> int:
             m, se, rel, rel_se = e[n]
             diff = "" if e["dt"] == args.ref else f" ({rel * 100:+.1f} ± {rel_se * 100:.1f} %)"
             cells.append(f"{m:.3g} ± {se:.2g}{diff}")
-        print(f"| {e['dt']} | {e['runs']} | {e['closed']} | " + " | ".join(cells)
-              + f" | {e['ke_S'][0]:.2f} | {e['wall_s']:.1f} |")
+        ke = "" if math.isnan(e["ke_S"][0]) else f"{e['ke_S'][0]:.2f}"
+        print(f"| {e['dt']} | {e['runs']} | {e['closed']} | " + " | ".join(cells) + f" | {ke} | {e['wall_s']:.1f} |")
     return 0
 
 

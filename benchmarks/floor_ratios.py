@@ -89,7 +89,9 @@ def cases(tmp: Path, names: set[str]) -> list[tuple[str, dict[str, list[str]]]]:
     if "movie" in names:
         out.append(("varela 701 bodies, 100 s: movie", {
             "no movie": lqa_run(varela, 100, tmp / "m0"),
-            "movie": lqa_run(varela, 100, tmp / "m1", "--movie", str(tmp / "m1.gif"))}))
+            "movie": lqa_run(varela, 100, tmp / "m1", "--movie", str(tmp / "m1.gif")),
+            "movie and snapshot": lqa_run(varela, 100, tmp / "m2", "--movie", str(tmp / "m2.gif"),
+                                          "--snapshot", str(tmp / "m2.png"))}))
     return out
 
 
@@ -124,6 +126,8 @@ def main(argv=None) -> int:
                     print(f"| {k} | {statistics.median(ts):.2f} | {', '.join(f'{x:.2f}' for x in ts)} | "
                           f"{statistics.median(ratios):.3f} | "
                           f"{statistics.median(times[base]) / statistics.median(ts):.3f} |", flush=True)
+            if "movie" in title:
+                print(f"GIF: {(tmp / 'm1.gif').stat().st_size / 1e6:.2f} MB", flush=True)
     print(f"\nload average after: {os.getloadavg()}")
     return 0
 

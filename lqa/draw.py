@@ -137,6 +137,27 @@ def _font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
         return ImageFont.load_default()
 
 
+def _disc_drawer(d: ImageDraw.ImageDraw, fill: RGB, edge: RGB, width: int):
+    """``d.ellipse(box, fill, edge, width)`` for many discs of one colour: the inks are looked up once.
+
+    ImageDraw.ellipse maps both colours to inks on every call (a palette lookup each
+    in a "P" image), which is most of the cost of a frame of 700 discs; the drawing
+    itself is the same two calls of PIL's C core.
+    """
+    core = getattr(d, "draw", None)
+    try:
+        ink, fill_ink = d._getink(edge, fill)
+        core.draw_ellipse  # noqa: B018 - present in every Pillow since 2.x
+    except AttributeError:  # a Pillow without these internals: the public call
+        return lambda box: d.ellipse(box, fill=fill, outline=edge, width=width)
+
+    def disc(box) -> None:
+        core.draw_ellipse(box, fill_ink, 1)
+        if width and ink != fill_ink:
+            core.draw_ellipse(box, ink, 0, width)
+    return disc
+
+
 # ---- the painter ---------------------------------------------------------
 class Painter:
     """Renders frames of one model to RGB images ``pixels`` wide.
@@ -340,12 +361,25 @@ class Painter:
     def _time_text(self, t: float) -> str:
         return f"t = {t:.1f} s"
 
-    def _draw_strip(self, im: Image.Image, t: float, counts: Mapping[str, int]) -> None:
+    def _draw_time(self, im: Image.Image, t: float) -> None:
+        d = ImageDraw.Draw(im)
+        d.text((self._pad, self._pad + self._line_h / 2), self._time_text(t), font=self.font, fill=TEXT_COLOR,
+               anchor="lm")
+
+    def _with_legend(self, counts: Mapping[str, int]) -> Image.Image:
+        """The static picture with the title and legend for these counts drawn in: kept while the
+        counts stay the same, as they do over most frames of a movie, so text is drawn once."""
+        key = tuple(counts.items())
+        if getattr(self, "_legend_key", None) != key:
+            self._legend_im = self._base.copy()
+            self._draw_legend(self._legend_im, counts)
+            self._legend_key = key
+        return self._legend_im
+
+    def _draw_legend(self, im: Image.Image, counts: Mapping[str, int]) -> None:
         d = ImageDraw.Draw(im)
         width = self.size[0]
         cy0 = self._pad + self._line_h / 2
-        time = self._time_text(t)
-        d.text((self._pad, cy0), time, font=self.font, fill=TEXT_COLOR, anchor="lm")
         title = self._title(width * 0.62)
         if title:
             d.text((width - self._pad, cy0), title, font=self.font, fill=TITLE_COLOR, anchor="rm")
@@ -374,8 +408,9 @@ class Painter:
             fill, edge = self._fill[k], self._edge[k]
             if t.shape.kind == "circle" or not len(self._verts[k]):  # unknown shapes: their disc
                 r = t.shape.radius * s2
+                disc = _disc_drawer(d, fill, edge, ew)
                 for x, y in xy[sel].tolist():
-                    d.ellipse((x - r, y - r, x + r, y + r), fill=fill, outline=edge, width=ew)
+                    disc((x - r, y - r, x + r, y + r))
                 continue
             v = self._verts[k] * s2  # (V, 2)
             a = np.asarray(frame.angles, dtype=float)[sel]
@@ -415,7 +450,7 @@ class Painter:
         """
         if counts is None:
             counts = self.counts(frame)
-        im = self._base.copy()
+        im = self._with_legend(counts).copy()
         x0, y0, x1, y1 = self.arena_box
         arena = self._draw_bodies(frame)
         if self.flat:
@@ -425,7 +460,7 @@ class Painter:
         else:
             arena = arena.resize((x1 - x0, y1 - y0), Image.Resampling.LANCZOS)
         im.paste(arena, (x0, y0))
-        self._draw_strip(im, frame.t, counts)
+        self._draw_time(im, frame.t)
         return im
 
     def counts(self, frame: Frame) -> dict[str, int]:
