@@ -17,7 +17,7 @@ import re
 
 from lqa.geometry import UNSUPPORTED_BOUNDARIES, check_geometry
 from lqa.limits import LIMITS, MAX_BODIES, MAX_RULE_COUNT
-from lqa.model import Model, Rule, Term, complexes
+from lqa.model import KICKS, Model, Rule, Term, complexes
 from lqa.placement import capacity_problem
 from lqa.source import LqaError, Span
 
@@ -252,6 +252,9 @@ def _check_world(model: Model) -> list[LqaError]:
     if w.boundary not in BOUNDARIES and w.boundary not in UNSUPPORTED_BOUNDARIES:  # those: check_geometry
         errs.append(LqaError(f"unknown boundary '{w.boundary}'; the boundaries are {', '.join(BOUNDARIES)}",
                              sp("boundary"), _did_you_mean(w.boundary, BOUNDARIES)))
+    if w.kick not in KICKS:
+        errs.append(LqaError(f"unknown kick '{w.kick}'; the kicks are {', '.join(KICKS)}", sp("kick"),
+                             _did_you_mean(w.kick, KICKS)))
     if w.brownian < 0:
         errs.append(LqaError("the Brownian strength must be 0 (off) or positive", sp("brownian")))
     if not 0 < w.damping <= 1:
@@ -512,7 +515,7 @@ def _check_bond_notation(r: Rule, types: dict) -> list[LqaError]:
 # ---- the two engines: what each world kind accepts --------------------------------------------
 WORLD_KINDS = ("liquid", "lattice")
 # Settings of continuous space and pymunk that a lattice has no use for, and the lattice's own.
-LIQUID_WORLD_KEYS = ("brownian", "damping", "gravity", "dt", "iterations", "substeps")
+LIQUID_WORLD_KEYS = ("brownian", "damping", "gravity", "dt", "iterations", "substeps", "kick")
 LIQUID_TYPE_KEYS = ("shape", "brownian", "tether", "sensor", "bond", "friction", "elasticity", "angle")
 LATTICE_TYPE_KEYS = ("moves", "displaces")
 LATTICE_RULE_OPTIONS = {"near": "in", "put": "put in", "rebond": "rebond"}

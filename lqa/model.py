@@ -22,6 +22,10 @@ NO_SPAN = Span(0, 0)
 
 
 # ---- World W -----------------------------------------------------------
+# How the Brownian kick enters pymunk's step (docs/language.md, "The temperature of a crowd").
+KICKS = ("force", "velocity")
+
+
 @dataclass(frozen=True)
 class World:
     """The arena and its physics. Every field has the language's default."""
@@ -35,6 +39,7 @@ class World:
     seed: int = 1
     iterations: int = 10  # pymunk solver iterations
     substeps: int = 1
+    kick: str = "force"  # how the Brownian kick enters pymunk's step: "force" or "velocity"
     kind: str = "liquid"  # which engine runs it: "liquid" (pymunk) or "lattice"
     spans: dict = field(default_factory=dict, compare=False, hash=False)
 

@@ -224,6 +224,7 @@ class _Build(Transformer):
     seed = _item("seed")
     iterations = _item("iterations")
     substeps = _item("substeps")
+    kick = _item("kick")
 
     @v_args(meta=True)
     def world_brownian_off(self, meta, items):
@@ -493,7 +494,7 @@ class _Build(Transformer):
         return [i for i in items if i is not None]
 
 
-_WORLD_KEYS = {"size", "boundary", "brownian", "damping", "gravity", "dt", "seed", "iterations", "substeps"}
+_WORLD_KEYS = {"size", "boundary", "brownian", "damping", "gravity", "dt", "seed", "iterations", "substeps", "kick"}
 
 
 def param_hint(p: Param) -> str:
@@ -592,8 +593,8 @@ def _build_world(items: list, errors: list[LqaError]) -> World:
         _once(key, span, spans, errors, "world block")
         if key == "size":
             values["size"] = (args[0][0], args[1][0])
-        elif key == "boundary":
-            values["boundary"] = str(args[0])
+        elif key in ("boundary", "kick"):
+            values[key] = str(args[0])
         elif key == "gravity":
             values["gravity"] = (args[0][0], args[1][0])
         elif key in ("seed", "iterations", "substeps"):

@@ -218,6 +218,18 @@ def test_both_kick_schemes_hold_a_free_body_at_the_thermostat(kick):
     assert np.mean(ke) == pytest.approx(4 / (2 * np.log(2)), rel=0.03)
 
 
+def test_the_kick_scheme_is_a_world_key_of_the_language():
+    from lqa.source import ModelErrors
+
+    text = "world {{ kick {} }}\ntype A\nplace 3 A random\n"
+    assert LiquidEngine(load_text(text.format("velocity"))).kick == "velocity"
+    assert LiquidEngine(load_text("type A\nplace 3 A random\n")).kick == "force"
+    with pytest.raises(ModelErrors) as info:
+        load_text(text.format("velocty"))
+    assert "1:9: unknown kick 'velocty'; the kicks are force, velocity" in info.value.render()
+    assert "did you mean 'velocity'?" in info.value.render()
+
+
 def test_unknown_kick_scheme_is_refused():
     with pytest.raises(ValueError, match="kick must be one of force, velocity"):
         LiquidEngine(load_text("type A\nplace 1 A random\n"), kick="impulse")

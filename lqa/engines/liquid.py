@@ -30,7 +30,7 @@ from lqa.engines.base import Engine, Invariants
 from lqa.frame import Frame
 from lqa.geometry import clearance
 from lqa.limits import MAX_BODIES
-from lqa.model import Model, ParticleType
+from lqa.model import KICKS, Model, ParticleType
 from lqa.placement import place_seeded
 
 ALL_CATEGORIES = 0xFFFFFFFF
@@ -98,8 +98,6 @@ def stationary_sigma(delta: float, mass: float, gamma: float) -> float:
     """
     return delta / (mass * math.sqrt(2 * gamma)) if delta > 0 and 0 < gamma < math.inf else 0.0
 
-
-KICKS = ("force", "velocity")
 AUTO_MAX_MOVE = 1.0  # radii per sub-step when sub-stepping is switched on by "auto"
 
 
@@ -146,8 +144,8 @@ class LiquidEngine(Engine):
         self.threads = threads
         w = model.world
         # "force": the OU kick as a one-step force (the solver may absorb it against a neighbour);
-        # "velocity": added to the velocities before the step (a true thermostat in a crowd).
-        self.kick = kick or getattr(w, "kick", "force")
+        # "velocity": added to the velocities before the step, where the solver sees it as motion.
+        self.kick = kick or w.kick
         if self.kick not in KICKS:
             raise ValueError(f"kick must be one of {', '.join(KICKS)}, not {self.kick!r}")
         self.seed = w.seed if seed is None else int(seed)
