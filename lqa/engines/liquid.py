@@ -16,6 +16,8 @@ the step, in the order the contacts began, so runs are reproducible.
 """
 from __future__ import annotations
 
+import contextlib
+import gc
 import heapq
 import math
 from itertools import repeat
@@ -49,6 +51,25 @@ _ID_ANGLE_POS = batch.BodyFields.BODY_ID | batch.BodyFields.ANGLE | batch.BodyFi
 
 class BodyLimit(RuntimeError):
     """A run would hold more bodies than fit in memory."""
+
+
+@contextlib.contextmanager
+def gc_paused():
+    """Python's cycle collector held off while many bodies are made at once.
+
+    Each body brings a dozen tracked objects, so making 100 000 of them
+    triggers collections that rescan everything made so far: 1.0 of 2.1 s of
+    cpu at 50 000 bodies and 1.2 to 2.0 of 4.5 s at 100 000 (measured for
+    issue 10). Nothing made here is garbage, so nothing is lost by waiting;
+    the collector runs as usual afterwards.
+    """
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 class Particle:
@@ -245,8 +266,9 @@ class LiquidEngine(Engine):
         self._add_obstacles()
 
         kinds, xy, angles = place_seeded(model, self.seed, self.rng)  # once: lqa check placed them
-        for k, (x, y), a in zip(kinds.tolist(), xy.tolist(), angles.tolist()):
-            self._new_particle(k, (x, y), a, (0.0, 0.0))
+        with gc_paused():
+            for k, (x, y), a in zip(kinds.tolist(), xy.tolist(), angles.tolist()):
+                self._new_particle(k, (x, y), a, (0.0, 0.0))
         # Brownian start: each body begins at the stationary temperature, not at rest.
         self._thermalize()
         self.invariants.mass_start = self.total_mass()
