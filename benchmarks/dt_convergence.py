@@ -3,6 +3,7 @@
 Usage:
     lqa sweep models/experiments/dt-convergence.yaml          # 4 dt x 32 seeds x 300 s
     python benchmarks/dt_convergence.py table runs/dt-convergence [--ref 1/480]
+    python benchmarks/dt_convergence.py table docs/data/experiments/dt-convergence-summary.csv
     python benchmarks/dt_convergence.py table OLD.csv          # the rows of the earlier runner
 
 The sweep (``lqa sweep``, resumable, on every core) writes one row per run to
@@ -130,15 +131,15 @@ def _dt_text(value: str) -> str:
 def read_rows(path: str) -> list[dict]:
     """Rows of either format, in the runner's field names: a sweep folder's summary.csv, or a runner CSV."""
     p = Path(path)
-    if p.is_dir():
-        with open(p / "summary.csv") as f:
-            rows = [r for r in csv.DictReader(f) if r["status"] == "completed"]
+    with open(p / "summary.csv" if p.is_dir() else p) as f:
+        rows = list(csv.DictReader(f))
+    if rows and "world.dt" in rows[0]:  # a sweep's summary.csv
+        rows = [r for r in rows if r["status"] == "completed"]
         return [{"dt": _dt_text(r["world.dt"]), "seed": r["seed"], "mean_L": r["L_mean"],
                  "mean_bonds": r["bonds_mean"], "enclosed_fraction": r["enclosed_fraction"],
                  "first_closure": r["first_closure"], "ke_S": "", "wall_s": r["wall_seconds"],
                  "kick": "default"} for r in rows]
-    with open(p) as f:
-        return list(csv.DictReader(f))
+    return rows
 
 
 def cmd_table(args) -> int:
@@ -156,7 +157,33 @@ def cmd_table(args) -> int:
             cells.append(f"{m:.3g} ± {se:.2g}{diff}")
         ke = "" if math.isnan(e["ke_S"][0]) else f"{e['ke_S'][0]:.2f}"
         print(f"| {e['dt']} | {e['runs']} | {e['closed']} | " + " | ".join(cells) + f" | {ke} | {e['wall_s']:.1f} |")
+    print_ranks(rows, args.ref)
     return 0
+
+
+def print_ranks(rows: list[dict], ref: str) -> None:
+    """Medians of the two closure observables, whose spread is wide and skewed, and a Mann-Whitney
+    rank test of each dt against the reference (scipy, from the test extra)."""
+    try:
+        from scipy.stats import mannwhitneyu
+    except ImportError:
+        print("\n(scipy is not installed: no rank tests)")
+        return
+    import numpy as np
+
+    def values(dt, name):
+        return np.array([float(r[name]) for r in rows if r["dt"] == dt and r[name] not in ("", None)])
+
+    print("\n| dt | enclosed fraction, median | p against " + ref + " | first closure, median (s) | p against "
+          + ref + " |")
+    print("|---|---:|---:|---:|---:|")
+    for dt in sorted({r["dt"] for r in rows}, key=lambda d: float(Fraction(d))):
+        cells = []
+        for name in ("enclosed_fraction", "first_closure"):
+            a, b = values(dt, name), values(ref, name)
+            p = "" if dt == ref or not (a.size and b.size) else f"{mannwhitneyu(a, b).pvalue:.3f}"
+            cells += [f"{np.median(a):.3g}" if a.size else "", p]
+        print(f"| {dt} | " + " | ".join(cells) + " |")
 
 
 def main(argv=None) -> int:

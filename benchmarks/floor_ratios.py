@@ -61,8 +61,15 @@ def same_floor(model: Path, t: float) -> list[str]:
     return [PY, str(HERE / "bare_pymunk.py"), str(model), "--time", f"{t:g}"]
 
 
-def plain_floor(n: int, t: float) -> list[str]:
-    return [PY, str(HERE / "floor_plain.py"), str(n), str(int(round(t * 60)))]
+def plain_floor(n: int, t: float, dt: float = 1 / 60) -> list[str]:
+    return [PY, str(HERE / "floor_plain.py"), str(n), str(int(round(t / dt)))]
+
+
+def _model_dt(path: Path) -> float:
+    """The model's own dt, so the plain floor takes as many steps as the run does."""
+    from lqa.loader import load
+
+    return float(load(str(path)).world.dt)
 
 
 def cases(tmp: Path, names: set[str]) -> list[tuple[str, dict[str, list[str]]]]:
@@ -71,7 +78,7 @@ def cases(tmp: Path, names: set[str]) -> list[tuple[str, dict[str, list[str]]]]:
     if "varela" in names:
         out.append(("varela 701 bodies, 100 s", {"lqa": lqa_run(varela, 100, tmp / "v"),
                                                 "same-scene floor": same_floor(varela, 100),
-                                                "plain floor": plain_floor(701, 100)}))
+                                                "plain floor": plain_floor(701, 100, _model_dt(varela))}))
     for n, t in ((20000, 2), (100000, 1)):
         if f"reactive-{n}" in names:
             m = floor_scenes.write("reactive", n, tmp)
