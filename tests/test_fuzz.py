@@ -80,6 +80,8 @@ def random_model(rnd: random.Random, max_bodies: int = 30) -> str:
         world.append(f"substeps {rnd.randint(1, 3)}")
     if rnd.random() < 0.2:
         world.append(f"seed {rnd.randint(0, 10**6)}")
+    if rnd.random() < 0.2:
+        world.append(f"kick {rnd.choice(('force', 'velocity'))}")
     rnd.shuffle(world)
     sep = rnd.choice(("; ", "\n    "))
     lines.append("world { " + sep.join(world) + " }")
