@@ -108,7 +108,7 @@ def summarise(rows: list[dict], ref: str) -> list[dict]:
     names = ["mean_L", "mean_bonds", "enclosed_fraction", "first_closure", "ke_S"]
     ref_stats = {n: stat(by_dt.get(ref, []), n) for n in names}
     out = []
-    for dt in sorted(by_dt, key=lambda d: float(Fraction(d))):
+    for dt in sorted(by_dt, key=_order):
         rs = by_dt[dt]
         entry = {"dt": dt, "runs": len(rs), "closed": sum(1 for r in rs if r["first_closure"] != "")}
         for n in names:
@@ -128,14 +128,28 @@ def _dt_text(value: str) -> str:
     return f"{f.numerator}/{f.denominator}" if abs(float(f) - float(value)) < 1e-9 else value
 
 
+def _order(label: str) -> tuple:
+    """Time steps in order of size; other labels (a setting) after them."""
+    try:
+        return (0, float(Fraction(label)))
+    except (ValueError, ZeroDivisionError):
+        return (1, label)
+
+
 def read_rows(path: str) -> list[dict]:
     """Rows of either format, in the runner's field names: a sweep folder's summary.csv, or a runner CSV."""
     p = Path(path)
     with open(p / "summary.csv" if p.is_dir() else p) as f:
         rows = list(csv.DictReader(f))
-    if rows and "world.dt" in rows[0]:  # a sweep's summary.csv
+    if rows and "status" in rows[0]:  # a sweep's summary.csv: the swept names sit between run and seed
+        names = list(rows[0])[1:list(rows[0]).index("seed")]
         rows = [r for r in rows if r["status"] == "completed"]
-        return [{"dt": _dt_text(r["world.dt"]), "seed": r["seed"], "mean_L": r["L_mean"],
+
+        def label(r: dict) -> str:
+            if names == ["world.dt"]:
+                return _dt_text(r["world.dt"])
+            return ", ".join(f"{n}={_dt_text(r[n])}" for n in names)
+        return [{"dt": label(r), "seed": r["seed"], "mean_L": r["L_mean"],
                  "mean_bonds": r["bonds_mean"], "enclosed_fraction": r["enclosed_fraction"],
                  "first_closure": r["first_closure"], "ke_S": "", "wall_s": r["wall_seconds"],
                  "kick": "default"} for r in rows]
@@ -143,7 +157,7 @@ def read_rows(path: str) -> list[dict]:
 
 
 def cmd_table(args) -> int:
-    rows = read_rows(args.out)
+    rows = [r for path in args.out for r in read_rows(path)]
     if args.kick:
         rows = [r for r in rows if r["kick"] == args.kick]
     table = summarise(rows, args.ref)
@@ -177,7 +191,7 @@ def print_ranks(rows: list[dict], ref: str) -> None:
     print("\n| dt | enclosed fraction, median | p against " + ref + " | first closure, median (s) | p against "
           + ref + " |")
     print("|---|---:|---:|---:|---:|")
-    for dt in sorted({r["dt"] for r in rows}, key=lambda d: float(Fraction(d))):
+    for dt in sorted({r["dt"] for r in rows}, key=_order):
         cells = []
         for name in ("enclosed_fraction", "first_closure"):
             a, b = values(dt, name), values(ref, name)
@@ -198,7 +212,7 @@ def main(argv=None) -> int:
     r.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     r.add_argument("--kick", default=None, help="world kick scheme to use (default: the model's)")
     t = sub.add_parser("table")
-    t.add_argument("out")
+    t.add_argument("out", nargs="+", help="sweep folders, summary.csv files or runner CSVs, read together")
     t.add_argument("--ref", default="1/480")
     t.add_argument("--kick", default=None)
     args = p.parse_args(argv)
