@@ -26,6 +26,7 @@ from lqa.source import LqaError
 
 # Above this covered fraction of the free area, random addition is slow to find room: use the lattice.
 RANDOM_FILL_LIMIT = 0.25
+VAST_LATTICE = 1_000_000  # lattice cells above which a sparse placement tries random addition first
 GAP = 1.02  # lattice spacing as a multiple of the body diameter: a little room to move
 
 
@@ -108,7 +109,9 @@ def place_all(model: Model, rng: np.random.Generator) -> tuple[np.ndarray, np.nd
             pts = None
             # In a region, only the bodies already inside it crowd it.
             already = _covered_in(grid, p) if p.region is not None else covered
-            if free_area > 0 and (already + p.count * math.pi * r * r) / free_area < RANDOM_FILL_LIMIT:
+            new_area = p.count * math.pi * r * r
+            if free_area > 0 and ((already + new_area) / free_area < RANDOM_FILL_LIMIT
+                                  or _few_in_a_vast_lattice(p, r, w, h, box, new_area, free_area - already)):
                 pts = _random_addition(p, r, w, h, grid, rng, box)
             if pts is None:
                 try:
@@ -134,6 +137,30 @@ def place_all(model: Model, rng: np.random.Generator) -> tuple[np.ndarray, np.nd
         else:
             angles += [0.0] * len(pts)
     return (np.array(kinds, dtype=np.int64), np.array(xy, dtype=float).reshape(-1, 2), np.array(angles, dtype=float))
+
+
+def _few_in_a_vast_lattice(p: Placement, r: float, w: float, h: float, box: Box | None,
+                           new_area: float, room: float) -> bool:
+    """Bodies so small that a lattice of their pitch over the allowed region would have
+    far more cells than there are bodies, and room left for them: random addition first.
+
+    A region mostly covered already (by big bodies placed before) sends a placement to
+    the lattice, which is right for a dense fill but, for 11 bodies of radius 0.0007
+    in a disc of radius 2.4, lays out 14 million cells: 20 s (found by fuzzing).
+    """
+    if room <= 0 or new_area >= RANDOM_FILL_LIMIT * room:
+        return False
+    s = 2 * r * GAP
+    if p.within is not None:
+        extent = (2 * p.within) ** 2
+    elif p.region is not None:
+        bx0, by0, bx1, by1 = p.region.bounds
+        extent = (bx1 - bx0) * (by1 - by0)
+    elif box is not None:
+        extent = max(box[1] - box[0], 0) * max(box[3] - box[2], 0)
+    else:
+        extent = w * h
+    return extent / (s * s * math.sqrt(3) / 2) > VAST_LATTICE
 
 
 def _covered_in(grid: _Grid, p: Placement) -> float:

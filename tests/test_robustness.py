@@ -147,6 +147,24 @@ def test_tiny_bodies_in_a_big_arena_are_placed_without_laying_out_the_whole_aren
     assert len(xy) == 550 and np.abs(xy[:500]).max() < 0.1
 
 
+def test_a_few_tiny_bodies_in_a_covered_region_are_not_laid_on_a_vast_lattice(monkeypatch):
+    """Found by benchmarks/fuzz.py (a hang): big bodies already cover most of the disc, which sent
+    11 bodies of radius 0.0007 to a lattice of 14 million cells (20 s). Random addition places them."""
+    import lqa.placement as placement
+
+    m = load_text("world { size 8.13 x 24.8 }\ntype T2 { shape circle 0.546 }\ntype M { shape square 0.001 }\n"
+                  "place 12 T2 at (1.6, 1.9)\nplace 11 M random within 2.4 of (0, 0)\n")
+
+    def no_lattice(*args, **kwargs):
+        raise AssertionError("the lattice was laid out")
+
+    monkeypatch.setattr(placement, "_lattice", no_lattice)
+    for seed in (1, 2, 3):
+        kinds, xy, _ = placement.place_all(m, np.random.default_rng(seed))
+        tiny = xy[kinds == 1]
+        assert len(tiny) == 11 and (np.hypot(tiny[:, 0], tiny[:, 1]) <= 2.4).all()
+
+
 GROW = ("world {{ size 10 x 10; brownian 1 }}\ntype A {{ shape circle 0.2 }}\ntype T {{ shape {shape} }}\n"
         "place 100 A random\nA -> T @ 20\n")
 
