@@ -125,7 +125,9 @@ def summarise(rows: list[dict], ref: str) -> list[dict]:
 def _dt_text(value: str) -> str:
     """'0.01666666667' as the fraction it stands for ('1/60'); other values unchanged."""
     f = Fraction(value).limit_denominator(100000)
-    return f"{f.numerator}/{f.denominator}" if abs(float(f) - float(value)) < 1e-9 else value
+    if abs(float(f) - float(value)) >= 1e-9:
+        return value
+    return str(f.numerator) if f.denominator == 1 else f"{f.numerator}/{f.denominator}"
 
 
 def _order(label: str) -> tuple:
