@@ -12,20 +12,9 @@ from lqa.cli import main
 from lqa.engines import make_engine
 from lqa.events import EventRunner, occurrences
 from lqa.source import ModelErrors
+from tests.conftest import small_varela
 
-BASE = """\
-param decay = 0.05
-world { size 14 x 14; brownian 10; damping 0.5 }
-type S { shape circle 0.5; mass 5 }
-type L { shape square 1.2; mass 10; valence 2 }
-type K { shape triangle 1; mass 15; tether 8; brownian off }
-place 1 K at (0, 0)
-place 40 S random
-place 12 L random
-composition: K + 2S -> K + L
-concatenation: L^n + L -> L^(n+1) where ring >= 4
-disintegration: L -> 2S @ decay
-"""
+BASE = small_varela(size=14, n_s=40, n_l=12)
 
 ISSUE_FORMS = """\
 at 1: place 20 S random

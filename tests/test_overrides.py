@@ -9,19 +9,9 @@ from lqa import load_text
 from lqa.cli import main
 from lqa.overrides import OverrideError, apply_overrides, get_value, model_hash, parse_assignment, valid_names
 from lqa.source import ModelErrors
+from tests.conftest import small_varela
 
-MODEL = """\
-param decay = 0.0075
-world { size 10 x 10; brownian 15; damping 0.5 }
-type S { shape circle 0.5; mass 5 }
-type L { shape square 1.2; mass 10; valence 2 }
-type K { shape triangle 1; mass 15; tether 8; brownian off }
-place 1 K at (0, 0)
-place 20 S random
-composition: K + 2S -> K + L
-concatenation: L^n + L -> L^(n+1) where ring >= 4
-disintegration: L -> 2S @ decay
-"""
+MODEL = small_varela(decay=0.0075, brownian=15, n_s=20)
 
 
 @pytest.fixture

@@ -17,20 +17,9 @@ from lqa.cli import main
 from lqa.experiments import ExperimentErrors, read_experiment, run_sweep
 from lqa.experiments import sweep as sweep_module
 from lqa.experiments.sweep import plan
-from tests.conftest import ROOT
+from tests.conftest import ROOT, small_varela
 
-TINY = """\
-param decay = 0.05
-world { size 10 x 10; brownian 10; damping 0.5 }
-type S { shape circle 0.5; mass 5 }
-type L { shape square 1.2; mass 10; valence 2 }
-type K { shape triangle 1; mass 15; tether 8; brownian off }
-place 1 K at (0, 0)
-place 30 S random
-composition: K + 2S -> K + L
-concatenation: L^n + L -> L^(n+1) where ring >= 4
-disintegration: L -> 2S @ decay
-"""
+TINY = small_varela()
 
 MINIMAL = """\
 model: models/varela.lqa
