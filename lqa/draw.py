@@ -453,12 +453,10 @@ class Painter:
         im = self._with_legend(counts).copy()
         x0, y0, x1, y1 = self.arena_box
         arena = self._draw_bodies(frame)
-        if self.flat:
-            pass  # drawn at its own size
-        elif self.resample == "box":
+        if self.resample == "box":
             arena = arena.reduce(SS)
-        else:
-            arena = arena.resize((x1 - x0, y1 - y0), Image.Resampling.LANCZOS)
+        elif self.resample == "lanczos":
+            arena = arena.resize((x1 - x0, y1 - y0), Image.Resampling.LANCZOS)  # flat: drawn at its own size
         im.paste(arena, (x0, y0))
         self._draw_time(im, frame.t)
         return im

@@ -1220,6 +1220,13 @@ class LiquidEngine(Engine):
             kicked = np.flatnonzero(self._row_scale)
             self._row_kicked = kicked if kicked.size < 0.9 * self._row_scale.size else None
 
+    def _rows_for(self, ids: np.ndarray) -> None:
+        """Bring the rows up to date with body ids just read from pymunk (a sample or a frame)."""
+        if ids.size and (self._rows_dirty or not np.array_equal(ids, self._row_ids)):
+            self._rebuild_rows(ids)
+        elif self._pending_rows:
+            self._patch_rows()
+
     def _rows_current(self) -> None:
         if self._rows_dirty:
             self._rebuild_rows(np.frombuffer(self._ids_buffer(), dtype=np.int64))
@@ -1348,10 +1355,7 @@ class LiquidEngine(Engine):
     def observe(self) -> dict[str, float]:
         """Kinetic energy, closure observables and invariant checks: one row's worth."""
         ids, pos, vel = self.state()
-        if ids.size and (self._rows_dirty or not np.array_equal(ids, self._row_ids)):
-            self._rebuild_rows(ids)
-        elif self._pending_rows:
-            self._patch_rows()
+        self._rows_for(ids)
         real = self._row_real
         ids, pos, vel = ids[real], pos[real], vel[real]
         mass = self._mass[self._row_kind[real]]
@@ -1459,10 +1463,7 @@ class LiquidEngine(Engine):
         batch.get_space_bodies(self.space, _ID_ANGLE_POS, buf)
         ids = np.frombuffer(buf.int_buf(), dtype=np.int64).copy()
         f = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 3)  # angle, x, y
-        if ids.size and (self._rows_dirty or not np.array_equal(ids, self._row_ids)):
-            self._rebuild_rows(ids)
-        elif self._pending_rows:
-            self._patch_rows()
+        self._rows_for(ids)
         real = self._row_real if ids.size else np.zeros(0, dtype=bool)
         ids = ids[real]
         pos, ang = f[real, 1:3].copy(), f[real, 0].copy()
