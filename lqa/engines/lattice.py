@@ -640,7 +640,12 @@ class LatticeEngine(Engine):
         dst, src = holes[sel], src[sel]
         if not dst.size:
             return
-        _, first = np.unique(src, return_index=True)  # holes are in row order: the first wins
+        # The holes act in a random order (a uniform permutation each step): a body that several
+        # holes pull goes to the first of them in that order, and the moved bodies bond in it. Row
+        # order (the reference's) would send contested bodies up and left: a drift (issue 18).
+        order = self.rng.permutation(dst.size)
+        dst, src = dst[order], src[order]
+        _, first = np.unique(src, return_index=True)
         first.sort()
         dst, src = dst[first], src[first]
         self.kind[dst] = self.kind[src]
@@ -648,16 +653,21 @@ class LatticeEngine(Engine):
         self._bond_arrivals(dst)
 
     def _steppers_step(self) -> None:
-        """Phase 2: free bodies of 'moves step' types each take one random orthogonal step, in row order."""
+        """Phase 2: free bodies of 'moves step' types each take one random orthogonal step, one by one
+        in a random order (a uniform permutation each step; the reference's row order lets a body
+        step into the holes that bodies before it in the order have just left, which favours steps
+        up and left: a drift, issue 18). A body steps at most once a phase."""
         k = self.kind
         cand = np.flatnonzero((k >= 0) & self._stepper[np.where(k < 0, self._ntypes, k)] & (self.bmask == 0))
         if not cand.size:
             return
+        cand = self.rng.permutation(cand)
         dirs = self.rng.integers(0, 4, cand.size).tolist()
         moved: list[int] = []
+        arrived: set[int] = set()  # cells a body has stepped into this phase: it does not step again
         for i, d in zip(cand.tolist(), dirs):
             ki = int(k[i])
-            if ki < 0 or self.bmask[i]:
+            if ki < 0 or self.bmask[i] or i in arrived:
                 continue
             t = self._step_to(i, ORTHOGONAL[d])
             if t < 0:
@@ -674,6 +684,7 @@ class LatticeEngine(Engine):
             else:
                 continue
             moved.append(t)
+            arrived.add(t)
         self._bond_arrivals([m for m in moved if not self.bmask[m]])
 
     def _displace_target(self, t: int, kt: int) -> int | None:
