@@ -325,14 +325,20 @@ class WellMixedEngine(Engine):
                 if total > MAX_BODIES:
                     raise PopulationLimit(f"more than {MAX_BODIES} bodies at t = {clock:g} s: the population "
                                           "grows without bound; a run holds at most that many")
-                for j in affected[r]:
+                for j in affected[r]:  # _propensity, inlined for the common one- and two-body cases
                     v = rate[j] * scale[j]
                     for k, m in take[j]:
                         c = n[k]
                         if c < m:
                             v = 0.0
                             break
-                        v *= c if m == 1 else (c * (c - 1) / 2 if m == 2 else float(math.comb(c, m)))
+                        if m == 1:
+                            v *= c
+                        elif m == 2:
+                            v *= c * (c - 1) / 2
+                        else:
+                            v = self._propensity(j)
+                            break
                     a[j] = v
                 budget -= 1
                 if not budget:
@@ -373,6 +379,19 @@ class WellMixedEngine(Engine):
 
     def total_mass(self) -> float:
         return float(sum(c * m for c, m in zip(self.n, self.mass)))
+
+    def propensities(self) -> dict[str, float]:
+        """Each rule's propensity now (firings per second), by rule name.
+
+        >>> from lqa.parser import parse
+        >>> from lqa.source import Source
+        >>> m = parse(Source("m", "world well-mixed { size 10 x 5 }\\ntype K\\ntype S\\ntype L { mass 2 }\\n"
+        ...                  "place 3 K random\\nplace 5 S random\\nmake: K + 2S -> K + L @ 2\\n"
+        ...                  "feed: 0 -> S @ 0.1\\ndecay: L -> 2S @ 1\\n"))
+        >>> WellMixedEngine(m).propensities()     # 2 x 3 x C(5, 2); 0.1 x 50; 1 x 0
+        {'make': 60.0, 'feed': 5.0, 'decay': 0.0}
+        """
+        return {r.display_name: float(a) for r, a in zip(self.model.rules, self.a)}
 
     def meta(self) -> dict:
         return {"method": METHOD, "reactor_area": self.area,
