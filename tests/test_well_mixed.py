@@ -323,3 +323,18 @@ def test_the_engine_refuses_options_it_has_no_use_for():
         sim.set_value("world.brownian", 3)
     with pytest.raises(ValueError, match="no positions"):
         sim.add_bodies("A", 3, within=2.0)
+
+
+def test_pictures_draw_a_bar_a_type(tmp_path):
+    from lqa.draw import make_painter
+
+    m = lqa.load(MODELS / "well-mixed" / "michaelis-menten.lqa")
+    sim = make_engine(m, seed=1)
+    sim.run_until(2)
+    p = make_painter(m, pixels=300)
+    assert type(p).__name__ == "WellMixedPainter"
+    im = p.render(sim.frame(), sim.counts())
+    assert im.size == p.size
+    r = lqa.run(m, time=2, snapshot=str(tmp_path / "end.png"), movie=str(tmp_path / "run.gif"), pixels=200)
+    assert r.status == "completed" and (tmp_path / "end.png").stat().st_size > 0
+    assert (tmp_path / "run.gif").stat().st_size > 0

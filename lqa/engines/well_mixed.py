@@ -120,6 +120,7 @@ class WellMixedEngine(Engine):
     type_keys = frozenset({"mass", "color"})
     rule_options = frozenset()
     run_options = frozenset({"dt"})
+    painter = "lqa.engines.well_mixed:WellMixedPainter"  # a bar a type: there are no positions to draw
     # Options lqa.runner may offer any engine at their do-nothing values; anything else is refused.
     _IGNORED: ClassVar[dict] = {"iterations": (None,), "max_move": (None, "auto"), "threads": (1, None)}
 
@@ -444,3 +445,73 @@ class WellMixedEngine(Engine):
             self._update_dm()
             return
         raise ValueError(f"'{name}' cannot change in a well-mixed reactor: the values are RULE.rate and TYPE.mass")
+
+
+# ---- pictures: a bar a type (positions have no meaning) ---------------------------------------
+def _nice_ceiling(x: float) -> float:
+    """The smallest of 1, 2, 5 x 10^k at or above ``x``.
+
+    >>> _nice_ceiling(230), _nice_ceiling(400), _nice_ceiling(0)
+    (500.0, 500.0, 10.0)
+    """
+    if x <= 10:
+        return 10.0
+    p = 10.0 ** math.floor(math.log10(x))
+    return next(m * p for m in (1, 2, 5, 10) if m * p >= x)
+
+
+def _make_painter_class():
+    """:class:`WellMixedPainter`, built on first use so the engine never imports PIL for a run without pictures."""
+    from PIL import ImageDraw
+
+    from lqa.draw import TEXT_COLOR, Painter
+
+    class WellMixedPainter(Painter):
+        """Snapshots, movies and the live view of a well-mixed reactor: the liquid painter's strip
+        (time, title, counts), and in the arena a bar for each type, as tall as its count, on a
+        scale (1, 2 or 5 x 10^k) that grows with the largest count seen."""
+
+        def __init__(self, model: Model, pixels: int = 600, resample: str = "lanczos") -> None:
+            super().__init__(model, pixels=pixels, resample=resample)
+            self._top = 10.0
+
+        def palette_colors(self) -> list:
+            return list(dict.fromkeys(super().palette_colors() + [TEXT_COLOR]))[:256]
+
+        def _draw_bodies(self, frame: Frame):
+            arena = self._arena_bg.copy()
+            d = ImageDraw.Draw(arena)
+            w, h = arena.size
+            n = np.bincount(np.asarray(frame.kinds, dtype=np.int64), minlength=len(self.model.types))
+            self._top = max(self._top, _nice_ceiling(float(n.max()) if n.size else 0.0))
+            base, top = h * 0.92, h * 0.06
+            slot = w / max(len(n), 1)
+            ss = self._ss
+            self._labels = []  # (x, y, text, anchor) in the arena's own pixels, drawn by render at 1x
+            for i, c in enumerate(n.tolist()):
+                x0, x1 = slot * (i + 0.2), slot * (i + 0.8)
+                y = base - (base - top) * c / self._top
+                d.rectangle((x0, y, x1, base), fill=self._fill[i], outline=self._edge[i], width=max(1, ss))
+                cx = (x0 + x1) / 2 / ss
+                self._labels += [(cx, y / ss - 3, str(c), "md"), (cx, base / ss + 3, self.model.types[i].name, "ma")]
+            d.line((0, base, w, base), fill=TEXT_COLOR, width=max(1, ss))
+            self._labels.append((4, top / ss, f"scale {self._top:g}", "lm"))
+            return arena
+
+        def render(self, frame: Frame, counts=None):
+            im = super().render(frame, counts)
+            d = ImageDraw.Draw(im)
+            x0, y0 = self.arena_box[:2]
+            for x, y, text, anchor in self._labels:
+                d.text((x0 + x, y0 + y), text, font=self.font, fill=TEXT_COLOR, anchor=anchor)
+            return im
+
+    return WellMixedPainter
+
+
+def __getattr__(name: str):
+    if name == "WellMixedPainter":
+        cls = _make_painter_class()
+        globals()[name] = cls
+        return cls
+    raise AttributeError(name)
