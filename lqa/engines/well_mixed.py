@@ -78,7 +78,7 @@ def _others(test, exclude: str = "well-mixed") -> str:
     from lqa.engines import engines_that
 
     kinds = [k for k in engines_that(test) if k != exclude]
-    return " and ".join(f"the {k} engine" for k in kinds) or "no engine"
+    return " or ".join(f"the {k} engine ('{_header(k)}')" for k in kinds) or "no engine"
 
 
 def _header(kind: str) -> str:
@@ -150,8 +150,8 @@ class WellMixedEngine(Engine):
                 errs.append(LqaError(
                     f"{r.label} has no rate: it fires the moment its bodies touch, and a well-mixed reactor "
                     "has no contacts", r.span,
-                    f"give it a rate per set of reactant bodies per second (e.g. '{r.text()} @ 0.001'), or run it "
-                    f"in {_others(lambda e: 'contact' in e.rule_kinds)}"))
+                    f"give it a rate per set of reactant bodies per second (e.g. '{r.text()} @ 0.001'), or run "
+                    f"the model in {_others(lambda e: 'contact' in e.rule_kinds)}"))
         where = "a well-mixed reactor has counts, not positions"
         for p in model.placements:
             if p.at is not None or p.within is not None or p.region is not None:
