@@ -89,6 +89,9 @@ def test_the_api_runs_text_and_models_and_the_same_seed_gives_the_same_counts(tm
     assert (tmp_path / "one" / "reactions.csv").read_bytes() == (tmp_path / "two" / "reactions.csv").read_bytes()
     assert same != (tmp_path / "other" / "counts.csv").read_bytes()
     assert one.counts.equals(r.counts) and not other.counts.equals(r.counts)
+    sim = lqa.Simulation(ISSUE, seed=3)  # stepped from Python: the same counts as the run
+    sim.run_until(20)
+    assert sim.t == pytest.approx(20) and sim.counts()["C"] == r.counts["C"].iloc[-1]
     # --set reaches the engine: no unbinding, so C only grows
     frozen = lqa.run(m, time=10, seed=3, set={"unbind.rate": 1e-9})
     assert frozen.counts["C"].is_monotonic_increasing

@@ -127,10 +127,11 @@ class WellMixedEngine(Engine):
     # ---- lqa check -----------------------------------------------------------------------------
     @classmethod
     def check_model(cls, model: Model) -> list[LqaError]:
-        """What the declarations cannot say: rules that fire on contact, guards, and positions.
+        """What the declarations cannot say: contact rules without a rate, and positions.
 
-        Bonding and graph rules, keys other than ``seed``/``size``/``dt`` and
-        ``mass``/``color``, obstacles, rule options and regions are refused by
+        Bonding and graph rules (bonds, chains, body guards), keys other than
+        ``seed``/``size``/``dt`` and ``mass``/``color``, obstacles, rule options
+        and regions are refused by
         :func:`lqa.check.check` from :attr:`rule_kinds`, :attr:`world_keys`,
         :attr:`type_keys`, :attr:`rule_options` and :attr:`features`.
         """
