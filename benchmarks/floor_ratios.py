@@ -16,6 +16,7 @@ Cases (``floor_scenes.py`` writes the scenes):
   reactive-20000   A -> B @ 0.05 and B + C -> A + C at 20 000 bodies, 2 s
   reactive-100000  the same at 100 000 bodies, 1 s
   varela-100000    Varela's scene at 100 000 bodies, 0.5 s (exit included)
+  discs-100000     issue 19's scene, 100 000 discs and no rules, 2 s (120 steps; exit included)
   threads          varela at 701 and 20 000 bodies with --threads 1 and 2 (--threads)
   movie            varela 100 s without and with --movie (--movie)
 """
@@ -40,7 +41,12 @@ PY = sys.executable
 
 
 def measure(cmd: list[str]) -> tuple[float, float]:
-    """Wall seconds and cpu seconds (user + system, the process and the children it waited for)."""
+    """Wall seconds and cpu seconds (user + system, the process and the children it waited for).
+
+    From the process's start to its exit (``os.wait4``), never the run's own
+    ``wall_seconds`` or its summary line: issue 19's cost (freeing the pymunk
+    space) came after the summary line was printed.
+    """
     with tempfile.TemporaryFile() as err:
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err)
@@ -88,6 +94,13 @@ def cases(tmp: Path, names: set[str]) -> list[tuple[str, dict[str, list[str]]]]:
         m = floor_scenes.write("varela", 100000, tmp)
         out.append(("varela 100 000 bodies, 0.5 s", {"lqa": lqa_run(m, 0.5, tmp / "v100k"),
                                                      "same-scene floor": same_floor(m, 0.5)}))
+    if "discs-100000" in names:
+        # No rules, so no collision handler holds the engine in a reference cycle: CPython frees it as
+        # soon as the run returns, inside the measured process. With rules (the scenes above) it was
+        # left for the collector, which os._exit came before: they could not see issue 19's exit cost.
+        m = floor_scenes.write("discs", 100000, tmp)
+        out.append(("discs 100 000 bodies, 2 s", {"lqa": lqa_run(m, 2, tmp / "d100k"),
+                                                  "same-scene floor": same_floor(m, 2)}))
     if "threads" in names:
         m = floor_scenes.write("varela", 20001, tmp)
         for label, model, t in (("701", varela, 100), ("20 001", m, 5)):
@@ -106,7 +119,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--repeats-big", type=int, default=None, help="repeats for the 100 000-body cases (default --repeats)")
-    p.add_argument("--only", default="varela,reactive-20000,reactive-100000,varela-100000")
+    p.add_argument("--only", default="varela,reactive-20000,reactive-100000,varela-100000,discs-100000")
     args = p.parse_args(argv)
     names = set(args.only.split(","))
     print(f"load average before: {os.getloadavg()}", flush=True)

@@ -1,4 +1,4 @@
-"""Scenes for the speed floors: Varela and a reaction-heavy scene at any number of bodies.
+"""Scenes for the speed floors: Varela, a reaction-heavy scene and plain discs at any number of bodies.
 
 >>> "place 980 A random" in reactive_text(1000)
 True
@@ -51,7 +51,24 @@ recycle: B + C -> A + C
 """
 
 
+def discs_text(n: int) -> str:
+    """Issue 19's scene: n discs at the paper's density (358.3 x 358.3 for 100 000), no rules.
+
+    Without rules the engine installs no collision handlers, so nothing holds
+    it in a reference cycle: CPython frees it as soon as the run returns, and
+    the exit cost (freeing the pymunk space) is paid inside the process.
+
+    >>> discs_text(100000).splitlines()[0]
+    'world { size 358.313 x 358.313; brownian 15; damping 0.5; dt 1/60 }'
+    """
+    side = side_for(n)
+    return (f"world {{ size {side:.3f} x {side:.3f}; brownian 15; damping 0.5; dt 1/60 }}\n"
+            f"type S {{ shape circle 0.5; mass 5; friction 0.2 }}\n"
+            f"place {n} S random\n")
+
+
 def write(kind: str, n: int, folder: Path) -> Path:
     path = Path(folder) / f"{kind}-{n}.lqa"
-    path.write_text(varela_text(n) if kind == "varela" else reactive_text(n))
+    text = {"varela": varela_text, "reactive": reactive_text, "discs": discs_text}[kind](n)
+    path.write_text(text)
     return path

@@ -1,7 +1,7 @@
 """Cost against the number of bodies, 50 to 100 000, for lqa and both floors: docs/img/scaling.png.
 
 Usage:
-    nice -n 10 python benchmarks/scaling.py run OUT.csv [--repeats 3] [--sizes 50,200,...]
+    nice -n 10 python benchmarks/scaling.py run OUT.csv [--repeats 3] [--sizes 50,200,...] [--scene discs]
     python benchmarks/scaling.py plot OUT.csv docs/img/scaling.png
 
 Varela's scene at the paper's density with N bodies (``floor_scenes.varela_text``)
@@ -13,6 +13,13 @@ placement, output, exit); the difference divided by the extra steps is the
 cost of a step. Both are plotted against N on log axes with a line of slope 1:
 nothing may grow faster than N. Rounds are interleaved; each point is the
 median of --repeats.
+
+Every command is measured from its start to its exit (``os.wait4``). In
+Varela's scene the rules' collision handlers hold the engine in a reference
+cycle, so a run never freed its space before ``lqa run``'s ``os._exit``;
+``--scene discs`` (issue 19's scene, no rules) has the engine freed inside
+the process when the run returns, which is where issue 19's quadratic cost
+was, and the fixed cost then includes it.
 """
 from __future__ import annotations
 
@@ -55,7 +62,7 @@ def cmd_run(args) -> int:
     with tempfile.TemporaryDirectory(prefix="lqa-scaling-") as d:
         tmp = Path(d)
         for n in sizes:
-            model = floor_scenes.write("varela", n, tmp)
+            model = floor_scenes.write(args.scene, n, tmp)
             steps = steps_for(n)
             cpu: dict[tuple[str, int], list[float]] = {}
             for _ in range(args.repeats):
@@ -123,6 +130,8 @@ def main(argv=None) -> int:
     r.add_argument("out")
     r.add_argument("--repeats", type=int, default=3)
     r.add_argument("--sizes", default=",".join(map(str, SIZES)))
+    r.add_argument("--scene", choices=("varela", "discs"), default="varela",
+                   help="discs: issue 19's scene without rules, whose engine is freed inside the process")
     pl = sub.add_parser("plot")
     pl.add_argument("out")
     pl.add_argument("png")
