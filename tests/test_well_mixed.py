@@ -59,14 +59,15 @@ def test_the_issue_text_runs_as_written_and_stats_and_plot_read_the_folder(tmp_p
     assert out.returncode == 0, out.stderr
     assert "completed t=30 s" in out.stdout
     rows = _csv(tmp_path / "run" / "counts.csv")
-    assert rows[0] == ["t", "A", "B", "C", "bonds", "ke", "rings", "enclosed"]
+    assert rows[0] == ["t", "A", "B", "C", "bonds"]  # nothing moves or bonds: no ke, rings, enclosed
     assert len(rows) == 32 and rows[1][:4] == ["0", "200", "200", "0"]
     for r in rows[1:]:  # each firing takes or gives one A and one B: A = B, A + C = 200, no bonds
         a, b, c = int(r[1]), int(r[2]), int(r[3])
-        assert a == b and a + c == 200 and r[4:] == ["0", "0", "0", "0"]
+        assert a == b and a + c == 200 and r[4] == "0"
     assert int(rows[-1][3]) > 50  # on the way to C* = 100 (relaxation time 3.3 s)
     info = json.loads((tmp_path / "run" / "run.json").read_text())
     assert info["status"] == "completed" and info["engine"] == "well-mixed" and info["time_unit"] == "s"
+    assert info["columns"] == rows[0] and info["dt"] == 0.1
     assert info["invariants"]["mass_end"] == info["invariants"]["mass_start"] == 400
     assert info["events"]["bind"] - info["events"]["unbind"] == int(rows[-1][3])
     assert main(["stats", str(tmp_path / "run")]) == 0
@@ -235,7 +236,8 @@ def test_steps_end_on_the_reporting_grid_and_frames_have_no_positions():
     c = sim.counts()
     assert f.positions.shape == (c["A"] + c["B"] + c["C"], 2) and not f.positions.any()
     assert np.bincount(f.kinds, minlength=3).tolist() == [c["A"], c["B"], c["C"]] and f.bonds.shape == (0, 2)
-    assert sim.observe() == {"ke": 0.0, "rings": 0, "enclosed": 0}
+    assert sim.observe() == {} and sim.observe(["ke", "rings"]) == {"ke": 0, "rings": 0}
+    assert type(sim).time_step(m) == 0.1 and type(sim).time_step(m, 0.5) == 0.5
     assert ENGINES["well-mixed"] is type(sim) and type(sim).kind == "well-mixed"
 
 

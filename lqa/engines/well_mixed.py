@@ -121,6 +121,8 @@ class WellMixedEngine(Engine):
     rule_options = frozenset()
     run_options = frozenset({"dt"})
     painter = "lqa.engines.well_mixed:WellMixedPainter"  # a bar a type: there are no positions to draw
+    # Nothing moves (no kinetic energy) and nothing bonds (no rings): counts.csv holds the counts and bonds.
+    observables = frozenset()
     # Options lqa.runner may offer any engine at their do-nothing values; anything else is refused.
     _IGNORED: ClassVar[dict] = {"iterations": (None,), "max_move": (None, "auto"), "threads": (1, None)}
 
@@ -170,6 +172,13 @@ class WellMixedEngine(Engine):
         return errs
 
     @classmethod
+    def time_step(cls, model: Model, dt: float | None = None) -> float:
+        """The reporting step: ``--dt``, else the world's ``dt`` if the model writes one, else 0.1 s."""
+        if dt is not None:
+            return float(dt)
+        return float(model.world.dt) if "dt" in model.world.spans else DEFAULT_DT
+
+    @classmethod
     def placement_problem(cls, model: Model):
         return None  # counts always fit (lqa.limits bounds them)
 
@@ -197,9 +206,8 @@ class WellMixedEngine(Engine):
         self.model = model
         self.seed = model.world.seed if seed is None else int(seed)
         self.rng = np.random.default_rng(self.seed)
-        if dt is None:
-            dt = model.world.dt if "dt" in model.world.spans else DEFAULT_DT
-        if not float(dt) > 0:
+        dt = self.time_step(model, dt)
+        if not dt > 0:
             raise ValueError(f"dt must be positive, not {dt}")
         self.dt = float(dt)
         self.t, self.steps = 0.0, 0
@@ -369,9 +377,12 @@ class WellMixedEngine(Engine):
         out["bonds"] = 0
         return out
 
-    def observe(self) -> dict[str, float]:
-        """No motion, no bonds, no rings: ke, rings and enclosed are 0."""
-        return {"ke": 0.0, "rings": 0, "enclosed": 0}
+    def observe(self, names=None) -> dict[str, float]:
+        """Nothing to observe beyond the counts: no motion (ke), no bonds (rings, enclosed).
+
+        Asked for one of those anyway (a caller that wants every column), it is 0.
+        """
+        return {name: 0 for name in (names or ())}
 
     def frame(self) -> Frame:
         """Every body at the origin (positions have no meaning here), its type, no bonds."""
