@@ -312,9 +312,10 @@ def test_geometry_is_refused_at_its_line():
         A -> B @ 1 in disc 3 at (0, 0)
         obstacle circle 1 at (2, 2)
         at 1: remove 2 A nearest B
+        B + A -> B + B @ 1 in moore put in moore
         """)
     lines = sorted(e.span.line for e in errs)
-    assert lines == [1, 2, 4, 5, 6, 7, 8], [(e.span.line, e.message) for e in errs]
+    assert lines == [1, 2, 4, 5, 6, 7, 8, 9, 9], [(e.span.line, e.message) for e in errs]
     text = " ".join(e.message for e in errs)
     assert "counts, not positions" in text and "region" in text
 
