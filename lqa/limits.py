@@ -15,7 +15,16 @@ each is refused where it is read, with a located error. ``docs/language.md``
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
+
+
+def _pathconf(name: str, default: int) -> int:
+    try:
+        return int(os.pathconf("/", name))
+    except (AttributeError, OSError, ValueError):  # not a POSIX system, or no such limit
+        return default
+
 
 # Read-time bounds, applied by the parser to every number and whole number it reads.
 NUMBER_MAX = 1e12  # |x| of any number in a model; larger products of two numbers stay finite
@@ -25,6 +34,22 @@ MAX_BODIES = 1_000_000  # bodies placed, and bodies alive at once during a run (
 MAX_RULE_COUNT = 1000  # a count in a rule (2S) and a coefficient in a chain exponent
 MAX_LATTICE_CELLS = 20_000_000  # cells placement may lay over a region (160 MiB of positions)
 MAX_STEPS = 10**9  # steps of one run: --time / dt
+MAX_TIME = 1e9  # simulated seconds of one run (--time, an experiment's time): 30 years of simulated time
+
+# Paths (lqa/paths.py): what the operating system allows, so a longer name is refused with a message
+# before pathlib raises on it.
+NAME_MAX = _pathconf("PC_NAME_MAX", 255)  # bytes of one file or folder name (255 on Linux)
+PATH_MAX = _pathconf("PC_PATH_MAX", 4096)  # bytes of a whole path (4096 on Linux)
+
+# Experiment files and sweeps (lqa/experiments/). An experiment file is a few hundred bytes; these
+# stop a file that would take minutes or all the memory before any run starts.
+MAX_YAML_BYTES = 1_000_000  # bytes of an experiment file: room for 100 000 values
+MAX_YAML_DEPTH = 20  # nesting of lists and mappings: the schema needs 3 (grid: NAME: [values]); yaml's reader
+#                      recurses once per level, so 1000 levels would end in a RecursionError
+MAX_YAML_NODES = 100_000  # values in the file once aliases are expanded: a "billion laughs" file expands to 10**9
+MAX_SWEEP_POINTS = 10_000  # points of one sweep (grid combinations x zip rows): each is checked before any run
+MAX_SWEEP_SEEDS = 10_000  # seeds of one sweep ('seeds: N' makes a list of N)
+MAX_SWEEP_RUNS = 100_000  # runs of one sweep (points x seeds): a folder and a summary.csv row each
 
 
 @dataclass(frozen=True)

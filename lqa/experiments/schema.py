@@ -20,8 +20,10 @@ from typing import Any
 
 import yaml
 
-from lqa.source import LqaError, ModelErrors, Source, Span
+from lqa.limits import LIMITS, MAX_SWEEP_POINTS, MAX_SWEEP_RUNS, MAX_SWEEP_SEEDS, MAX_TIME
 from lqa.overrides import parse_value
+from lqa.paths import path_problem
+from lqa.source import LqaError, ModelErrors, Source, Span
 
 # key -> what it holds, for messages and the docs
 KEYS = {
@@ -108,16 +110,64 @@ def _marks(node: yaml.Node, path: tuple, out: dict) -> None:
             _marks(item, path + (i,), out)
 
 
+def _shape_problem(text: str) -> tuple[str, Span] | None:
+    """Nesting deeper than MAX_YAML_DEPTH, more than MAX_YAML_NODES values once aliases are expanded (a
+    "billion laughs" file), or an alias inside what it names: found from yaml's events, which it reads
+    without recursion, before the recursive composer and the schema see the document."""
+    from lqa.limits import MAX_YAML_DEPTH, MAX_YAML_NODES
+
+    sizes: dict[str, int] = {}  # anchor -> values under it, aliases expanded
+    opened: list[tuple[str | None, int]] = []  # the lists and mappings not closed yet: (anchor, total before)
+    total = 0
+    for ev in yaml.parse(text, Loader=yaml.SafeLoader):
+        at = Span(ev.start_mark.line + 1, ev.start_mark.column + 1)
+        if isinstance(ev, yaml.AliasEvent):
+            if any(anchor == ev.anchor for anchor, _ in opened):
+                return f"the alias *{ev.anchor} stands for a list or mapping that holds it (a recursive alias)", at
+            total += sizes.get(ev.anchor, 1)
+        elif isinstance(ev, (yaml.ScalarEvent, yaml.CollectionStartEvent)):
+            total += 1
+            if isinstance(ev, yaml.ScalarEvent) and ev.anchor:
+                sizes[ev.anchor] = 1
+            if isinstance(ev, yaml.CollectionStartEvent):
+                opened.append((ev.anchor, total - 1))
+                if len(opened) > MAX_YAML_DEPTH:
+                    return (f"lists and mappings are nested more than {MAX_YAML_DEPTH} deep here; an experiment "
+                            f"needs 3 (grid: NAME: [values])"), at
+        elif isinstance(ev, yaml.CollectionEndEvent):
+            anchor, before = opened.pop()
+            if anchor:
+                sizes[anchor] = total - before
+        if total > MAX_YAML_NODES:
+            return (f"the file holds more than {MAX_YAML_NODES} values once its aliases are expanded; "
+                    f"an experiment needs far fewer"), at
+    return None
+
+
 def read_experiment(path: str | Path) -> Experiment:
     """Read and check an experiment file; raises :class:`ExperimentErrors` located in it."""
+    from lqa.limits import MAX_YAML_BYTES
+    from lqa.paths import path_problem
+
     p = Path(path)
+    problem = path_problem(str(path))
+    if problem:
+        raise ExperimentErrors(Source(str(path), ""), [LqaError(f"cannot read the experiment: {problem}")])
     try:
-        text = p.read_text(encoding="utf-8")
+        with open(p, "rb") as f:
+            raw = f.read(MAX_YAML_BYTES + 1)
+        if len(raw) > MAX_YAML_BYTES:
+            raise ExperimentErrors(Source(str(path), ""), [LqaError(
+                f"the experiment file is larger than {MAX_YAML_BYTES} bytes; an experiment needs far fewer")])
+        text = raw.decode("utf-8")
     except (OSError, UnicodeDecodeError) as err:
         raise ExperimentErrors(Source(str(path), ""), [LqaError(
             f"cannot read the experiment: {err.strerror if isinstance(err, OSError) else err}")]) from None
     src = Source(str(path), text)
     try:
+        shape = _shape_problem(text)
+        if shape is not None:
+            raise ExperimentErrors(src, [LqaError(shape[0], shape[1])])
         node = yaml.compose(text)
         data = yaml.safe_load(text)
     except yaml.YAMLError as err:
@@ -177,22 +227,37 @@ def parse_experiment(data: Any, path: str = "<experiment>", text: str = "", mark
         errors.append(LqaError("an experiment needs 'model: FILE.lqa'", marks.get(()) or Span(1, 1)))
     elif not isinstance(data["model"], str):
         err("'model' is the path of a .lqa file", ("model",))
+    elif path_problem(data["model"]):
+        err(f"'model': {path_problem(data['model'])}", ("model",))
     else:
         e.model = data["model"]
-    if "time" in data:
-        e.time = number(data["time"], ("time",), positive=True) or e.time
-    if "every" in data:
-        e.every = number(data["every"], ("every",), positive=True) or e.every
+    for key in ("time", "every"):  # as lqa run's --time and --every
+        if key in data:
+            v = number(data[key], (key,), positive=True)
+            if v is not None and v > MAX_TIME:
+                err(f"'{key}' must be at most {MAX_TIME:g} s, not {v:g}", (key,))
+            elif v is not None:
+                setattr(e, key, v)
     seeds = data.get("seeds")
     if seeds is not None:
         if isinstance(seeds, int) and not isinstance(seeds, bool):
             if seeds < 1:
                 err(f"'seeds: N' runs seeds 1..N and needs N >= 1, not {seeds}", ("seeds",))
-            e.seeds = list(range(1, seeds + 1))
+            elif seeds > MAX_SWEEP_SEEDS:
+                err(f"'seeds: N' runs seeds 1..N, and a sweep takes at most {MAX_SWEEP_SEEDS} seeds, not {seeds}",
+                    ("seeds",))
+            else:
+                e.seeds = list(range(1, seeds + 1))
         elif isinstance(seeds, list) and seeds:
+            if len(seeds) > MAX_SWEEP_SEEDS:
+                err(f"a sweep takes at most {MAX_SWEEP_SEEDS} seeds, not {len(seeds)}", ("seeds",))
+                seeds = []
             for i, s in enumerate(seeds):
                 v = number(s, ("seeds", i), whole=True, minimum=0)
-                if v is not None:
+                problem = LIMITS["seed"].problem(v) if v is not None else None
+                if problem:
+                    err(f"a seed {problem}", ("seeds", i))
+                elif v is not None:
                     e.seeds.append(v)
             if len(set(e.seeds)) != len(e.seeds):
                 err("a seed is listed twice", ("seeds",))
@@ -224,11 +289,28 @@ def parse_experiment(data: Any, path: str = "<experiment>", text: str = "", mark
                 err(f"'{name}' needs a list of values, such as [0.005, 0.01]", (key, name))
                 continue
             got = [number(v, (key, name, i)) for i, v in enumerate(values)]
+            first: dict[float, int] = {}
+            for i, v in enumerate(got):
+                if v is not None and v in first and key == "grid":  # one point, run and counted once
+                    j = first[v]
+                    err(f"'{name}' lists {v:g} twice (item {j + 1} is {values[j]!r}, item {i + 1} is "
+                        f"{values[i]!r}): each value is one point", (key, name, i))
+                    got[i] = None
+                elif v is not None:
+                    first.setdefault(v, i)
             if all(v is not None for v in got):
                 target[str(name)] = got
         if key == "zip" and len({len(v) for v in e.zip.values()}) > 1:
             lengths = ", ".join(f"{n}: {len(v)}" for n, v in e.zip.items())
             err(f"the lists of 'zip' are taken together and must be of one length ({lengths})", ("zip", "key"))
+        elif key == "zip" and e.zip:
+            rows: dict[tuple, int] = {}
+            for i, row in enumerate(zip(*e.zip.values())):
+                if row in rows:
+                    err(f"rows {rows[row] + 1} and {i + 1} of 'zip' are the same point "
+                        f"({', '.join(f'{n} = {v:g}' for n, v in zip(e.zip, row))}): each point is run once",
+                        ("zip", next(iter(e.zip)), i))
+                rows.setdefault(row, i)
     if "set" in data:
         block = data["set"]
         if not isinstance(block, dict):
@@ -244,15 +326,27 @@ def parse_experiment(data: Any, path: str = "<experiment>", text: str = "", mark
     for name in e.set:
         if name in e.grid or name in e.zip:
             err(f"'{name}' is swept and also fixed by 'set'", ("set", name, "key"))
+    n_points = math.prod(len(v) for v in e.grid.values()) * (len(next(iter(e.zip.values()))) if e.zip else 1)
+    if n_points > MAX_SWEEP_POINTS:
+        err(f"the grid and zip make {n_points} points; a sweep runs at most {MAX_SWEEP_POINTS}",
+            ("grid" if e.grid else "zip", "key"))
+    elif n_points * max(len(e.seeds), 1) > MAX_SWEEP_RUNS:
+        err(f"{n_points} points x {len(e.seeds)} seeds make {n_points * len(e.seeds)} runs; a sweep makes at most "
+            f"{MAX_SWEEP_RUNS}", ("seeds",))
     if "events" in data:
         evs = data["events"]
         if not isinstance(evs, list) or not all(isinstance(x, str) for x in evs):
             err("'events' is a list of strings such as 'at 150: remove 50% L'", ("events",))
         else:
+            for i, x in enumerate(evs):
+                if any(c in x for c in "\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029"):  # what splits lines
+                    err("an event is one line, 'at T: ACTION'; this string holds a line break", ("events", i))
             e.events = list(evs)
     if "out" in data:
         if not isinstance(data["out"], str) or not data["out"]:
             err("'out' is a folder path", ("out",))
+        elif path_problem(data["out"]):
+            err(f"'out': {path_problem(data['out'])}", ("out",))
         else:
             e.out = data["out"]
     if not e.out:
@@ -264,10 +358,13 @@ def parse_experiment(data: Any, path: str = "<experiment>", text: str = "", mark
             e.scheduler = data["scheduler"]
     if "workers" in data:
         e.workers = number(data["workers"], ("workers",), whole=True, minimum=1)
-    for key in ("dt", "iterations"):
+    for key in ("dt", "iterations"):  # the ranges of lqa run's --dt and --iterations
         if key in data:
             v = number(data[key], (key,), positive=True, whole=key == "iterations")
-            if v is not None:
+            problem = LIMITS[key].problem(v) if v is not None else None
+            if problem:
+                err(f"'{key}' {problem}", (key,))
+            elif v is not None:
                 e.options[key] = v
     if "max_move" in data:
         v = data["max_move"]

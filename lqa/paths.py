@@ -1,0 +1,35 @@
+"""Paths given on the command line or in an experiment file, checked before anything uses them.
+
+The operating system refuses a name longer than it allows (255 bytes on Linux)
+or a path with a NUL byte, and pathlib then raises from ``exists()`` or
+``is_file()`` where a reader expects True or False. :func:`path_problem` says
+so in one line first, so the command can refuse the path with its flag.
+
+>>> path_problem("runs/v2") is None
+True
+>>> path_problem("a" * 300)
+'a name in the path is 300 bytes long; names on this system are at most 255 bytes'
+>>> path_problem("a\\x00b")
+'a path cannot hold a NUL byte'
+"""
+from __future__ import annotations
+
+import os
+
+from lqa.limits import NAME_MAX, PATH_MAX
+
+
+def path_problem(path: str) -> str | None:
+    """Why ``path`` cannot be a file or folder name on this system, or None."""
+    if "\x00" in path:
+        return "a path cannot hold a NUL byte"
+    try:
+        raw = os.fsencode(path)
+    except UnicodeError:
+        return "the path cannot be written in this system's encoding"
+    if len(raw) > PATH_MAX:
+        return f"the path is {len(raw)} bytes long; paths on this system are at most {PATH_MAX} bytes"
+    for part in raw.split(b"/"):
+        if len(part) > NAME_MAX:
+            return f"a name in the path is {len(part)} bytes long; names on this system are at most {NAME_MAX} bytes"
+    return None
