@@ -13,7 +13,10 @@ step (counts, rings, enclosed), and reports:
 * the size of the smallest enclosing ring at first closure;
 * repair times (lqa.observe.closure_summary, the runner's own code);
 * "sealed": no 4-connected path of cells free of bonded links from the catalyst
-  to the wall, a looser notion that does not need a closed cycle of bonds.
+  to the wall, a looser notion that does not need a closed cycle of bonds;
+* the seeds in which a three-link ring (a triangle) existed at some step, and
+  the steps with one (only ``rebond`` can close one: the bonding rule's
+  ``angle >= 90`` refuses the 45-degree bends every triangle on the grid has).
 """
 from __future__ import annotations
 
@@ -65,9 +68,19 @@ def sealed(sim) -> bool:
     return True
 
 
+def triangles(sim) -> int:
+    """Three-link rings: a body with two bonds whose partners are bonded to each other, counted once."""
+    n = 0
+    for i in np.flatnonzero(sim.bmask).tolist():
+        ps = sim.partners(i)
+        if len(ps) == 2 and ps[1] in sim.partners(ps[0]):
+            n += 1
+    return n // 3
+
+
 def one_seed(model, seed: int, steps: int) -> dict:
     sim = make_engine(model, seed=seed)
-    counts, enclosed, first_ring, sealed_16 = {}, [], None, False
+    counts, enclosed, first_ring, sealed_16, triangle_steps = {}, [], None, False, 0
     obs = sim.observe()
     enclosed.append(obs["enclosed"])
     for s in range(1, steps + 1):
@@ -78,6 +91,7 @@ def one_seed(model, seed: int, steps: int) -> dict:
             first_ring = enclosing_ring_size(sim)
         if s <= 16 and not sealed_16:
             sealed_16 = sealed(sim)
+        triangle_steps += triangles(sim) > 0
         if s in STEPS_AT:
             c = sim.counts()
             counts[s] = (c["S"], c["L"], c["bonds"])
@@ -89,6 +103,7 @@ def one_seed(model, seed: int, steps: int) -> dict:
     inv = sim.invariants
     return {"seed": seed, "counts": counts, "first_closure": first, "enclosed_after_first": after,
             "ring_at_first": first_ring, "repair_times": summary["repair_times"], "sealed_16": sealed_16,
+            "triangle_steps": triangle_steps,
             "ok": inv.first_failure is None and inv.holes_equal == ["L"]}
 
 
@@ -129,6 +144,8 @@ def main() -> None:
         "repair_time_mean": round(float(np.mean(repairs)), 1) if repairs else None,
         "repairs": len(repairs),
         "sealed_within_16": round(sum(r["sealed_16"] for r in runs) / n, 3),
+        "seeds_with_a_triangle": sum(r["triangle_steps"] > 0 for r in runs),
+        "steps_with_a_triangle": sum(r["triangle_steps"] for r in runs),
         "invariants_ok": all(r["ok"] for r in runs),
     }
     text = json.dumps(out, indent=2)

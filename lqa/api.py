@@ -21,6 +21,7 @@ from typing import Any
 import pandas as pd
 
 from lqa.model import Model
+from lqa.simulation import Simulation as _Loop
 
 __all__ = ["load", "run", "sweep", "Result", "Simulation"]
 
@@ -76,10 +77,23 @@ class Result:
                 f"path={str(self.path) if self.path else None!r})")
 
 
+def _counts_table(path: Path) -> pd.DataFrame:
+    """counts.csv through the one reader (lqa.counts); a column whose every cell is whole is int64, as
+    pandas' own reader makes it."""
+    from lqa.counts import read_counts
+
+    table = pd.DataFrame(read_counts(path))
+    for name in table.columns[1:]:
+        col = table[name]
+        if col.notna().all() and (col == col.round()).all():
+            table[name] = col.astype("int64")
+    return table
+
+
 def read_result(folder: str | Path) -> Result:
     """A run folder written by ``lqa run`` (or by a sweep) as a :class:`Result`."""
     d = Path(folder)
-    counts = pd.read_csv(d / "counts.csv")
+    counts = _counts_table(d / "counts.csv")
     info = json.loads((d / "run.json").read_text(encoding="utf-8"))
     ev = d / "events.csv"
     events = pd.read_csv(ev) if ev.is_file() else pd.DataFrame(columns=["t", "event", "added", "removed", "mass"])
@@ -130,8 +144,9 @@ def sweep(path_or_dict: str | Path | dict, **options: Any) -> pd.DataFrame:
     return pd.read_csv(outcome.summary_path)
 
 
-class Simulation:
-    """A model running in this process, stepped and observed from Python.
+class Simulation(_Loop):
+    """A model running in this process, stepped and observed from Python (the one run loop of
+    :mod:`lqa.simulation`, with a model given as a path or a text and ``set`` overrides).
 
     >>> import lqa
     >>> sim = lqa.Simulation("world { size 10 x 10 }\\ntype A\\nplace 5 A random\\n", seed=1)
@@ -145,28 +160,8 @@ class Simulation:
 
     def __init__(self, model: Model | str | Path, seed: int | None = None, set: dict | None = None,
                  dt: float | None = None, **options: Any):
-        from lqa.events import EventRunner
-
-        self.model = _model(model, set)
-        self.engine = make_engine(self.model, seed=seed, dt=dt, **options)
+        super().__init__(_model(model, set), seed=seed, dt=dt, **options)
         self._rows: list[dict] = []
-        self._events = EventRunner(self.model, self.engine, time=0.0)  # the model's own 'at T: ...'
-
-    @property
-    def t(self) -> float:
-        return self.engine.t
-
-    @property
-    def steps(self) -> int:
-        return self.engine.steps
-
-    def step(self, n: int = 1) -> None:
-        """Advance ``n`` time steps, applying the model's events as they fall due."""
-        for _ in range(n):
-            self._events.extend(self.engine.t + self.engine.dt)
-            self._events.apply_due()
-            self.engine.step()
-        self._events.apply_due()
 
     def run_until(self, t: float) -> None:
         """Step until the simulated time reaches ``t`` (to the nearest step)."""
@@ -178,23 +173,13 @@ class Simulation:
         ``"place 20 S random"``, ``"world.brownian += 1"``. Returns its events.csv row."""
         from lqa.loader import load_text
 
+        from lqa.events import EventRunner
+
+        if self._events is None:  # a model without events of its own: its runner starts now
+            self._events = EventRunner(self.model, self.engine, self.engine.t)
         text = self._events.model.text
         probe = load_text(text + ("" if text.endswith("\n") else "\n") + f"at 0: {action}\n", self.model.path)
         return self._events.apply(probe.events[-1])
-
-    @property
-    def event_rows(self) -> list[dict]:
-        """The events applied so far (the rows events.csv would have)."""
-        return list(self._events.rows)
-
-    def counts(self) -> dict[str, int]:
-        return self.engine.counts()
-
-    def observe(self) -> dict[str, float]:
-        return self.engine.observe()
-
-    def frame(self):
-        return self.engine.frame()
 
     def sample(self) -> dict:
         """Counts and observables now, as one row; kept for :meth:`table`."""
@@ -205,3 +190,18 @@ class Simulation:
     def table(self) -> pd.DataFrame:
         """The rows :meth:`sample` took, as a DataFrame (the columns of counts.csv)."""
         return pd.DataFrame(self._rows)
+
+    def close(self) -> None:
+        """Free the engine now, in time linear in its bodies; the simulation cannot step after.
+
+        Dropped unclosed, a liquid engine of N bodies is freed by pymunk in time
+        quadratic in N (a minute and more at 100 000). ``with lqa.Simulation(...)
+        as sim:`` closes it at the end of the block.
+        """
+        self.engine.close()
+
+    def __enter__(self) -> "Simulation":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -44,8 +44,21 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-VARELA = ROOT / "models" / "varela.lqa"
-BARE = ROOT / "benchmarks" / "bare_pymunk.py"
+
+
+def shipped(folder: str, name: str) -> Path:
+    """A file of the repository's models/ or benchmarks/, which 'pip install .' installs as lqa.models and
+    lqa.benchmarks: found there, or in the checkout beside lqa/ (an install made before they shipped)."""
+    from importlib.resources import files
+
+    try:
+        return Path(str(files(f"lqa.{folder}") / name))
+    except ModuleNotFoundError:
+        return ROOT / folder / name
+
+
+VARELA = shipped("models", "varela.lqa")
+BARE = shipped("benchmarks", "bare_pymunk.py")
 BASE_DT = 1 / 60  # the models' dt: the "rel" column divides by this setting's wall time
 BASE_ITERATIONS = 10
 MAX_MOVE = 0.5  # sub-stepping threshold, in smallest radii, when max_move is on
@@ -77,9 +90,9 @@ class Setting:
         return abs(self.dt - BASE_DT) < 1e-12 and self.iterations == BASE_ITERATIONS and self.max_move is None
 
     def simulation(self, model, seed: int):
-        from lqa.engines.liquid import LiquidEngine as Simulation
+        from lqa.engines import make_engine  # the bench's models are liquid: its settings are the solver's
 
-        return Simulation(model, seed=seed, dt=self.dt, iterations=self.iterations, max_move=self.max_move)
+        return make_engine(model, seed=seed, dt=self.dt, iterations=self.iterations, max_move=self.max_move)
 
 
 @dataclass
@@ -472,6 +485,7 @@ def bench_temperature(cfg: Config) -> list[Result]:
         wps = wall / sim.t
         nb = len(ke)
         note = f"tau {tau:g} s" + (f", {sim.substeps_taken} extra substeps" if s.max_move else "")
+        sim.close()  # every engine a benchmark makes is closed when it is done with: linear in its bodies
         out.append(Result("temperature", "ke", s.label, s.dt, s.iterations, s.max_move, wps, float(ke.mean()), kt,
                           _rel(float(ke.mean()), kt), float(ke.std() / math.sqrt(nb) / kt), note=note))
         out.append(Result("temperature", "D", s.label, s.dt, s.iterations, s.max_move, wps, float(d_each.mean()),
@@ -511,6 +525,7 @@ def bench_decay(cfg: Config) -> list[Result]:
                 sim.run_until(t)
                 wall += time.perf_counter() - t0
                 counts[i] += sim.counts()["A"]
+            sim.close()
         counts /= cfg.decay_seeds
         rel = counts / expect - 1
         worst = int(np.argmax(np.abs(rel)))
@@ -561,6 +576,7 @@ def _half_times(model, s: Setting, seeds: Iterable[int], n0: int, tmax: float) -
         ts.append(t)
         wall += w
         sim_t += sim.t
+        sim.close()
     return np.array(ts), wall / max(sim_t, 1e-12)
 
 
@@ -602,21 +618,28 @@ def varela_window_means(model, s: Setting, seed: int, window: tuple[float, float
     """Means of S, L, bonds over the window and the share of samples (one a second) that are enclosed."""
     from lqa.observe import closure_summary
 
+    from lqa.simulation import Operation, Periodic, Simulation
+
     sim = s.simulation(model, seed)
     n_step, every = _stepper(sim, 1.0)
     w0, w1 = window
     ts, enclosed, rows = [], [], []
-    wall = 0.0
-    while sim.t < w1 - 1e-9:
-        wall += _advance(sim, n_step)
-        if sim.t >= w0 - 1e-9:
+
+    def sample(loop: Simulation) -> None:
+        if sim.steps and sim.t >= w0 - 1e-9:
             c = sim.counts()
-            obs = sim.observe()
+            obs = sim.observe(("enclosed",))
             ts.append(sim.t)
             enclosed.append(obs["enclosed"])
             rows.append((c["S"], c["L"], c["bonds"]))
+
+    t0 = time.perf_counter()  # the one run loop, as lqa run steps it (its samples cost little beside the steps)
+    Simulation(model, sim).run(int(math.ceil((w1 - 1e-9) / sim.dt / n_step)) * n_step,
+                               [Operation(Periodic(n_step), sample)])
+    wall = time.perf_counter() - t0
     a = np.array(rows, dtype=float)
     frac = closure_summary(np.array(ts), np.array(enclosed, dtype=float), start=w0)["enclosed_fraction"]
+    sim.close()
     return {"S": a[:, 0].mean(), "L": a[:, 1].mean(), "bonds": a[:, 2].mean(),
             "closure": 0.0 if frac is None else frac}, wall / sim.t
 
@@ -707,6 +730,7 @@ def bench_bonds(cfg: Config) -> list[Result]:
         a = np.array(stretch) if stretch else np.array([math.nan])
         note = f"{sim.n_bonds} bonds, mean rest {np.mean(rests):.3f}" if rests else "no bonds"
         wps = wall / sim.t
+        sim.close()
         out.append(Result("bonds", "mean", s.label, s.dt, s.iterations, s.max_move, wps, float(np.mean(a)), 0.0,
                           float(np.mean(a)), note=note))
         out.append(Result("bonds", "max", s.label, s.dt, s.iterations, s.max_move, wps, float(np.max(a)), 0.0,

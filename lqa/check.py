@@ -15,10 +15,9 @@ import difflib
 import math
 import re
 
-from lqa.geometry import UNSUPPORTED_BOUNDARIES, check_geometry
+from lqa.geometry import UNSUPPORTED_BOUNDARIES
 from lqa.limits import LIMITS, MAX_BODIES, MAX_RULE_COUNT
 from lqa.model import KICKS, Model, Rule, Term, complexes
-from lqa.placement import capacity_problem
 from lqa.source import LqaError, Span
 
 KNOWN_GUARDS = {"ring": "no bond that would close a ring of fewer bodies",
@@ -69,26 +68,86 @@ def _same_mass(a: tuple[float, dict], b: tuple[float, dict]) -> bool:
 
 
 def check(model: Model) -> list[LqaError]:
-    """Every problem of a parsed model, in no particular order (callers sort by line)."""
+    """Every problem of a parsed model, in no particular order (callers sort by line).
+
+    The checks every model gets, plus what its engine declares it takes (keys, rule kinds,
+    rule options) and the engine's own checks (:meth:`lqa.engines.base.Engine.check_model`).
+    """
+    from lqa.engines import ENGINES
     from lqa.open import check_open
 
+    kind = model.world.kind
+    if kind not in ENGINES:
+        return [LqaError(f"unknown world kind '{kind}'; the kinds are {', '.join(ENGINES)}",
+                         model.world.spans.get("kind"), _did_you_mean(kind, list(ENGINES)))]
+    engine = ENGINES[kind]
     errors: list[LqaError] = []
-    if model.world.kind != "liquid":
-        errors += _check_kind(model)
-        return errors + check_open(model) if model.world.kind == "lattice" else errors
-    errors += _check_liquid_only(model)
-    errors += _check_world(model)
+    errors += _check_engine_takes(model, engine)
+    errors += engine.check_model(model)
     errors += _check_types(model)
     errors += _check_rules(model)
     errors += check_open(model)
-    errors += check_geometry(model)
     errors += _check_events(model)
     limits = _check_limits(model)
     # Placement is tried only on numbers in range: a body of 1e-9 in a big arena is refused, not laid out.
-    errors += _check_placements(model, place=not limits)
+    errors += _check_placements(model, engine, place=not limits and not errors)
     # An item already refused by a specific check above needs no second, generic message.
     flagged = {e.span for e in errors}
     return errors + [e for e in limits if e.span not in flagged]
+
+
+def world_header(kind: str) -> str:
+    """How a model asks for an engine (``world lattice { ... }``), as the engine itself says it."""
+    from lqa.engines import ENGINES
+
+    return ENGINES[kind].header()
+
+
+def _takers(attribute: str, item: str) -> list[str]:
+    """The engines whose declared ``attribute`` (world_keys, type_keys, ...) holds ``item``."""
+    from lqa.engines import engines_that
+
+    return engines_that(lambda e: item in getattr(e, attribute))
+
+
+def _not_here(what: str, kind: str, takers: list[str], span: Span | None) -> LqaError:
+    """'X is taken by the ... engine(s), not by this one', with a hint naming where it runs."""
+    if takers:
+        names = " and ".join(f"the {k} engine" for k in takers)
+        return LqaError(f"{what} belongs to {names}; the {kind} engine has no use for it", span,
+                        f"remove it, or run the model with '{world_header(takers[0])}'")
+    return LqaError(f"{what} is taken by no engine", span, "remove it")
+
+
+def _check_engine_takes(model: Model, engine) -> list[LqaError]:
+    """World and type keys, rule kinds and rule options that the model's engine does not declare."""
+    from lqa.rulekinds import kind_of
+
+    errs: list[LqaError] = []
+    kind = engine.kind
+    for key, span in model.world.spans.items():
+        if key != "kind" and key not in engine.world_keys:
+            errs.append(_not_here(f"the world key '{key}'", kind, _takers("world_keys", key), span))
+    for t in model.types:
+        for key, span in t.spans.items():
+            if not key.endswith("_names") and key not in engine.type_keys:
+                errs.append(_not_here(f"the type key '{key}'", kind, _takers("type_keys", key), span))
+    if model.obstacles and "obstacles" not in engine.features:
+        takers = _takers("features", "obstacles")
+        errs += [_not_here("an obstacle", kind, takers, ob.span) for ob in model.obstacles]
+    for r in model.rules:
+        if not r.reactants and not r.products:  # '0 -> 0': an error of its own, and of no kind
+            continue
+        rk = kind_of(r)
+        if rk.name not in engine.rule_kinds:
+            takers = _takers("rule_kinds", rk.name)
+            errs.append(LqaError(f"{r.label} is one of the {rk.described}, which the {kind} engine does not fire",
+                                 r.span, f"the engines that fire them: {', '.join(takers)}" if takers else None))
+        for key, span in r.option_spans.items():
+            if key not in engine.rule_options:
+                word = RULE_OPTION_WORDS.get(key, key)
+                errs.append(_not_here(f"the rule option '{word}'", kind, _takers("rule_options", key), span))
+    return errs
 
 
 def _check_limits(model: Model) -> list[LqaError]:
@@ -244,7 +303,8 @@ def _check_events(model: Model) -> list[LqaError]:
     return errs
 
 
-def _check_world(model: Model) -> list[LqaError]:
+def check_liquid_world(model: Model) -> list[LqaError]:
+    """The liquid engine's world: its size, boundary, kick, Brownian strength, damping and step."""
     w, errs = model.world, []
     sp = lambda key: w.spans.get(key)  # noqa: E731
     if w.size[0] <= 0 or w.size[1] <= 0:
@@ -329,7 +389,7 @@ def _unknown_type(model: Model, name: str, span: Span) -> LqaError:
     return LqaError(msg, span, _did_you_mean(name, names) or "declared types: " + ", ".join(names))
 
 
-def _check_placements(model: Model, place: bool = True) -> list[LqaError]:
+def _check_placements(model: Model, engine=None, place: bool = True) -> list[LqaError]:
     errs: list[LqaError] = []
     names = {t.name for t in model.types}
     w, h = model.world.size
@@ -344,8 +404,8 @@ def _check_placements(model: Model, place: bool = True) -> list[LqaError]:
                                  f"{-w / 2:g}..{w / 2:g} x {-h / 2:g}..{h / 2:g}", p.span))
         if p.within is not None and p.within <= 0:
             errs.append(LqaError("'random within R' needs a positive radius", p.span))
-    if place and not errs and w > 0 and h > 0 and model.world.kind == "liquid":
-        problem = capacity_problem(model)
+    if place and not errs and engine is not None:
+        problem = engine.placement_problem(model)  # can the engine lay these bodies out?
         if problem is not None:
             errs.append(problem)
     return errs
@@ -512,44 +572,10 @@ def _check_bond_notation(r: Rule, types: dict) -> list[LqaError]:
     return errs
 
 
-# ---- the two engines: what each world kind accepts --------------------------------------------
-WORLD_KINDS = ("liquid", "lattice")
-# Settings of continuous space and pymunk that a lattice has no use for, and the lattice's own.
-LIQUID_WORLD_KEYS = ("brownian", "damping", "gravity", "dt", "iterations", "substeps", "kick")
-LIQUID_TYPE_KEYS = ("shape", "brownian", "tether", "sensor", "bond", "friction", "elasticity", "angle")
-LATTICE_TYPE_KEYS = ("moves", "displaces")
-LATTICE_RULE_OPTIONS = {"near": "in", "put": "put in", "rebond": "rebond"}
+# ---- words of the rule options, for messages (the engines declare which they take) -----------
+RULE_OPTION_WORDS = {"near": "in", "put": "put in", "rebond": "rebond"}
 MOTIONS = ("holes", "step", "fixed")
 NEIGHBOURHOODS = ("moore", "vonneumann", "anywhere")
-
-
-def _check_kind(model: Model) -> list[LqaError]:
-    """A world kind other than liquid: the lattice's checks, or an unknown kind."""
-    if model.world.kind == "lattice":
-        from lqa.engines.lattice import check_lattice
-
-        errs = check_lattice(model)
-        return errs + _check_types(model) + _check_placements(model) + _check_rules(model)
-    kind = model.world.kind
-    return [LqaError(f"unknown world kind '{kind}'; the kinds are {', '.join(WORLD_KINDS)}",
-                     model.world.spans.get("kind"), _did_you_mean(kind, WORLD_KINDS))]
-
-
-def _check_liquid_only(model: Model) -> list[LqaError]:
-    """Lattice-only forms in a liquid model: located errors that say where they belong."""
-    errs: list[LqaError] = []
-    for t in model.types:
-        for key in LATTICE_TYPE_KEYS:
-            if key in t.spans:
-                errs.append(LqaError(f"'{key}' is a lattice setting; it has no meaning in continuous space",
-                                     t.spans[key], "use 'world lattice { ... }' to run the model on a lattice"))
-    for r in model.rules:
-        for key, word in LATTICE_RULE_OPTIONS.items():
-            if key in r.option_spans:
-                errs.append(LqaError(f"'{word}' is a lattice option of a rule; in continuous space bodies react "
-                                     "on contact", r.option_spans[key],
-                                     "use 'world lattice { ... }' to run the model on a lattice"))
-    return errs
 
 
 def check_neighbourhood(n, allow_anywhere: bool = False, max_radius: int | None = None) -> list[LqaError]:

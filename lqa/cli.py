@@ -5,18 +5,44 @@ caret, and exit 1; no traceback reaches the user for a wrong model.
 """
 from __future__ import annotations
 
-import argparse
-import json
-import math
-import os
-import shutil
+import signal
 import sys
-import tempfile
-from fractions import Fraction
-from pathlib import Path
 
-from lqa import __version__
-from lqa.source import ModelErrors
+# A signal in the first moments of the command, while Python imports it, must not end in an import
+# traceback (Ctrl-C) or a silent kill (SIGHUP, SIGTERM): when this module is loaded to be the program
+# (the 'lqa' script or 'python -m lqa'), they are held from here until main() has its own handlers,
+# and main() then ends the command as a signal during a run would (message, exit 128 + the signal).
+_HELD_AT_START: list[int] = []
+
+
+def _hold_start_signals() -> bool:
+    main_file = getattr(sys.modules.get("__main__"), "__file__", None) or ""
+    main_spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    if main_file.replace("\\", "/").rsplit("/", 1)[-1] not in ("lqa", "lqa.exe", "lqa-script.py") \
+            and getattr(main_spec, "name", None) != "lqa.__main__":
+        return False  # imported by a program of its own (the tests, a user's script): its signals are its own
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            try:
+                signal.signal(getattr(signal, name), lambda signum, frame: _HELD_AT_START.append(signum))
+            except ValueError:  # not the main thread
+                return False
+    return True
+
+
+_HOLDING_AT_START = _hold_start_signals()
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import os  # noqa: E402
+import shutil  # noqa: E402
+import tempfile  # noqa: E402
+from fractions import Fraction  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from lqa import __version__  # noqa: E402
+from lqa.source import ModelErrors  # noqa: E402
 
 
 def _positive(kind, most: float = 1e9):
@@ -159,7 +185,8 @@ def _parser() -> argparse.ArgumentParser:
     sw = sub.add_parser("sweep", help="run an experiment: parameter grid x seeds, on every core or a Dask cluster",
                         description="Run every point x seed of an experiment file (YAML; see docs/experiments.md) as "
                                     "ordinary run folders under its 'out', skipping runs already done, and write "
-                                    "summary.csv. Exit 1 if any run failed, 130 on Ctrl-C.")
+                                    "summary.csv. Exit 1 if any run failed; on a signal, as lqa run: 130 on Ctrl-C, "
+                                    "143 on SIGTERM, 129 on SIGHUP.")
     sw.add_argument("experiment", metavar="EXPERIMENT.yaml")
     sw.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
     sw.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -219,8 +246,8 @@ def cmd_run(args) -> int:
         if ffmpeg_exe() is None:
             print("lqa run: mp4 needs ffmpeg, which is not installed here; use --movie FILE.gif", file=sys.stderr)
             return 2
-    if args.time is None:  # a lattice counts steps: 200 of them show Varela's automaton settle
-        args.time = 200.0 if model.world.kind == "lattice" else 100.0
+    if args.time is None:  # the engine's own: a lattice counts steps, 200 of them show Varela's automaton settle
+        args.time = _engine(model).default_time
     # The runner itself, as lqa.api.run calls it, without lqa.api: it would import pandas (half a
     # second of every run's start-up) only to read back the summary that the runner returns.
     from lqa.overrides import OverrideError, apply_overrides, parse_assignment
@@ -247,10 +274,10 @@ def cmd_run(args) -> int:
         time=args.time, seed=args.seed, every=args.every, out=out, quiet=args.quiet,
         overrides={k: float(v) for k, v in overrides.items()}, dt=args.dt, snapshot=args.snapshot,
         movie=args.movie, trajectory=args.trajectory, frame_every=args.frame_every, pixels=args.pixels,
-        max_move=args.max_move, iterations=args.iterations, threads=args.threads))
+        max_move=args.max_move, iterations=args.iterations, threads=args.threads), keep=_KEPT)
     counts = " ".join(f"{k}={v}" for k, v in summary["counts"].items())
     speed = summary["t_end"] / max(summary["wall_seconds"], 1e-9)
-    unit = "steps" if model.world.kind == "lattice" else "s"
+    unit = _engine(model).time_unit
     line = (f"{args.model}: {summary['status']} t={summary['t_end']:g} {unit} in {summary['wall_seconds']:.2f} s "
             + (f"({speed:.0f} steps/s), " if unit == "steps" else f"({speed:.0f}x real time), ") + f"{counts} -> {out}")
     if not args.quiet or summary["status"] != "completed":
@@ -292,7 +319,8 @@ def cmd_sweep(args) -> int:
     if outcome.interrupted:
         print(f"lqa sweep: interrupted: {outcome.completed} runs completed and kept, {outcome.remaining} remain; "
               f"run the same command again to do only those", file=sys.stderr)
-        return 130
+        # as lqa run ends on a signal: 128 + its number (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP)
+        return 128 + (outcome.signum or 2)
     if not args.quiet or outcome.failed:
         print(line)
     if outcome.failed:
@@ -309,15 +337,31 @@ def _check_run_values(args, model) -> str | None:
     """Values that are each fine but do not go together: a run shorter than one step, or too many steps."""
     from lqa.limits import MAX_STEPS
 
-    if getattr(model.world, "kind", "liquid") != "liquid":
-        return None  # the lattice counts time in whole steps
-    dt = args.dt if args.dt is not None else model.world.dt
+    from lqa.engines import ENGINES
+
+    engine = _engine(model)
+    defaults = {"threads": 1, "max_move": "auto"}  # what argparse gives when the option is not written
+    for option in ("dt", "iterations", "threads", "max_move"):
+        given = getattr(args, option, None)
+        if given is not None and given != defaults.get(option) and option not in engine.run_options:
+            flag = "--" + option.replace("_", "-")
+            takers = [k for k in ENGINES if option in ENGINES[k].run_options]
+            return f"{flag}: the {engine.kind} engine takes no {flag}; the engines that do: {', '.join(takers)}"
+    dt = engine.time_step(model, args.dt)
+    unit = engine.time_unit
     if args.time < dt:
-        return (f"--time {args.time:g} is shorter than one step (dt = {dt:g} s): nothing would run; "
-                f"give a --time of at least dt, or a smaller --dt")
+        return (f"--time {args.time:g} is shorter than one step ({dt:g} {unit}): nothing would run; "
+                f"give a --time of at least {dt:g}" + (", or a smaller --dt" if "dt" in engine.run_options else ""))
     if args.time / dt > MAX_STEPS:
-        return f"--time {args.time:g} at dt = {dt:g} s is {args.time / dt:.3g} steps; a run takes at most {MAX_STEPS:.0e}"
+        return f"--time {args.time:g} at {dt:g} {unit} a step is {args.time / dt:.3g} steps; a run takes at most {MAX_STEPS:.0e}"
     return None
+
+
+def _engine(model):
+    """The class of the engine that runs a model: what it takes, its time unit, its defaults."""
+    from lqa.engines import ENGINES
+
+    return ENGINES[model.world.kind]
 
 
 def _probe_folder(folder: Path) -> str | None:
@@ -432,6 +476,8 @@ def _unreadable_run(d: Path) -> str | None:
         except json.JSONDecodeError as err:
             return (f"run.json is not valid JSON (line {err.lineno}, column {err.colno}: {err.msg}); "
                     "it may have been cut short: move it away to use counts.csv alone")
+        except RecursionError:
+            return "run.json is nested too deeply to be what 'lqa run' wrote: move it away to use counts.csv alone"
         if not isinstance(meta, dict):
             return "run.json does not hold a JSON object"
     return None
@@ -462,7 +508,12 @@ def cmd_plot(args) -> int:
     if sweep is not None:
         from lqa.experiments.figures import plot_sweep
 
-        for f in plot_sweep(sweep, fmt=args.format):
+        try:
+            files = plot_sweep(sweep, fmt=args.format)
+        except (ValueError, OSError, RecursionError) as err:  # a damaged file: SweepFolderError names it
+            print(f"lqa plot: {_sweep_problem(sweep, err)}", file=sys.stderr)
+            return 1
+        for f in files:
             print(f)
         return 0
     d = _run_dir(args.run_dir)
@@ -491,7 +542,11 @@ def cmd_stats(args) -> int:
     if len(args.run_dirs) == 1 and sweeps[0] is not None:
         from lqa.experiments.summary import format_point_stats, point_stats
 
-        s = point_stats(sweeps[0])
+        try:
+            s = point_stats(sweeps[0])
+        except (ValueError, OSError, RecursionError) as err:  # a damaged file: SweepFolderError names it
+            print(f"lqa stats: {_sweep_problem(sweeps[0], err)}", file=sys.stderr)
+            return 1
         print(json.dumps(s, indent=2, default=_jsonable) if args.json else format_point_stats(s))
         return 0
     dirs = [_run_dir(p) for p in args.run_dirs]
@@ -516,6 +571,18 @@ def cmd_stats(args) -> int:
     return 0
 
 
+def _sweep_problem(folder: Path, err: Exception) -> str:
+    """A damaged sweep folder's file in one line: SweepFolderError names it, anything else is named here."""
+    from lqa.experiments.summary import SweepFolderError
+
+    if isinstance(err, SweepFolderError):
+        return str(err)
+    if isinstance(err, RecursionError):
+        return f"{folder}: a file of this sweep is nested too deeply to be what lqa wrote"
+    where = getattr(err, "filename", None)
+    return f"{where or folder}: cannot read this sweep: {getattr(err, 'strerror', None) or err}"
+
+
 def _jsonable(x):
     try:
         return float(x)
@@ -529,12 +596,17 @@ def cmd_view(args) -> int:
     except ModelErrors as err:
         print(err.render(), file=sys.stderr)
         return 1
+    from lqa.api import Simulation  # the engine with the model's events ('at T: ...') applied as they fall due
     from lqa.draw import make_painter
-    from lqa.engines import make_engine
     from lqa.view import NoDisplay, view
 
+    if args.dt is not None and "dt" not in _engine(model).run_options:
+        print(f"lqa view: --dt: the {model.world.kind} engine takes no --dt", file=sys.stderr)
+        return 2
     try:
-        view(make_engine(model, seed=args.seed, dt=args.dt), make_painter(model, resample="box"))
+        sim = Simulation(model, seed=args.seed, dt=args.dt)
+        with sim.engine:  # closed when the window is: linear in N
+            view(sim, make_painter(model, resample="box"))
     except NoDisplay as err:
         print(f"lqa view: {err}", file=sys.stderr)
         return 1
@@ -542,9 +614,36 @@ def cmd_view(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    only = None
+    if args.only is not None:  # '--only ""' or '--only ,' names nothing: not the same as no --only at all
+        only = [n.strip() for n in args.only.split(",") if n.strip()]
+        if not only:
+            print(f"lqa bench: --only {args.only!r} names no benchmark; give names separated by commas, "
+                  f"or leave --only out to run them all", file=sys.stderr)
+            return 2
+    problem = _bench_out_problem(Path(args.out))
+    if problem:
+        print(f"lqa bench: --out {args.out}: {problem}", file=sys.stderr)
+        return 2
     from lqa.bench import main as bench_main
 
-    return bench_main(quick=args.quick, out=Path(args.out), only=args.only.split(",") if args.only else None)
+    return bench_main(quick=args.quick, out=Path(args.out), only=only)
+
+
+def _bench_out_problem(d: Path) -> str | None:
+    """The bench folder: made here, so a file in the way or a place that cannot be written is said in a line."""
+    if d.exists() and not d.is_dir():
+        return "is a file, not a folder"
+    for parent in d.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                return f"{parent} is a file, not a folder"
+            break
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        return f"cannot make the folder: {err.strerror}"
+    return _probe_folder(d)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -555,24 +654,70 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     handler = {"check": cmd_check, "run": cmd_run, "plot": cmd_plot, "stats": cmd_stats,
                "view": cmd_view, "bench": cmd_bench, "sweep": cmd_sweep}[args.command]
+    problem = _path_args_problem(args)
+    if problem:
+        print(f"lqa {args.command}: {problem}", file=sys.stderr)
+        return 2
     _terminate_like_ctrl_c()
+    leaving = False
     try:
+        _end_if_signalled_at_start()
         _import_deferring_signals({"check": ("lqa.loader",), "run": ("lqa.loader", "lqa.runner", "lqa.overrides"),
                                    "view": ("lqa.loader",)}.get(args.command, ()))
         code = handler(args)
+        leaving = argv is None and args.command == "run"
     except KeyboardInterrupt as err:
         print("interrupted", file=sys.stderr)
         return 128 + getattr(err, "signum", 2)
     except BrokenPipeError:
         return 0
-    if argv is None and args.command == "run":
+    finally:
+        while _KEPT and not leaving:  # the process goes on (main called in-process) or ends slowly: free them
+            _KEPT.pop().close()
+    if leaving:
         _leave(code)
     return code
 
 
+# The path arguments of each command, checked before anything touches them (the model files are
+# the loader's: it reports them as unreadable models).
+_PATH_ARGS = {"run": ("out", "snapshot", "movie", "trajectory"), "plot": ("run_dir",), "stats": ("run_dirs",),
+              "sweep": ("out",), "bench": ("out",)}
+
+
+def _path_args_problem(args) -> str | None:
+    """A path argument the system cannot hold (a name too long, ...), said in one line, or None."""
+    from lqa.paths import path_problem
+
+    for dest in _PATH_ARGS.get(args.command, ()):
+        value = getattr(args, dest, None)
+        for path in value if isinstance(value, list) else [value]:
+            problem = path_problem(path) if path else None
+            if problem:
+                flag = f"--{dest.replace('_', '-')} " if dest not in ("run_dir", "run_dirs") else ""
+                shown = path if len(path) <= 60 else path[:57] + "..."
+                return f"{flag}{shown}: {problem}"
+    return None
+
+
+def _end_if_signalled_at_start() -> None:
+    """Give Ctrl-C back its usual handler, and end the command now if a signal came during start-up."""
+    global _HOLDING_AT_START
+    if _HOLDING_AT_START:  # SIGTERM and SIGHUP have theirs already (_terminate_like_ctrl_c)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        _HOLDING_AT_START = False
+    if _HELD_AT_START:
+        raise _Terminated(_HELD_AT_START.pop(0))
+
+
+# The engine of this process's 'lqa run', kept alive past the run for _leave: its os._exit frees it at no
+# cost, where CPython would free it first (linear in N with Engine.close, but still work for nothing).
+_KEPT: list = []
+
+
 def _leave(code: int) -> None:
-    """End the ``lqa run`` process now that its outputs are closed: freeing a pymunk space of N bodies
-    costs chipmunk far more than linear time (70 s of cpu at 100 000 bodies), and nothing is left to do."""
+    """End the ``lqa run`` process now that its outputs are closed, its engine (``_KEPT``) still alive:
+    nothing is left to do, and the operating system reclaims the memory at no cost (issue 19)."""
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()

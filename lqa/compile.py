@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import operator
 
 from lqa.model import Model, Region, Rule, arena_region, complexes
+from lqa.rulekinds import GraphRule, kind_of
 
 
 @dataclass(frozen=True)
@@ -174,16 +175,9 @@ class Plan:
 
 
 def is_graph_rule(rule: Rule) -> bool:
-    """Rules that need the bond graph beyond the classic bonding rule: '.', chain members, body guards."""
-    if rule.is_bonding or not rule.reactants:
-        return False
-    return (rule.writes_bonds or any(t.chain is not None for t in rule.reactants)
-            or any(g.name in ("bonds", "chain") or g.of is not None for g in rule.guards)
-            or any(g.name in _exponent_vars(rule) for g in rule.guards))
-
-
-def _exponent_vars(rule: Rule) -> set[str]:
-    return {v for t in (*rule.reactants, *rule.products) if t.chain is not None for v, _ in t.chain.terms}
+    """Rules that need the bond graph beyond the classic bonding rule: '.', chain members, body guards
+    (what :class:`lqa.rulekinds.GraphRule` claims: the one place that says so)."""
+    return GraphRule.claims(rule)
 
 
 def positional_transform(rule: Rule, kinds: dict[str, int]) -> Transform:
@@ -261,24 +255,39 @@ def transform_for(rule: Rule, kinds: dict[str, int]) -> Transform:
     return Transform(tuple(slots), tuple(sorted(keep)), convert, destroy, create)
 
 
+def bond_limits(guards) -> tuple[int, float]:
+    """(smallest ring, smallest angle) that ``ring`` and ``angle`` guards allow a new bond; (0, 0.0)
+    without them: any ring but a double bond, any angle. A bonding rule's guards, or a ``rebond``'s.
+
+    >>> from lqa.model import Guard
+    >>> bond_limits((Guard("ring", ">=", 4), Guard("angle", ">=", 90)))
+    (4, 90)
+    >>> bond_limits((Guard("ring", ">", 3),)), bond_limits(())
+    ((4, 0.0), (0, 0.0))
+    """
+    min_ring, min_angle = 0, 0.0
+    for g in guards:
+        if g.name == "ring":
+            min_ring = max(min_ring, int(g.value) + (1 if g.op == ">" else 0))
+        elif g.name == "angle":
+            min_angle = max(min_angle, g.value)
+    return min_ring, min_angle
+
+
 def compile_rules(model: Model) -> Plan:
     """Plans for every rule of a checked model."""
     kinds = {t.name: i for i, t in enumerate(model.types)}
     contact, bonds, spont, sources, graph = [], [], [], [], []
     for i, r in enumerate(model.rules):
-        if is_graph_rule(r):
+        kind = kind_of(r).name  # lqa.rulekinds says what kind a rule is, for check, compile and the engines
+        if kind == "graph":
             graph.append(graph_plan(r, i, kinds))
-        elif r.is_bonding:
-            min_ring, min_angle = 0, 0.0
-            for g in r.guards:
-                if g.name == "ring":
-                    min_ring = max(min_ring, int(g.value) + (1 if g.op == ">" else 0))
-                elif g.name == "angle":
-                    min_angle = max(min_angle, g.value)
+        elif kind == "bonding":
+            min_ring, min_angle = bond_limits(r.guards)
             bonds.append(BondPlan(r, i, kinds[r.products[0].type], min_ring, r.rate, min_angle))
-        elif r.is_spontaneous:
+        elif kind == "spontaneous":
             spont.append(SpontaneousPlan(r, i, kinds[r.reactants[0].type], float(r.rate), transform_for(r, kinds)))
-        elif r.is_source:
+        elif kind == "source":
             create = tuple(kinds[t.type] for t in r.products for _ in range(t.count))
             sources.append(SourcePlan(r, i, float(r.rate), create, r.region or arena_region(model.world)))
         else:

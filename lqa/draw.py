@@ -398,7 +398,7 @@ class Painter:
         arena = self._arena_bg.copy()
         d = ImageDraw.Draw(arena)
         kinds = np.asarray(frame.kinds, dtype=np.int64)
-        xy = self._to_canvas(frame.positions, self._ss) if frame.n else np.zeros((0, 2))
+        xy = self._to_canvas(frame.plane(), self._ss) if frame.n else np.zeros((0, 2))
         s2 = self.scale * self._ss
         ew = self._edge_w
         for k, t in enumerate(self.model.types):
@@ -504,12 +504,13 @@ class Painter:
 
 
 def make_painter(model: Model, **options) -> Painter:
-    """The painter for a model's world: :class:`Painter` for liquid, the paper's Figure 2 style for a lattice."""
-    if getattr(model.world, "kind", "liquid") == "lattice":
-        from lqa.lattice_draw import LatticePainter
+    """The painter that the model's engine declares: :class:`Painter`, or the lattice's Figure 2 style."""
+    from importlib import import_module
 
-        return LatticePainter(model, **options)
-    return Painter(model, **options)
+    from lqa.engines import engine_class
+
+    module, name = engine_class(model).painter.split(":")
+    return getattr(import_module(module), name)(model, **options)
 
 
 def save_snapshot(painter: Painter, frame: Frame, path: str | os.PathLike,

@@ -168,8 +168,7 @@ def check_geometry(model) -> list:
 
     errs: list[LqaError] = []
     w = model.world
-    liquid = getattr(w, "kind", "liquid") == "liquid"
-    if w.boundary in UNSUPPORTED_BOUNDARIES and liquid:
+    if w.boundary in UNSUPPORTED_BOUNDARIES:
         errs.append(LqaError(PERIODIC_WHY, w.spans.get("boundary"),
                              "use 'boundary walls' or 'boundary circle'; docs/chemistries.md "
                              "(Periodic boundaries) says what periodicity would take"))

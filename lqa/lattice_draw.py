@@ -101,7 +101,7 @@ class LatticePainter(Painter):
     def _draw_bodies(self, frame: Frame) -> Image.Image:
         arena = self._arena_bg.copy()
         d = ImageDraw.Draw(arena)
-        xy = self._to_canvas(frame.positions, self._ss) if frame.n else np.zeros((0, 2))
+        xy = self._to_canvas(frame.plane(), self._ss) if frame.n else np.zeros((0, 2))
         cell = self.scale * self._ss
         bonds = np.asarray(frame.bonds, dtype=np.int64).reshape(-1, 2)
         bw = max(2, round(cell * 0.1))

@@ -385,6 +385,7 @@ class Rule:
     put: tuple[Neighbourhood, ...] = ()  # 'put in moore, vonneumann 2, anywhere'
     rebond: Neighbourhood | None = None  # 'rebond moore'
     rebond_pairs: Neighbourhood | None = None  # 'rebond moore pairs vonneumann'
+    rebond_guards: tuple[Guard, ...] = ()  # 'rebond moore where ring >= 4': rebonding's own guards
     option_spans: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property
@@ -458,6 +459,8 @@ class Rule:
             s += " put in " + ", ".join(map(str, self.put))
         if self.rebond is not None:
             s += f" rebond {self.rebond}" + (f" pairs {self.rebond_pairs}" if self.rebond_pairs else "")
+            if self.rebond_guards:
+                s += " where " + ", ".join(f"{g.subject} {g.op} {g.value:g}" for g in self.rebond_guards)
         return s
 
 

@@ -158,16 +158,18 @@ def _check_engine_support(model: Model) -> list[LqaError]:
     needed = [(r, rule_features(r)) for r in model.rules]
     if not any(f for _, f in needed):
         return []
+    from lqa.engines import engines_that
+
     have = engine_features(model)
-    kind = getattr(model.world, "kind", "liquid")
+    kind = model.world.kind
     errs = []
     for r, need in needed:
         missing = sorted(need - have)
         if missing:
             span = r.region.span if missing == [REGIONS] and r.region is not None else r.span
+            takers = engines_that(lambda e: set(missing) <= e.features)
             errs.append(LqaError(f"the {kind} engine does not support {' or '.join(missing)}, which {r.label} needs",
-                                 span, "run this model in the liquid engine (a 'world { ... }' block)"
-                                 if kind != "liquid" else None))
+                                 span, f"the engines that do: {', '.join(takers)}" if takers else None))
     return errs
 
 

@@ -102,6 +102,7 @@ def resolve(model: Model, name: str) -> Target:
         return Target(name, "param", name, "value", False)
     head, dot, key = name.partition(".")
     if dot and head == "world" and key in WORLD_KEYS:
+        _engine_takes(model, "world_keys", key, name)
         return Target(name, "world", "", key, WORLD_KEYS[key] is int)
     # Unnamed rules answer to their internal names (rule#2.rate) too: a parameter event may need them.
     rules = {r.name for r in model.rules}
@@ -116,8 +117,22 @@ def resolve(model: Model, name: str) -> Target:
         return Target(name, "place", key, "count", True)
     types = {t.name for t in model.types}
     if dot and head in types and key in TYPE_KEYS:
+        _engine_takes(model, "type_keys", "shape" if key == "size" else key, name)
         return Target(name, "type", head, key, TYPE_KEYS[key] is int)
     raise _unknown(model, name)
+
+
+def _engine_takes(model: Model, declared: str, key: str, name: str) -> None:
+    """A key that the model's engine does not declare (``world_keys``, ``type_keys``) cannot be set either:
+    the same refusal as the key written in the model, naming the engines that take it."""
+    from lqa.engines import ENGINES, engines_that
+
+    engine = ENGINES.get(model.world.kind)
+    if engine is None or key in getattr(engine, declared):
+        return
+    takers = engines_that(lambda e: key in getattr(e, declared))
+    raise OverrideError(f"'{name}' belongs to {' and '.join(f'the {k} engine' for k in takers) or 'no engine'}; "
+                        f"the {engine.kind} engine has no use for it", name)
 
 
 def parse_value(text) -> float:

@@ -35,7 +35,7 @@ DEFAULT_WALL_THICKNESS = 0.2  # a wall without 'thickness'
 
 # What a user calls the grammar's terminals in messages.
 _TERMINAL_NAMES = {
-    "NAME": "a name", "INT": "a whole number", "SIGNED_NUMBER": "a number", "STRING": "a quoted string",
+    "NAME": "a name", "WORLD_KIND": "an engine's name (lattice, well-mixed)", "INT": "a whole number", "SIGNED_NUMBER": "a number", "STRING": "a quoted string",
     "ARROW": "'->'", "_SEP": "a new line or ';'", "$END": "the end of the file", "SHAPE": "a shape (circle, square, triangle)",
     "COMPARE": "a comparison (>=, <=, ==, !=, >, <)", "SIGN": "'+' or '-'",
 }
@@ -458,7 +458,10 @@ class _Build(Transformer):
 
     @v_args(meta=True)
     def rebond(self, meta, items):
-        return ("rebond", (items[0], items[1]), _span(meta))
+        return ("rebond", (items[0], items[1], items[2] or ()), _span(meta))
+
+    def rebond_where(self, items):
+        return tuple(items)
 
     @v_args(meta=True)
     def rule(self, meta, items):
@@ -483,7 +486,7 @@ class _Build(Transformer):
             else:  # lattice options: 'in moore', 'put in ...', 'rebond ...'
                 _once(opt[0], opt[2], option_spans, self.errors, "rule")
                 if opt[0] == "rebond":
-                    extra["rebond"], extra["rebond_pairs"] = opt[1]
+                    extra["rebond"], extra["rebond_pairs"], extra["rebond_guards"] = opt[1]
                 else:
                     extra[opt[0]] = opt[1]
         return ("rule", Rule(name=str(name) if name is not None else "", reactants=reactants or (),
@@ -678,7 +681,7 @@ def _syntax_error(err: UnexpectedInput, text: str) -> LqaError:
     if words:
         msg += "; expected " + (words[0] if len(words) == 1 else "one of " + ", ".join(dict.fromkeys(words)))
     hint = None
-    if tok is not None and tok.type == "NAME":
+    if tok is not None and tok.type in ("NAME", "WORLD_KIND"):  # a word where a keyword goes
         close = difflib.get_close_matches(str(tok), keywords, n=1)
         if close:
             hint = f"did you mean '{close[0]}'?"

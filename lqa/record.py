@@ -15,7 +15,6 @@ from pathlib import Path
 from lqa import __version__
 from lqa.model import Model
 
-OBSERVABLES = ("ke", "rings", "enclosed")
 REACTIONS_CSV = "reactions.csv"  # cumulative firings per rule at each sample
 
 
@@ -102,7 +101,14 @@ def _fmt(x: float) -> str:
 class RunRecorder:
     """Writes one run folder: counts.csv (a row per sample) and run.json (what ran, how it went)."""
 
-    def __init__(self, out: Path, model: Model, meta: dict):
+    def __init__(self, out: Path, model: Model, meta: dict, observables: tuple[str, ...] | None = None):
+        """``observables``: the columns after the counts (:func:`lqa.observables.run_columns` by default)."""
+        if observables is None:
+            from lqa.engines import engine_class
+            from lqa.observables import run_columns
+
+            observables = run_columns(model, engine_class(model))
+        self.observables = tuple(observables)
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.model = model
@@ -113,7 +119,8 @@ class RunRecorder:
             "version": __version__, "python": platform.python_version(), "types": roles(model),
             "rules": rule_table(model), "status": "running",
         })
-        self.columns = ["t"] + [t.name for t in model.types] + ["bonds", *OBSERVABLES]
+        self.columns = ["t"] + [t.name for t in model.types] + ["bonds", *self.observables]
+        self.meta["columns"] = list(self.columns)  # what every reader of counts.csv goes by
         self._csv = open(self.out / "counts.csv", "w", newline="", encoding="utf-8")
         self._csv.write(",".join(self.columns) + "\n")
         self._csv.flush()
@@ -132,8 +139,8 @@ class RunRecorder:
         if events is not None and self._reactions is not None:
             self._reactions_writer.writerow([f"{round(t, 9):.12g}"] + [str(int(n)) for n in events])
             self._reactions.flush()
-        values = [f"{round(t, 9):.12g}"] + [str(counts[n]) for n in self.columns[1:-len(OBSERVABLES)]]
-        values += [_fmt(observed[k]) for k in OBSERVABLES]
+        values = [f"{round(t, 9):.12g}"] + [str(counts[n]) for n in self.columns[1:len(self.columns) - len(self.observables)]]
+        values += [_fmt(observed[k]) for k in self.observables]
         self._csv.write(",".join(values) + "\n")
         self._csv.flush()
 

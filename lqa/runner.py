@@ -23,6 +23,7 @@ import numpy as np
 from lqa.engines import make_engine
 from lqa.model import Model
 from lqa.record import RunRecorder
+from lqa.simulation import Operation, Periodic, Simulation
 
 
 @dataclass
@@ -124,17 +125,29 @@ class StopOnSignal:
             signal.signal(s, handler)
 
 
-def run(model: Model, opts: RunOptions) -> dict:
+def run(model: Model, opts: RunOptions, keep: list | None = None) -> dict:
     """Run and record; returns the summary that also lands in run.json.
 
     Ctrl-C, SIGTERM and SIGHUP end the run cleanly: the rows so far stay and
     run.json says ``"status": "interrupted"`` (and which ``signal``).
+
+    The engine is closed when the run ends (:meth:`~lqa.engines.base.Engine.close`:
+    its memory freed in linear time), unless the caller passes a list ``keep``:
+    then the engine is appended to it, alive, for a process that ends next
+    (``lqa run`` leaves with ``os._exit``, which frees nothing).
     """
+    made: list = []  # the run's engine, once made
     with StopOnSignal() as stop:
         try:
-            return _run(model, opts, stop)
+            return _run(model, opts, stop, made)
         except KeyboardInterrupt:  # a second Ctrl-C before the run had its record
             return _interrupted_at_start(model, opts, stop.signal or "SIGINT")
+        finally:  # the one place where a run's engine ends
+            for sim in made:
+                if keep is not None:
+                    keep.append(sim)
+                else:
+                    sim.close()
 
 
 def _interrupted_at_start(model: Model, opts: RunOptions, signame: str) -> dict:
@@ -146,13 +159,14 @@ def _interrupted_at_start(model: Model, opts: RunOptions, signame: str) -> dict:
     return summary
 
 
-def _run(model: Model, opts: RunOptions, stop: StopOnSignal) -> dict:
+def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict:
     wall0 = clock.perf_counter()
     sim = make_engine(model, seed=opts.seed, dt=opts.dt, **_engine_options(model, opts))
+    made.append(sim)
     steps_per_sample = max(1, int(round(opts.every / sim.dt)))
     total_steps = int(round(opts.time / sim.dt))
     meta = {"seed": sim.seed, "dt": sim.dt, "time": opts.time, "every": steps_per_sample * sim.dt,
-            "engine": getattr(model.world, "kind", "liquid"), "time_unit": sim.time_unit, **sim.meta(),
+            "engine": type(sim).kind, "time_unit": sim.time_unit, **sim.meta(),
             "overrides": dict(opts.overrides or {}), "key": run_key(model, opts)}
     rec = RunRecorder(Path(opts.out), model, meta)
     painter = movie = None
@@ -170,43 +184,35 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal) -> dict:
         from lqa.trajectory import TrajectoryWriter  # gsd is loaded only when a trajectory is asked for
 
         trajectory = TrajectoryWriter(opts.trajectory, model)
-    perturb = None
-    if model.events:
-        from lqa.events import EventRunner  # perturbations: applied between steps, before that step's sample
-
-        perturb = EventRunner(model, sim, opts.time)
+    loop = Simulation(model, sim, horizon=opts.time)  # the one run loop, with the model's events
     progress = Progress(opts.time, enabled=not opts.quiet and sys.stderr.isatty())
     ts: list[float] = []
     enclosed: list[float] = []
     status, error = "completed", None
+
+    def sample(loop: Simulation) -> str | None:
+        nonlocal error
+        counts = sim.counts()
+        obs = sim.observe(rec.observables)  # only the columns this model needs are computed
+        rec.row(sim.t, counts, obs, sim.events)
+        if trajectory is not None:
+            trajectory.write(sim.frame(), sim.steps)
+        ts.append(sim.t)
+        enclosed.append(obs.get("enclosed", 0))
+        progress.update(sim.t, counts)
+        inv = sim.invariants
+        inv.check_mass(sim.total_mass(), sim.t)  # mass = start + in - out, open or closed
+        if opts.strict and inv.first_failure is not None:
+            error = explain_unstable(model, sim.frame(), inv.first_failure, inv.first_failure_t,
+                                     getattr(inv, "first_failure_detail", None))
+            return "unstable"
+        return None
+
+    operations = [Operation(Periodic(steps_per_sample), sample)]
+    if movie is not None:
+        operations.append(Operation(Periodic(frame_steps), lambda loop: movie.add(sim.frame())))
     try:
-        while True:
-            if perturb is not None:
-                perturb.apply_due()
-            if sim.steps % steps_per_sample == 0:
-                counts = sim.counts()
-                obs = sim.observe()
-                rec.row(sim.t, counts, obs, sim.events)
-                if trajectory is not None:
-                    trajectory.write(sim.frame(), sim.steps)
-                ts.append(sim.t)
-                enclosed.append(obs["enclosed"])
-                progress.update(sim.t, counts)
-                inv = sim.invariants
-                inv.check_mass(sim.total_mass(), sim.t)  # mass = start + in - out, open or closed
-                if opts.strict and inv.first_failure is not None:
-                    status = "unstable"
-                    error = explain_unstable(model, sim.frame(), inv.first_failure, inv.first_failure_t,
-                                             getattr(inv, "first_failure_detail", None))
-                    break
-            if movie is not None and sim.steps % frame_steps == 0:
-                movie.add(sim.frame())
-            if sim.steps >= total_steps:
-                break
-            if stop.signal is not None:
-                status = "interrupted"
-                break
-            sim.step()
+        status = loop.run(total_steps, operations, stop=lambda: stop.signal is not None)
     except KeyboardInterrupt:
         status = "interrupted"
     except Exception as err:  # keep what was written; say what went wrong
@@ -227,11 +233,12 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal) -> dict:
     sim.invariants.mass_end = sim.total_mass()
     sim.invariants.check_mass(sim.invariants.mass_end, sim.t)
     extra: dict = {}
-    if perturb is not None:
+    if model.events:
         from lqa.events import recovery, write_events_csv
 
-        write_events_csv(Path(opts.out), perturb.rows)
-        extra = {"perturbations": len(perturb.rows), "recovery": recovery(perturb.rows, ts, enclosed)}
+        rows = loop.event_rows
+        write_events_csv(Path(opts.out), rows)
+        extra = {"perturbations": len(rows), "recovery": recovery(rows, ts, enclosed)}
     if status == "interrupted":
         stop.signal = stop.signal or "SIGINT"
     summary = {
@@ -246,7 +253,7 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal) -> dict:
         **_open_summary(model, sim),
         "substeps_taken": getattr(sim, "substeps_taken", 0),
         "invariants": {**sim.invariants.as_dict(), "mass_expected": sim.invariants.expected_mass()},
-        "closure": _closure(ts, enclosed),
+        "closure": _closure(ts, enclosed) if "enclosed" in rec.observables else None,
         **extra,
     }
     rec.close(**summary)
@@ -254,10 +261,12 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal) -> dict:
 
 
 def _engine_options(model: Model, opts: RunOptions) -> dict:
-    """The options of the engine the model runs on (the lattice takes none of pymunk's)."""
-    if getattr(model.world, "kind", "liquid") == "lattice":
-        return {}
-    return {"iterations": opts.iterations, "max_move": opts.max_move, "threads": opts.threads}
+    """The options that the model's engine declares it takes (``run_options``), from the run's options."""
+    from lqa.engines import engine_class
+
+    offered = {"iterations": opts.iterations, "max_move": opts.max_move, "threads": opts.threads}
+    takes = engine_class(model).run_options
+    return {k: v for k, v in offered.items() if k in takes}
 
 
 def _open_summary(model: Model, sim) -> dict:
@@ -278,16 +287,6 @@ def _closure(ts: list[float], enclosed: list[float]) -> dict:
     return out
 
 
-_UNSTABLE_HINTS = {
-    "nonfinite": "the physics produced an infinite or NaN position: try a smaller --dt, a softer bond "
-                 "(a lower 'bond spring' frequency), a weaker tether or brownian, or more --iterations",
-    "escaped": "bodies crossed a wall: try a smaller --dt, '--max-move 1' to sub-step fast bodies, "
-               "weaker brownian motion, or fewer or smaller bodies",
-    "bond_stretch": "a bond stretched to more than twice its rest length: try a smaller --dt (a spring needs "
-                    "frequency x dt well below 0.1), 'bond pin' or 'bond slide', or more --iterations",
-}
-
-
 def explain_unstable(model: Model, frame, invariant: str, t: float | None, detail: str | None = None) -> str:
     """The unstable message: which invariant, which bodies, what to try.
 
@@ -299,11 +298,15 @@ def explain_unstable(model: Model, frame, invariant: str, t: float | None, detai
     >>> print(explain_unstable(m, f, "escaped", 1.0).split(";")[0])
     invariant 'escaped' failed at t = 1 s: 1 body outside the walls (1 A, e.g. at (40, 0))
     """
-    head = f"invariant '{invariant}' failed at t = {t:g} s" if t is not None else f"invariant '{invariant}' failed"
+    from lqa.engines import engine_class
+
+    engine = engine_class(model)
+    unit = " s" if engine.time_unit == "s" else f" {engine.time_unit}"
+    head = f"invariant '{invariant}' failed at t = {t:g}{unit}" if t is not None else f"invariant '{invariant}' failed"
     if detail:  # what the engine itself knows (the mass account of an open model, say)
         head += f" ({detail})"
     names = [ty.name for ty in model.types]
-    pos = np.asarray(frame.positions, dtype=float).reshape(-1, 2)
+    pos = frame.plane()  # the walls are checked in the plane
     kinds = np.asarray(frame.kinds, dtype=np.int64)
     if invariant == "nonfinite":
         bad = ~np.isfinite(pos).all(axis=1)
@@ -334,11 +337,5 @@ def explain_unstable(model: Model, frame, invariant: str, t: float | None, detai
         first = pos[np.flatnonzero(bad)[0]]
         at = f", e.g. at ({first[0]:.3g}, {first[1]:.3g})" if np.isfinite(first).all() else ""
         detail = f": {n} bod{'y' if n == 1 else 'ies'} {what} ({kinds_text}{at})"
-    hint = _UNSTABLE_HINTS.get(invariant, "try a smaller --dt or more --iterations")
-    if invariant == "escaped" and kinds.size:
-        w, h = model.world.size
-        area = np.array([ty.shape.area for ty in model.types])[kinds].sum()
-        if area > 0.75 * w * h:  # denser than discs can pack at random: no physics keeps them in
-            hint = (f"the bodies cover {area / (w * h):.0%} of the arena, more than fits (rules that turn "
-                    f"bodies into larger ones can do this): make the arena larger or the bodies smaller")
-    return f"{head}{detail}; {hint}"
+    hint = engine.failure_hint(invariant, model, frame)
+    return f"{head}{detail}; {hint}" if hint else f"{head}{detail}"

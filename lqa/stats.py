@@ -20,6 +20,9 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from lqa.counts import _float, read_counts
+from lqa.observables import NON_TYPE_COLUMNS
+
 from lqa.observe import closure_summary
 
 __all__ = [
@@ -43,7 +46,7 @@ __all__ = [
 ROLES = ("substrate", "link", "catalyst", "other")
 # Columns the engine writes after the type columns; anything else after
 # "bonds" is an extra observable, never a particle type.
-_NON_TYPE = ("bonds", "ke", "rings", "enclosed")
+_NON_TYPE = NON_TYPE_COLUMNS  # bonds and the observables' columns (lqa.observables)
 
 
 # ---- loading --------------------------------------------------------------
@@ -124,27 +127,7 @@ class Run:
         return self.columns[name] if name is not None else None
 
 
-def _float(s: str) -> float:
-    try:
-        return float(s)
-    except ValueError:
-        return math.nan  # an empty or garbled cell must not lose the whole run
-
-
-def _read_counts(path: Path) -> dict[str, np.ndarray]:
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    if not rows:
-        raise ValueError(f"{path}: empty file, expected a header starting with 't'")
-    header = [h.strip() for h in rows[0]]
-    if not header or header[0] != "t":
-        raise ValueError(f"{path}: header must start with 't', got {header[:3]}")
-    body = [r for r in rows[1:] if r and any(c.strip() for c in r)]
-    data = np.full((len(body), len(header)), np.nan)
-    for i, r in enumerate(body):
-        for j, cell in enumerate(r[: len(header)]):
-            data[i, j] = _float(cell)
-    return {h: data[:, j].copy() for j, h in enumerate(header)}
+_read_counts = read_counts  # the one reader of counts.csv (lqa.counts)
 
 
 def _type_columns(header: list[str]) -> list[str]:

@@ -4,13 +4,14 @@
 :class:`~lqa.frame.Frame` (the engine interface only, so every engine gets it),
 with as many particles as are alive at that sample:
 
-- ``particles/position`` (N, 3) float32, z = 0; ``particles/orientation`` (N, 4),
-  the unit quaternion (cos θ/2, 0, 0, sin θ/2) of a rotation by θ about z;
+- ``particles/position`` (N, 3) float32, z = 0 for a frame in the plane; ``particles/orientation``
+  (N, 4), the frame's own quaternions from a 3D engine, else the unit quaternion
+  (cos θ/2, 0, 0, sin θ/2) of a rotation by θ about z;
 - ``particles/typeid`` and ``particles/types`` (the model's type names, in
   declaration order, the same in every frame);
 - ``bonds/N``, ``bonds/group`` (pairs of particle rows) and ``bonds/typeid``,
   with ``bonds/types`` named ``A-B`` for every pair of types that may bond;
-- ``configuration/box`` (the arena's width and height; ``dimensions`` 2) and
+- ``configuration/box`` (the arena's lengths; ``dimensions`` 2 or 3, as the frame's positions) and
   ``configuration/step``;
 - ``log/particles/lqa_uid``: each body's identity, stable over its life, where
   the engine gives one (rows are renumbered each frame, uids are not);
@@ -98,17 +99,20 @@ class TrajectoryWriter:
         """Append one frame: every body alive in ``frame``, its bonds, and the time."""
         g = self._gsd.Frame()
         g.configuration.step = int(step)
-        w, h = self.model.world.size
-        g.configuration.box = [float(w), float(h), 0.0, 0.0, 0.0, 0.0]
-        g.configuration.dimensions = 2
+        d = frame.dims  # 2 or 3, as the engine gave it
+        box = list(frame.box or self.model.world.size)[:d] + [0.0] * (3 - min(d, 3))
+        g.configuration.box = [float(x) for x in box[:3]] + [0.0, 0.0, 0.0]
+        g.configuration.dimensions = d
         n = frame.n
         pos = np.zeros((n, 3), dtype=np.float32)
-        pos[:, :2] = frame.positions
+        if n:
+            pos[:, :d] = np.asarray(frame.positions).reshape(n, d)
         g.particles.N = n
         g.particles.types = list(self.type_names)
         g.particles.typeid = np.asarray(frame.kinds, dtype=np.uint32)
         g.particles.position = pos
-        g.particles.orientation = quaternions(frame.angles).astype(np.float32)
+        q = frame.orientations if frame.orientations is not None else quaternions(frame.angles)
+        g.particles.orientation = np.asarray(q, dtype=np.float32).reshape(n, 4)
         bonds = np.asarray(frame.bonds, dtype=np.int64).reshape(-1, 2)
         typeids = self._bond_typeids(frame.kinds, bonds)
         g.bonds.N = len(bonds)

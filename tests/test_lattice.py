@@ -249,6 +249,59 @@ def test_rebonding_never_gives_a_link_a_bond_too_many():
     assert sim.invariants.first_failure is None
 
 
+TRIANGLE = "..L..\n.LL..\n..L..\n.....\n....."  # x on top; b, a below it; c under a
+
+
+def _triangle_after_decay(rebond: str):
+    """Chain x - a - c - b with a and b orthogonal neighbours under x; x decays, rebond may join a-b."""
+    sim = still(rebond=rebond)
+    sim.set_cells(TRIANGLE)
+    x, b, a, c = sim.cell(0, 2), sim.cell(1, 1), sim.cell(1, 2), sim.cell(2, 2)
+    for u, v in ((x, a), (a, c), (c, b)):
+        sim.bond(u, v)
+    assert sim.fire("disintegration", [x])
+    sim.observe()
+    assert sim.invariants.first_failure is None
+    return sim, b in sim.partners(a)
+
+
+def test_rebonding_may_close_a_three_link_ring_as_the_reference_does():
+    # The bonding rule's 'ring >= 4' does not bind rebond (issue 18): the reference's rebond only
+    # refuses a pair already bonded, so a-b closes the ring a-c-b.
+    sim, joined = _triangle_after_decay("rebond moore pairs vonneumann")
+    assert joined and sim.observe()["rings"] == 1
+
+
+@pytest.mark.parametrize("guard", ["ring >= 4", "ring > 3", "angle >= 90", "ring >= 4, angle >= 90"])
+def test_rebond_takes_its_own_ring_and_angle_guards(guard):
+    sim, joined = _triangle_after_decay(f"rebond moore pairs vonneumann where {guard}")
+    assert not joined and sim.observe()["rings"] == 0  # a triangle on the grid has two 45-degree bends
+    sim, joined = _triangle_after_decay("rebond moore pairs vonneumann where ring >= 3")
+    assert joined  # 'ring >= 3' allows a triangle
+
+
+def test_rebond_guards_parse_print_and_are_checked_with_locations():
+    m = load_text(STILL.format(w=5, h=5, near="", guards="ring >= 4", rate=0.01,
+                               rebond="rebond moore pairs vonneumann where ring >= 4, angle >= 90"))
+    r = m.rules[2]
+    assert [(g.name, g.op, g.value) for g in r.rebond_guards] == [("ring", ">=", 4), ("angle", ">=", 90)]
+    assert r.guards == () and r.text().endswith("rebond moore pairs vonneumann where ring >= 4, angle >= 90")
+    assert load_text(STILL.format(w=5, h=5, near="", guards="ring >= 4", rate=0.01,
+                                  rebond="rebond moore")).rules[2].rebond_guards == ()
+    head = "world lattice { size 5 x 5 }\ntype S\ntype L { mass 2; valence 2 }\nL^n + L -> L^(n+1)\n"
+    assert _errors(head + "L -> 2S @ 1 rebond moore where bonds(L) < 2\n") == [
+        "5:32: 'rebond' takes the guards of a bond, 'ring' and 'angle', not 'bonds(L)'"]
+    assert _errors(head + "L -> 2S @ 1 rebond moore where rnig >= 4\n") == [
+        "5:32: 'rebond' takes the guards of a bond, 'ring' and 'angle', not 'rnig'"]
+    assert _errors(head + "L -> 2S @ 1 rebond moore where ring >= 2.5\n") == [
+        "5:32: the ring guard's value must be a whole number, not 2.5"]
+    assert _errors(head + "L -> 2S @ 1 rebond moore where angle <= 90\n") == [
+        "5:32: an angle guard reads 'angle >= DEGREES' with 0 <= DEGREES <= 180"]
+    # written before 'rebond', a 'where' is the rule's own guard, as it always was
+    assert _errors(head + "L -> 2S @ 1 where ring >= 4 rebond moore\n") == [
+        "5:19: the guard 'ring' applies only to a bonding rule (X^n + X -> X^(n+1))"]
+
+
 def test_max_matching_takes_disjoint_pairs():
     assert max_matching([(1, 2), (2, 3), (3, 4)]) == [(1, 2), (3, 4)]
     assert max_matching([(1, 2), (1, 3), (1, 4)]) == [(1, 2)]
@@ -267,9 +320,9 @@ def test_enclosure_on_hand_built_rings():
             sim.cell(3, 1), sim.cell(2, 1)]
     for u, v in zip(ring, ring[1:]):
         sim.bond(u, v)
-    assert sim.observe() == {"ke": 0.0, "rings": 0, "enclosed": 0}
+    assert sim.observe() == {"rings": 0, "enclosed": 0}  # no motion on a lattice, so no ke column
     sim.bond(ring[-1], ring[0])
-    assert sim.observe() == {"ke": 0.0, "rings": 1, "enclosed": 1}
+    assert sim.observe() == {"rings": 1, "enclosed": 1}  # no motion on a lattice, so no ke column
     # a diamond of four links with diagonal bonds holds the catalyst too
     sim.set_cells(".....\n..L..\n.LKL.\n..L..\n.....")
     _ring(sim, [sim.cell(1, 2), sim.cell(2, 3), sim.cell(3, 2), sim.cell(2, 1)])
@@ -277,7 +330,7 @@ def test_enclosure_on_hand_built_rings():
     # the same diamond beside the catalyst holds nothing
     sim.set_cells("..L..\n.L.L.\n..L..\n....K\n.....")
     _ring(sim, [sim.cell(0, 2), sim.cell(1, 3), sim.cell(2, 2), sim.cell(1, 1)])
-    assert sim.observe() == {"ke": 0.0, "rings": 1, "enclosed": 0}
+    assert sim.observe() == {"rings": 1, "enclosed": 0}  # no motion on a lattice, so no ke column
 
 
 # ---- invariants and the Varela model -----------------------------------------------------------------
@@ -344,18 +397,20 @@ def _errors(text: str) -> list[str]:
 
 def test_check_rejects_liquid_settings_on_a_lattice_and_lattice_forms_in_liquid():
     errs = _errors("world lattice { size 5 x 5; dt 1/60 }\ntype S { shape circle 1; moves drift }\n")
-    assert any(e.startswith("1:29: 'dt' is a setting of continuous space") for e in errs)
-    assert any(e.startswith("2:10: 'shape'") for e in errs)
+    assert any(e.startswith("1:29: the world key 'dt' belongs to the liquid engine")
+               and e.endswith("the lattice engine has no use for it") for e in errs)
+    assert any(e.startswith("2:10: the type key 'shape'") for e in errs)
     assert any(e.startswith("2:26: unknown motion 'drift'") for e in errs)
     errs = _errors("world { size 5 x 5 }\ntype S { moves step }\ntype L { mass 2 }\nL -> 2S @ 1 put in moore\n")
-    assert any(e.startswith("2:10: 'moves' is a lattice setting") for e in errs)
-    assert any(e.startswith("4:13: 'put in' is a lattice option") for e in errs)
-    assert _errors("world lattis { }\n") == ["1:7: unknown world kind 'lattis'; the kinds are liquid, lattice"]
+    assert any(e.startswith("2:10: the type key 'moves' belongs to the lattice engine; the liquid engine") for e in errs)
+    assert any(e.startswith("4:13: the rule option 'put in' belongs to the lattice engine") for e in errs)
+    assert _errors("world lattis { }\n") == [
+        "1:7: unknown world kind 'lattis'; the kinds are liquid, lattice, well-mixed"]
     errs = _errors("world lattice { size 2 x 2 }\ntype S\nplace 5 S random\n")
     assert errs == ["3:1: cannot place 5 S here: 4 free cells (4 in the whole 2 x 2 grid)"]
     errs = _errors("world lattice { size 4 x 4 }\ntype A { valence 1 }\ntype B { valence 1 }\nA + B -> A.B\n")
-    assert errs == ["4:1: the rule 'A + B -> A.B' names bonds (A.B), chain members or body guards; the lattice "
-                    "engine runs contact, bonding, spontaneous and source rules only"]
+    assert errs == ["4:1: the rule 'A + B -> A.B' is one of the rules that name bonds (A.B), chain members (L^n) "
+                    "or body guards (where bonds < 1), which the lattice engine does not fire"]
     errs = _errors("world lattice { size 4 x 4 }\ntype L { valence 2 }\nL^n + L -> L^(n+1) in moore 2\n")
     assert errs == ["3:23: bonds join neighbouring cells: the neighbourhood must have radius 1, not 2"]
 
@@ -370,7 +425,7 @@ def test_cli_run_plot_stats_and_snapshot_on_a_lattice(tmp_path):
     assert out.returncode == 0, out.stderr
     with open(tmp_path / "r" / "counts.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0]) == ["t", "S", "L", "K", "bonds", "ke", "rings", "enclosed"]
+    assert list(rows[0]) == ["t", "S", "L", "K", "bonds", "rings", "enclosed"]  # no ke: a lattice has no motion
     assert [r["t"] for r in rows] == [str(i) for i in range(31)]
     assert all(int(r["S"]) + 2 * int(r["L"]) == 99 for r in rows)
     run = json.loads((tmp_path / "r" / "run.json").read_text())

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -42,6 +43,18 @@ class Invariants:
     first_failure: str | None = None
     first_failure_t: float | None = None
     first_failure_detail: str | None = None  # what failed and what to try, when the engine can say
+
+    def account(self, dm: float) -> None:
+        """The books of the chemistry's open rules: mass that a firing made (dm > 0) or took (dm < 0).
+
+        >>> inv = Invariants(mass_start=5)
+        >>> inv.account(2.0); inv.account(-0.5); inv.mass_in, inv.mass_out, inv.expected_mass()
+        (2.0, 0.5, 6.5)
+        """
+        if dm > 0:
+            self.mass_in += dm
+        elif dm < 0:
+            self.mass_out -= dm
 
     def as_dict(self) -> dict:
         return {k: v for k, v in self.__dict__.items()}
@@ -80,10 +93,54 @@ class Engine(ABC):
     steps: int
     events: np.ndarray  # firings per rule, indexed like model.rules
     invariants: Invariants
-    time_unit: str = "s"
+    # ---- what an engine declares: the registry (lqa.engines.ENGINES) and lqa check read these, so
+    # nothing outside lqa/engines/ asks which engine runs a model.
+    kind: ClassVar[str] = ""  # 'world KIND { ... }' ("liquid" is the plain 'world { ... }')
+    summary: ClassVar[str] = ""  # one line for messages and docs: what it simulates
+    time_unit: str = "s"  # "s" for simulated seconds, "steps" for whole steps
+    default_time: ClassVar[float] = 100.0  # lqa run's --time when none is given, in time_unit
+    # Rule kinds it fires (names of lqa.rulekinds.RULE_KINDS); lqa check refuses others at their line.
+    rule_kinds: ClassVar[frozenset[str]] = frozenset()
     # Optional forms this engine runs (see lqa.open): "sources", "sinks", "open rules", "regions".
     # 'lqa check' refuses a model that needs one its engine does not list.
     features: frozenset[str] = frozenset()
+    # World and type keys a model may set for it (as named in World.spans / ParticleType.spans).
+    world_keys: ClassVar[frozenset[str]] = frozenset({"seed"})
+    type_keys: ClassVar[frozenset[str]] = frozenset({"mass", "color"})
+    # Observables its observe() can compute (names of lqa.observables.OBSERVABLES); a run asks for those
+    # its model needs (lqa.observables.run_columns), and only those are computed.
+    observables: ClassVar[frozenset[str]] = frozenset()
+    # Its painter ("module:Class", imported only when a picture is asked for): snapshots, movies, the view.
+    painter: ClassVar[str] = "lqa.draw:Painter"
+    # Rule options it takes (as named in Rule.option_spans: "near" for 'in moore', "put", "rebond").
+    rule_options: ClassVar[frozenset[str]] = frozenset()
+    # lqa run / view options it takes besides --time and --seed ("dt", "iterations", "threads", "max_move", "kick").
+    run_options: ClassVar[frozenset[str]] = frozenset()
+
+    @classmethod
+    def header(cls) -> str:
+        """How a model asks for this engine: ``world KIND { ... }``."""
+        return f"world {cls.kind} {{ ... }}"
+
+    @classmethod
+    def time_step(cls, model: Model, dt: float | None = None) -> float:
+        """The simulated time of one step, in ``time_unit``, for a model and an optional --dt."""
+        return float(dt if dt is not None else model.world.dt)
+
+    @classmethod
+    def placement_problem(cls, model: Model):
+        """Why the model's ``place`` statements cannot be laid out on this engine (an LqaError), or None."""
+        return None
+
+    @classmethod
+    def check_model(cls, model: Model) -> list:
+        """The engine's own checks of a parsed model: located :class:`~lqa.source.LqaError` s."""
+        return []
+
+    @classmethod
+    def failure_hint(cls, invariant: str, model: Model, frame: Frame) -> str:
+        """What to try when an invariant fails on this engine (the run's message ends with it)."""
+        return ""
 
     @abstractmethod
     def step(self) -> None:
@@ -100,8 +157,8 @@ class Engine(ABC):
         """Bodies of each type (every type, declaration order) and ``bonds``."""
 
     @abstractmethod
-    def observe(self) -> dict[str, float]:
-        """One sample's observables (at least ``ke``, ``rings``, ``enclosed``); updates the invariants."""
+    def observe(self, names=None) -> dict[str, float]:
+        """One sample's observables, those of ``names`` (all it offers when None); updates the invariants."""
 
     @abstractmethod
     def frame(self) -> Frame:
@@ -114,6 +171,20 @@ class Engine(ABC):
     def meta(self) -> dict:
         """Engine-specific settings for run.json (solver iterations, threads, ...)."""
         return {}
+
+    def close(self) -> None:
+        """Free what the engine holds, now and in time linear in its size; it cannot be used after.
+
+        Whoever ends an engine calls it (the runner at the end of every run, the
+        live view, the benchmarks), or uses the engine as a context manager. An
+        engine whose memory CPython frees well enough keeps this default.
+        """
+
+    def __enter__(self) -> "Engine":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     # ---- perturbations: bodies and values changed from outside during a run ----
     def add_bodies(self, type_name: str, count: int, within: float | None = None,

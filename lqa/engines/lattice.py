@@ -27,7 +27,9 @@ program ``VarelaCA/ca.py``):
 Bodies made by a rule beyond those converted in place go to a hole chosen by
 ``put in moore, vonneumann 2, anywhere`` (the first neighbourhood with a hole
 wins; default ``moore, anywhere``). A rule with ``rebond moore`` joins the
-chain ends around each bonded body it removes, as Varela's rebonding does.
+chain ends around each bonded body it removes, as Varela's rebonding does,
+under its own guards (``rebond moore where ring >= 4``; none by default, as in
+the reference, so rebonding may close a three-link ring).
 
 **Bonds** (``L^n + L -> L^(n+1) where ring >= 4, angle >= 90``) join Moore
 neighbours (``in moore``, the default, or ``in vonneumann``). A bond forms when
@@ -37,15 +39,20 @@ neighbours, up to its valence, under the ring and angle guards of
 :mod:`lqa.bonds`. Bonded bodies never move.
 
 **Update order.** The reference visits each phase's actors one by one in row
-order. Here phase 1 is one vectorised batch: every hole chooses on the state at
-the start of the phase; when two holes pull the same body the first in row
-order wins (as in the reference, where the second then finds a hole); the
-bonds of the moved bodies are then made in row order. The one difference: in
-the reference a hole can pull a body out of a hole filled earlier in the same
+order. Here the holes and the steppers act in a random order instead, a fresh
+uniform permutation each step: row order gives bodies that many holes pull, or
+that step into holes just left, a preferred direction (up and left), which on a
+grid with many holes is a drift (issue 18); a random order has none, by the
+grid's mirror symmetry. Phase 1 is one vectorised batch: every hole chooses on
+the state at the start of the phase; when two holes pull the same body the
+first in the step's order wins (the second then finds a hole, as in the
+reference); the bonds of the moved bodies are then made in that order. In the
+reference a hole can also pull a body out of a hole filled earlier in the same
 sweep, and a bond made by an earlier arrival can freeze a link a later hole
-would pull; here neither happens within one sweep. Phases 2 to 4 run actor by
-actor in row order as the reference does, over actor lists found with numpy.
-docs/lattice.md shows the statistics agree with the reference's.
+would pull; here neither happens within one sweep. Steppers step one by one, at
+most once a phase. Phases 3 and 4 run actor by actor in row order as the
+reference does, over actor lists found with numpy. docs/lattice.md shows the
+statistics agree with the reference's.
 
 >>> from lqa import load_text
 >>> m = load_text('''world lattice { size 4 x 4; seed 3 }
@@ -68,7 +75,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lqa import bonds as bondlib
-from lqa.compile import BondPlan, ContactPlan, SpontaneousPlan, Transform, compile_rules
+from lqa.compile import BondPlan, ContactPlan, SpontaneousPlan, Transform, bond_limits, compile_rules
 from lqa.engines.base import Engine, Invariants
 from lqa.frame import Frame
 from lqa.model import Model, Neighbourhood
@@ -86,8 +93,9 @@ POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.int8)
 DEFAULT_NEAR = Neighbourhood("moore", 1)
 DEFAULT_PUT = (Neighbourhood("moore", 1), Neighbourhood("anywhere"))
 
-UPDATE_ORDER = ("holes: one batch on the state at the start of the phase, first hole in row order wins a "
-                "contested body, bonds of the moved bodies in row order; steppers, contact hubs and "
+UPDATE_ORDER = ("holes: one batch on the state at the start of the phase, first hole in a random order "
+                "(a uniform permutation each step) wins a contested body, bonds of the moved bodies in that "
+                "order; steppers: one by one in a random order, at most one step each; contact hubs and "
                 "spontaneous bodies: one by one in row order")
 
 
@@ -128,8 +136,43 @@ class _Node:
 class LatticeEngine(Engine):
     """Runs a ``world lattice`` model on numpy arrays: a kind and a bond mask per cell."""
 
+    kind = "lattice"
+    summary = "cells of a square grid, updated in whole steps (Varela's tessellation automaton)"
     time_unit = "steps"
+    default_time = 200.0  # steps: enough for Varela's automaton to settle
+    rule_kinds = frozenset({"contact", "bonding", "spontaneous", "source"})
     features = frozenset({"sources", "sinks", "open rules", "regions"})
+    world_keys = frozenset({"size", "boundary", "seed"})
+    type_keys = frozenset({"mass", "valence", "color", "passes", "moves", "displaces"})
+    rule_options = frozenset({"near", "put", "rebond"})
+    painter = "lqa.lattice_draw:LatticePainter"  # the paper's Figure 2 style
+    run_options = frozenset()
+    observables = frozenset({"rings", "enclosed"})  # no motion, so no kinetic energy
+
+    @classmethod
+    def check_model(cls, model: Model) -> list:
+        return check_lattice(model)
+
+    @classmethod
+    def time_step(cls, model: Model, dt: float | None = None) -> float:
+        return 1.0  # whole steps
+
+    @classmethod
+    def placement_problem(cls, model: Model):
+        try:
+            place_cells(model, np.random.default_rng(model.world.seed))
+        except LatticePlacementError as err:
+            return err
+        return None
+
+    @classmethod
+    def failure_hint(cls, invariant: str, model: Model, frame) -> str:
+        if invariant == "mass_balance":
+            return ("the cells' mass left the books of the rules and events that changed it: a bug in lqa; "
+                    "please report it with the model")
+        if invariant == "bonds":
+            return "a bond lost one of its ends or exceeds a valence: a bug in lqa; please report it with the model"
+        return ""
 
     def __init__(self, model: Model, seed: int | None = None, dt: float | None = None, **options):
         if dt is not None and float(dt) != 1.0:
@@ -176,7 +219,6 @@ class LatticeEngine(Engine):
         self.events = np.zeros(len(model.rules), dtype=np.int64)
         self.invariants = LatticeInvariants()
         self.invariants.mass_start = self.total_mass()
-        self._mass_expected = self.invariants.mass_start
         self.invariants.holes_start = self.holes()
         self._holes_equal = [t.name for t in types]
         self._catalyst = np.array([t.name in model.catalysts for t in types], dtype=bool)
@@ -354,15 +396,24 @@ class LatticeEngine(Engine):
         for i in cells[hope].tolist():
             self.arrive(i)
 
-    def _rebond(self, site: int, kind: int, around: Neighbourhood, pairs: Neighbourhood | None) -> None:
+    def _rebond(self, site: int, kind: int, around: Neighbourhood, pairs: Neighbourhood | None,
+                guards=()) -> None:
         """Varela's rule 7 after a bonded body left ``site``: join the chain ends around it, then
         the ends left over with free bodies, in as many disjoint neighbouring pairs as possible.
 
-        No randomness and no angle guard (as the reference); the ring guard and valence hold.
+        No randomness (as the reference). The guards are rebond's own (``rebond moore where ring
+        >= 4, angle >= 90``), not the bonding rule's: without them any ring but a double bond may
+        close, three-link rings included, and any angle is allowed, as in the reference. Valence
+        always holds.
         """
         bp = self._bond_plan[kind]
+        min_ring, min_angle = bond_limits(guards)
         pair_offsets = set((pairs or bp.rule.near or DEFAULT_NEAR).offsets())
         cells = [q for q in self.around(site, around.offsets()) if self.kind[q] == kind]
+
+        def ok(a: int, b: int) -> bool:
+            return (self._ring_ok(a, b, min_ring) and self._angle_ok(a, b, min_angle)
+                    and self._angle_ok(b, a, min_angle))
 
         def join(group: list[int]) -> set[int]:
             cand = []
@@ -370,11 +421,11 @@ class LatticeEngine(Engine):
                 for y in range(x + 1, len(group)):
                     a, b = group[x], group[y]
                     (ra, ca), (rb, cb) = self._rc(a), self._rc(b)
-                    if (rb - ra, cb - ca) in pair_offsets and self._ring_ok(a, b, bp.min_ring):
+                    if (rb - ra, cb - ca) in pair_offsets and ok(a, b):
                         cand.append((a, b))
             done: set[int] = set()
             for a, b in max_matching(cand):
-                if self._free_valence(a) > 0 and self._free_valence(b) > 0 and self._ring_ok(a, b, bp.min_ring):
+                if self._free_valence(a) > 0 and self._free_valence(b) > 0 and ok(a, b):
                     self._bond(a, b)
                     self.events[bp.index] += 1
                     done |= {a, b}
@@ -433,7 +484,7 @@ class LatticeEngine(Engine):
         if rule.rebond is not None:
             for c, k in broken:
                 if k in self._bond_plan:
-                    self._rebond(c, k, rule.rebond, rule.rebond_pairs)
+                    self._rebond(c, k, rule.rebond, rule.rebond_pairs, rule.rebond_guards)
         arrived = [cells[s] for s, _ in tr.convert]
         if tr.create:
             spots = self._put_cells(site, len(tr.create), tiers)
@@ -443,9 +494,9 @@ class LatticeEngine(Engine):
                 self.kind[c] = k
             arrived += spots
         self.events[rule_index] += 1
-        if getattr(rule, "is_open", False):  # a sink or an 'open' rule: the books follow it
-            self._mass_expected += float(self.mass[list(tr.create) + [k for _, k in tr.convert]].sum()
-                                         - self.mass[[tr.slots[s] for s, _ in tr.convert] + [tr.slots[s] for s in tr.destroy]].sum())
+        if rule.is_open:  # a sink or an 'open' rule: the shared books follow it
+            self.invariants.account(float(self.mass[list(tr.create) + [k for _, k in tr.convert]].sum()
+                                         - self.mass[[tr.slots[s] for s, _ in tr.convert] + [tr.slots[s] for s in tr.destroy]].sum()))
         self._bond_arrivals(arrived)
         return True
 
@@ -605,7 +656,7 @@ class LatticeEngine(Engine):
         cells = self.rng.choice(holes, size=n * per, replace=False)
         self.kind[cells] = np.tile(np.array(src.create, dtype=np.int64), n)
         self.events[src.index] += n
-        self._mass_expected += float(self.mass[self.kind[cells]].sum())
+        self.invariants.account(float(self.mass[self.kind[cells]].sum()))
         self._bond_arrivals(np.sort(cells))
 
     # ---- motion ---------------------------------------------------------------------------
@@ -643,11 +694,12 @@ class LatticeEngine(Engine):
         # The holes act in a random order (a uniform permutation each step): a body that several
         # holes pull goes to the first of them in that order, and the moved bodies bond in it. Row
         # order (the reference's) would send contested bodies up and left: a drift (issue 18).
-        order = self.rng.permutation(dst.size)
-        dst, src = dst[order], src[order]
-        _, first = np.unique(src, return_index=True)
-        first.sort()
-        dst, src = dst[first], src[first]
+        if dst.size > 1:
+            order = self.rng.random(dst.size).argsort()  # a uniform permutation, cheaper than permutation()
+            dst, src = dst[order], src[order]
+            _, first = np.unique(src, return_index=True)
+            first.sort()
+            dst, src = dst[first], src[first]
         self.kind[dst] = self.kind[src]
         self.kind[src] = -1
         self._bond_arrivals(dst)
@@ -661,7 +713,8 @@ class LatticeEngine(Engine):
         cand = np.flatnonzero((k >= 0) & self._stepper[np.where(k < 0, self._ntypes, k)] & (self.bmask == 0))
         if not cand.size:
             return
-        cand = self.rng.permutation(cand)
+        if cand.size > 1:
+            cand = cand[self.rng.random(cand.size).argsort()]
         dirs = self.rng.integers(0, 4, cand.size).tolist()
         moved: list[int] = []
         arrived: set[int] = set()  # cells a body has stepped into this phase: it does not step again
@@ -752,7 +805,8 @@ class LatticeEngine(Engine):
         flat = "".join(rows)
         self.kind[:] = [-1 if ch == "." else names[legend.get(ch, ch)] for ch in flat]
         self.bmask[:] = 0
-        self._mass_expected = self.total_mass()
+        inv = self.invariants  # a hand-set state is a new start: its books begin again
+        inv.mass_start, inv.mass_in, inv.mass_out, inv.mass_added, inv.mass_removed = self.total_mass(), 0, 0, 0, 0
 
     def bond(self, a: int, b: int) -> None:
         """Bond two neighbouring cells directly (hand-built states; no guards)."""
@@ -790,28 +844,29 @@ class LatticeEngine(Engine):
     def total_mass(self) -> float:
         return float(np.dot(np.bincount(self.kind[self.kind >= 0], minlength=self._ntypes), self.mass[:-1]))
 
-    def observe(self) -> dict[str, float]:
-        f = self.frame()
-        rings, enclosed = rings_and_enclosed(f.positions, f.bonds, self._catalyst[f.kinds])
-        self._check_invariants(f)
-        return {"ke": 0.0, "rings": rings, "enclosed": enclosed}
+    def observe(self, names=None) -> dict[str, float]:
+        """Rings and enclosed catalysts (those of ``names``), and the lattice's invariant checks."""
+        want = self.observables if names is None else frozenset(names)
+        out: dict[str, float] = {}
+        if want & {"rings", "enclosed"}:
+            f = self.frame()
+            rings, enclosed = rings_and_enclosed(f.positions, f.bonds, self._catalyst[f.kinds])
+            out.update({k: v for k, v in (("rings", rings), ("enclosed", enclosed)) if k in want})
+        self._check_invariants()
+        return out
 
-    def _check_invariants(self, f: Frame) -> None:
+    def _check_invariants(self) -> None:
         inv = self.invariants
-        drift = abs(self.total_mass() - self._mass_expected)
+        drift = abs(self.total_mass() - inv.expected_mass())
         inv.mass_drift_max = max(inv.mass_drift_max, drift)
         holes = self.holes()
         inv.holes_end = holes
         counts = self.counts()
         self._holes_equal = [n for n in self._holes_equal if counts[n] == holes]
         inv.holes_equal = list(self._holes_equal)
-        problem = None
-        if drift > 1e-6 * max(1.0, abs(self._mass_expected)):
-            problem = "mass"
-        elif not self._bonds_consistent():
-            problem = "bonds"
-        if problem and inv.first_failure is None:
-            inv.first_failure, inv.first_failure_t = problem, self.t
+        # The mass itself is checked by the run loop against the shared books, as for every engine.
+        if not self._bonds_consistent() and inv.first_failure is None:
+            inv.first_failure, inv.first_failure_t = "bonds", self.t
 
     def _bonds_consistent(self) -> bool:
         """Every bond is held at both ends, joins two bodies of a bonding type, and no valence is exceeded."""
@@ -845,9 +900,7 @@ class LatticeEngine(Engine):
         cells = np.sort(self.rng.choice(holes, size=count, replace=False)) if count else holes[:0]
         self.kind[cells] = k
         self._bond_arrivals(cells)
-        added = float(count * self.mass[k])
-        self._mass_expected += added
-        return added
+        return float(count * self.mass[k])  # the caller (lqa.events) enters it in the books
 
     def remove_bodies(self, type_name: str, count: int, nearest: str | None = None) -> float:
         """Empty the cells of ``count`` bodies of a type (at random, or those nearest a type's bodies)."""
@@ -868,9 +921,7 @@ class LatticeEngine(Engine):
         for c in chosen.tolist():
             self._unbond_all(c)
             self.kind[c] = -1
-        removed = float(len(chosen) * self.mass[k])
-        self._mass_expected -= removed
-        return removed
+        return float(len(chosen) * self.mass[k])  # the caller (lqa.events) enters it in the books
 
     def set_value(self, name: str, value: float) -> None:
         """``RULE.rate`` (per step rate k, p = 1 - exp(-k)) or ``TYPE.mass`` from now on."""
@@ -885,9 +936,7 @@ class LatticeEngine(Engine):
             raise ValueError(f"no rule named '{target}'")
         if key == "mass":
             k = self.model.type_index(target)
-            before = self.total_mass()
-            self.mass[k] = float(value)
-            self._mass_expected += self.total_mass() - before
+            self.mass[k] = float(value)  # the caller (lqa.events) enters the change in the books
             return
         raise ValueError(f"'{name}' cannot be changed on a lattice: the values are RULE.rate and TYPE.mass")
 
@@ -977,21 +1026,31 @@ def place_cells(model: Model, rng: np.random.Generator) -> list[tuple[int, int]]
 
 
 # ---- checks that only a lattice needs ----------------------------------------------------------
+def _check_rebond_guards(guards) -> list[LqaError]:
+    """``rebond ... where ring >= N, angle >= D``: the guards of a bond, nothing else."""
+    from lqa.check import _did_you_mean
+    from lqa.limits import LIMITS
+
+    errs: list[LqaError] = []
+    for g in guards:
+        if g.name not in ("ring", "angle") or g.of is not None:
+            errs.append(LqaError(f"'rebond' takes the guards of a bond, 'ring' and 'angle', not '{g.subject}'",
+                                 g.span, _did_you_mean(g.name, ("ring", "angle")) or "e.g. 'rebond moore where ring >= 4'"))
+        elif LIMITS[g.name].problem(g.value) is not None:
+            errs.append(LqaError(f"the {g.name} guard's value {LIMITS[g.name].problem(g.value)}", g.span))
+        elif g.name == "ring" and g.op not in (">=", ">"):
+            errs.append(LqaError("a ring guard reads 'ring >= N' (or 'ring > N') with a whole number N", g.span))
+        elif g.name == "angle" and g.op != ">=":
+            errs.append(LqaError("an angle guard reads 'angle >= DEGREES' with 0 <= DEGREES <= 180", g.span))
+    return errs
+
+
 def check_lattice(model: Model) -> list[LqaError]:
-    """``lqa check`` for ``world lattice``: settings of continuous space are errors, lattice forms are checked."""
-    from lqa.check import (LIQUID_TYPE_KEYS, LIQUID_WORLD_KEYS, MOTIONS, _did_you_mean, _unknown_type,
-                           check_neighbourhood)
+    """The lattice's own checks (its keys, rule kinds and options are declared on :class:`LatticeEngine`)."""
+    from lqa.check import MOTIONS, _did_you_mean, _unknown_type, check_neighbourhood
 
     errs: list[LqaError] = []
     w = model.world
-    hint = "a lattice has cells, holes and whole steps; remove it or use 'world { ... }'"
-    for key in LIQUID_WORLD_KEYS:
-        if key in w.spans:
-            errs.append(LqaError(f"'{key}' is a setting of continuous space; it has no meaning on a lattice",
-                                 w.spans[key], hint))
-    for ob in getattr(model, "obstacles", ()):
-        errs.append(LqaError("obstacles are geometry of continuous space; a lattice has only its walls",
-                             ob.span, "leave cells empty or fill them with a 'moves fixed' type instead"))
     sw, sh = w.size
     if sw != int(sw) or sh != int(sh) or sw < 1 or sh < 1:
         errs.append(LqaError(f"a lattice's size is whole numbers of cells, at least 1 x 1, not {sw:g} x {sh:g}",
@@ -1000,10 +1059,6 @@ def check_lattice(model: Model) -> list[LqaError]:
         errs.append(LqaError(f"a lattice has walls ('boundary walls'), not '{w.boundary}'", w.spans.get("boundary")))
     names = {t.name for t in model.types}
     for t in model.types:
-        for key in LIQUID_TYPE_KEYS:
-            if key in t.spans:
-                errs.append(LqaError(f"'{key}' is a setting of continuous space; it has no meaning on a lattice",
-                                     t.spans[key], hint))
         if t.moves not in MOTIONS:
             errs.append(LqaError(f"unknown motion '{t.moves}'; a type moves {', '.join(MOTIONS)}", t.spans.get("moves"),
                                  _did_you_mean(t.moves, MOTIONS)))
@@ -1037,18 +1092,5 @@ def check_lattice(model: Model) -> list[LqaError]:
                 errs.append(LqaError("'rebond' joins the chain ends a rule leaves behind; this rule removes no "
                                      "body that bonds", r.option_spans.get("rebond"),
                                      "put it on the rule that breaks bonds, e.g. 'L -> 2S @ 0.01 rebond moore'"))
-    for r in model.rules:
-        graph = r.writes_bonds or r.is_pair_rule or any(getattr(g, "of", None) is not None for g in r.guards) or (
-            not r.is_bonding and any(t.chain is not None for t in (*r.reactants, *r.products)))
-        if graph:
-            errs.append(LqaError(f"{r.label} names bonds (A.B), chain members or body guards; the lattice engine "
-                                 "runs contact, bonding, spontaneous and source rules only", r.span,
-                                 "run this model in the liquid engine (a 'world { ... }' block)"))
-    if not errs and sw >= 1 and sh >= 1 and sw == int(sw) and sh == int(sh):
-        try:
-            place_cells(model, np.random.default_rng(w.seed))
-        except LatticePlacementError as err:
-            errs.append(err)
-        except KeyError:
-            pass  # an unknown type: reported by the placement checks
+            errs += _check_rebond_guards(r.rebond_guards)
     return errs

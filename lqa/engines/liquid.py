@@ -72,6 +72,66 @@ def gc_paused():
             gc.enable()
 
 
+def release_space(space: pymunk.Space) -> bool:
+    """Free a pymunk space and its contents in time linear in their number; the space is left empty.
+
+    Left to pymunk, a space is freed by removing its shapes one by one, and
+    chipmunk's ``cpSpaceRemoveShape`` walks every bin of the space's contact
+    cache (a table as large as the most contacts it ever held) and searches
+    the contact array: linear per shape, quadratic in all (issue 19: 109 of
+    128 s of cpu at 100 000 bodies). No order of removal avoids it, so the
+    space is freed without removals: every shape, body and constraint in it
+    is given a finalizer that only frees its own memory (``cpShapeFree``,
+    ``cpBodyFree``, ``cpConstraintFree``, never touching the space), then the
+    space itself is freed at once (``cpSpaceFree``), while all its bodies are
+    still alive. The Python objects stay valid (positions, velocities) until
+    they are collected, but belong to no space and must not be added to one.
+    The ``Space`` object is given a new, empty chipmunk space.
+
+    This uses pymunk's private attributes (``_space``, ``_shapes``, ...; pymunk
+    7.4): on a pymunk without them nothing is done, the space is left to
+    pymunk, and False is returned. ``tests/test_teardown.py`` fails if the
+    teardown stops being linear.
+    """
+    from pymunk._chipmunk import ffi, lib
+
+    needed = ("_space", "_shapes", "_bodies", "_constraints", "_static_body", "_handlers", "_locked", "threaded")
+    if not all(hasattr(space, a) for a in needed):
+        return False
+    if space._locked:
+        raise RuntimeError("a pymunk space cannot be released inside its own step")
+    shapes = list(space._shapes)
+    constraints = list(space._constraints)
+    bodies = dict.fromkeys(space._bodies)
+    if space._static_body is not None:
+        bodies[space._static_body] = None
+    for s in shapes:
+        if s.body is not None:
+            bodies[s.body] = None
+    for c in constraints:
+        bodies[c.a] = bodies[c.b] = None
+    with gc_paused():
+        for objects, attr, free in ((shapes, "_shape", lib.cpShapeFree), (bodies, "_body", lib.cpBodyFree),
+                                    (constraints, "_constraint", lib.cpConstraintFree)):
+            for o in objects:
+                raw = getattr(o, attr)
+                ffi.gc(raw, None)  # pymunk's finalizer would remove it from the space first
+                setattr(o, attr, ffi.gc(raw, free))
+        raw = space._space
+        ffi.gc(raw, None)
+        if space.threaded:
+            lib.cpHastySpaceFree(raw)
+            space._space = ffi.gc(lib.cpHastySpaceNew(), lib.cpHastySpaceFree)
+        else:
+            lib.cpSpaceFree(raw)
+            space._space = ffi.gc(lib.cpSpaceNew(), lib.cpSpaceFree)
+        for held in ("_shapes", "_bodies", "_constraints", "_handlers", "_removed_shapes", "_post_step_callbacks",
+                     "_add_later", "_remove_later", "_bodies_to_check"):
+            getattr(space, held, {}).clear()
+        space._static_body = None
+    return True
+
+
 class Particle:
     """One body of the world: its pymunk body and shapes, its kind and bonds."""
 
@@ -90,6 +150,17 @@ class Particle:
 
     def __repr__(self) -> str:
         return f"Particle({self.uid}, kind={self.kind})"
+
+
+_UNSTABLE_HINTS = {
+    "nonfinite": "the physics produced an infinite or NaN position: try a smaller --dt, a softer bond "
+                 "(a lower 'bond spring' frequency), a weaker tether or brownian, or more --iterations",
+    "escaped": "bodies crossed a wall: try a smaller --dt, '--max-move 1' to sub-step fast bodies, "
+               "weaker brownian motion, or fewer or smaller bodies",
+    "bond_stretch": "a bond stretched to more than twice its rest length: try a smaller --dt (a spring needs "
+                    "frequency x dt well below 0.1), 'bond pin' or 'bond slide', or more --iterations",
+}
+
 
 
 def kick_scale(delta: float, mass: float, gamma: float, dt: float) -> float:
@@ -156,7 +227,50 @@ class LiquidEngine(Engine):
     speeds make it needed (:func:`substeps_needed`), so calm scenes pay nothing.
     """
 
-    features = frozenset({"sources", "sinks", "open rules", "regions"})
+    kind = "liquid"
+    summary = "bodies of any shape in continuous 2D space, on pymunk"
+    time_unit = "s"
+    default_time = 100.0
+    rule_kinds = frozenset({"contact", "bonding", "spontaneous", "source", "graph"})
+    features = frozenset({"sources", "sinks", "open rules", "regions", "obstacles"})
+    world_keys = frozenset({"size", "boundary", "brownian", "damping", "gravity", "dt", "seed", "iterations",
+                            "substeps", "kick"})
+    type_keys = frozenset({"shape", "mass", "valence", "brownian", "tether", "sensor", "bond", "friction",
+                           "elasticity", "color", "passes", "angle"})
+    rule_options = frozenset()
+    run_options = frozenset({"dt", "iterations", "threads", "max_move", "kick"})
+    observables = frozenset({"ke", "rings", "enclosed"})
+
+    @classmethod
+    def header(cls) -> str:
+        return "world { ... }"  # the plain world block: the language's first engine
+
+    @classmethod
+    def check_model(cls, model: Model) -> list:
+        """The arena, its physics and its geometry (obstacles, circle, regions)."""
+        from lqa.check import check_liquid_world
+        from lqa.geometry import check_geometry
+
+        return check_liquid_world(model) + check_geometry(model)
+
+    @classmethod
+    def placement_problem(cls, model: Model):
+        from lqa.placement import capacity_problem
+
+        return capacity_problem(model)
+
+    @classmethod
+    def failure_hint(cls, invariant: str, model: Model, frame) -> str:
+        """What to try when an invariant fails: a smaller step, more iterations, a larger arena."""
+        hint = _UNSTABLE_HINTS.get(invariant, "try a smaller --dt or more --iterations")
+        kinds = np.asarray(frame.kinds, dtype=np.int64)
+        if invariant == "escaped" and kinds.size:
+            w, h = model.world.size
+            area = np.array([ty.shape.area for ty in model.types])[kinds].sum()
+            if area > 0.75 * w * h:  # denser than discs can pack at random: no physics keeps them in
+                hint = (f"the bodies cover {area / (w * h):.0%} of the arena, more than fits (rules that turn "
+                        f"bodies into larger ones can do this): make the arena larger or the bodies smaller")
+        return hint
 
     def __init__(self, model: Model, seed: int | None = None, dt: float | None = None,
                  iterations: int | None = None, max_move: float | str | None = None, threads: int = 1,
@@ -238,9 +352,7 @@ class LiquidEngine(Engine):
         self._angle_recheck = max(1, int(round(ANGLE_RECHECK / self.dt)))
         self._rate_armed: dict[tuple[int, int], int] = {}  # (hub uid, plan index) -> schedule seq of its entry
         self._armed_by_uid: dict[int, list[int]] = {}  # hub uid -> plan indices armed, for O(1) disarming
-        self._plan_by_index = {p.index: p for p in (*self.plan.contact, *self.plan.bonds, *self.plan.graph)}
-        self._rated_hubs = {p.hub for p in self.plan.contact if p.rate is not None}
-        self._rated_hubs |= {p.hub for p in self.plan.graph if p.rate is not None and not p.on_bond}
+        self._index_plan()
         self._pair_events: dict[int, tuple] = {}  # schedule seq -> (other body, its version, the bond)
         self._firing = False  # inside _fire_due: bonded pairs due "at once" wait for the next step
         self._stretched: tuple | None = None  # the most stretched bond at the last sample (for messages)
@@ -251,7 +363,6 @@ class LiquidEngine(Engine):
             self._angles = AngleSprings([t.angle for t in model.types])
         self._exp_pool = np.zeros(0)
         self._exp_next = 0
-        self._spont_total = {k: sum(p.rate for p in ps) for k, ps in self.plan.spontaneous_by_kind.items()}
         # Open systems: rules whose firings change the mass in the arena are accounted (mass_in, mass_out).
         self._open_rules = {i for i, r in enumerate(model.rules) if r.is_open and not r.is_source}
         self.refused_by_rule = np.zeros(len(model.rules), dtype=np.int64)  # bodies a source found no room for
@@ -815,10 +926,7 @@ class LiquidEngine(Engine):
 
     # ---- open systems: sources, and the mass that enters and leaves -----------
     def _account(self, dm: float) -> None:
-        if dm > 0:
-            self.invariants.mass_in += dm
-        elif dm < 0:
-            self.invariants.mass_out -= dm
+        self.invariants.account(dm)
 
     def _thermal_velocity(self, kind: int) -> tuple[float, float]:
         """A velocity drawn from the stationary distribution of a free body of this kind."""
@@ -1336,6 +1444,18 @@ class LiquidEngine(Engine):
         return {"iterations": self.space.iterations, "max_move": self.max_move, "threads": self.threads,
                 "kick": self.kick}
 
+    def close(self) -> None:
+        """Free the pymunk space and the bodies in it now, in time linear in their number.
+
+        Dropped without it, CPython frees the space through pymunk, which costs
+        chipmunk time quadratic in the number of bodies (:func:`release_space`).
+        After ``close`` the engine cannot step or be observed; closing twice
+        does nothing.
+        """
+        space, self.space = self.space, None
+        if space is not None:
+            release_space(space)
+
     # ---- observation (at sample times only) ---------------------------------
     def counts(self) -> dict[str, int]:
         """Bodies of each type and the number of bonds."""
@@ -1352,14 +1472,17 @@ class LiquidEngine(Engine):
         f = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
         return ids, f[:, 0:2].copy(), f[:, 2:4].copy()
 
-    def observe(self) -> dict[str, float]:
-        """Kinetic energy, closure observables and invariant checks: one row's worth."""
+    def observe(self, names=None) -> dict[str, float]:
+        """Kinetic energy and closure observables (those of ``names``), and the invariant checks."""
+        want = self.observables if names is None else frozenset(names)
         ids, pos, vel = self.state()
         self._rows_for(ids)
         real = self._row_real
         ids, pos, vel = ids[real], pos[real], vel[real]
-        mass = self._mass[self._row_kind[real]]
-        ke = float(np.mean(0.5 * mass * np.einsum("ij,ij->i", vel, vel))) if ids.size else 0.0
+        row: dict[str, float] = {}
+        if "ke" in want:
+            mass = self._mass[self._row_kind[real]]
+            row["ke"] = float(np.mean(0.5 * mass * np.einsum("ij,ij->i", vel, vel))) if ids.size else 0.0
         inv = self.invariants
         finite = np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1)
         nonfinite = int(ids.size - np.count_nonzero(finite))
@@ -1377,7 +1500,9 @@ class LiquidEngine(Engine):
         if (nonfinite or escaped) and inv.first_failure is None:
             inv.first_failure = "nonfinite" if nonfinite else "escaped"
             inv.first_failure_t = self.t
-        rings, enclosed = self._closure()
+        if want & {"rings", "enclosed"}:  # the bond graph's cycles: only for a model that bonds
+            rings, enclosed = self._closure()
+            row.update({k: v for k, v in (("rings", rings), ("enclosed", enclosed)) if k in want})
         if self.n_bonds:
             inv.max_bond_stretch = max(inv.max_bond_stretch, self._bond_stretch())
             if inv.max_bond_stretch > BROKEN_BOND and inv.first_failure is None:
@@ -1385,7 +1510,7 @@ class LiquidEngine(Engine):
                 inv.first_failure_detail = self._stretch_message()
         if inv.max_overlap is not None:
             inv.max_overlap = max(inv.max_overlap, self._deepest_overlap())
-        return {"ke": ke, "rings": rings, "enclosed": enclosed}
+        return row
 
     def _deepest_overlap(self) -> float:
         """Deepest penetration among touching shapes, from pymunk's arbiters in one batch call."""
@@ -1575,12 +1700,18 @@ class LiquidEngine(Engine):
         self.brownian = bool(np.any(self._kind_force > 0))
         self._rows_dirty = True
 
+    def _index_plan(self) -> None:
+        """The look-ups built from the plan: the same at the start and after a change of rates."""
+        plan = self.plan
+        self._plan_by_index = {p.index: p for p in (*plan.contact, *plan.bonds, *plan.graph)}
+        self._rated_hubs = {p.hub for p in plan.contact if p.rate is not None}
+        self._rated_hubs |= {p.hub for p in plan.graph if p.rate is not None and not p.on_bond}
+        self._spont_total = {k: sum(p.rate for p in ps) for k, ps in plan.spontaneous_by_kind.items()}
+
     def _replan(self) -> None:
         """New rates: recompile the rules and redraw every pending waiting time."""
         self.plan = compile_rules(self.model)
-        self._plan_by_index = {p.index: p for p in (*self.plan.contact, *self.plan.bonds)}
-        self._rated_hubs = {p.hub for p in self.plan.contact if p.rate is not None}
-        self._spont_total = {k: sum(p.rate for p in ps) for k, ps in self.plan.spontaneous_by_kind.items()}
+        self._index_plan()
         self._rate_armed.clear()
         self._armed_by_uid.clear()
         for p in self._particles.values():

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lqa.experiments.summary import observables, point_stats
+from lqa.experiments.summary import observables, point_stats, read_json_object
 
 MAX_TIMESERIES_POINTS = 8  # beyond this many points a time-series figure is a tangle: the swept figures say more
 LABELS = {"enclosed_fraction": "enclosed fraction", "first_closure": "first closure (s)",
@@ -183,12 +183,10 @@ def _timeseries(d: Path, s: dict, fmt: str) -> list[Path]:
 
 def _recovery(d: Path, s: dict, fmt: str) -> list[Path]:
     """Recovery after damage events: for each run, the time until the catalyst was enclosed again."""
-    import json
-
     points = []
     for p in s["points"]:
         for f in _runs_of(d, p):
-            info = json.loads((f / "run.json").read_text(encoding="utf-8"))
+            info = read_json_object(f / "run.json")
             for r in info.get("recovery", []):
                 points.append((r["t"], r, info.get("seed"), p["values"]))
     if not points:

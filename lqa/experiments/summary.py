@@ -35,22 +35,20 @@ def summary_columns(swept: list[str], types: list[str]) -> list[str]:
 
 
 def _read_counts(path: Path) -> dict[str, np.ndarray]:
-    with open(path, newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
-    if not rows:
+    """counts.csv through the one reader (lqa.counts); a run that wrote none, or a damaged one, has no rows."""
+    from lqa.counts import read_counts
+
+    try:
+        return read_counts(path)
+    except (OSError, ValueError):
         return {}
-    header, body = rows[0], rows[1:]
-    out = {}
-    for j, name in enumerate(header):
-        out[name] = np.array([float(r[j]) if j < len(r) and r[j] not in ("", "nan") else math.nan for r in body])
-    return out
 
 
 def run_row(folder: Path, types: list[str], window: tuple[float, float]) -> dict[str, Any]:
     """The summary of one run folder over the window: means, sds, closure, recovery."""
     from lqa.observe import closure_summary
 
-    info = json.loads((folder / "run.json").read_text(encoding="utf-8"))
+    info = read_json_object(folder / "run.json")
     cols = _read_counts(folder / "counts.csv")
     row: dict[str, Any] = {"status": info.get("status", ""), "wall_seconds": info.get("wall_seconds"),
                            "error": info.get("error") or ""}
@@ -89,14 +87,22 @@ def _fmt(v: Any) -> str:
     return str(v).replace("\n", " ")
 
 
-def write_summary(path: Path, columns: list[str], rows: list[dict]) -> None:
-    """summary.csv, rewritten whole (atomically) each time a run finishes."""
+def _exact(v: Any) -> str:
+    """A swept value as its folder names it: ten digits where they say it exactly, else every digit, so
+    two distinct points never read back as one (0.1 and 0.10000000000001)."""
+    text = _fmt(v)
+    return repr(float(v)) if isinstance(v, float) and text and float(text) != v else text
+
+
+def write_summary(path: Path, columns: list[str], rows: list[dict], exact: tuple[str, ...] = ()) -> None:
+    """summary.csv, rewritten whole (atomically) each time a run finishes; the ``exact`` columns (the
+    swept names) keep every digit a value needs."""
     tmp = path.with_suffix(".csv.tmp")
     with open(tmp, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(columns)
         for r in rows:
-            w.writerow([_fmt(r.get(c)) for c in columns])
+            w.writerow([(_exact if c in exact else _fmt)(r.get(c)) for c in columns])
     tmp.replace(path)
 
 
@@ -113,20 +119,91 @@ def nrmsd_against(values, reference: float) -> float:
     return rmsd_against(values, reference) / abs(reference) if reference else math.nan
 
 
+class SweepFolderError(ValueError):
+    """A file of a sweep folder that cannot be read as 'lqa sweep' writes it; the message names the file."""
+
+
+def read_json_object(path: Path) -> dict:
+    """A JSON object from a file a sweep or a run wrote; :class:`SweepFolderError` naming the file if it is not."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise SweepFolderError(f"{path}: cannot read it: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise SweepFolderError(f"{path}: not UTF-8 text: byte {err.start} cannot be read") from None
+    except json.JSONDecodeError as err:
+        raise SweepFolderError(f"{path}: not valid JSON (line {err.lineno}, column {err.colno}: {err.msg}); "
+                               f"it may have been cut short") from None
+    except RecursionError:
+        raise SweepFolderError(f"{path}: nested too deeply to be what lqa wrote") from None
+    if not isinstance(data, dict):
+        raise SweepFolderError(f"{path}: does not hold a JSON object")
+    return data
+
+
+def _check_meta(path: Path, meta: dict) -> None:
+    """experiment.json's keys that stats and plot read, of the kinds the sweep writes."""
+    def names(key: str) -> bool:
+        v = meta.get(key)
+        return isinstance(v, list) and all(isinstance(x, str) for x in v)
+
+    for key in ("swept", "types"):
+        if not names(key):
+            raise SweepFolderError(f"{path}: '{key}' should be a list of names, not {json.dumps(meta.get(key))[:60]}")
+    w = meta.get("window")
+    if not (isinstance(w, list) and len(w) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                         and math.isfinite(x) for x in w)):
+        raise SweepFolderError(f"{path}: 'window' should be [START, END] in seconds, not {json.dumps(w)[:60]}")
+
+
+TEXT_COLUMNS = ("run", "status", "error")
+
+
 def read_sweep(folder: Path | str) -> tuple[dict, list[dict]]:
-    """experiment.json and summary.csv's rows (values as floats where they are numbers)."""
+    """experiment.json and summary.csv's rows (values as floats where they are numbers).
+
+    A file that is not as the sweep wrote it (cut short, binary, a cell that is not a number) is a
+    :class:`SweepFolderError` that names it, and the line."""
     folder = Path(folder)
-    meta = json.loads((folder / EXPERIMENT_JSON).read_text(encoding="utf-8"))
-    with open(folder / SUMMARY_CSV, newline="", encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
-    for r in rows:
+    meta = read_json_object(folder / EXPERIMENT_JSON)
+    _check_meta(folder / EXPERIMENT_JSON, meta)
+    path = folder / SUMMARY_CSV
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise SweepFolderError(f"{path}: cannot read it: {err.strerror}") from None
+    bad = data.find(b"\x00")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        bad = err.start if bad < 0 else min(bad, err.start)
+    if bad >= 0:
+        raise SweepFolderError(f"{path}: not a text table: binary data at byte {bad}")
+    try:
+        table = list(csv.reader(text.splitlines()))
+    except csv.Error as err:
+        raise SweepFolderError(f"{path}: not a CSV table: {err}") from None
+    header = table[0] if table else []
+    missing = [c for c in ("run", *meta["swept"], "seed", "status") if c not in header]
+    if missing:
+        raise SweepFolderError(f"{path}: the header has no column {', '.join(repr(c) for c in missing)}; "
+                               f"it is not the summary.csv that 'lqa sweep' wrote for {EXPERIMENT_JSON}")
+    rows = []
+    for line, cells in enumerate(table[1:], start=2):
+        if not cells:
+            continue
+        if len(cells) != len(header):
+            raise SweepFolderError(f"{path}:{line}: {len(cells)} cells where the header has {len(header)}; "
+                                   f"the file may have been cut short")
+        r: dict[str, Any] = dict(zip(header, cells))
         for k, v in r.items():
-            if k in ("run", "status", "error"):
+            if k in TEXT_COLUMNS:
                 continue
             try:
                 r[k] = float(v) if v != "" else math.nan
             except ValueError:
-                pass
+                raise SweepFolderError(f"{path}:{line}: column '{k}' holds {v[:40]!r}, not a number") from None
+        rows.append(r)
     return meta, rows
 
 

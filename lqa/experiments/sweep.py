@@ -27,6 +27,7 @@ from typing import Any, Iterator
 
 from lqa.experiments.schema import Experiment, ExperimentErrors, parse_experiment, read_experiment
 from lqa.experiments.summary import EXPERIMENT_JSON, SUMMARY_CSV, run_row, summary_columns, write_summary
+from lqa.limits import NAME_MAX
 from lqa.source import LqaError, ModelErrors, Source, Span
 
 RUN_FILES = ("counts.csv", "reactions.csv", "events.csv", "run.json")
@@ -71,6 +72,7 @@ class SweepOutcome:
     failed: int = 0
     remaining: int = 0
     interrupted: bool = False
+    signum: int = 0  # the signal that interrupted the sweep (SIGINT, SIGTERM, SIGHUP)
     rows: list[dict] = field(default_factory=list)
 
 
@@ -114,7 +116,10 @@ def first_error(err: ModelErrors) -> str:
 
 
 def _value_text(v: float) -> str:
-    return f"{v:.10g}"
+    """A value in a folder name: ten digits where they say it exactly (the names sweeps have always had),
+    else every digit it takes, so two distinct values never share a folder (0.1 and 0.10000000000001)."""
+    short = f"{v:.10g}"
+    return short if float(short) == v else repr(float(v))
 
 
 def point_folder(point: dict) -> str:
@@ -133,16 +138,21 @@ def _model_path(exp: Experiment) -> Path:
 
 def plan(exp: Experiment) -> tuple[list[Planned], Any]:
     """Every run of the experiment, each with its spec; names and events checked against the model."""
-    from lqa.loader import load_text
+    from lqa.loader import _not_utf8, load_text
     from lqa.overrides import OverrideError, apply_overrides, resolve
     from lqa.runner import run_key
 
     path = _model_path(exp)
     try:
-        text = path.read_text(encoding="utf-8")
+        data = path.read_bytes()
     except OSError as err:
         raise exp.error(f"cannot read the model '{exp.model}': {err.strerror}", ("model",)) from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ModelErrors(*_not_utf8(str(path), data, err.start)) from None
     base = load_text(text, str(path))  # a wrong model file: its own located errors
+    _check_events_alone(exp)
     # Events from the experiment join the model's own, parsed and checked like them.
     lines = text.count("\n") + (0 if text.endswith("\n") else 1)
     full = text + ("" if text.endswith("\n") else "\n") + "".join(e + "\n" for e in exp.events)
@@ -165,6 +175,10 @@ def plan(exp: Experiment) -> tuple[list[Planned], Any]:
     for point in exp.points():
         overrides = {**exp.set, **point}
         folder = point_folder(point)
+        if len(os.fsencode(folder)) > NAME_MAX:
+            raise exp.error(f"the folder of a point is named by its values, and {folder[:40]}... would be "
+                            f"{len(os.fsencode(folder))} bytes long; names on this system are at most {NAME_MAX}",
+                            ("grid" if exp.grid else "zip", "key"), "sweep fewer names at once, or shorter values")
         try:
             resolved = apply_overrides(model, overrides)
             error = None
@@ -172,6 +186,8 @@ def plan(exp: Experiment) -> tuple[list[Planned], Any]:
             resolved, error = None, first_error(err)
         except OverrideError as err:
             resolved, error = None, str(err)
+        if resolved is not None:
+            _check_settings(exp, resolved, point)
         for seed in seeds:
             where = f"{folder}/seed-{seed}" if folder else f"seed-{seed}"
             spec = RunSpec(full, str(path), overrides, seed, exp.time, exp.every, dict(exp.options))
@@ -180,6 +196,52 @@ def plan(exp: Experiment) -> tuple[list[Planned], Any]:
                                run_key(resolved, _options(spec, "")))
             runs.append(Planned(point, seed, where, spec if error is None else None, error))
     return runs, base
+
+
+def _check_settings(exp: Experiment, model, point: dict) -> None:
+    """A run's time against its step, as lqa run checks --time against --dt: a run shorter than one step
+    would complete with no step, and one of more than MAX_STEPS steps would not end in reasonable time."""
+    from lqa.engines import engine_class
+    from lqa.limits import MAX_STEPS
+
+    engine = engine_class(model)
+    dt = engine.time_step(model, exp.options.get("dt"))  # the lattice's step is 1 whatever the dt
+    where = ("time",) if ("time",) in exp.marks else ("dt",) if "dt" in exp.options else ()
+    at = f" at the point {point_folder(point)}" if point else ""
+    if exp.time < dt:
+        raise exp.error(f"time {exp.time:g} is shorter than one step (dt = {dt:g} {engine.time_unit}){at}: "
+                        "nothing would run",
+                        where, "give a time of at least dt, or a smaller dt")
+    if exp.time / dt > MAX_STEPS:
+        raise exp.error(f"time {exp.time:g} at dt = {dt:g} {engine.time_unit}{at} is {exp.time / dt:.3g} steps; a run takes at "
+                        f"most {MAX_STEPS:.0e}", where, "give a shorter time, or a larger dt")
+
+
+_NOT_EVENTS = (("types", "a type"), ("rules", "a rule"), ("placements", "a place statement"),
+               ("params", "a param"), ("obstacles", "a wall"))
+
+
+def _check_events_alone(exp: Experiment) -> None:
+    """Each string of 'events:' must be one event statement, not a rule, a type or a place that would be
+    added to every run unseen. (Its own errors are found with the model, where its names are known.)"""
+    from lqa.parser import parse_partial
+
+    errors = []
+    for i, ev in enumerate(exp.events):
+        alone, problems = parse_partial(Source("<event>", ev + "\n"))
+        if problems:
+            continue  # a syntax error: reported with the model, located in the string
+        what = [label for attr, label in _NOT_EVENTS if getattr(alone, attr, ())]
+        if getattr(alone.world, "spans", None):
+            what.append("a world block")
+        if alone.title:
+            what.append("a title")
+        if what or len(alone.events) != 1:
+            found = f"this is {what[0]}" if what else f"this holds {len(alone.events)} events"
+            errors.append(LqaError(f"'events' takes one event per string, 'at T: ACTION'; {found}",
+                                   exp.marks.get(("events", i)), "put the rest in the model file"))
+    if errors:
+        raise ExperimentErrors(Source(exp.path, exp.text), errors)
 
 
 def _event_errors(exp: Experiment, err: ModelErrors, lines: int) -> ModelErrors:
@@ -205,7 +267,9 @@ def is_done(folder: Path, key: str) -> bool:
 
     try:
         info = json.loads((folder / "run.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):  # not there, cut short, damaged: run it again
+        return False
+    if not isinstance(info, dict):
         return False
     return info.get("status") == "completed" and info.get("key") == key and (folder / "counts.csv").is_file()
 
@@ -223,9 +287,38 @@ def _save(folder: Path, files: dict[str, bytes]) -> None:
 
 
 # ---- backends -------------------------------------------------------------
-def _quiet_worker() -> None:
+def _quiet_worker(parent: int | None = None) -> None:
     # Ctrl-C is the client's to handle: it stops the sweep and ends the workers itself.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent is not None:
+        _die_with(parent)
+
+
+PR_SET_PDEATHSIG = 1  # prctl(2): the signal this process gets when the thread that made it ends
+
+
+def _die_with(parent: int) -> None:
+    """End this worker when the sweep's process ends, however it ends (SIGKILL, a crash), so no worker is
+    left behind blocked on a pipe: the kernel's PR_SET_PDEATHSIG on Linux, else a thread that watches
+    the parent. The pool makes its workers from the main thread, whose end is the process's."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        armed = libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):  # not Linux
+        armed = False
+    if os.getppid() != parent:  # the parent ended before the signal was armed
+        os._exit(1)
+    if not armed:
+        import threading
+
+        def watch() -> None:
+            while os.getppid() == parent:
+                clock.sleep(1.0)
+            os._exit(1)
+
+        threading.Thread(target=watch, name="lqa-watch-parent", daemon=True).start()
 
 
 def _started_task(spec: RunSpec, marker: str) -> dict:
@@ -255,7 +348,7 @@ class LocalBackend:
     def _pool(n: int):
         from concurrent.futures import ProcessPoolExecutor
 
-        return ProcessPoolExecutor(max_workers=n, initializer=_quiet_worker)
+        return ProcessPoolExecutor(max_workers=n, initializer=_quiet_worker, initargs=(os.getpid(),))
 
     def _round(self, pool, specs: dict[int, RunSpec], done: dict) -> Iterator[tuple[int, dict]]:
         """Run specs on a pool; yields results; leaves in ``done['broken']`` whether the pool broke."""
@@ -319,7 +412,7 @@ class DaskBackend:
             raise SweepError("--scheduler needs dask's 'distributed' package: pip install distributed") from None
         try:
             self.client = Client(address, timeout=DASK_CONNECT_TIMEOUT)
-        except (OSError, TimeoutError) as err:
+        except (OSError, TimeoutError, ValueError, TypeError) as err:  # no one there, or not an address
             raise SweepError(f"cannot reach the Dask scheduler at {address}: {err}") from None
         self.name = f"the Dask scheduler at {address}"
         self.futures: dict = {}
@@ -376,6 +469,47 @@ class RunsProgress:
             sys.stderr.write("\n")
 
 
+def scheduler_problem(address: str) -> str | None:
+    """Why ``address`` cannot be a Dask scheduler's address (tcp://HOST:PORT, ...), or None."""
+    from urllib.parse import urlsplit
+
+    if "\x00" in address or not address.strip():
+        return "not an address such as tcp://127.0.0.1:8786"
+    try:
+        parts = urlsplit(address if "://" in address else "tcp://" + address)
+        port = parts.port
+    except ValueError as err:
+        return f"not an address such as tcp://127.0.0.1:8786 ({err})"
+    if parts.scheme not in ("tcp", "tls", "inproc", "ucx", "ws", "wss") or not (parts.hostname or parts.scheme == "inproc"):
+        return "not an address such as tcp://127.0.0.1:8786"
+    if parts.scheme in ("tcp", "tls") and port is None:
+        return "it names no port; give one, as in tcp://127.0.0.1:8786"
+    return None
+
+
+def _make_out(d: Path) -> str | None:
+    """Make the sweep's folder, or say why not (a file in the way, a place where nothing can be written)."""
+    from lqa.paths import path_problem
+
+    problem = path_problem(str(d))
+    if problem:
+        return problem
+    if d.exists() and not d.is_dir():
+        return "is a file, not a folder"
+    for parent in d.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                return f"{parent} is a file, not a folder"
+            break
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=d, prefix=".lqa-probe-"):
+            pass
+    except OSError as err:
+        return f"cannot write the folder: {err.strerror}"
+    return None
+
+
 def load_experiment(source: str | Path | dict) -> Experiment:
     """An Experiment from a YAML file or a dict of the same schema."""
     if isinstance(source, dict):
@@ -393,9 +527,15 @@ def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: 
     import json
 
     exp = load_experiment(source)
+    address = scheduler or exp.scheduler
+    problem = scheduler_problem(address) if address else None
+    if problem:
+        raise SweepError(f"scheduler {address!r}: {problem}")
     runs, base = plan(exp)
     out_dir = Path(out if out is not None else exp.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    problem = _make_out(out_dir)
+    if problem:
+        raise SweepError(f"out {out_dir}: {problem}")
     types = [t.name for t in base.types]
     columns = summary_columns(exp.swept, types)
     window = exp.summary_window
@@ -411,7 +551,7 @@ def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: 
 
     def flush() -> None:
         outcome.rows = [row_of(r) for r in runs]
-        write_summary(outcome.summary_path, columns, outcome.rows)
+        write_summary(outcome.summary_path, columns, outcome.rows, exact=tuple(exp.swept))
 
     todo: dict[int, RunSpec] = {}
     for i, r in enumerate(runs):
@@ -448,8 +588,9 @@ def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: 
                 progress.update(r.row["status"] == "completed")
                 flush()
             backend.close()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM and SIGHUP raised as it (lqa.cli)
         outcome.interrupted = True
+        outcome.signum = int(getattr(err, "signum", signal.SIGINT))
         if backend is not None:
             backend.stop()
     finally:
