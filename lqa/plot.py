@@ -57,13 +57,13 @@ def mark_events(fig: Any, folder: Path) -> None:
     path = Path(folder) / "events.csv"
     if not path.is_file():
         return
-    with open(path, newline="", encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
+    with open(path, newline="", encoding="utf-8", errors="replace") as f:  # marks only: a damaged row is skipped
+        rows = list(csv.DictReader(line.replace("\0", "") for line in f))
     times: dict[float, list[str]] = {}
     for r in rows:
         try:
             times.setdefault(float(r["t"]), []).append(r["event"].split(":", 1)[-1].strip())
-        except (KeyError, ValueError):
+        except (KeyError, ValueError, AttributeError, TypeError):  # a cell missing or cut short
             continue
     for ax in fig.axes:
         if not ax.get_xlabel().startswith("time"):

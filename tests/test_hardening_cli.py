@@ -261,6 +261,39 @@ def test_a_deeply_nested_run_json_is_a_one_line_error(sweep_folder, tmp_path, ca
         assert "nested too deeply" in err and "run.json" in err, (args, err)
 
 
+RUN_DAMAGES = {
+    "binary counts.csv": ("counts.csv", b"\x00\xffjunk", "counts.csv: not UTF-8 text"),
+    "recovery not a list": ("run.json", b'{"status": "completed", "recovery": "x"}', "'recovery' holds"),
+    "recovery of the wrong kind": ("run.json", b'{"status": "completed", "recovery": [{"t": "a"}]}',
+                                   "'recovery' holds"),
+}
+
+
+@pytest.mark.parametrize("damage", list(RUN_DAMAGES))
+def test_plot_of_a_sweep_with_a_damaged_run_names_the_file(sweep_folder, tmp_path, capsys, damage):
+    d = tmp_path / "copy"
+    shutil.copytree(sweep_folder, d)
+    name, data, message = RUN_DAMAGES[damage]
+    run = next(p.parent for p in sorted(d.glob("*/seed-1/run.json")))
+    (run / name).write_bytes(data)
+    err = _one_line_error(capsys, main(["plot", str(d)]), 1)
+    assert message in err and str(run / name) in err, err
+
+
+def test_the_event_marks_skip_damaged_rows_of_events_csv(sweep_folder, tmp_path):
+    from matplotlib.figure import Figure
+
+    from lqa.plot import mark_events
+
+    run = tmp_path / "run"
+    shutil.copytree(next(p.parent for p in sorted(sweep_folder.glob("*/seed-1/run.json"))), run)
+    (run / "events.csv").write_bytes(b"t,event\n1,\x00\xff\n2\n3,at 3: remove 1 S\n")
+    fig = Figure()
+    fig.add_subplot().set_xlabel("time (s)")
+    mark_events(fig, run)  # binary bytes and a row cut short do not stop the marks
+    assert 3 in [line.get_xdata()[0] for line in fig.axes[0].lines]
+
+
 # ---- sweep signals ----------------------------------------------------------------------------
 def _alive(pid: int) -> bool:
     try:

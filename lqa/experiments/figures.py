@@ -8,12 +8,13 @@ heat map of its mean over the grid.
 from __future__ import annotations
 
 import itertools
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 
-from lqa.experiments.summary import observables, point_stats, read_json_object
+from lqa.experiments.summary import SweepFolderError, observables, point_stats, read_json_object
 
 MAX_TIMESERIES_POINTS = 8  # beyond this many points a time-series figure is a tangle: the swept figures say more
 LABELS = {"enclosed_fraction": "enclosed fraction", "first_closure": "first closure (s)",
@@ -139,8 +140,15 @@ def _runs_of(d: Path, p: dict) -> list[Path]:
 
 def _timeseries(d: Path, s: dict, fmt: str) -> list[Path]:
     """Each observable against time: per point the mean over its seeds, shaded ± sd, events marked."""
-    from lqa.experiments.summary import _read_counts
+    from lqa.counts import read_counts
+    from lqa.experiments.summary import SweepFolderError
     from lqa.plot import mark_events
+
+    def _read_counts(path: Path) -> dict:
+        try:
+            return read_counts(path)
+        except (OSError, ValueError) as err:  # read_counts names the file
+            raise SweepFolderError(str(err) if str(path) in str(err) else f"{path}: {err}") from None
 
     series = [n for n in observables(s["types"])] + ["enclosed"]
     data = []
@@ -181,13 +189,26 @@ def _timeseries(d: Path, s: dict, fmt: str) -> list[Path]:
     return [path]
 
 
+def _recovery_record(r) -> bool:
+    """A damage event's record in run.json, as lqa writes it: a time, booleans, a time or null."""
+    def number(x) -> bool:
+        return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+    return (isinstance(r, dict) and number(r.get("t")) and isinstance(r.get("broken"), bool)
+            and isinstance(r.get("enclosed_before"), bool)
+            and (r.get("recovery_time") is None or number(r.get("recovery_time"))))
+
+
 def _recovery(d: Path, s: dict, fmt: str) -> list[Path]:
     """Recovery after damage events: for each run, the time until the catalyst was enclosed again."""
     points = []
     for p in s["points"]:
         for f in _runs_of(d, p):
             info = read_json_object(f / "run.json")
-            for r in info.get("recovery", []):
+            for r in info.get("recovery") or []:
+                if not _recovery_record(r):
+                    raise SweepFolderError(f"{f / 'run.json'}: 'recovery' holds {json.dumps(r)[:60]}, not the "
+                                           f"record of a damage event that lqa writes")
                 points.append((r["t"], r, info.get("seed"), p["values"]))
     if not points:
         return []
