@@ -11,14 +11,15 @@ user fixes a file in one go.
 """
 from __future__ import annotations
 
-import difflib
-import math
 import re
 
-from lqa.geometry import UNSUPPORTED_BOUNDARIES
+from lqa.keys import KEYS, RULE_OPTION_WORDS
 from lqa.limits import LIMITS, MAX_BODIES, MAX_RULE_COUNT
-from lqa.model import KICKS, Model, Rule, Term, complexes
+from lqa.mass import format_mass, mass_of, same_mass
+from lqa.model import Model, Rule, complexes
 from lqa.source import LqaError, Span
+from lqa.suggest import did_you_mean as _did_you_mean
+from lqa.suggest import unknown_type as _unknown_type
 
 KNOWN_GUARDS = {"ring": "no bond that would close a ring of fewer bodies",
                 "angle": "no bond at an angle (degrees) below this to a bond either body already has",
@@ -26,45 +27,7 @@ KNOWN_GUARDS = {"ring": "no bond that would close a ring of fewer bodies",
                 "chain": "the number of bodies in the chain a reactant belongs to: 'chain(A) >= 3' "
                          "(bare: the first reactant's)"}
 BODY_GUARDS = ("bonds", "chain")
-BOUNDARIES = ("walls", "circle", "none")
 SHAPES = ("circle", "square", "triangle")
-
-
-def _did_you_mean(name: str, choices) -> str | None:
-    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.5)
-    return f"did you mean '{close[0]}'?" if close else None
-
-
-def mass_of(terms: tuple[Term, ...], masses: dict[str, float]) -> tuple[float, dict[str, float]]:
-    """Total mass of one side of a rule as ``const + sum(coef * var)``.
-
-    >>> from lqa.model import Linear
-    >>> mass_of((Term(1, "L", Linear(0, (("n", 1),))), Term(1, "L")), {"L": 10})
-    (10.0, {'n': 10.0})
-    """
-    const, coefs = 0.0, {}
-    for t in terms:
-        m = masses.get(t.type, 1.0) * t.count
-        if t.chain is None:
-            const += m
-            continue
-        c, vs = t.chain.scale(m)
-        const += c
-        for v, k in vs.items():
-            coefs[v] = coefs.get(v, 0.0) + k
-    return const, {v: k for v, k in coefs.items() if k}
-
-
-def format_mass(const: float, coefs: dict[str, float]) -> str:
-    parts = [(f"{k:g}" if k != 1 else "") + v for v, k in sorted(coefs.items())]
-    if const or not parts:
-        parts.append(f"{const:g}")
-    return " + ".join(parts).replace("+ -", "- ")
-
-
-def _same_mass(a: tuple[float, dict], b: tuple[float, dict]) -> bool:
-    close = lambda x, y: math.isclose(x, y, rel_tol=1e-9, abs_tol=1e-12)  # noqa: E731
-    return close(a[0], b[0]) and all(close(a[1].get(v, 0.0), b[1].get(v, 0.0)) for v in set(a[1]) | set(b[1]))
 
 
 def check(model: Model) -> list[LqaError]:
@@ -87,7 +50,6 @@ def check(model: Model) -> list[LqaError]:
     errors += _check_types(model)
     errors += _check_rules(model)
     errors += check_open(model)
-    errors += _check_events(model)
     limits = _check_limits(model)
     # Placement is tried only on numbers in range: a body of 1e-9 in a big arena is refused, not laid out.
     errors += _check_placements(model, engine, place=not limits and not errors)
@@ -163,17 +125,19 @@ def _check_limits(model: Model) -> list[LqaError]:
     ws = w.spans.get
     for side, value in zip(("width", "height"), w.size):
         need("size", value, ws("size"), f"the arena's {side}")
-    for key in ("brownian", "damping", "dt", "seed", "iterations", "substeps"):
-        need(key, getattr(w, key), ws(key), key)
+    for k in KEYS:  # the one key table says which keys are numbers, and their ranges
+        if k.owner == "world" and k.limit and k.value in ("number", "whole number"):
+            need(k.limit, getattr(w, k.name), ws(k.name), k.name)
     for g in w.gravity:
         need("gravity", g, ws("gravity"), "gravity")
     for t in model.types:
         ts = lambda key: t.spans.get(key, t.span)  # noqa: E731
         need("shape", t.shape.size, ts("shape"), f"the size of the {t.shape.kind} of type {t.name}")
-        for key in ("mass", "valence", "tether", "sensor", "friction", "elasticity"):
-            need(key, getattr(t, key), ts(key), f"{key} of type {t.name}")
-        if t.brownian is not None:
-            need("brownian", t.brownian, ts("brownian"), f"brownian of type {t.name}")
+        for k in KEYS:
+            if k.owner == "type" and k.limit and k.value in ("number", "whole number"):
+                value = getattr(t, k.name)
+                if value is not None:  # a type's own brownian is None until it sets one
+                    need(k.limit, value, ts(k.name), f"{k.name} of type {t.name}")
         b = t.bond
         if b.kind == "spring":
             need("bond_frequency", b.frequency, ts("bond"), f"the bond frequency of type {t.name}")
@@ -243,96 +207,6 @@ def blame_parameters(model: Model, errors: list[LqaError]) -> list[LqaError]:
     return errors
 
 
-def _event_value_problems(model: Model, ev) -> list[LqaError]:
-    """``NAME = V`` must leave a valid model (mass conserved, damping in range, ...), checked like --set."""
-    from dataclasses import replace as _replace
-
-    from lqa.overrides import OverrideError, apply_overrides
-    from lqa.source import ModelErrors
-
-    try:
-        apply_overrides(_replace(model, events=()), {ev.name: ev.value})
-    except OverrideError as err:
-        return [LqaError(str(err), ev.span)]
-    except ModelErrors as err:
-        first = err.errors[0]
-        where = f" (line {first.span.line})" if first.span else ""
-        return [LqaError(f"after this event the model is not valid: {first.message}{where}", ev.span)]
-    return []
-
-
-def _check_events(model: Model) -> list[LqaError]:
-    """``at T: ...`` statements: times, known types and names, amounts that make sense."""
-    from lqa.overrides import OverrideError, resolve
-
-    errs: list[LqaError] = []
-    names = {t.name for t in model.types}
-    for ev in model.events:
-        if ev.time < 0:
-            errs.append(LqaError(f"an event time cannot be negative, not {ev.time:g}", ev.span))
-        if ev.every is not None and ev.every <= 0:
-            errs.append(LqaError(f"'every' needs a positive period in seconds, not {ev.every:g}", ev.span))
-        if ev.action in ("place", "remove"):
-            if ev.type not in names:
-                errs.append(_unknown_type(model, ev.type, ev.type_span))
-            if ev.nearest is not None and ev.nearest not in names:
-                errs.append(_unknown_type(model, ev.nearest, ev.nearest_span))
-            if ev.percent and not 0 <= ev.count <= 100:
-                errs.append(LqaError(f"a percentage lies between 0 and 100, not {ev.count:g}", ev.span))
-            elif not ev.percent and (ev.count < 0 or ev.count != int(ev.count)):
-                errs.append(LqaError(f"a count of bodies is a whole number of 0 or more, not {ev.count:g}", ev.span,
-                                     "for a share of them write a percentage: 'remove 50% L'"))
-            if ev.at is not None:
-                errs.append(LqaError("an event places its bodies at random: write 'random' or "
-                                     "'random within R of (x, y)'", ev.span))
-            if ev.within is not None and ev.within <= 0:
-                errs.append(LqaError("'random within R' needs a positive radius", ev.span))
-        else:
-            try:
-                resolve(model, ev.name)
-            except OverrideError as err:
-                errs.append(LqaError(err.message, ev.name_span, err.hint))
-                continue
-            from lqa.events import fixed_during_run
-
-            why = fixed_during_run(model, ev.name)
-            if why:
-                errs.append(LqaError(why, ev.name_span))
-            elif ev.action == "set" and not ev.name.startswith("place."):
-                errs += _event_value_problems(model, ev)
-    return errs
-
-
-def check_liquid_world(model: Model) -> list[LqaError]:
-    """The liquid engine's world: its size, boundary, kick, Brownian strength, damping and step."""
-    w, errs = model.world, []
-    sp = lambda key: w.spans.get(key)  # noqa: E731
-    if w.size[0] <= 0 or w.size[1] <= 0:
-        errs.append(LqaError(f"the arena must have a positive size, not {w.size[0]:g} x {w.size[1]:g}", sp("size")))
-    if w.boundary not in BOUNDARIES and w.boundary not in UNSUPPORTED_BOUNDARIES:  # those: check_geometry
-        errs.append(LqaError(f"unknown boundary '{w.boundary}'; the boundaries are {', '.join(BOUNDARIES)}",
-                             sp("boundary"), _did_you_mean(w.boundary, BOUNDARIES)))
-    if w.kick not in KICKS:
-        errs.append(LqaError(f"unknown kick '{w.kick}'; the kicks are {', '.join(KICKS)}", sp("kick"),
-                             _did_you_mean(w.kick, KICKS)))
-    if w.brownian < 0:
-        errs.append(LqaError("the Brownian strength must be 0 (off) or positive", sp("brownian")))
-    if not 0 < w.damping <= 1:
-        errs.append(LqaError(f"damping is the fraction of velocity kept after one second: between 0 and 1, not {w.damping:g}",
-                             sp("damping")))
-    if not 0 < w.dt <= 1:
-        errs.append(LqaError(f"dt must be a time step in seconds, above 0 and at most 1, not {w.dt:g}", sp("dt")))
-    if w.seed < 0:
-        errs.append(LqaError("the seed must not be negative", sp("seed")))
-    for key in ("iterations", "substeps"):
-        if getattr(w, key) < 1:
-            errs.append(LqaError(f"{key} must be at least 1", sp(key)))
-    if w.damping == 1 and any(t.delta(w) > 0 for t in model.types):
-        errs.append(LqaError("Brownian motion needs damping below 1: without it the kinetic energy grows for ever",
-                             sp("damping") or sp("brownian")))
-    return errs
-
-
 _COLOR = re.compile(r"^#([0-9a-fA-F]{6}|[0-9a-fA-F]{3})$")
 
 
@@ -379,14 +253,6 @@ def _check_types(model: Model) -> list[LqaError]:
             if name not in names:
                 errs.append(_unknown_type(model, name, span))
     return errs
-
-
-def _unknown_type(model: Model, name: str, span: Span) -> LqaError:
-    names = [t.name for t in model.types]
-    msg = f"unknown particle type '{name}'"
-    if not names:
-        return LqaError(msg + "; declare it with 'type " + name + "'", span)
-    return LqaError(msg, span, _did_you_mean(name, names) or "declared types: " + ", ".join(names))
 
 
 def _check_placements(model: Model, engine=None, place: bool = True) -> list[LqaError]:
@@ -443,7 +309,7 @@ def _check_rules(model: Model) -> list[LqaError]:
         errs += _check_bond_notation(r, types)
         if not unknown and not r.is_open:  # open rules (lqa.open) may create or destroy mass
             left, right = mass_of(r.reactants, masses), mass_of(r.products, masses)
-            if not _same_mass(left, right):
+            if not same_mass(left, right):
                 from lqa.open import mass_hint
 
                 sym = " for every n" if left[1] or right[1] else ""
@@ -572,23 +438,3 @@ def _check_bond_notation(r: Rule, types: dict) -> list[LqaError]:
     return errs
 
 
-# ---- words of the rule options, for messages (the engines declare which they take) -----------
-RULE_OPTION_WORDS = {"near": "in", "put": "put in", "rebond": "rebond"}
-MOTIONS = ("holes", "step", "fixed")
-NEIGHBOURHOODS = ("moore", "vonneumann", "anywhere")
-
-
-def check_neighbourhood(n, allow_anywhere: bool = False, max_radius: int | None = None) -> list[LqaError]:
-    """A neighbourhood names a known kind with a radius of at least 1."""
-    kinds = NEIGHBOURHOODS if allow_anywhere else NEIGHBOURHOODS[:2]
-    if n.kind not in kinds:
-        return [LqaError(f"unknown neighbourhood '{n.kind}'; the neighbourhoods are {', '.join(kinds)}",
-                         n.span, _did_you_mean(n.kind, kinds))]
-    if n.kind != "anywhere" and n.radius < 1:
-        return [LqaError("a neighbourhood's radius must be at least 1", n.span)]
-    if n.kind == "anywhere" and n.radius != 1:
-        return [LqaError("'anywhere' takes no radius", n.span)]
-    if max_radius is not None and n.radius > max_radius:
-        return [LqaError(f"bonds join neighbouring cells: the neighbourhood must have radius {max_radius}, "
-                         f"not {n.radius}", n.span)]
-    return []

@@ -30,6 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from lqa.model import Event, Model
+from lqa.source import LqaError
+from lqa.suggest import unknown_type
 
 EVENTS_CSV = "events.csv"
 EVENT_COLUMNS = ("t", "event", "added", "removed", "refused", "mass_added", "mass_removed", "mass")
@@ -51,6 +53,65 @@ def fixed_during_run(model: Model, name: str) -> str | None:
     if name in FIXED_DURING_RUN or (t.kind == "type" and t.key in FIXED_TYPE_KEYS):
         return f"'{name}' is fixed once a run has started; set it before the run with --set {name}=VALUE"
     return None
+
+
+# ---- lqa check of the events: called by the loader after lqa.check.check -------------------
+def _event_value_problems(model: Model, ev) -> list[LqaError]:
+    """``NAME = V`` must leave a valid model (mass conserved, damping in range, ...), checked like --set."""
+    from dataclasses import replace as _replace
+
+    from lqa.overrides import OverrideError, apply_overrides
+    from lqa.source import ModelErrors
+
+    try:
+        apply_overrides(_replace(model, events=()), {ev.name: ev.value})
+    except OverrideError as err:
+        return [LqaError(str(err), ev.span)]
+    except ModelErrors as err:
+        first = err.errors[0]
+        where = f" (line {first.span.line})" if first.span else ""
+        return [LqaError(f"after this event the model is not valid: {first.message}{where}", ev.span)]
+    return []
+
+
+def check_events(model: Model) -> list[LqaError]:
+    """``at T: ...`` statements: times, known types and names, amounts that make sense."""
+    from lqa.overrides import OverrideError, resolve
+
+    errs: list[LqaError] = []
+    names = {t.name for t in model.types}
+    for ev in model.events:
+        if ev.time < 0:
+            errs.append(LqaError(f"an event time cannot be negative, not {ev.time:g}", ev.span))
+        if ev.every is not None and ev.every <= 0:
+            errs.append(LqaError(f"'every' needs a positive period in seconds, not {ev.every:g}", ev.span))
+        if ev.action in ("place", "remove"):
+            if ev.type not in names:
+                errs.append(unknown_type(model, ev.type, ev.type_span))
+            if ev.nearest is not None and ev.nearest not in names:
+                errs.append(unknown_type(model, ev.nearest, ev.nearest_span))
+            if ev.percent and not 0 <= ev.count <= 100:
+                errs.append(LqaError(f"a percentage lies between 0 and 100, not {ev.count:g}", ev.span))
+            elif not ev.percent and (ev.count < 0 or ev.count != int(ev.count)):
+                errs.append(LqaError(f"a count of bodies is a whole number of 0 or more, not {ev.count:g}", ev.span,
+                                     "for a share of them write a percentage: 'remove 50% L'"))
+            if ev.at is not None:
+                errs.append(LqaError("an event places its bodies at random: write 'random' or "
+                                     "'random within R of (x, y)'", ev.span))
+            if ev.within is not None and ev.within <= 0:
+                errs.append(LqaError("'random within R' needs a positive radius", ev.span))
+        else:
+            try:
+                resolve(model, ev.name)
+            except OverrideError as err:
+                errs.append(LqaError(err.message, ev.name_span, err.hint))
+                continue
+            why = fixed_during_run(model, ev.name)
+            if why:
+                errs.append(LqaError(why, ev.name_span))
+            elif ev.action == "set" and not ev.name.startswith("place."):
+                errs += _event_value_problems(model, ev)
+    return errs
 
 
 @dataclass(frozen=True)

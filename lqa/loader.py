@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from lqa.check import blame_parameters, check
+from lqa.events import check_events
 from lqa.model import Model
 from lqa.parser import parse_partial
 from lqa.source import LqaError, ModelErrors, Source, Span
@@ -19,7 +20,7 @@ def load_text(text: str, path: str = "<model>") -> Model:
     source = Source(path, text)
     # Check what parsed even after a syntax error, so one pass reports everything.
     model, errors = parse_partial(source)
-    errors = blame_parameters(model, errors + check(model))
+    errors = blame_parameters(model, errors + check(model) + check_events(model))
     if errors:
         raise ModelErrors(source, errors)
     return model

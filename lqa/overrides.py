@@ -37,14 +37,14 @@ import math
 from dataclasses import dataclass, replace
 from fractions import Fraction
 
+from lqa.keys import settable
 from lqa.model import Model, Shape
 from lqa.source import LqaError, ModelErrors, Source
 
 # Numeric keys that an override may set, and whether they take whole numbers.
-WORLD_KEYS: dict[str, type] = {"brownian": float, "damping": float, "dt": float, "seed": int,
-                               "iterations": int, "substeps": int}
-TYPE_KEYS: dict[str, type] = {"mass": float, "valence": int, "brownian": float, "tether": float, "sensor": float,
-                              "friction": float, "elasticity": float, "size": float}
+# The names --set and events may set: the settable keys of the one key table (lqa.keys).
+WORLD_KEYS: dict[str, type] = settable("world")
+TYPE_KEYS: dict[str, type] = settable("type")
 
 
 class OverrideError(LqaError):
@@ -76,11 +76,16 @@ def valid_names(model: Model) -> list[str]:
     >>> valid_names(load_text("type A\\ntype B\\nplace 1 A random\\nd: A -> B @ 1\\n"))[:3]
     ['world.brownian', 'world.damping', 'world.dt']
     """
+    from lqa.engines import ENGINES
+
+    engine = ENGINES.get(model.world.kind)  # only the keys its engine takes
+    world_keys = [k for k in WORLD_KEYS if engine is None or k in engine.world_keys]
+    type_keys = [k for k in TYPE_KEYS if engine is None or ("shape" if k == "size" else k) in engine.type_keys]
     names = [p.name for p in model.params]
-    names += [f"world.{k}" for k in WORLD_KEYS]
+    names += [f"world.{k}" for k in world_keys]
     names += [f"{r.name}.rate" for r in model.rules if not r.name.startswith("rule#")]
     names += [f"place.{t}" for t in dict.fromkeys(p.type for p in model.placements)]
-    names += [f"{t.name}.{k}" for t in model.types for k in TYPE_KEYS]
+    names += [f"{t.name}.{k}" for t in model.types for k in type_keys]
     return sorted(set(names), key=names.index)
 
 

@@ -183,3 +183,30 @@ def test_a_frame_in_three_dimensions_is_written_as_one_and_drawn_from_above(tmp_
     assert picture.size[0] > 0
     flat = Frame(1.0, pos[:, :2], np.zeros(2), np.array([0, 1]), np.array([[0, 1]]))
     assert np.array_equal(np.asarray(picture), np.asarray(make_painter(m).render(flat)))
+
+
+# ---- the one key table ---------------------------------------------------------------------------
+def test_the_language_reference_holds_the_tables_the_registry_makes():
+    from lqa.keys import reference_tables
+
+    text = (ROOT / "docs" / "language.md").read_text(encoding="utf-8")
+    start = text.index("<!-- generated: python -m lqa.keys -->\n") + len("<!-- generated: python -m lqa.keys -->\n")
+    assert text[start:text.index("<!-- end generated -->")] == reference_tables()
+
+
+def test_every_key_an_engine_declares_is_in_the_key_table_and_every_table_key_has_an_engine():
+    from lqa.keys import KEYS, engines_taking
+
+    for kind, engine in ENGINES.items():
+        for owner, declared in (("world", engine.world_keys), ("type", engine.type_keys)):
+            missing = set(declared) - {k.name for k in KEYS if k.owner == owner}
+            assert not missing, f"{kind} declares {owner} keys {missing} that lqa/keys.py does not list"
+    assert all(engines_taking(k) for k in KEYS)
+
+
+def test_the_settable_names_come_from_the_key_table():
+    from lqa.overrides import TYPE_KEYS, WORLD_KEYS
+
+    assert WORLD_KEYS == {"brownian": float, "damping": float, "dt": float, "seed": int, "iterations": int,
+                          "substeps": int}
+    assert set(TYPE_KEYS) == {"mass", "valence", "brownian", "tether", "sensor", "friction", "elasticity", "size"}

@@ -81,6 +81,7 @@ from lqa.frame import Frame
 from lqa.model import Model, Neighbourhood
 from lqa.observe import rings_and_enclosed
 from lqa.source import LqaError
+from lqa.suggest import did_you_mean
 
 # The 8 Moore directions as (row, column) steps, rows down, in the reference's order
 # W, N, E, S, SW, NW, NE, SE; a cell's bonds are a bit mask over these.
@@ -941,6 +942,27 @@ class LatticeEngine(Engine):
         raise ValueError(f"'{name}' cannot be changed on a lattice: the values are RULE.rate and TYPE.mass")
 
 
+# ---- lqa check of the lattice's own forms ---------------------------------------------------
+MOTIONS = ("holes", "step", "fixed")
+NEIGHBOURHOODS = ("moore", "vonneumann", "anywhere")
+
+
+def check_neighbourhood(n, allow_anywhere: bool = False, max_radius: int | None = None) -> list[LqaError]:
+    """A neighbourhood names a known kind with a radius of at least 1."""
+    kinds = NEIGHBOURHOODS if allow_anywhere else NEIGHBOURHOODS[:2]
+    if n.kind not in kinds:
+        return [LqaError(f"unknown neighbourhood '{n.kind}'; the neighbourhoods are {', '.join(kinds)}",
+                         n.span, did_you_mean(n.kind, kinds))]
+    if n.kind != "anywhere" and n.radius < 1:
+        return [LqaError("a neighbourhood's radius must be at least 1", n.span)]
+    if n.kind == "anywhere" and n.radius != 1:
+        return [LqaError("'anywhere' takes no radius", n.span)]
+    if max_radius is not None and n.radius > max_radius:
+        return [LqaError(f"bonds join neighbouring cells: the neighbourhood must have radius {max_radius}, "
+                         f"not {n.radius}", n.span)]
+    return []
+
+
 def max_matching(pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
     """The first largest set of pairs sharing no member, in the order the pairs are listed.
 
@@ -1028,7 +1050,7 @@ def place_cells(model: Model, rng: np.random.Generator) -> list[tuple[int, int]]
 # ---- checks that only a lattice needs ----------------------------------------------------------
 def _check_rebond_guards(guards) -> list[LqaError]:
     """``rebond ... where ring >= N, angle >= D``: the guards of a bond, nothing else."""
-    from lqa.check import _did_you_mean
+    from lqa.suggest import did_you_mean as _did_you_mean
     from lqa.limits import LIMITS
 
     errs: list[LqaError] = []
@@ -1047,7 +1069,8 @@ def _check_rebond_guards(guards) -> list[LqaError]:
 
 def check_lattice(model: Model) -> list[LqaError]:
     """The lattice's own checks (its keys, rule kinds and options are declared on :class:`LatticeEngine`)."""
-    from lqa.check import MOTIONS, _did_you_mean, _unknown_type, check_neighbourhood
+    from lqa.suggest import did_you_mean as _did_you_mean
+    from lqa.suggest import unknown_type as _unknown_type
 
     errs: list[LqaError] = []
     w = model.world

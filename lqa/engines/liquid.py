@@ -30,10 +30,12 @@ from lqa import bonds as bondgraph
 from lqa.compile import BondPlan, ContactPlan, GraphPlan, Plan, SourcePlan, Transform, compile_rules
 from lqa.engines.base import Engine, Invariants
 from lqa.frame import Frame
-from lqa.geometry import clearance
+from lqa.geometry import UNSUPPORTED_BOUNDARIES, clearance
 from lqa.limits import MAX_BODIES
 from lqa.model import KICKS, Model, ParticleType
 from lqa.placement import place_seeded
+from lqa.source import LqaError
+from lqa.suggest import did_you_mean
 
 ALL_CATEGORIES = 0xFFFFFFFF
 MAX_SUBSTEPS = 1024  # adaptive sub-stepping never splits a step further
@@ -248,7 +250,6 @@ class LiquidEngine(Engine):
     @classmethod
     def check_model(cls, model: Model) -> list:
         """The arena, its physics and its geometry (obstacles, circle, regions)."""
-        from lqa.check import check_liquid_world
         from lqa.geometry import check_geometry
 
         return check_liquid_world(model) + check_geometry(model)
@@ -1723,6 +1724,40 @@ class LiquidEngine(Engine):
                 for q in p.bonds:
                     if p.uid < q.uid:
                         self._schedule_pair(p, q)
+
+
+# ---- lqa check of the liquid engine's world -----------------------------------------------
+BOUNDARIES = ("walls", "circle", "none")
+
+
+def check_liquid_world(model: Model) -> list[LqaError]:
+    """The liquid engine's world: its size, boundary, kick, Brownian strength, damping and step."""
+    w, errs = model.world, []
+    sp = lambda key: w.spans.get(key)  # noqa: E731
+    if w.size[0] <= 0 or w.size[1] <= 0:
+        errs.append(LqaError(f"the arena must have a positive size, not {w.size[0]:g} x {w.size[1]:g}", sp("size")))
+    if w.boundary not in BOUNDARIES and w.boundary not in UNSUPPORTED_BOUNDARIES:  # those: check_geometry
+        errs.append(LqaError(f"unknown boundary '{w.boundary}'; the boundaries are {', '.join(BOUNDARIES)}",
+                             sp("boundary"), did_you_mean(w.boundary, BOUNDARIES)))
+    if w.kick not in KICKS:
+        errs.append(LqaError(f"unknown kick '{w.kick}'; the kicks are {', '.join(KICKS)}", sp("kick"),
+                             did_you_mean(w.kick, KICKS)))
+    if w.brownian < 0:
+        errs.append(LqaError("the Brownian strength must be 0 (off) or positive", sp("brownian")))
+    if not 0 < w.damping <= 1:
+        errs.append(LqaError(f"damping is the fraction of velocity kept after one second: between 0 and 1, not {w.damping:g}",
+                             sp("damping")))
+    if not 0 < w.dt <= 1:
+        errs.append(LqaError(f"dt must be a time step in seconds, above 0 and at most 1, not {w.dt:g}", sp("dt")))
+    if w.seed < 0:
+        errs.append(LqaError("the seed must not be negative", sp("seed")))
+    for key in ("iterations", "substeps"):
+        if getattr(w, key) < 1:
+            errs.append(LqaError(f"{key} must be at least 1", sp(key)))
+    if w.damping == 1 and any(t.delta(w) > 0 for t in model.types):
+        errs.append(LqaError("Brownian motion needs damping below 1: without it the kinetic energy grows for ever",
+                             sp("damping") or sp("brownian")))
+    return errs
 
 
 Simulation = LiquidEngine  # the name earlier versions used
