@@ -14,6 +14,9 @@ step (counts, rings, enclosed), and reports:
 * repair times (lqa.observe.closure_summary, the runner's own code);
 * "sealed": no 4-connected path of cells free of bonded links from the catalyst
   to the wall, a looser notion that does not need a closed cycle of bonds;
+* where the catalyst ends: its mean row and column (rows counted from the top,
+  as the reference does; it starts at row 4, column 4) and its mean distance to
+  the nearest wall (the reference: 2.6 at step 200);
 * the seeds in which a three-link ring (a triangle) existed at some step, and
   the steps with one (only ``rebond`` can close one: the bonding rule's
   ``angle >= 90`` refuses the 45-degree bends every triangle on the grid has).
@@ -101,7 +104,9 @@ def one_seed(model, seed: int, steps: int) -> dict:
     first = summary["first_closure"]
     after = float(np.mean(e[int(first):] > 0)) if first is not None else None
     inv = sim.invariants
+    r, c = divmod(int(np.flatnonzero(sim._catalyst[np.where(sim.kind < 0, 0, sim.kind)] & (sim.kind >= 0))[0]), sim.W)
     return {"seed": seed, "counts": counts, "first_closure": first, "enclosed_after_first": after,
+            "catalyst_end": (r, c, min(r, c, sim.H - 1 - r, sim.W - 1 - c)),
             "ring_at_first": first_ring, "repair_times": summary["repair_times"], "sealed_16": sealed_16,
             "triangle_steps": triangle_steps,
             "ok": inv.first_failure is None and inv.holes_equal == ["L"]}
@@ -144,6 +149,8 @@ def main() -> None:
         "repair_time_mean": round(float(np.mean(repairs)), 1) if repairs else None,
         "repairs": len(repairs),
         "sealed_within_16": round(sum(r["sealed_16"] for r in runs) / n, 3),
+        "catalyst_end_row_col_wall_mean_se": [[round(float(x.mean()), 3), round(float(x.std(ddof=1) / np.sqrt(n)), 3)]
+                                              for x in np.array([r["catalyst_end"] for r in runs], dtype=float).T],
         "seeds_with_a_triangle": sum(r["triangle_steps"] > 0 for r in runs),
         "steps_with_a_triangle": sum(r["triangle_steps"] for r in runs),
         "invariants_ok": all(r["ok"] for r in runs),
