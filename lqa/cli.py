@@ -301,8 +301,13 @@ def _sweep_dir(path: str) -> Path | None:
 def cmd_sweep(args) -> int:
     from lqa.experiments import SweepError, run_sweep
 
+    from lqa.limits import MAX_WORKERS
+
     if args.workers is not None and args.workers < 1:
         print("lqa sweep: --workers must be at least 1", file=sys.stderr)
+        return 2
+    if args.workers is not None and args.workers > MAX_WORKERS:  # each one a process of its own
+        print(f"lqa sweep: --workers must be at most {MAX_WORKERS}, not {args.workers}", file=sys.stderr)
         return 2
     try:
         outcome = run_sweep(args.experiment, workers=args.workers, scheduler=args.scheduler, out=args.out,

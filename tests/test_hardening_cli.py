@@ -102,6 +102,16 @@ def test_bench_only_naming_nothing_is_refused(monkeypatch, capsys, tmp_path, onl
     assert "names no benchmark" in err
 
 
+@pytest.mark.parametrize("args", [["--workers", "65"], []])
+def test_a_sweep_starts_a_bounded_number_of_workers(model, capsys, args):
+    # Before the limit, a forking pool started every worker at once: --workers 100000 stalled the machine.
+    # (65, one more than the limit, keeps a run of this test on old code from doing the same.)
+    (model.parent / "exp.yaml").write_text("model: m.lqa\ntime: 0.5\n" + ("" if args else "workers: 65\n"))
+    err = _one_line_error(capsys, main(["sweep", "exp.yaml", "--quiet", *args]), (1, 2))
+    assert "at most 64" in err, err
+    assert not (model.parent / "runs").exists()
+
+
 @pytest.mark.parametrize("address", ["garbage", "tcp://[::1", "tcp://host-without-port", "nonsense://x:1"])
 def test_a_scheduler_address_that_is_not_one(model, capsys, address):
     (model.parent / "exp.yaml").write_text("model: m.lqa\ntime: 1\n")

@@ -20,7 +20,7 @@ from typing import Any
 
 import yaml
 
-from lqa.limits import LIMITS, MAX_SWEEP_POINTS, MAX_SWEEP_RUNS, MAX_SWEEP_SEEDS, MAX_TIME
+from lqa.limits import LIMITS, MAX_SWEEP_POINTS, MAX_SWEEP_RUNS, MAX_SWEEP_SEEDS, MAX_TIME, MAX_WORKERS
 from lqa.overrides import parse_value
 from lqa.paths import path_problem
 from lqa.source import LqaError, ModelErrors, Source, Span
@@ -358,6 +358,9 @@ def parse_experiment(data: Any, path: str = "<experiment>", text: str = "", mark
             e.scheduler = data["scheduler"]
     if "workers" in data:
         e.workers = number(data["workers"], ("workers",), whole=True, minimum=1)
+        if e.workers is not None and e.workers > MAX_WORKERS:
+            err(f"'workers' starts that many local processes, and a sweep takes at most {MAX_WORKERS}, "
+                f"not {e.workers}", ("workers",))
     for key in ("dt", "iterations"):  # the ranges of lqa run's --dt and --iterations
         if key in data:
             v = number(data[key], (key,), positive=True, whole=key == "iterations")

@@ -339,7 +339,11 @@ class LocalBackend:
     """
 
     def __init__(self, workers: int | None):
+        from lqa.limits import MAX_WORKERS
+
         self.workers = workers or os.cpu_count() or 1
+        if not 1 <= self.workers <= MAX_WORKERS:  # lqa.sweep(workers=...) as the CLI and the file check it
+            raise SweepError(f"workers must be from 1 to {MAX_WORKERS}, not {self.workers}")
         self.pool = self._pool(self.workers)
         self.name = f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
         self.markers = Path(tempfile.mkdtemp(prefix="lqa-sweep-"))
