@@ -244,7 +244,7 @@ def _check_types(model: Model) -> list[LqaError]:
                                  sp("angle")))
         elif a is not None and t.valence < 2:
             errs.append(LqaError(f"angle stiffness acts between two bonds of a body, but type {t.name} has "
-                                 f"valence {t.valence}", sp("angle"), f"give it 'valence 2' or more"))
+                                 f"valence {t.valence}", sp("angle"), "give it 'valence 2' or more"))
         if t.color is not None and not _COLOR.match(t.color):
             errs.append(LqaError(f"colour '{t.color}' is not of the form \"#rrggbb\"", sp("color")))
     names = {t.name for t in model.types}
