@@ -630,7 +630,7 @@ def cmd_bench(args) -> int:
     if problem:
         print(f"lqa bench: --out {args.out}: {problem}", file=sys.stderr)
         return 2
-    from lqa.bench import main as bench_main
+    from lqa.benchmarks.bench import main as bench_main  # benchmarks/bench.py, installed as lqa.benchmarks
 
     return bench_main(quick=args.quick, out=Path(args.out), only=only)
 

@@ -6,8 +6,8 @@ import time
 
 import pytest
 
-from lqa import bench
-from lqa.bench import Config, Result, Setting
+from lqa.benchmarks import bench
+from lqa.benchmarks.bench import Config, Result, Setting
 
 
 def _result(benchmark="b", metric="m", dt=1 / 60, iterations=10, max_move=None, wall=0.01, error=0.1, noise=math.nan):

@@ -105,7 +105,7 @@ def test_a_plain_install_ships_the_benchmarks_models_and_floor(tmp_path):
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
     # From the installed files alone (not the checkout): the paths lqa bench uses exist.
-    probe = ("import lqa, lqa.bench as b; print(lqa.__file__); print(b.VARELA.is_file(), b.BARE.is_file())")
+    probe = ("import lqa, lqa.benchmarks.bench as b; print(lqa.__file__); print(b.VARELA.is_file(), b.BARE.is_file())")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=tmp_path,
                          env={"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"})
     assert out.returncode == 0, out.stderr

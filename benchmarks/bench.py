@@ -43,7 +43,10 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
+import lqa
+
+PACKAGE = Path(lqa.__file__).resolve().parent  # lqa/ as installed or checked out
+ROOT = PACKAGE.parent  # the checkout, or the site-packages folder, that holds it
 
 
 def shipped(folder: str, name: str) -> Path:
@@ -818,7 +821,7 @@ def _machine() -> str:
         pass
     import hashlib
 
-    engine = hashlib.sha1((ROOT / "lqa" / "engines" / "liquid.py").read_bytes()).hexdigest()[:10]
+    engine = hashlib.sha1((PACKAGE / "engines" / "liquid.py").read_bytes()).hexdigest()[:10]
     load = f", load average {os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else ""
     return (f"{os.cpu_count()} cpus ({cpu}), python {platform.python_version()}, pymunk {pymunk.version}, "
             f"engines/liquid.py sha1 {engine}{load}")
