@@ -98,6 +98,10 @@ def check_events(model: Model) -> list[LqaError]:
             if ev.at is not None:
                 errs.append(LqaError("an event places its bodies at random: write 'random' or "
                                      "'random within R of (x, y)'", ev.span))
+            if ev.region is not None:  # it parsed, but was dropped: the bodies went anywhere in the arena
+                errs.append(LqaError("an event places its bodies at random in the arena, or 'random within R of "
+                                     "(x, y)'; a region ('in box ...', 'in disc ...') is not taken by events",
+                                     ev.region.span or ev.span, "write 'random within R of (x, y)'"))
             if ev.within is not None and ev.within <= 0:
                 errs.append(LqaError("'random within R' needs a positive radius", ev.span))
         else:
@@ -157,6 +161,9 @@ class EventRunner:
         self._next = 0
         self._last: tuple[int, int] = (-1, -1)  # (step, order) of the last applied occurrence
         self.rows: list[dict] = []
+        # Values events set by name (decay.rate = 1e-12): a parameter event re-reads the model's text,
+        # which knows nothing of them, so they are laid on again unless the parameter now sets them.
+        self._named: dict[str, float] = {}
 
     def extend(self, time: float) -> None:
         """Plan the occurrences up to ``time`` too (a simulation stepped from Python has no end)."""
@@ -232,14 +239,27 @@ class EventRunner:
                     return self._add(target.owner, diff, None, (0.0, 0.0)), 0.0
                 return 0.0, self._remove(target.owner, -diff, None)
             value = get_value(self.model, ev.name) + ev.value if ev.action == "step" else ev.value
-            new = apply_overrides(self.model, {ev.name: value})
+            if target.kind == "param":
+                # What the parameter sets: the values that differ between the text read with its old
+                # value and with its new one. The values set by name before keep theirs otherwise.
+                before = apply_overrides(self.model, {ev.name: get_value(self.model, ev.name)}, check_result=False)
+                after = apply_overrides(self.model, {ev.name: value}, check_result=False)
+                changes = _changed_values(before, after)
+                for name, _ in changes:
+                    self._named.pop(name, None)
+                new = apply_overrides(self.model, {ev.name: value})  # checked, as --set checks it
+                if self._named:
+                    new = apply_overrides(new, dict(self._named))
+            else:
+                new = apply_overrides(self.model, {ev.name: value})
+                changes = [(ev.name, value)]
+                self._named[ev.name] = value
         except OverrideError as err:
             raise EventError(str(err)) from None
         except ModelErrors as err:
             e = err.errors[0]
             raise EventError(e.message + (f" ({e.hint})" if e.hint else "")) from None
-        # A parameter stands for every value it sets: tell the engine each of those that changed.
-        changes = [(ev.name, value)] if target.kind != "param" else _changed_values(self.model, new)
+        # A parameter stands for every value it sets: the engine is told each of those that changed.
         mass0 = self.engine.total_mass()
         for name, v in changes:
             try:

@@ -499,6 +499,7 @@ class Event:
     within: float | None = None
     center: tuple[float, float] = (0.0, 0.0)
     at: tuple[float, float] | None = None
+    region: Region | None = None  # 'place N T random in box ...': refused by the checks (not taken yet)
     nearest: str | None = None
     name: str = ""
     value: float = 0.0

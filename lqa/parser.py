@@ -168,6 +168,8 @@ class _Build(Transformer):
             return replace(ev, at=arg)
         if kind == "within":
             return replace(ev, within=arg[0], center=arg[1])
+        if kind == "in":
+            return replace(ev, region=arg)
         return ev
 
     def ev_remove(self, items):

@@ -210,3 +210,28 @@ def test_the_settable_names_come_from_the_key_table():
     assert WORLD_KEYS == {"brownian": float, "damping": float, "dt": float, "seed": int, "iterations": int,
                           "substeps": int}
     assert set(TYPE_KEYS) == {"mass", "valence", "brownian", "tether", "sensor", "friction", "elasticity", "size"}
+
+
+# ---- events that no engine may drop --------------------------------------------------------------
+def test_a_parameter_event_keeps_the_values_events_set_by_name_before_it(tmp_path):
+    text = ("param m = 1\nworld well-mixed { seed 5 }\ntype A { mass m }\ntype B { mass m }\nplace 100 A random\n"
+            "decay: A -> B @ 0.5\nat 2: decay.rate = 1e-12\nat 3: m = 3\n")
+    c = lqa.run(text, time=6, seed=5, out=tmp_path / "run").counts.set_index("t")
+    # decay.rate stays 1e-12 after 'm = 3', which does not set it: nothing decays after t = 2.
+    assert c.loc[6, "B"] == c.loc[2, "B"]
+
+
+def test_a_parameter_event_sets_what_it_feeds_even_if_an_event_set_it_by_name():
+    from lqa.events import EventRunner
+    from lqa.overrides import get_value
+
+    m = load_text("param k = 1\nworld well-mixed { seed 5 }\ntype A\ntype B\nplace 10 A random\n"
+                  "decay: A -> B @ k\nat 1: decay.rate = 5\nat 2: k = 2\n")
+    sim = lqa.Simulation(m)
+    sim.run_until(3)
+    assert get_value(sim._events.model, "decay.rate") == 2
+
+
+def test_an_event_placing_bodies_in_a_region_is_refused_not_dropped():
+    errs = _errors("world { size 20 x 20 }\ntype A\nat 1: place 5 A random in disc 3 at (1, 1)\n")
+    assert len(errs) == 1 and errs[0].startswith("3:27: an event places its bodies at random in the arena")
