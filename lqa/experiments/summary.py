@@ -70,7 +70,9 @@ def run_row(folder: Path, types: list[str], window: tuple[float, float]) -> dict
         on = np.flatnonzero(np.nan_to_num(enclosed) > 0)
         row["first_closure"] = float(t[on[0]]) if on.size else None
     # over the damage events that broke the enclosure and were mended
-    rec = [r["recovery_time"] for r in info.get("recovery", []) if r.get("broken") and r.get("recovery_time") is not None]
+    records = info.get("recovery") if isinstance(info.get("recovery"), list) else []  # a damaged run.json: none
+    rec = [r["recovery_time"] for r in records if isinstance(r, dict) and r.get("broken") is True
+           and isinstance(r.get("recovery_time"), (int, float)) and not isinstance(r.get("recovery_time"), bool)]
     row["mean_recovery_time"] = float(np.mean(rec)) if rec else None
     return row
 
