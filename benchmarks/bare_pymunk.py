@@ -41,8 +41,8 @@ import pymunk.batch as batch
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from lqa.engines.liquid import ALL_CATEGORIES, kick_scale, stationary_sigma  # noqa: E402
-from lqa.loader import load  # noqa: E402
-from lqa.placement import place_all  # noqa: E402
+from lqa.lang.loader import load  # noqa: E402
+from lqa.chem.placement import place_all  # noqa: E402
 
 
 def build(model, seed: int, dt: float):

@@ -619,9 +619,9 @@ def bench_contact(cfg: Config) -> list[Result]:
 # ---- 4. varela: the paper's model ---------------------------------------------
 def varela_window_means(model, s: Setting, seed: int, window: tuple[float, float]) -> tuple[dict, float]:
     """Means of S, L, bonds over the window and the share of samples (one a second) that are enclosed."""
-    from lqa.observe import closure_summary
+    from lqa.chem.observe import closure_summary
 
-    from lqa.simulation import Operation, Periodic, Simulation
+    from lqa.runtime.simulation import Operation, Periodic, Simulation
 
     sim = s.simulation(model, seed)
     n_step, every = _stepper(sim, 1.0)

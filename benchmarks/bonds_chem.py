@@ -92,7 +92,7 @@ def hutton_model(free: int = 36) -> str:
 
 # ---- measurements ----------------------------------------------------------------------------------
 def _angles(sim) -> list[float]:
-    from lqa.angles import angle_between
+    from lqa.engines.angles import angle_between
 
     out = []
     for p in sim.particles:

@@ -1,7 +1,7 @@
 """The open chemostat against its analytic steady state: N* = k_in * Area / k_out.
 
 Runs models/chemostat.lqa (0 -> A @ k_in, A -> 0 @ k_out) for several seeds
-with ``lqa.runner.run`` (as ``lqa run`` does), then
+with ``lqa.runtime.runner.run`` (as ``lqa run`` does), then
 
 - the steady-state count: each seed's time average of A over [warmup, time]
   is one independent estimate; their mean and its standard error over seeds
@@ -31,8 +31,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from lqa import load  # noqa: E402
-from lqa.open import source_region  # noqa: E402
-from lqa.runner import RunOptions, run  # noqa: E402
+from lqa.lang.open import source_region  # noqa: E402
+from lqa.runtime.runner import RunOptions, run  # noqa: E402
 
 
 def rates(model) -> tuple[float, float, float]:

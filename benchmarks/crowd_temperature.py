@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from lqa.engines.liquid import LiquidEngine  # noqa: E402
-from lqa.loader import load  # noqa: E402
+from lqa.lang.loader import load  # noqa: E402
 
 
 def scene(elastic: bool):

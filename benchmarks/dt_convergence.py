@@ -37,8 +37,8 @@ FIELDS = ["dt", "seed", "time", "kick", "mean_L", "mean_bonds", "mean_S", "enclo
 def one_run(model_path: str, dt_text: str, seed: int, time: float, kick: str | None) -> dict:
     import numpy as np
 
-    from lqa.loader import load
-    from lqa.runner import RunOptions, run
+    from lqa.lang.loader import load
+    from lqa.runtime.runner import RunOptions, run
 
     model = load(model_path)
     if kick:

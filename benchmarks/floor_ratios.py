@@ -73,7 +73,7 @@ def plain_floor(n: int, t: float, dt: float = 1 / 60) -> list[str]:
 
 def _model_dt(path: Path) -> float:
     """The model's own dt, so the plain floor takes as many steps as the run does."""
-    from lqa.loader import load
+    from lqa.lang.loader import load
 
     return float(load(str(path)).world.dt)
 

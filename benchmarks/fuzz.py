@@ -40,7 +40,7 @@ BUGS = ("unlocated", "failed", "traceback", "mass", "crash", "hang")
 
 def one(text: str) -> tuple[str, str]:
     """Check and (if accepted) run one input; its outcome and a detail."""
-    from lqa.source import ModelErrors
+    from lqa.lang.source import ModelErrors
     from tests.test_fuzz import errors_are_located, mass_change, run_one_second
 
     try:
@@ -48,7 +48,7 @@ def one(text: str) -> tuple[str, str]:
         if problems:
             return "unlocated", "; ".join(problems)
         try:
-            from lqa.loader import load_text
+            from lqa.lang.loader import load_text
 
             load_text(text)
         except ModelErrors:

@@ -3,7 +3,7 @@
     for s in 1 2 3 4; do nice -n 10 lqa run models/varela.lqa --time 300 --seed $s --out runs/liquid/s$s --quiet; done
     nice -n 10 python benchmarks/lattice_compare.py --liquid runs/liquid/s1 runs/liquid/s2 runs/liquid/s3 runs/liquid/s4
 
-Runs the lattice model for ``--seeds`` seeds through the runner (lqa.runner.run,
+Runs the lattice model for ``--seeds`` seeds through the runner (lqa.runtime.runner.run,
 the code of ``lqa run``) and reads the liquid runs' folders; both are summarised
 by the same code: counts over the second half of each run, and the closure
 measures the runner writes to run.json (first closure, enclosed fraction from
@@ -23,8 +23,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from lqa.loader import load  # noqa: E402
-from lqa.runner import RunOptions, run  # noqa: E402
+from lqa.lang.loader import load  # noqa: E402
+from lqa.runtime.runner import RunOptions, run  # noqa: E402
 
 
 def summarise(folder: Path) -> dict:

@@ -4,7 +4,7 @@
 
 The seed is the first one (counting from 1) whose catalyst is enclosed by a
 ring at t = 16, as in the paper's panel (i), "the first closed boundary";
-``--seed`` picks another. Frames are drawn by lqa.lattice_draw.LatticePainter,
+``--seed`` picks another. Frames are drawn by lqa.drawing.lattice_draw.LatticePainter,
 the painter of ``lqa run --snapshot`` for lattice models.
 """
 from __future__ import annotations
@@ -18,9 +18,9 @@ from PIL import Image, ImageDraw
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from lqa.draw import _font, make_painter  # noqa: E402
+from lqa.drawing.draw import _font, make_painter  # noqa: E402
 from lqa.engines import make_engine  # noqa: E402
-from lqa.loader import load  # noqa: E402
+from lqa.lang.loader import load  # noqa: E402
 
 PANELS = (1, 3, 8, 16)
 

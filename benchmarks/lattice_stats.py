@@ -7,11 +7,11 @@ step (counts, rings, enclosed), and reports:
 
 * mean and sd of S, L and bonds at steps 10, 25, 50, 100, 200;
 * the fraction of seeds whose catalyst is enclosed by a ring (inside a closed
-  cycle of bonds, point-in-polygon of cell centres: lqa.observe) within 16 and
+  cycle of bonds, point-in-polygon of cell centres: lqa.chem.observe) within 16 and
   within ``--steps`` steps;
 * the enclosed fraction of the steps from first closure to the end;
 * the size of the smallest enclosing ring at first closure;
-* repair times (lqa.observe.closure_summary, the runner's own code);
+* repair times (lqa.chem.observe.closure_summary, the runner's own code);
 * "sealed": no 4-connected path of cells free of bonded links from the catalyst
   to the wall, a looser notion that does not need a closed cycle of bonds;
 * where the catalyst ends: its mean row and column (rows counted from the top,
@@ -36,8 +36,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from lqa.engines import make_engine  # noqa: E402
-from lqa.loader import load  # noqa: E402
-from lqa.observe import closure_summary, points_in_polygon, ring_cycles  # noqa: E402
+from lqa.lang.loader import load  # noqa: E402
+from lqa.chem.observe import closure_summary, points_in_polygon, ring_cycles  # noqa: E402
 
 STEPS_AT = (10, 25, 50, 100, 200)
 

@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bare_pymunk  # noqa: E402
 
 from lqa.engines import make_engine  # noqa: E402
-from lqa.loader import load  # noqa: E402
+from lqa.lang.loader import load  # noqa: E402
 
 
 def main(argv=None) -> int:

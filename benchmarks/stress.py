@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 
 from lqa import load
-from lqa.runner import RunOptions, run
+from lqa.runtime.runner import RunOptions, run
 
 ROOT = Path(__file__).resolve().parent.parent
 

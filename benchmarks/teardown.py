@@ -130,7 +130,14 @@ def interleave(cmds: dict[str, object], rounds: int) -> dict[str, list[dict]]:
     out: dict[str, list[dict]] = {k: [] for k in cmds}
     for _ in range(rounds):
         for k, go in cmds.items():
-            out[k].append(go())
+            for attempt in range(3):  # a process killed from outside (on a shared machine) is run again
+                try:
+                    out[k].append(go())
+                    break
+                except RuntimeError as err:
+                    if "failed (-" not in str(err) or attempt == 2:
+                        raise
+                    print(f"({k}: killed by a signal, run again: {str(err)[:200]})", flush=True)
     return out
 
 

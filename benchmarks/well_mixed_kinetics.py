@@ -43,7 +43,7 @@ sys.path.insert(0, str(ROOT))
 
 from lqa import load  # noqa: E402
 from lqa.engines import make_engine  # noqa: E402
-from lqa.rulekinds import kind_of  # noqa: E402
+from lqa.chem.rulekinds import kind_of  # noqa: E402
 
 MODELS = ROOT / "models" / "well-mixed"
 OUT = ROOT / "runs" / "well-mixed-kinetics"

@@ -20,8 +20,8 @@ from typing import Any
 
 import pandas as pd
 
-from lqa.model import Model
-from lqa.simulation import Simulation as _Loop
+from lqa.lang.model import Model
+from lqa.runtime.simulation import Simulation as _Loop
 
 __all__ = ["load", "run", "sweep", "Result", "Simulation"]
 
@@ -31,9 +31,9 @@ def load(path_or_text: str | Path) -> Model:
 
     A :class:`~pathlib.Path`, or a one-line string naming a file (or ending in
     ``.lqa``), is read as a file; anything else is model text. Errors raise
-    :class:`lqa.source.ModelErrors`, whose ``str`` is the located report.
+    :class:`lqa.lang.source.ModelErrors`, whose ``str`` is the located report.
     """
-    from lqa.loader import load as load_file, load_text
+    from lqa.lang.loader import load as load_file, load_text
 
     if isinstance(path_or_text, Path):
         return load_file(path_or_text)
@@ -51,7 +51,7 @@ def make_engine(model: Model, seed: int | None = None, dt: float | None = None, 
 
 
 def _model(model: Model | str | Path, overrides: dict | None) -> Model:
-    from lqa.overrides import apply_overrides
+    from lqa.lang.overrides import apply_overrides
 
     m = model if isinstance(model, Model) else load(model)
     return apply_overrides(m, dict(overrides or {}))
@@ -78,9 +78,9 @@ class Result:
 
 
 def _counts_table(path: Path) -> pd.DataFrame:
-    """counts.csv through the one reader (lqa.counts); a column whose every cell is whole is int64, as
+    """counts.csv through the one reader (lqa.runtime.counts); a column whose every cell is whole is int64, as
     pandas' own reader makes it."""
-    from lqa.counts import read_counts
+    from lqa.runtime.counts import read_counts
 
     table = pd.DataFrame(read_counts(path))
     for name in table.columns[1:]:
@@ -105,13 +105,13 @@ def run(model: Model | str | Path, time: float = 100.0, seed: int | None = None,
     """Run a model in this process and return its :class:`Result`.
 
     ``set`` holds overrides by name (``{"decay": 0.01, "world.brownian": 10}``,
-    see :mod:`lqa.overrides`). ``out`` keeps the run folder (counts.csv,
+    see :mod:`lqa.lang.overrides`). ``out`` keeps the run folder (counts.csv,
     run.json); without it the run is written to a temporary folder that is
-    removed. Other keywords are :class:`lqa.runner.RunOptions` fields: ``dt``,
+    removed. Other keywords are :class:`lqa.runtime.runner.RunOptions` fields: ``dt``,
     ``snapshot``, ``movie``, ``frame_every``, ``max_move``, ``iterations``,
     ``threads``, ``strict``.
     """
-    from lqa.runner import RunOptions, run as run_folder
+    from lqa.runtime.runner import RunOptions, run as run_folder
 
     known = {f.name for f in fields(RunOptions)} - {"time", "seed", "every", "out", "quiet", "overrides"}
     unknown = sorted(k for k in options if k not in known)
@@ -146,7 +146,7 @@ def sweep(path_or_dict: str | Path | dict, **options: Any) -> pd.DataFrame:
 
 class Simulation(_Loop):
     """A model running in this process, stepped and observed from Python (the one run loop of
-    :mod:`lqa.simulation`, with a model given as a path or a text and ``set`` overrides).
+    :mod:`lqa.runtime.simulation`, with a model given as a path or a text and ``set`` overrides).
 
     >>> import lqa
     >>> sim = lqa.Simulation("world { size 10 x 10 }\\ntype A\\nplace 5 A random\\n", seed=1)
@@ -171,9 +171,9 @@ class Simulation(_Loop):
     def perturb(self, action: str) -> dict:
         """Apply one event action now, in the words of the language: ``"remove 3 L nearest K"``,
         ``"place 20 S random"``, ``"world.brownian += 1"``. Returns its events.csv row."""
-        from lqa.loader import load_text
+        from lqa.lang.loader import load_text
 
-        from lqa.events import EventRunner
+        from lqa.runtime.events import EventRunner
 
         if self._events is None:  # a model without events of its own: its runner starts now
             self._events = EventRunner(self.model, self.engine, self.engine.t)

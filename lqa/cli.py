@@ -42,7 +42,7 @@ from fractions import Fraction  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from lqa import __version__  # noqa: E402
-from lqa.source import ModelErrors  # noqa: E402
+from lqa.lang.source import ModelErrors  # noqa: E402
 
 
 def _positive(kind, most: float = 1e9):
@@ -63,8 +63,8 @@ def _positive(kind, most: float = 1e9):
 
 
 def _limited(key: str):
-    """A value with the range the language gives the same world item (lqa/limits.py)."""
-    from lqa.limits import LIMITS
+    """A value with the range the language gives the same world item (lqa/lang/limits.py)."""
+    from lqa.lang.limits import LIMITS
 
     rng = LIMITS[key]
 
@@ -203,7 +203,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _load(path: str):
-    from lqa.loader import load
+    from lqa.lang.loader import load
 
     return load(path)
 
@@ -221,7 +221,7 @@ def cmd_check(args) -> int:
             continue
         bodies = sum(p.count for p in m.placements)
         print(f"{path}: ok ({len(m.types)} types, {bodies} bodies, {len(m.rules)} rules)")
-        from lqa.open import open_rules_summary
+        from lqa.lang.open import open_rules_summary
 
         opened = open_rules_summary(m)
         if opened:
@@ -241,7 +241,7 @@ def cmd_run(args) -> int:
             print(f"lqa run: {target}: expected a file ending in {' or '.join(exts)}", file=sys.stderr)
             return 2
     if args.movie and args.movie.lower().endswith(".mp4"):
-        from lqa.draw import ffmpeg_exe
+        from lqa.drawing.draw import ffmpeg_exe
 
         if ffmpeg_exe() is None:
             print("lqa run: mp4 needs ffmpeg, which is not installed here; use --movie FILE.gif", file=sys.stderr)
@@ -250,8 +250,8 @@ def cmd_run(args) -> int:
         args.time = _engine(model).default_time
     # The runner itself, as lqa.api.run calls it, without lqa.api: it would import pandas (half a
     # second of every run's start-up) only to read back the summary that the runner returns.
-    from lqa.overrides import OverrideError, apply_overrides, parse_assignment
-    from lqa.runner import RunOptions, run as run_folder
+    from lqa.lang.overrides import OverrideError, apply_overrides, parse_assignment
+    from lqa.runtime.runner import RunOptions, run as run_folder
 
     try:  # the model as it will run, --set applied: its errors come before any about the outputs
         overrides = dict(parse_assignment(a) for a in args.overrides)
@@ -301,7 +301,7 @@ def _sweep_dir(path: str) -> Path | None:
 def cmd_sweep(args) -> int:
     from lqa.experiments import SweepError, run_sweep
 
-    from lqa.limits import MAX_WORKERS
+    from lqa.lang.limits import MAX_WORKERS
 
     if args.workers is not None and args.workers < 1:
         print("lqa sweep: --workers must be at least 1", file=sys.stderr)
@@ -340,7 +340,7 @@ def cmd_sweep(args) -> int:
 
 def _check_run_values(args, model) -> str | None:
     """Values that are each fine but do not go together: a run shorter than one step, or too many steps."""
-    from lqa.limits import MAX_STEPS
+    from lqa.lang.limits import MAX_STEPS
 
     from lqa.engines import ENGINES
 
@@ -439,7 +439,7 @@ def _run_dir(path: str) -> Path | None:
 
 def _analysis_options(args, dirs: list[Path]) -> tuple[list[str] | None, dict | None] | None:
     """``--types`` and ``--roles`` checked against the runs' columns; None (after a message) if wrong."""
-    from lqa.stats import load_run, parse_roles
+    from lqa.analysis.stats import load_run, parse_roles
 
     types = [x.strip() for x in args.types.split(",") if x.strip()] if args.types else None
     try:
@@ -527,7 +527,7 @@ def cmd_plot(args) -> int:
     chosen = _analysis_options(args, [d])
     if chosen is None:
         return 2
-    from lqa.plot import plot_run
+    from lqa.analysis.plot import plot_run
 
     notes: list[str] = []
     try:
@@ -565,7 +565,7 @@ def cmd_stats(args) -> int:
     chosen = _analysis_options(args, dirs)
     if chosen is None:
         return 2
-    from lqa.stats import format_stats, jsonable, run_stats
+    from lqa.analysis.stats import format_stats, jsonable, run_stats
 
     try:
         result = run_stats(dirs, window=args.window, types=chosen[0], roles=chosen[1])
@@ -602,8 +602,8 @@ def cmd_view(args) -> int:
         print(err.render(), file=sys.stderr)
         return 1
     from lqa.api import Simulation  # the engine with the model's events ('at T: ...') applied as they fall due
-    from lqa.draw import make_painter
-    from lqa.view import NoDisplay, view
+    from lqa.drawing.draw import make_painter
+    from lqa.drawing.view import NoDisplay, view
 
     if args.dt is not None and "dt" not in _engine(model).run_options:
         print(f"lqa view: --dt: the {model.world.kind} engine takes no --dt", file=sys.stderr)
@@ -667,8 +667,8 @@ def main(argv: list[str] | None = None) -> int:
     leaving = False
     try:
         _end_if_signalled_at_start()
-        _import_deferring_signals({"check": ("lqa.loader",), "run": ("lqa.loader", "lqa.runner", "lqa.overrides"),
-                                   "view": ("lqa.loader",)}.get(args.command, ()))
+        _import_deferring_signals({"check": ("lqa.lang.loader",), "run": ("lqa.lang.loader", "lqa.runtime.runner", "lqa.lang.overrides"),
+                                   "view": ("lqa.lang.loader",)}.get(args.command, ()))
         code = handler(args)
         leaving = argv is None and args.command == "run"
     except KeyboardInterrupt as err:
@@ -692,7 +692,7 @@ _PATH_ARGS = {"run": ("out", "snapshot", "movie", "trajectory"), "plot": ("run_d
 
 def _path_args_problem(args) -> str | None:
     """A path argument the system cannot hold (a name too long, ...), said in one line, or None."""
-    from lqa.paths import path_problem
+    from lqa.lang.paths import path_problem
 
     for dest in _PATH_ARGS.get(args.command, ()):
         value = getattr(args, dest, None)
@@ -766,7 +766,7 @@ class _Terminated(KeyboardInterrupt):
 
 
 def _terminate_like_ctrl_c() -> None:
-    """Before a run has its own handlers (lqa.runner.StopOnSignal), SIGTERM and SIGHUP end lqa as
+    """Before a run has its own handlers (lqa.runtime.runner.StopOnSignal), SIGTERM and SIGHUP end lqa as
     Ctrl-C does: a message and exit code 128 + the signal, not a silent kill."""
     import signal
 

@@ -15,9 +15,9 @@ import pytest
 
 from lqa import load_text
 from lqa.cli import main
-from lqa.record import infer_roles
-from lqa.runner import RunOptions, run
-from lqa.stats import load_run, run_stats
+from lqa.runtime.record import infer_roles
+from lqa.runtime.runner import RunOptions, run
+from lqa.analysis.stats import load_run, run_stats
 from tests.conftest import MODELS
 
 matplotlib = pytest.importorskip("matplotlib")
@@ -51,7 +51,7 @@ catalysis: ES -> E + P @ 0.5
 def _run(tmp_path: Path, text: str, name: str, time: float = 15) -> Path:
     path = tmp_path / f"{name}.lqa"
     path.write_text(text)
-    from lqa.loader import load
+    from lqa.lang.loader import load
 
     out = tmp_path / name
     assert run(load(str(path)), RunOptions(time=time, out=out, quiet=True))["status"] == "completed"
@@ -104,7 +104,7 @@ def test_plot_draws_every_type_titled_by_the_model(runs, capsys):
     for p in written:
         img = matplotlib.image.imread(p)
         assert img.shape[1] > 500 and img[..., :3].std() > 0.01
-    from lqa.plot import _series, _title
+    from lqa.analysis.plot import _series, _title
 
     lv = load_run(runs["lv"])
     assert _series(lv, None) == ["X", "Y"]  # both species; no bonds column drawn for a model without bonds
@@ -162,7 +162,7 @@ def test_stats_types_and_roles_options(runs, capsys):
 
 
 def test_undefined_reasons():
-    from lqa.stats import undefined_reason
+    from lqa.analysis.stats import undefined_reason
 
     assert undefined_reason(("A", "B"), np.ones(5), np.ones(5)) == "A and B are constant"
     assert undefined_reason(("A", "B"), np.arange(5.0), np.arange(5.0) ** 2) is None
@@ -171,7 +171,7 @@ def test_undefined_reasons():
 
 
 def test_the_documented_examples_check():
-    from lqa.loader import load
+    from lqa.lang.loader import load
 
     for path in sorted((MODELS.parent / "docs" / "examples").glob("*.lqa")):
         load(str(path))

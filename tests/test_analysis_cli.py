@@ -58,14 +58,14 @@ def test_plot_and_stats_refuse_a_folder_without_counts(tmp_path):
 
 def test_only_snapshot_or_movie_make_a_run_draw(tmp_path):
     code = ("import sys, lqa.cli; rc = lqa.cli.main(sys.argv[1:]); "
-            "print(sorted(m for m in ('lqa.draw', 'PIL', 'matplotlib') if m in sys.modules))")
+            "print(sorted(m for m in ('lqa.drawing.draw', 'PIL', 'matplotlib') if m in sys.modules))")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     plain = subprocess.run([sys.executable, "-c", code, "run", str(MODELS / "decay.lqa"), "--time", "2", "--quiet",
                             "--out", "a"], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert plain.stdout.strip().splitlines()[-1] == "[]"
     drawn = subprocess.run([sys.executable, "-c", code, "run", str(MODELS / "decay.lqa"), "--time", "2", "--quiet",
                             "--out", "b", "--snapshot", "s.png"], cwd=tmp_path, env=env, capture_output=True, text=True)
-    assert "lqa.draw" in drawn.stdout
+    assert "lqa.drawing.draw" in drawn.stdout
 
 
 def test_progress_bar_on_a_terminal_and_quiet_otherwise(tmp_path):

@@ -11,12 +11,12 @@ import math
 import numpy as np
 import pytest
 
-from lqa import bonds as bondgraph
+from lqa.chem import bonds as bondgraph
 from lqa import load_text
-from lqa.compile import GraphPlan, compile_rules
+from lqa.chem.compile import GraphPlan, compile_rules
 from lqa.engines.liquid import LiquidEngine
-from lqa.runner import RunOptions, run
-from lqa.source import ModelErrors
+from lqa.runtime.runner import RunOptions, run
+from lqa.lang.source import ModelErrors
 
 BIND = """world { size 20 x 20; brownian 2; damping 0.5 }
 type A { shape circle 0.5; mass 1; valence 1 }
@@ -267,7 +267,7 @@ def _angle_series(text: str) -> np.ndarray:
         x = next(p for p in sim.particles if p.kind == 0)
         if len(x.bonds) == 2:
             a, b = (tuple(q.body.position) for q in x.bonds)
-            from lqa.angles import angle_between
+            from lqa.engines.angles import angle_between
             out.append(math.degrees(angle_between(a, tuple(x.body.position), b)))
     return np.array(out)
 
@@ -287,7 +287,7 @@ def test_one_sided_angle_spring_keeps_the_angle_above_its_minimum():
 
 
 def test_angle_forces_sum_to_zero_and_push_towards_rest():
-    from lqa.angles import angle_forces
+    from lqa.engines.angles import angle_forces
 
     rng = np.random.default_rng(0)
     xi, xj, xk = rng.normal(size=(3, 50, 2))
@@ -299,7 +299,7 @@ def test_angle_forces_sum_to_zero_and_push_towards_rest():
     assert np.allclose(cross(xi, fi) + cross(xj, fj) + cross(xk, fk), 0)  # no torque about the origin
     # moving each end along its force opens the angle when below rest and closes it when above
     step = 1e-4
-    from lqa.angles import angle_between
+    from lqa.engines.angles import angle_between
     for n in range(50):
         after = angle_between(xi[n] + step * fi[n], xj[n] + step * fj[n], xk[n] + step * fk[n])
         assert abs(after - np.pi / 2) <= abs(phi[n] - np.pi / 2) + 1e-12

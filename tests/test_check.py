@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 
 from lqa import load_text
-from lqa.source import ModelErrors
+from lqa.lang.source import ModelErrors
 
 
 def errors(text: str) -> list[str]:

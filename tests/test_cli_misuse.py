@@ -160,14 +160,14 @@ def test_stats_refuses_to_average_different_models_unless_mixed(tmp_path, capsys
 
 
 def test_a_snapshot_that_fails_after_the_run_still_closes_run_json(tmp_path, monkeypatch):
-    import lqa.draw
+    import lqa.drawing.draw
     from lqa import load
-    from lqa.runner import RunOptions, run
+    from lqa.runtime.runner import RunOptions, run
 
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(lqa.draw, "save_snapshot", broken)
+    monkeypatch.setattr(lqa.drawing.draw, "save_snapshot", broken)
     summary = run(load(DECAY), RunOptions(time=1, out=tmp_path / "r", snapshot=str(tmp_path / "s.png"), quiet=True))
     meta = json.loads((tmp_path / "r" / "run.json").read_text())
     assert meta["status"] == "completed" and "snapshot was not written: disk full" in meta["error"]

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from lqa import draw
-from lqa.draw import MovieWriter, Painter, save_snapshot, type_colors
-from lqa.frame import Frame
-from lqa.model import Model, ParticleType, Shape, World
+from lqa.drawing import draw
+from lqa.drawing.draw import MovieWriter, Painter, save_snapshot, type_colors
+from lqa.runtime.frame import Frame
+from lqa.lang.model import Model, ParticleType, Shape, World
 
 
 def small_model(**world) -> Model:
@@ -177,7 +177,7 @@ def test_flat_lattice_painter_has_its_glyph_colours_in_the_palette() -> None:
 
     sim = lqa.Simulation(Path(__file__).resolve().parent.parent / "models" / "varela-ca.lqa", seed=1)
     sim.step(3)
-    from lqa.draw import make_painter
+    from lqa.drawing.draw import make_painter
 
     p = make_painter(sim.model, pixels=200, resample="none")
     im = p.render(sim.engine.frame())

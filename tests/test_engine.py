@@ -133,7 +133,7 @@ W -> M @ 0.2
 
 
 def _graph_checks(sim: Simulation, valence: int, ring: int) -> None:
-    from lqa.observe import ring_cycles
+    from lqa.chem.observe import ring_cycles
 
     for p in sim.particles:
         assert len(p.bonds) <= valence

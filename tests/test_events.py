@@ -10,8 +10,8 @@ import lqa
 from lqa import load_text
 from lqa.cli import main
 from lqa.engines import make_engine
-from lqa.events import EventRunner, occurrences
-from lqa.source import ModelErrors
+from lqa.runtime.events import EventRunner, occurrences
+from lqa.lang.source import ModelErrors
 from tests.conftest import small_varela
 
 BASE = small_varela(size=14, n_s=40, n_l=12)
@@ -148,7 +148,7 @@ def test_recovery_after_damage_is_in_run_json():
 
 
 def test_occurrences_lie_on_the_step_grid():
-    from lqa.model import Event
+    from lqa.lang.model import Event
 
     occ = occurrences((Event(0.1, "set", every=0.25), Event(0.3, "set")), 0.1, 0.6)
     assert [(o.step, o.order) for o in occ] == [(1, 0), (3, 1), (4, 0), (6, 0)]
@@ -157,7 +157,7 @@ def test_occurrences_lie_on_the_step_grid():
 def test_event_marks_on_plots(tmp_path):
     out = tmp_path / "r"
     assert main(["run", str(_file(tmp_path, BASE + ISSUE_FORMS)), "--time", "3", "--quiet", "--out", str(out)]) == 0
-    from lqa.plot import mark_events, _figure
+    from lqa.analysis.plot import mark_events, _figure
 
     fig = _figure()
     ax = fig.add_subplot()

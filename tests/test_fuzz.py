@@ -26,8 +26,8 @@ import tempfile
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lqa.loader import load_text
-from lqa.source import ModelErrors
+from lqa.lang.loader import load_text
+from lqa.lang.source import ModelErrors
 
 SHAPES = ("circle", "square", "triangle")
 EXTREMES = ("1e400", "-1e400", "1e400/1e400", "1e308", "1e-320", "0", "-0", "-1", "1e12", "1e13", "1/0",
@@ -206,7 +206,7 @@ def errors_are_located(text: str) -> list[str]:
 
 def run_one_second(text: str) -> dict:
     """Run an accepted model for one simulated second through the runner; its summary."""
-    from lqa.runner import RunOptions, run
+    from lqa.runtime.runner import RunOptions, run
 
     model = load_text(text, "m.lqa")
     with tempfile.TemporaryDirectory() as d:

@@ -10,9 +10,9 @@ import pytest
 
 from lqa import load_text
 from lqa.engines import make_engine
-from lqa.geometry import Obstacle, clearance, inner_area
-from lqa.model import Region
-from lqa.source import ModelErrors
+from lqa.lang.geometry import Obstacle, clearance, inner_area
+from lqa.lang.model import Region
+from lqa.lang.source import ModelErrors
 from tests.conftest import MODELS
 
 
@@ -197,8 +197,8 @@ place 240 S random
 
 # ---- drawing and the Galton board ---------------------------------------------------
 def test_drawing_shows_obstacles_and_the_circular_rim():
-    from lqa.draw import ARENA_BG, WALL_COLOR, Painter
-    from lqa.frame import Frame
+    from lqa.drawing.draw import ARENA_BG, WALL_COLOR, Painter
+    from lqa.runtime.frame import Frame
 
     m = load_text("world { size 20 x 20; boundary circle }\ntype A\nobstacle circle 2 at (4, 4)\n"
                   "wall (-6, -3) (-2, -3) thickness 0.6\n")

@@ -6,7 +6,7 @@ import math
 import pytest
 
 from lqa import load_text
-from lqa.source import ModelErrors
+from lqa.lang.source import ModelErrors
 
 SPEC_EXAMPLE = '''
 model "Varela autopoiesis"

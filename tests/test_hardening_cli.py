@@ -127,7 +127,7 @@ import importlib.abc, os, sys
 class SignalDuringImport(importlib.abc.MetaPathFinder):
     # the signal arrives while 'lqa.cli' imports its modules, as a Ctrl-C does in the first 0.2 s
     def find_spec(self, name, path, target=None):
-        if name == "lqa.source":
+        if name == "lqa.lang.source":
             sys.meta_path.remove(self)
             os.kill(os.getpid(), int(os.environ["SIGNAL_AT_START"]))
         return None
@@ -293,7 +293,7 @@ def test_plot_of_a_sweep_with_a_damaged_run_names_the_file(sweep_folder, tmp_pat
 def test_the_event_marks_skip_damaged_rows_of_events_csv(sweep_folder, tmp_path):
     from matplotlib.figure import Figure
 
-    from lqa.plot import mark_events
+    from lqa.analysis.plot import mark_events
 
     run = tmp_path / "run"
     shutil.copytree(next(p.parent for p in sorted(sweep_folder.glob("*/seed-1/run.json"))), run)
@@ -368,7 +368,7 @@ def test_the_exit_codes_and_limits_are_documented():
     text = (ROOT / "docs" / "experiments.md").read_text()
     for figure in ("130", "143", "129"):
         assert figure in text
-    from lqa import limits
+    from lqa.lang import limits
 
     for name in ("MAX_YAML_BYTES", "MAX_YAML_DEPTH", "MAX_YAML_NODES", "MAX_SWEEP_POINTS", "MAX_SWEEP_SEEDS",
                  "MAX_SWEEP_RUNS"):

@@ -13,8 +13,8 @@ import pytest
 from lqa import load_text
 from lqa.engines import make_engine
 from lqa.engines.lattice import LatticeEngine, max_matching, probability
-from lqa.loader import load
-from lqa.source import ModelErrors
+from lqa.lang.loader import load
+from lqa.lang.source import ModelErrors
 from tests.conftest import MODELS
 
 VARELA = MODELS / "varela-ca.lqa"
@@ -439,8 +439,8 @@ def test_cli_run_plot_stats_and_snapshot_on_a_lattice(tmp_path):
 
 # ---- pictures --------------------------------------------------------------------------------------
 def test_snapshot_draws_the_lattice_as_figure_2(tmp_path):
-    from lqa.draw import make_painter, save_snapshot
-    from lqa.lattice_draw import LatticePainter, glyphs
+    from lqa.drawing.draw import make_painter, save_snapshot
+    from lqa.drawing.lattice_draw import LatticePainter, glyphs
 
     sim = still()
     sim.set_cells(".....\n.LL..\n..K..\n.S...\n.....")

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from lqa.observe import closure_summary, points_in_polygon, ring_cycles, rings_and_enclosed
+from lqa.chem.observe import closure_summary, points_in_polygon, ring_cycles, rings_and_enclosed
 
 
 def ring_edges(nodes: list[int]) -> list[list[int]]:

@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 
 from lqa import load_text
-from lqa.check import check
+from lqa.lang.check import check
 from lqa.cli import main
 from lqa.engines import make_engine
-from lqa.open import balancing_masses, expected_source_events, open_rules_summary
-from lqa.parser import parse
-from lqa.runner import RunOptions, run
-from lqa.source import ModelErrors, Source
+from lqa.lang.open import balancing_masses, expected_source_events, open_rules_summary
+from lqa.lang.parser import parse
+from lqa.runtime.runner import RunOptions, run
+from lqa.lang.source import ModelErrors, Source
 
 CALM = "world { size 20 x 20; brownian off; damping 0.5 }\n"
 

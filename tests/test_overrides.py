@@ -7,8 +7,8 @@ import pytest
 
 from lqa import load_text
 from lqa.cli import main
-from lqa.overrides import OverrideError, apply_overrides, get_value, model_hash, parse_assignment, valid_names
-from lqa.source import ModelErrors
+from lqa.lang.overrides import OverrideError, apply_overrides, get_value, model_hash, parse_assignment, valid_names
+from lqa.lang.source import ModelErrors
 from tests.conftest import small_varela
 
 MODEL = small_varela(decay=0.0075, brownian=15, n_s=20)
@@ -92,8 +92,8 @@ def test_lqa_run_set_is_repeatable_and_recorded(tmp_path, capsys):
 
 def test_fields_at_their_defaults_do_not_enter_the_hash():
     # so a later version of lqa that adds a field (at its default) keeps the keys of unchanged runs
-    from lqa.model import World
-    from lqa.overrides import _canonical
+    from lqa.lang.model import World
+    from lqa.lang.overrides import _canonical
 
     assert _canonical(World()) == {}
     assert _canonical(World(brownian=3.0)) == {"brownian": "3.0"}

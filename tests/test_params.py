@@ -5,7 +5,7 @@ import pytest
 
 from lqa import load_text
 from lqa.cli import main
-from lqa.source import ModelErrors
+from lqa.lang.source import ModelErrors
 
 MODEL = """\
 param decay = 0.0075

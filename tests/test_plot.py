@@ -11,7 +11,7 @@ import pytest
 
 matplotlib = pytest.importorskip("matplotlib")
 
-from lqa.plot import phase_field, plot_run  # noqa: E402
+from lqa.analysis.plot import phase_field, plot_run  # noqa: E402
 
 
 def write_counts(d: Path, n: int, closure: bool = True, dt: float = 0.5, seed: int = 0) -> Path:
@@ -95,7 +95,7 @@ def test_phase_field_means_next_step():
 
 
 def test_import_does_not_load_matplotlib():
-    code = "import sys, lqa.plot; print('matplotlib' in sys.modules)"
+    code = "import sys, lqa.analysis.plot; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=Path(__file__).resolve().parents[1])
     assert out.stdout.strip() == "False"

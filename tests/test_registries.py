@@ -13,8 +13,8 @@ import pytest
 import lqa
 from lqa import load_text
 from lqa.engines import ENGINES
-from lqa.rulekinds import RULE_KINDS
-from lqa.source import ModelErrors
+from lqa.chem.rulekinds import RULE_KINDS
+from lqa.lang.source import ModelErrors
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -65,8 +65,8 @@ def test_an_open_lattice_model_runs_and_its_books_close(tmp_path):
 
 
 def test_a_failure_on_a_lattice_gives_the_lattices_advice_not_the_liquids():
-    from lqa.frame import Frame
-    from lqa.runner import explain_unstable
+    from lqa.runtime.frame import Frame
+    from lqa.runtime.runner import explain_unstable
     import numpy as np
 
     m = load_text(OPEN_LATTICE)
@@ -115,7 +115,7 @@ def test_a_plain_install_ships_the_benchmarks_models_and_floor(tmp_path):
 
 # ---- 6. the live view applies the model's events ---------------------------------------------------
 def test_the_live_view_applies_the_models_events(tmp_path, monkeypatch):
-    import lqa.view
+    import lqa.drawing.view
     from lqa.cli import main
 
     path = tmp_path / "m.lqa"
@@ -126,7 +126,7 @@ def test_the_live_view_applies_the_models_events(tmp_path, monkeypatch):
         sim.step(60)
         seen["B"] = sim.counts()["B"]
 
-    monkeypatch.setattr(lqa.view, "view", fake_view)
+    monkeypatch.setattr(lqa.drawing.view, "view", fake_view)
     assert main(["view", str(path)]) == 0
     assert seen["B"] == 7
 
@@ -164,9 +164,9 @@ def test_a_world_key_of_another_engine_is_refused_naming_the_engines_that_take_i
 def test_a_frame_in_three_dimensions_is_written_as_one_and_drawn_from_above(tmp_path):
     import gsd.hoomd
     import numpy as np
-    from lqa.draw import make_painter
-    from lqa.frame import Frame
-    from lqa.trajectory import TrajectoryWriter
+    from lqa.drawing.draw import make_painter
+    from lqa.runtime.frame import Frame
+    from lqa.runtime.trajectory import TrajectoryWriter
 
     m = load_text("world { size 10 x 10 }\ntype A\ntype B\n")
     pos = np.array([[1.0, 2.0, 3.0], [-1.0, 0.5, -2.0]])
@@ -187,25 +187,25 @@ def test_a_frame_in_three_dimensions_is_written_as_one_and_drawn_from_above(tmp_
 
 # ---- the one key table ---------------------------------------------------------------------------
 def test_the_language_reference_holds_the_tables_the_registry_makes():
-    from lqa.keys import reference_tables
+    from lqa.lang.keys import reference_tables
 
     text = (ROOT / "docs" / "language.md").read_text(encoding="utf-8")
-    start = text.index("<!-- generated: python -m lqa.keys -->\n") + len("<!-- generated: python -m lqa.keys -->\n")
+    start = text.index("<!-- generated: python -m lqa.lang.keys -->\n") + len("<!-- generated: python -m lqa.lang.keys -->\n")
     assert text[start:text.index("<!-- end generated -->")] == reference_tables()
 
 
 def test_every_key_an_engine_declares_is_in_the_key_table_and_every_table_key_has_an_engine():
-    from lqa.keys import KEYS, engines_taking
+    from lqa.lang.keys import KEYS, engines_taking
 
     for kind, engine in ENGINES.items():
         for owner, declared in (("world", engine.world_keys), ("type", engine.type_keys)):
             missing = set(declared) - {k.name for k in KEYS if k.owner == owner}
-            assert not missing, f"{kind} declares {owner} keys {missing} that lqa/keys.py does not list"
+            assert not missing, f"{kind} declares {owner} keys {missing} that lqa/lang/keys.py does not list"
     assert all(engines_taking(k) for k in KEYS)
 
 
 def test_the_settable_names_come_from_the_key_table():
-    from lqa.overrides import TYPE_KEYS, WORLD_KEYS
+    from lqa.lang.overrides import TYPE_KEYS, WORLD_KEYS
 
     assert WORLD_KEYS == {"brownian": float, "damping": float, "dt": float, "seed": int, "iterations": int,
                           "substeps": int}
@@ -222,8 +222,8 @@ def test_a_parameter_event_keeps_the_values_events_set_by_name_before_it(tmp_pat
 
 
 def test_a_parameter_event_sets_what_it_feeds_even_if_an_event_set_it_by_name():
-    from lqa.events import EventRunner
-    from lqa.overrides import get_value
+    from lqa.runtime.events import EventRunner
+    from lqa.lang.overrides import get_value
 
     m = load_text("param k = 1\nworld well-mixed { seed 5 }\ntype A\ntype B\nplace 10 A random\n"
                   "decay: A -> B @ k\nat 1: decay.rate = 5\nat 2: k = 2\n")

@@ -12,9 +12,9 @@ import pytest
 
 from lqa import load_text
 from lqa.engines import make_engine
-from lqa.limits import LIMITS, MAX_BODIES
-from lqa.loader import load
-from lqa.source import ModelErrors, Source
+from lqa.lang.limits import LIMITS, MAX_BODIES
+from lqa.lang.loader import load
+from lqa.lang.source import ModelErrors, Source
 
 BASE = "world { size 10 x 10 }\ntype A\ntype B\nplace 5 A random\n"
 
@@ -108,7 +108,7 @@ def test_huge_rates_in_range_still_let_time_advance():
 
 
 def test_stiffest_spring_allowed_ends_as_unstable_or_runs():
-    from lqa.runner import explain_unstable
+    from lqa.runtime.runner import explain_unstable
 
     text = "world { size 10 x 10 }\ntype L { valence 2; bond spring 1e4 0.5 }\nplace 30 L random\nL^n + L -> L^(n+1)\n"
     sim = run_briefly(text, 1.0)
@@ -141,7 +141,7 @@ def test_tiny_bodies_in_a_big_arena_are_placed_without_laying_out_the_whole_aren
     m = load_text("world { size 10000 x 10000 }\ntype A { shape circle 0.001 }\nplace 500 A at (0, 0)\n"
                   "place 50 A random within 0.1 of (5, 5)\n")
     assert time.perf_counter() - t0 < 5
-    from lqa.placement import place_all
+    from lqa.chem.placement import place_all
 
     kinds, xy, _ = place_all(m, np.random.default_rng(1))
     assert len(xy) == 550 and np.abs(xy[:500]).max() < 0.1
@@ -150,7 +150,7 @@ def test_tiny_bodies_in_a_big_arena_are_placed_without_laying_out_the_whole_aren
 def test_a_few_tiny_bodies_in_a_covered_region_are_not_laid_on_a_vast_lattice(monkeypatch):
     """Found by benchmarks/fuzz.py (a hang): big bodies already cover most of the disc, which sent
     11 bodies of radius 0.0007 to a lattice of 14 million cells (20 s). Random addition places them."""
-    import lqa.placement as placement
+    import lqa.chem.placement as placement
 
     m = load_text("world { size 8.13 x 24.8 }\ntype T2 { shape circle 0.546 }\ntype M { shape square 0.001 }\n"
                   "place 12 T2 at (1.6, 1.9)\nplace 11 M random within 2.4 of (0, 0)\n")
@@ -194,8 +194,8 @@ def test_a_grown_body_is_clamped_inside_and_pushes_out_what_it_covers():
 
 
 def test_unstable_names_the_invariant_the_bodies_and_a_hint():
-    from lqa.frame import Frame
-    from lqa.runner import explain_unstable
+    from lqa.runtime.frame import Frame
+    from lqa.runtime.runner import explain_unstable
 
     m = load_text("world { size 10 x 10 }\ntype A\ntype L { valence 2 }\n")
     pos = np.array([[0.0, 0.0], [np.nan, 1.0], [1.0, 1.0], [9.0, 0.0]])

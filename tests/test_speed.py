@@ -11,7 +11,7 @@ import pytest
 
 from lqa import load_text
 from lqa.engines.liquid import LiquidEngine
-from lqa.placement import place_all
+from lqa.chem.placement import place_all
 
 REACTIVE = """
 world {{ size 20 x 20; boundary walls; brownian {delta}; damping 0.5; seed 3 }}
@@ -140,7 +140,7 @@ def test_in_place_and_remove_readd_conversions_agree_statistically(monkeypatch):
 
 
 def test_a_checked_model_is_placed_once(monkeypatch):
-    import lqa.placement as placement
+    import lqa.chem.placement as placement
 
     text = "world { size 10 x 10; seed 5; brownian 1 }\ntype A\nplace 40 A random\n"
     calls = []
@@ -219,7 +219,7 @@ def test_both_kick_schemes_hold_a_free_body_at_the_thermostat(kick):
 
 
 def test_the_kick_scheme_is_a_world_key_of_the_language():
-    from lqa.source import ModelErrors
+    from lqa.lang.source import ModelErrors
 
     text = "world {{ kick {} }}\ntype A\nplace 3 A random\n"
     assert LiquidEngine(load_text(text.format("velocity"))).kick == "velocity"

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lqa.stats import (
+from lqa.analysis.stats import (
     betainc,
     conservation,
     format_p,

@@ -17,7 +17,7 @@ import pytest
 import lqa
 from lqa import load_text
 from lqa.engines.liquid import LiquidEngine
-from lqa.runner import RunOptions, run
+from lqa.runtime.runner import RunOptions, run
 
 HERE = Path(__file__).resolve().parent
 MODELS = HERE.parent / "models"
@@ -70,7 +70,7 @@ def test_a_closed_engine_frees_everything_safely(path, threads):
 
 
 def test_a_run_closes_its_engine_unless_the_caller_keeps_it(tmp_path, monkeypatch):
-    import lqa.runner as runner
+    import lqa.runtime.runner as runner
 
     made = []
 

@@ -12,8 +12,8 @@ import pytest
 from lqa import load_text
 from lqa.cli import main
 from lqa.engines import make_engine
-from lqa.runner import RunOptions, run
-from lqa.trajectory import TrajectoryWriter, quaternions
+from lqa.runtime.runner import RunOptions, run
+from lqa.runtime.trajectory import TrajectoryWriter, quaternions
 from tests.conftest import MODELS
 
 gsd_hoomd = pytest.importorskip("gsd.hoomd")

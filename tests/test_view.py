@@ -10,10 +10,10 @@ from typing import Iterator
 import numpy as np
 import pytest
 
-from lqa.draw import Painter
-from lqa.frame import Frame
-from lqa.model import Model, ParticleType, Shape, World
-from lqa.view import Controls, NoDisplay, Viewer, view
+from lqa.drawing.draw import Painter
+from lqa.runtime.frame import Frame
+from lqa.lang.model import Model, ParticleType, Shape, World
+from lqa.drawing.view import Controls, NoDisplay, Viewer, view
 
 MODEL = Model("fake", World(), types=(
     ParticleType("K", shape=Shape("triangle", 1.6)),
@@ -101,8 +101,8 @@ CHILD = """
 import sys
 sys.path[:0] = [TESTS, ROOT]
 from test_view import FakeSim, MODEL
-from lqa.draw import Painter
-from lqa.view import Viewer, view
+from lqa.drawing.draw import Painter
+from lqa.drawing.view import Viewer, view
 painter = Painter(MODEL, pixels=200)
 
 sim = FakeSim()

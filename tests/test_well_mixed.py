@@ -19,7 +19,7 @@ import pytest
 import lqa
 from lqa.cli import main
 from lqa.engines import ENGINES, make_engine
-from lqa.source import ModelErrors
+from lqa.lang.source import ModelErrors
 from tests.conftest import MODELS
 
 # Issue 14's text, as written.
@@ -332,7 +332,7 @@ def test_the_engine_refuses_options_it_has_no_use_for():
 
 
 def test_pictures_draw_a_bar_a_type(tmp_path):
-    from lqa.draw import make_painter
+    from lqa.drawing.draw import make_painter
 
     m = lqa.load(MODELS / "well-mixed" / "michaelis-menten.lqa")
     sim = make_engine(m, seed=1)

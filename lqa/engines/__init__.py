@@ -19,7 +19,7 @@ from collections.abc import Iterator, Mapping
 from importlib import import_module
 
 from lqa.engines.base import Engine, Invariants
-from lqa.model import Model
+from lqa.lang.model import Model
 
 __all__ = ["ENGINES", "Engine", "Invariants", "make_engine", "engine_class"]
 

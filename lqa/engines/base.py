@@ -20,8 +20,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from lqa.frame import Frame
-from lqa.model import Model
+from lqa.runtime.frame import Frame
+from lqa.lang.model import Model
 
 
 @dataclass
@@ -99,19 +99,19 @@ class Engine(ABC):
     summary: ClassVar[str] = ""  # one line for messages and docs: what it simulates
     time_unit: str = "s"  # "s" for simulated seconds, "steps" for whole steps
     default_time: ClassVar[float] = 100.0  # lqa run's --time when none is given, in time_unit
-    # Rule kinds it fires (names of lqa.rulekinds.RULE_KINDS); lqa check refuses others at their line.
+    # Rule kinds it fires (names of lqa.chem.rulekinds.RULE_KINDS); lqa check refuses others at their line.
     rule_kinds: ClassVar[frozenset[str]] = frozenset()
-    # Optional forms this engine runs (see lqa.open): "sources", "sinks", "open rules", "regions".
+    # Optional forms this engine runs (see lqa.lang.open): "sources", "sinks", "open rules", "regions".
     # 'lqa check' refuses a model that needs one its engine does not list.
     features: frozenset[str] = frozenset()
     # World and type keys a model may set for it (as named in World.spans / ParticleType.spans).
     world_keys: ClassVar[frozenset[str]] = frozenset({"seed"})
     type_keys: ClassVar[frozenset[str]] = frozenset({"mass", "color"})
-    # Observables its observe() can compute (names of lqa.observables.OBSERVABLES); a run asks for those
-    # its model needs (lqa.observables.run_columns), and only those are computed.
+    # Observables its observe() can compute (names of lqa.runtime.observables.OBSERVABLES); a run asks for those
+    # its model needs (lqa.runtime.observables.run_columns), and only those are computed.
     observables: ClassVar[frozenset[str]] = frozenset()
     # Its painter ("module:Class", imported only when a picture is asked for): snapshots, movies, the view.
-    painter: ClassVar[str] = "lqa.draw:Painter"
+    painter: ClassVar[str] = "lqa.drawing.draw:Painter"
     # Rule options it takes (as named in Rule.option_spans: "near" for 'in moore', "put", "rebond").
     rule_options: ClassVar[frozenset[str]] = frozenset()
     # lqa run / view options it takes besides --time and --seed ("dt", "iterations", "threads", "max_move", "kick").
@@ -134,7 +134,7 @@ class Engine(ABC):
 
     @classmethod
     def check_model(cls, model: Model) -> list:
-        """The engine's own checks of a parsed model: located :class:`~lqa.source.LqaError` s."""
+        """The engine's own checks of a parsed model: located :class:`~lqa.lang.source.LqaError` s."""
         return []
 
     @classmethod

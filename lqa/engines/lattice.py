@@ -36,7 +36,7 @@ neighbours (``in moore``, the default, or ``in vonneumann``). A bond forms when
 a body arrives in a cell (moved, or made by a rule), the lattice's moment at
 which a contact begins: it bonds to neighbouring chain ends first, else to free
 neighbours, up to its valence, under the ring and angle guards of
-:mod:`lqa.bonds`. Bonded bodies never move.
+:mod:`lqa.chem.bonds`. Bonded bodies never move.
 
 **Update order.** The reference visits each phase's actors one by one in row
 order. Here the holes and the steppers act in a random order instead, a fresh
@@ -74,14 +74,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lqa import bonds as bondlib
-from lqa.compile import BondPlan, ContactPlan, SpontaneousPlan, Transform, bond_limits, compile_rules
+from lqa.chem import bonds as bondlib
+from lqa.chem.compile import BondPlan, ContactPlan, SpontaneousPlan, Transform, bond_limits, compile_rules
 from lqa.engines.base import Engine, Invariants
-from lqa.frame import Frame
-from lqa.model import Model, Neighbourhood
-from lqa.observe import rings_and_enclosed
-from lqa.source import LqaError
-from lqa.suggest import did_you_mean
+from lqa.runtime.frame import Frame
+from lqa.lang.model import Model, Neighbourhood
+from lqa.chem.observe import rings_and_enclosed
+from lqa.lang.source import LqaError
+from lqa.lang.suggest import did_you_mean
 
 # The 8 Moore directions as (row, column) steps, rows down, in the reference's order
 # W, N, E, S, SW, NW, NE, SE; a cell's bonds are a bit mask over these.
@@ -121,7 +121,7 @@ class LatticeInvariants(Invariants):
 
 
 class _Node:
-    """A cell seen as a node of the bond graph, so :mod:`lqa.bonds`' guards can walk it."""
+    """A cell seen as a node of the bond graph, so :mod:`lqa.chem.bonds`' guards can walk it."""
 
     __slots__ = ("engine", "i")
 
@@ -146,7 +146,7 @@ class LatticeEngine(Engine):
     world_keys = frozenset({"size", "boundary", "seed"})
     type_keys = frozenset({"mass", "valence", "color", "passes", "moves", "displaces"})
     rule_options = frozenset({"near", "put", "rebond"})
-    painter = "lqa.lattice_draw:LatticePainter"  # the paper's Figure 2 style
+    painter = "lqa.drawing.lattice_draw:LatticePainter"  # the paper's Figure 2 style
     run_options = frozenset()
     observables = frozenset({"rings", "enclosed"})  # no motion, so no kinetic energy
 
@@ -901,7 +901,7 @@ class LatticeEngine(Engine):
         cells = np.sort(self.rng.choice(holes, size=count, replace=False)) if count else holes[:0]
         self.kind[cells] = k
         self._bond_arrivals(cells)
-        return float(count * self.mass[k])  # the caller (lqa.events) enters it in the books
+        return float(count * self.mass[k])  # the caller (lqa.runtime.events) enters it in the books
 
     def remove_bodies(self, type_name: str, count: int, nearest: str | None = None) -> float:
         """Empty the cells of ``count`` bodies of a type (at random, or those nearest a type's bodies)."""
@@ -922,7 +922,7 @@ class LatticeEngine(Engine):
         for c in chosen.tolist():
             self._unbond_all(c)
             self.kind[c] = -1
-        return float(len(chosen) * self.mass[k])  # the caller (lqa.events) enters it in the books
+        return float(len(chosen) * self.mass[k])  # the caller (lqa.runtime.events) enters it in the books
 
     def set_value(self, name: str, value: float) -> None:
         """``RULE.rate`` (per step rate k, p = 1 - exp(-k)) or ``TYPE.mass`` from now on."""
@@ -937,7 +937,7 @@ class LatticeEngine(Engine):
             raise ValueError(f"no rule named '{target}'")
         if key == "mass":
             k = self.model.type_index(target)
-            self.mass[k] = float(value)  # the caller (lqa.events) enters the change in the books
+            self.mass[k] = float(value)  # the caller (lqa.runtime.events) enters the change in the books
             return
         raise ValueError(f"'{name}' cannot be changed on a lattice: the values are RULE.rate and TYPE.mass")
 
@@ -1050,8 +1050,8 @@ def place_cells(model: Model, rng: np.random.Generator) -> list[tuple[int, int]]
 # ---- checks that only a lattice needs ----------------------------------------------------------
 def _check_rebond_guards(guards) -> list[LqaError]:
     """``rebond ... where ring >= N, angle >= D``: the guards of a bond, nothing else."""
-    from lqa.suggest import did_you_mean as _did_you_mean
-    from lqa.limits import LIMITS
+    from lqa.lang.suggest import did_you_mean as _did_you_mean
+    from lqa.lang.limits import LIMITS
 
     errs: list[LqaError] = []
     for g in guards:
@@ -1069,8 +1069,8 @@ def _check_rebond_guards(guards) -> list[LqaError]:
 
 def check_lattice(model: Model) -> list[LqaError]:
     """The lattice's own checks (its keys, rule kinds and options are declared on :class:`LatticeEngine`)."""
-    from lqa.suggest import did_you_mean as _did_you_mean
-    from lqa.suggest import unknown_type as _unknown_type
+    from lqa.lang.suggest import did_you_mean as _did_you_mean
+    from lqa.lang.suggest import unknown_type as _unknown_type
 
     errs: list[LqaError] = []
     w = model.world

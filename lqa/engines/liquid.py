@@ -25,17 +25,17 @@ import numpy as np
 import pymunk
 import pymunk.batch as batch
 
-from lqa import bonds as bondgraph
-from lqa.compile import BondPlan, Plan, Transform, compile_rules
+from lqa.chem import bonds as bondgraph
+from lqa.chem.compile import BondPlan, Plan, Transform, compile_rules
 from lqa.engines.base import Engine, Invariants
 from lqa.engines.contact import ContactChemistry
-from lqa.frame import Frame
-from lqa.geometry import UNSUPPORTED_BOUNDARIES, clearance
-from lqa.limits import MAX_BODIES
-from lqa.model import KICKS, Model, ParticleType
-from lqa.placement import place_seeded
-from lqa.source import LqaError
-from lqa.suggest import did_you_mean
+from lqa.runtime.frame import Frame
+from lqa.lang.geometry import UNSUPPORTED_BOUNDARIES, clearance
+from lqa.lang.limits import MAX_BODIES
+from lqa.lang.model import KICKS, Model, ParticleType
+from lqa.chem.placement import place_seeded
+from lqa.lang.source import LqaError
+from lqa.lang.suggest import did_you_mean
 
 ALL_CATEGORIES = 0xFFFFFFFF
 MAX_SUBSTEPS = 1024  # adaptive sub-stepping never splits a step further
@@ -248,13 +248,13 @@ class LiquidEngine(ContactChemistry, Engine):
     @classmethod
     def check_model(cls, model: Model) -> list:
         """The arena, its physics and its geometry (obstacles, circle, regions)."""
-        from lqa.geometry import check_geometry
+        from lqa.lang.geometry import check_geometry
 
         return check_liquid_world(model) + check_geometry(model)
 
     @classmethod
     def placement_problem(cls, model: Model):
-        from lqa.placement import capacity_problem
+        from lqa.chem.placement import capacity_problem
 
         return capacity_problem(model)
 
@@ -349,7 +349,7 @@ class LiquidEngine(ContactChemistry, Engine):
         self._stretched: tuple | None = None  # the most stretched bond at the last sample (for messages)
         self._angles = None
         if any(t.angle is not None for t in model.types):
-            from lqa.angles import AngleSprings
+            from lqa.engines.angles import AngleSprings
 
             self._angles = AngleSprings([t.angle for t in model.types])
         # Open systems: rules whose firings change the mass in the arena are accounted (mass_in, mass_out).
@@ -439,7 +439,7 @@ class LiquidEngine(ContactChemistry, Engine):
             self.space.add(seg)
 
     def _add_obstacles(self) -> None:
-        """Static obstacles of the model (lqa.geometry.Obstacle): thick segments, discs and convex polygons."""
+        """Static obstacles of the model (lqa.lang.geometry.Obstacle): thick segments, discs and convex polygons."""
         body = self.space.static_body
         for ob in self.model.obstacles:
             if ob.kind == "segment":
@@ -526,7 +526,7 @@ class LiquidEngine(ContactChemistry, Engine):
     def _new_particle(self, kind: int, pos, angle: float, velocity) -> Particle:
         if len(self._particles) >= MAX_BODIES:
             raise BodyLimit(f"the rules made more than {MAX_BODIES} bodies, the most a run holds "
-                            f"(lqa/limits.py); the run stops here")
+                            f"(lqa/lang/limits.py); the run stops here")
         t = self.types[kind]
         body = pymunk.Body(t.mass, self._moment(kind))
         body.position = pos
@@ -1181,7 +1181,7 @@ class LiquidEngine(ContactChemistry, Engine):
     def _closure(self) -> tuple[int, int]:
         if self.n_bonds < 3:
             return 0, 0
-        from lqa.observe import rings_and_enclosed, ring_cycles
+        from lqa.chem.observe import rings_and_enclosed, ring_cycles
 
         # The graph, its rings and the catalysts change only with a bond or a kind: a sample
         # between two such changes reads just the positions of the few bodies involved.
@@ -1263,13 +1263,13 @@ class LiquidEngine(ContactChemistry, Engine):
     def particles(self) -> list[Particle]:
         return list(self._particles.values())
 
-    # ---- perturbations (issue 7): called between steps by lqa.events, which keeps the books ----
+    # ---- perturbations (issue 7): called between steps by lqa.runtime.events, which keeps the books ----
     def add_bodies(self, type_name: str, count: int, within: float | None = None,
                    center: tuple[float, float] = (0.0, 0.0)) -> float:
         """Place up to ``count`` bodies at uniform random free spots of the arena (or of the disc of
         radius ``within`` about ``center``), at the stationary temperature; returns the mass added.
         A body for which no free spot turns up in ``ADD_TRIES`` draws is not placed."""
-        from lqa.model import Region
+        from lqa.lang.model import Region
 
         kind = self.model.type_index(type_name)
         region = Region("disc", tuple(center), radius=within) if within is not None else self._arena
@@ -1313,7 +1313,7 @@ class LiquidEngine(ContactChemistry, Engine):
         Rates take effect at once: every pending waiting time is redrawn (the
         process is memoryless). A new mass applies to the bodies already there.
         """
-        from lqa.overrides import apply_overrides, resolve
+        from lqa.lang.overrides import apply_overrides, resolve
 
         target = resolve(self.model, name)
         if target.kind in ("param", "place") or name in ("world.dt", "world.seed") or (

@@ -33,8 +33,8 @@ no contacts), geometry (obstacles, regions, shapes, ``in``/``put``/``rebond``,
 Rule kinds, keys and options are refused by the generic check from this
 class's declarations; :meth:`WellMixedEngine.check_model` adds the rest.
 
->>> from lqa.parser import parse
->>> from lqa.source import Source
+>>> from lqa.lang.parser import parse
+>>> from lqa.lang.source import Source
 >>> m = parse(Source("m", '''world well-mixed { seed 3 }
 ... type A { mass 1 }
 ... type B { mass 1 }
@@ -55,13 +55,13 @@ from typing import ClassVar
 
 import numpy as np
 
-from lqa.compile import Transform, compile_rules
+from lqa.chem.compile import Transform, compile_rules
 from lqa.engines.base import Engine, Invariants
-from lqa.frame import Frame
-from lqa.limits import MAX_BODIES
-from lqa.model import Model, arena_region
-from lqa.rulekinds import kind_of
-from lqa.source import LqaError
+from lqa.runtime.frame import Frame
+from lqa.lang.limits import MAX_BODIES
+from lqa.lang.model import Model, arena_region
+from lqa.chem.rulekinds import kind_of
+from lqa.lang.source import LqaError
 
 DEFAULT_DT = 0.1  # seconds between the points at which a step ends (the kinetics do not depend on it)
 MAX_FIRINGS_PER_STEP = 20_000_000  # a step that needs more firings than this is refused (minutes of work)
@@ -70,7 +70,7 @@ METHOD = "Gillespie's direct method (exact stochastic simulation of the chemical
 
 
 class PopulationLimit(RuntimeError):
-    """More bodies than a run may hold (lqa.limits.MAX_BODIES), or more firings in one step than a run can do."""
+    """More bodies than a run may hold (lqa.lang.limits.MAX_BODIES), or more firings in one step than a run can do."""
 
 
 def _others(test, exclude: str = "well-mixed") -> str:
@@ -123,7 +123,7 @@ class WellMixedEngine(Engine):
     painter = "lqa.engines.well_mixed:WellMixedPainter"  # a bar a type: there are no positions to draw
     # Nothing moves (no kinetic energy) and nothing bonds (no rings): counts.csv holds the counts and bonds.
     observables = frozenset()
-    # Options lqa.runner may offer any engine at their do-nothing values; anything else is refused.
+    # Options lqa.runtime.runner may offer any engine at their do-nothing values; anything else is refused.
     _IGNORED: ClassVar[dict] = {"iterations": (None,), "max_move": (None, "auto"), "threads": (1, None)}
 
     # ---- lqa check -----------------------------------------------------------------------------
@@ -134,7 +134,7 @@ class WellMixedEngine(Engine):
         Bonding and graph rules (bonds, chains, body guards), keys other than
         ``seed``/``size``/``dt`` and ``mass``/``color``, obstacles, rule options
         and regions are refused by
-        :func:`lqa.check.check` from :attr:`rule_kinds`, :attr:`world_keys`,
+        :func:`lqa.lang.check.check` from :attr:`rule_kinds`, :attr:`world_keys`,
         :attr:`type_keys`, :attr:`rule_options` and :attr:`features`.
         """
         errs: list[LqaError] = []
@@ -180,7 +180,7 @@ class WellMixedEngine(Engine):
 
     @classmethod
     def placement_problem(cls, model: Model):
-        return None  # counts always fit (lqa.limits bounds them)
+        return None  # counts always fit (lqa.lang.limits bounds them)
 
     @classmethod
     def failure_hint(cls, invariant: str, model: Model, frame) -> str:
@@ -396,8 +396,8 @@ class WellMixedEngine(Engine):
     def propensities(self) -> dict[str, float]:
         """Each rule's propensity now (firings per second), by rule name.
 
-        >>> from lqa.parser import parse
-        >>> from lqa.source import Source
+        >>> from lqa.lang.parser import parse
+        >>> from lqa.lang.source import Source
         >>> m = parse(Source("m", "world well-mixed { size 10 x 5 }\\ntype K\\ntype S\\ntype L { mass 2 }\\n"
         ...                  "place 3 K random\\nplace 5 S random\\nmake: K + 2S -> K + L @ 2\\n"
         ...                  "feed: 0 -> S @ 0.1\\ndecay: L -> 2S @ 1\\n"))
@@ -476,7 +476,7 @@ def _make_painter_class():
     """:class:`WellMixedPainter`, built on first use so the engine never imports PIL for a run without pictures."""
     from PIL import ImageDraw
 
-    from lqa.draw import TEXT_COLOR, Painter
+    from lqa.drawing.draw import TEXT_COLOR, Painter
 
     class WellMixedPainter(Painter):
         """Snapshots, movies and the live view of a well-mixed reactor: the liquid painter's strip

@@ -5,7 +5,7 @@
 - :mod:`lqa.experiments.summary`: summary.csv, and per-point statistics across seeds (``lqa stats SWEEP_DIR``);
 - :mod:`lqa.experiments.figures`: observables against swept parameters, heat maps (``lqa plot SWEEP_DIR``).
 
-Perturbations during a run (``at T: ...``) live in :mod:`lqa.events`; experiments add them to every run.
+Perturbations during a run (``at T: ...``) live in :mod:`lqa.runtime.events`; experiments add them to every run.
 """
 from lqa.experiments.schema import Experiment, ExperimentErrors, parse_experiment, read_experiment  # noqa: F401
 from lqa.experiments.sweep import RunSpec, SweepError, SweepOutcome, execute, run_sweep  # noqa: F401

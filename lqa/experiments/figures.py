@@ -140,9 +140,9 @@ def _runs_of(d: Path, p: dict) -> list[Path]:
 
 def _timeseries(d: Path, s: dict, fmt: str) -> list[Path]:
     """Each observable against time: per point the mean over its seeds, shaded ± sd, events marked."""
-    from lqa.counts import read_counts
+    from lqa.runtime.counts import read_counts
     from lqa.experiments.summary import SweepFolderError
-    from lqa.plot import mark_events
+    from lqa.analysis.plot import mark_events
 
     def _read_counts(path: Path) -> dict:
         try:

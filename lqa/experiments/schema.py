@@ -20,10 +20,10 @@ from typing import Any
 
 import yaml
 
-from lqa.limits import LIMITS, MAX_SWEEP_POINTS, MAX_SWEEP_RUNS, MAX_SWEEP_SEEDS, MAX_TIME, MAX_WORKERS
-from lqa.overrides import parse_value
-from lqa.paths import path_problem
-from lqa.source import LqaError, ModelErrors, Source, Span
+from lqa.lang.limits import LIMITS, MAX_SWEEP_POINTS, MAX_SWEEP_RUNS, MAX_SWEEP_SEEDS, MAX_TIME, MAX_WORKERS
+from lqa.lang.overrides import parse_value
+from lqa.lang.paths import path_problem
+from lqa.lang.source import LqaError, ModelErrors, Source, Span
 
 # key -> what it holds, for messages and the docs
 KEYS = {
@@ -114,7 +114,7 @@ def _shape_problem(text: str) -> tuple[str, Span] | None:
     """Nesting deeper than MAX_YAML_DEPTH, more than MAX_YAML_NODES values once aliases are expanded (a
     "billion laughs" file), or an alias inside what it names: found from yaml's events, which it reads
     without recursion, before the recursive composer and the schema see the document."""
-    from lqa.limits import MAX_YAML_DEPTH, MAX_YAML_NODES
+    from lqa.lang.limits import MAX_YAML_DEPTH, MAX_YAML_NODES
 
     sizes: dict[str, int] = {}  # anchor -> values under it, aliases expanded
     opened: list[tuple[str | None, int]] = []  # the lists and mappings not closed yet: (anchor, total before)
@@ -146,8 +146,8 @@ def _shape_problem(text: str) -> tuple[str, Span] | None:
 
 def read_experiment(path: str | Path) -> Experiment:
     """Read and check an experiment file; raises :class:`ExperimentErrors` located in it."""
-    from lqa.limits import MAX_YAML_BYTES
-    from lqa.paths import path_problem
+    from lqa.lang.limits import MAX_YAML_BYTES
+    from lqa.lang.paths import path_problem
 
     p = Path(path)
     problem = path_problem(str(path))

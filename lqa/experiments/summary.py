@@ -35,8 +35,8 @@ def summary_columns(swept: list[str], types: list[str]) -> list[str]:
 
 
 def _read_counts(path: Path) -> dict[str, np.ndarray]:
-    """counts.csv through the one reader (lqa.counts); a run that wrote none, or a damaged one, has no rows."""
-    from lqa.counts import read_counts
+    """counts.csv through the one reader (lqa.runtime.counts); a run that wrote none, or a damaged one, has no rows."""
+    from lqa.runtime.counts import read_counts
 
     try:
         return read_counts(path)
@@ -46,7 +46,7 @@ def _read_counts(path: Path) -> dict[str, np.ndarray]:
 
 def run_row(folder: Path, types: list[str], window: tuple[float, float]) -> dict[str, Any]:
     """The summary of one run folder over the window: means, sds, closure, recovery."""
-    from lqa.observe import closure_summary
+    from lqa.chem.observe import closure_summary
 
     info = read_json_object(folder / "run.json")
     cols = _read_counts(folder / "counts.csv")

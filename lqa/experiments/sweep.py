@@ -9,7 +9,7 @@ temporary folder whose files it hands back. The client writes them into
 Dask cluster (``distributed.Client``), and workers need no shared disk.
 
 Resume: run.json holds ``key``, a hash of the resolved model, the seed and
-the options (:func:`lqa.runner.run_key`); a folder whose run.json is completed
+the options (:func:`lqa.runtime.runner.run_key`); a folder whose run.json is completed
 with the key a run would have is not run again.
 """
 from __future__ import annotations
@@ -27,8 +27,8 @@ from typing import Any, Iterator
 
 from lqa.experiments.schema import Experiment, ExperimentErrors, parse_experiment, read_experiment
 from lqa.experiments.summary import EXPERIMENT_JSON, SUMMARY_CSV, run_row, summary_columns, write_summary
-from lqa.limits import NAME_MAX
-from lqa.source import LqaError, ModelErrors, Source, Span
+from lqa.lang.limits import NAME_MAX
+from lqa.lang.source import LqaError, ModelErrors, Source, Span
 
 RUN_FILES = ("counts.csv", "reactions.csv", "events.csv", "run.json")
 DASK_CONNECT_TIMEOUT = "20s"  # how long to wait for a scheduler to answer before saying it is not there
@@ -77,7 +77,7 @@ class SweepOutcome:
 
 
 def _options(spec: RunSpec, out: str | Path, quiet: bool = True):
-    from lqa.runner import RunOptions
+    from lqa.runtime.runner import RunOptions
 
     return RunOptions(time=spec.time, seed=spec.seed, every=spec.every, out=out, quiet=quiet,
                       overrides=dict(spec.overrides), **spec.options)
@@ -89,9 +89,9 @@ def execute(spec: RunSpec) -> dict:
     Errors of the model or its overrides come back as a failed result, not an
     exception, so every backend reports them alike.
     """
-    from lqa.loader import load_text
-    from lqa.overrides import OverrideError, apply_overrides
-    from lqa.runner import run
+    from lqa.lang.loader import load_text
+    from lqa.lang.overrides import OverrideError, apply_overrides
+    from lqa.runtime.runner import run
 
     t0 = clock.perf_counter()
     try:
@@ -138,9 +138,9 @@ def _model_path(exp: Experiment) -> Path:
 
 def plan(exp: Experiment) -> tuple[list[Planned], Any]:
     """Every run of the experiment, each with its spec; names and events checked against the model."""
-    from lqa.loader import _not_utf8, load_text
-    from lqa.overrides import OverrideError, apply_overrides, resolve
-    from lqa.runner import run_key
+    from lqa.lang.loader import _not_utf8, load_text
+    from lqa.lang.overrides import OverrideError, apply_overrides, resolve
+    from lqa.runtime.runner import run_key
 
     path = _model_path(exp)
     try:
@@ -202,7 +202,7 @@ def _check_settings(exp: Experiment, model, point: dict) -> None:
     """A run's time against its step, as lqa run checks --time against --dt: a run shorter than one step
     would complete with no step, and one of more than MAX_STEPS steps would not end in reasonable time."""
     from lqa.engines import engine_class
-    from lqa.limits import MAX_STEPS
+    from lqa.lang.limits import MAX_STEPS
 
     engine = engine_class(model)
     dt = engine.time_step(model, exp.options.get("dt"))  # the lattice's step is 1 whatever the dt
@@ -224,7 +224,7 @@ _NOT_EVENTS = (("types", "a type"), ("rules", "a rule"), ("placements", "a place
 def _check_events_alone(exp: Experiment) -> None:
     """Each string of 'events:' must be one event statement, not a rule, a type or a place that would be
     added to every run unseen. (Its own errors are found with the model, where its names are known.)"""
-    from lqa.parser import parse_partial
+    from lqa.lang.parser import parse_partial
 
     errors = []
     for i, ev in enumerate(exp.events):
@@ -339,7 +339,7 @@ class LocalBackend:
     """
 
     def __init__(self, workers: int | None):
-        from lqa.limits import MAX_WORKERS
+        from lqa.lang.limits import MAX_WORKERS
 
         self.workers = workers or os.cpu_count() or 1
         if not 1 <= self.workers <= MAX_WORKERS:  # lqa.sweep(workers=...) as the CLI and the file check it
@@ -493,7 +493,7 @@ def scheduler_problem(address: str) -> str | None:
 
 def _make_out(d: Path) -> str | None:
     """Make the sweep's folder, or say why not (a file in the way, a place where nothing can be written)."""
-    from lqa.paths import path_problem
+    from lqa.lang.paths import path_problem
 
     problem = path_problem(str(d))
     if problem:

@@ -20,10 +20,10 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from lqa.counts import _float, read_counts
-from lqa.observables import NON_TYPE_COLUMNS
+from lqa.runtime.counts import _float, read_counts
+from lqa.runtime.observables import NON_TYPE_COLUMNS
 
-from lqa.observe import closure_summary
+from lqa.chem.observe import closure_summary
 
 __all__ = [
     "ROLES",
@@ -46,7 +46,7 @@ __all__ = [
 ROLES = ("substrate", "link", "catalyst", "other")
 # Columns the engine writes after the type columns; anything else after
 # "bonds" is an extra observable, never a particle type.
-_NON_TYPE = NON_TYPE_COLUMNS  # bonds and the observables' columns (lqa.observables)
+_NON_TYPE = NON_TYPE_COLUMNS  # bonds and the observables' columns (lqa.runtime.observables)
 
 
 # ---- loading --------------------------------------------------------------
@@ -127,7 +127,7 @@ class Run:
         return self.columns[name] if name is not None else None
 
 
-_read_counts = read_counts  # the one reader of counts.csv (lqa.counts)
+_read_counts = read_counts  # the one reader of counts.csv (lqa.runtime.counts)
 
 
 def _type_columns(header: list[str]) -> list[str]:
@@ -192,7 +192,7 @@ def load_run(dir: Path | str, roles: dict[str, str] | None = None) -> Run:
     """Read ``counts.csv``, ``reactions.csv`` and ``run.json`` (both optional) from a run folder.
 
     Roles come from run.json (what the model's structure implies, see
-    :func:`lqa.record.infer_roles`), else from the paper's letters; ``roles``
+    :func:`lqa.runtime.record.infer_roles`), else from the paper's letters; ``roles``
     (``{type: role}``) overrides both, and names a type the run does not have
     at the cost of a ValueError.
 
@@ -551,7 +551,7 @@ def run_stats(dirs: list[Path] | list[str], window: float = 20.0, types: list[st
     r is undefined), ``conservation`` (dS = -k dL check for a substrate and a link,
     k from the rule that turns one into the other, or None), ``events`` (each
     rule's firings: ``total`` and mean ``rate`` per second),
-    ``closure`` (:func:`lqa.observe.closure_summary` with start = 100 s if the run
+    ``closure`` (:func:`lqa.chem.observe.closure_summary` with start = 100 s if the run
     is longer, or None without an ``enclosed`` column) and ``closure_json`` (run.json's
     "closure"). ``aggregate`` is filled only for two or more runs.
 

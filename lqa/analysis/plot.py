@@ -7,7 +7,7 @@ overlay, the phase plot of substrate against bonds) are drawn only when a
 substrate and a link are known: implied by the model's structure, or given.
 
 matplotlib is imported inside the functions, and figures are drawn on an Agg
-canvas without pyplot, so ``import lqa.plot`` stays cheap and never touches a
+canvas without pyplot, so ``import lqa.analysis.plot`` stays cheap and never touches a
 user's interactive backend.
 
 >>> import tempfile, pathlib
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from lqa.stats import Run, conservation, load_run, moving_rate
+from lqa.analysis.stats import Run, conservation, load_run, moving_rate
 
 __all__ = ["plot_run", "plot_counts", "plot_rates", "plot_phase", "plot_closure", "plot_reactions", "phase_field"]
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import difflib
 
-from lqa.source import LqaError, Span
+from lqa.lang.source import LqaError, Span
 
 
 def did_you_mean(name: str, choices) -> str | None:

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import math
 
-from lqa.model import Model, Region, Rule, Term, World, arena_region
-from lqa.source import LqaError, Span
+from lqa.lang.model import Model, Region, Rule, Term, World, arena_region
+from lqa.lang.source import LqaError, Span
 
 # What an engine must offer to run a form; each engine class lists what it has in ``features``.
 SOURCES, SINKS, OPEN_RULES, REGIONS = "sources", "sinks", "open rules", "regions"
@@ -30,7 +30,7 @@ SOURCES, SINKS, OPEN_RULES, REGIONS = "sources", "sinks", "open rules", "regions
 def rule_features(rule: Rule) -> set[str]:
     """The optional engine features a rule needs.
 
-    >>> from lqa.model import Term
+    >>> from lqa.lang.model import Term
     >>> sorted(rule_features(Rule("feed", (), (Term(1, "A"),), rate=1.0)))
     ['sources']
     """
@@ -94,7 +94,7 @@ def open_rules_summary(model: Model) -> str | None:
 
 # ---- checks -------------------------------------------------------------
 def check_open(model: Model) -> list[LqaError]:
-    """Problems with sources, sinks, regions and open marks (mass conservation itself is in lqa.check)."""
+    """Problems with sources, sinks, regions and open marks (mass conservation itself is in lqa.lang.check)."""
     errs: list[LqaError] = []
     names = {t.name for t in model.types}
     for r in model.rules:
@@ -192,7 +192,7 @@ def _coefficients(rule: Rule, type_name: str) -> dict[str, float]:
 
 
 def _imbalance(rule: Rule, masses: dict[str, float]) -> dict[str, float]:
-    from lqa.mass import mass_of
+    from lqa.chem.mass import mass_of
 
     (lc, lv), (rc, rv) = mass_of(rule.reactants, masses), mass_of(rule.products, masses)
     out = {"": lc - rc}
@@ -210,8 +210,8 @@ def balancing_masses(model: Model, rule: Rule) -> list[tuple[str, float]]:
 
     Types with no declared mass (so 1 by default) come first: they are the likely unknowns.
 
-    >>> from lqa.parser import parse
-    >>> from lqa.source import Source
+    >>> from lqa.lang.parser import parse
+    >>> from lqa.lang.source import Source
     >>> m = parse(Source("m", "type A { mass 3 }\\ntype B\\nA -> 2B @ 1\\n"))
     >>> balancing_masses(m, m.rules[0])
     [('B', 1.5), ('A', 2.0)]

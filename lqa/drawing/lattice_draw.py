@@ -22,10 +22,10 @@ import math
 import numpy as np
 from PIL import Image, ImageDraw
 
-from lqa.draw import TEXT_COLOR, Painter
-from lqa.frame import Frame
-from lqa.model import Model
-from lqa.record import infer_roles
+from lqa.drawing.draw import TEXT_COLOR, Painter
+from lqa.runtime.frame import Frame
+from lqa.lang.model import Model
+from lqa.runtime.record import infer_roles
 
 __all__ = ["LatticePainter", "glyphs"]
 
@@ -49,7 +49,7 @@ def glyphs(model: Model) -> list[str]:
 
 
 class LatticePainter(Painter):
-    """A :class:`~lqa.draw.Painter` for ``world lattice``: the same strip, the paper's lattice glyphs."""
+    """A :class:`~lqa.drawing.draw.Painter` for ``world lattice``: the same strip, the paper's lattice glyphs."""
 
     def __init__(self, model: Model, pixels: int = 600, resample: str = "lanczos") -> None:
         super().__init__(model, pixels=pixels, resample=resample)

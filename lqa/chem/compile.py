@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 
 import operator
 
-from lqa.model import Model, Region, Rule, arena_region, complexes
-from lqa.rulekinds import GraphRule, kind_of
+from lqa.lang.model import Model, Region, Rule, arena_region, complexes
+from lqa.chem.rulekinds import GraphRule, kind_of
 
 
 @dataclass(frozen=True)
@@ -176,7 +176,7 @@ class Plan:
 
 def is_graph_rule(rule: Rule) -> bool:
     """Rules that need the bond graph beyond the classic bonding rule: '.', chain members, body guards
-    (what :class:`lqa.rulekinds.GraphRule` claims: the one place that says so)."""
+    (what :class:`lqa.chem.rulekinds.GraphRule` claims: the one place that says so)."""
     return GraphRule.claims(rule)
 
 
@@ -259,7 +259,7 @@ def bond_limits(guards) -> tuple[int, float]:
     """(smallest ring, smallest angle) that ``ring`` and ``angle`` guards allow a new bond; (0, 0.0)
     without them: any ring but a double bond, any angle. A bonding rule's guards, or a ``rebond``'s.
 
-    >>> from lqa.model import Guard
+    >>> from lqa.lang.model import Guard
     >>> bond_limits((Guard("ring", ">=", 4), Guard("angle", ">=", 90)))
     (4, 90)
     >>> bond_limits((Guard("ring", ">", 3),)), bond_limits(())
@@ -279,7 +279,7 @@ def compile_rules(model: Model) -> Plan:
     kinds = {t.name: i for i, t in enumerate(model.types)}
     contact, bonds, spont, sources, graph = [], [], [], [], []
     for i, r in enumerate(model.rules):
-        kind = kind_of(r).name  # lqa.rulekinds says what kind a rule is, for check, compile and the engines
+        kind = kind_of(r).name  # lqa.chem.rulekinds says what kind a rule is, for check, compile and the engines
         if kind == "graph":
             graph.append(graph_plan(r, i, kinds))
         elif kind == "bonding":

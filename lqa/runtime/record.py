@@ -13,7 +13,7 @@ import platform
 from pathlib import Path
 
 from lqa import __version__
-from lqa.model import Model
+from lqa.lang.model import Model
 
 REACTIONS_CSV = "reactions.csv"  # cumulative firings per rule at each sample
 
@@ -102,10 +102,10 @@ class RunRecorder:
     """Writes one run folder: counts.csv (a row per sample) and run.json (what ran, how it went)."""
 
     def __init__(self, out: Path, model: Model, meta: dict, observables: tuple[str, ...] | None = None):
-        """``observables``: the columns after the counts (:func:`lqa.observables.run_columns` by default)."""
+        """``observables``: the columns after the counts (:func:`lqa.runtime.observables.run_columns` by default)."""
         if observables is None:
             from lqa.engines import engine_class
-            from lqa.observables import run_columns
+            from lqa.runtime.observables import run_columns
 
             observables = run_columns(model, engine_class(model))
         self.observables = tuple(observables)

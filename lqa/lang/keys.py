@@ -1,8 +1,8 @@
 """One table of the keys of ``world { ... }`` and ``type T { ... }``: what each is, its default, its range,
 whether it can change during a run, and (from the engines' own declarations) which engines take it.
 
-The table drives the checks of numbers against their ranges (:func:`lqa.check._check_limits`), the
-names that ``--set`` and events may set (:mod:`lqa.overrides`), and the language reference's table of
+The table drives the checks of numbers against their ranges (:func:`lqa.lang.check._check_limits`), the
+names that ``--set`` and events may set (:mod:`lqa.lang.overrides`), and the language reference's table of
 keys by engine (docs/language.md, written by :func:`markdown_table`; a test holds the two equal).
 
 >>> KEY["world.damping"].default, KEY["world.damping"].limit, KEY["world.damping"].settable
@@ -23,7 +23,7 @@ class Key:
     name: str  # as written: 'damping', 'shape', 'moves'
     value: str  # what follows it: "number", "whole number", "word", ...
     default: object  # the language's default ("none": absent unless written)
-    limit: str | None  # the key of lqa.limits.LIMITS its number(s) must lie in
+    limit: str | None  # the key of lqa.lang.limits.LIMITS its number(s) must lie in
     settable: bool  # may --set / an event change it ('world.NAME', 'TYPE.NAME')
     meaning: str
 
@@ -90,7 +90,7 @@ def engines_taking(key: Key) -> list[str]:
 
 def markdown_table() -> str:
     """The language reference's table of keys by engine (docs/language.md, "Keys by engine")."""
-    from lqa.limits import LIMITS
+    from lqa.lang.limits import LIMITS
 
     rows = ["| Key | Value | Default | Range | `--set` | Engines | Meaning |", "|---|---|---|---|---|---|---|"]
     for k in KEYS:
@@ -119,5 +119,5 @@ def reference_tables() -> str:
     return engines_table() + "\n" + markdown_table()
 
 
-if __name__ == "__main__":  # python -m lqa.keys: the tables for docs/language.md ("Engines and their keys")
+if __name__ == "__main__":  # python -m lqa.lang.keys: the tables for docs/language.md ("Engines and their keys")
     print(reference_tables(), end="")

@@ -1,6 +1,6 @@
 """Pictures of the world: snapshots, GIF/MP4 movies, drawn with PIL alone.
 
-A :class:`Painter` turns a :class:`~lqa.frame.Frame` into an RGB image the way
+A :class:`Painter` turns a :class:`~lqa.runtime.frame.Frame` into an RGB image the way
 figure 1 of Battle's paper shows the world: a red triangle catalyst, light
 circles of substrate, orange square links and bonds as blue lines, inside a
 dark wall, with the time, a legend and the counts in a strip on top.
@@ -8,7 +8,7 @@ PIL.ImageDraw is used directly (not matplotlib) so a movie of hundreds of
 frames stays cheap: about 10-30 ms a frame at 600 pixels.
 
 >>> import numpy as np
->>> from lqa.model import Model, World, ParticleType, Shape
+>>> from lqa.lang.model import Model, World, ParticleType, Shape
 >>> m = Model("demo", World(), types=(ParticleType("S", shape=Shape("circle", 0.5)),),
 ...           placements=(), rules=())
 >>> f = Frame(t=1.5, positions=np.zeros((1, 2)), angles=np.zeros(1),
@@ -30,8 +30,8 @@ from typing import IO, Mapping
 import numpy as np
 from PIL import GifImagePlugin, Image, ImageChops, ImageColor, ImageDraw, ImageFont
 
-from lqa.frame import Frame
-from lqa.model import Model, ParticleType
+from lqa.runtime.frame import Frame
+from lqa.lang.model import Model, ParticleType
 
 __all__ = [
     "Painter",
@@ -92,7 +92,7 @@ def type_colors(model: Model) -> dict[str, str]:
 
     Plots can call this too so their lines match the pictures.
 
-    >>> from lqa.model import Model, World, ParticleType, Shape
+    >>> from lqa.lang.model import Model, World, ParticleType, Shape
     >>> m = Model("m", World(), types=(ParticleType("K", shape=Shape("triangle", 1)),
     ...           ParticleType("S")), placements=(), rules=())
     >>> type_colors(m)
@@ -171,7 +171,7 @@ class Painter:
     ``world_to_pixel`` maps world points (y up,
     origin at the arena's centre) to image pixels (y down).
 
-    >>> from lqa.model import Model, World, ParticleType
+    >>> from lqa.lang.model import Model, World, ParticleType
     >>> p = Painter(Model("m", World(size=(30, 30)), (ParticleType("S"),), (), ()), pixels=300)
     >>> x0, y0, x1, y1 = p.arena_box
     >>> p.size[0], p.world_to_pixel(np.array([[0.0, 0.0]])).tolist() == [[(x0 + x1) / 2, (y0 + y1) / 2]]
@@ -442,7 +442,7 @@ class Painter:
     def render(self, frame: Frame, counts: Mapping[str, int] | None = None) -> Image.Image:
         """The picture of one frame; ``counts`` (as ``sim.counts()``) defaults to the frame's own.
 
-        >>> from lqa.model import Model, World, ParticleType
+        >>> from lqa.lang.model import Model, World, ParticleType
         >>> p = Painter(Model("m", World(), (ParticleType("S"),), (), ()), pixels=120)
         >>> f = Frame(0.0, np.zeros((0, 2)), np.zeros(0), np.zeros(0, int), np.zeros((0, 2), int))
         >>> p.render(f).mode

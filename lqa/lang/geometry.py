@@ -1,6 +1,6 @@
 """Shapes of space, engine-neutral: static obstacles, and the checks of the arena, obstacles and regions.
 
-Regions (a disc, a box, the whole arena) are :class:`lqa.model.Region`, shared
+Regions (a disc, a box, the whole arena) are :class:`lqa.lang.model.Region`, shared
 by placements and sources; :func:`inner_area` adds where a body of some radius
 fits in one. An :class:`Obstacle` is
 a static wall piece (a thick segment, a disc or a convex polygon) with a
@@ -19,18 +19,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lqa.source import Span
+from lqa.lang.source import Span
 
 __all__ = ["Obstacle", "clearance", "convex", "inner_area", "signed_area", "check_geometry"]
 
 _NO_SPAN = Span(0, 0)
 
 
-# ---- regions (lqa.model.Region: a disc or a box) ------------------------------
+# ---- regions (lqa.lang.model.Region: a disc or a box) ------------------------------
 def inner_area(region, margin: float) -> float:
-    """Area of the points of a :class:`lqa.model.Region` where a disc of radius ``margin`` fits inside.
+    """Area of the points of a :class:`lqa.lang.model.Region` where a disc of radius ``margin`` fits inside.
 
-    >>> from lqa.model import Region
+    >>> from lqa.lang.model import Region
     >>> inner_area(Region("disc", radius=3.0), 1.0) == math.pi * 4, inner_area(Region("box", size=(4.0, 2.0)), 0.5)
     (True, 3.0)
     """
@@ -163,8 +163,8 @@ PERIODIC_WHY = ("a periodic boundary is not available for the liquid engine: pym
 
 
 def check_geometry(model) -> list:
-    """Located errors for the arena's shape, obstacles and placement regions (called by :func:`lqa.check.check`)."""
-    from lqa.source import LqaError
+    """Located errors for the arena's shape, obstacles and placement regions (called by :func:`lqa.lang.check.check`)."""
+    from lqa.lang.source import LqaError
 
     errs: list[LqaError] = []
     w = model.world

@@ -24,7 +24,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from lqa.engines import make_engine
-from lqa.model import Model
+from lqa.lang.model import Model
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,7 @@ class Simulation:
         self.engine = engine if engine is not None else make_engine(model, seed=seed, dt=dt, **options)
         self._events = None
         if model.events:
-            from lqa.events import EventRunner  # perturbations: applied between steps, before that step's sample
+            from lqa.runtime.events import EventRunner  # perturbations: applied between steps, before that step's sample
 
             self._events = EventRunner(model, self.engine, horizon)
 

@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from lqa.engines import make_engine
-from lqa.model import Model
-from lqa.record import RunRecorder
-from lqa.simulation import Operation, Periodic, Simulation
+from lqa.lang.model import Model
+from lqa.runtime.record import RunRecorder
+from lqa.runtime.simulation import Operation, Periodic, Simulation
 
 
 @dataclass
@@ -42,7 +42,7 @@ class RunOptions:
     iterations: int | None = None
     threads: int = 1
     strict: bool = True  # an invariant that fails ends the run
-    trajectory: str | None = None  # a GSD file: one frame per sample (lqa.trajectory)
+    trajectory: str | None = None  # a GSD file: one frame per sample (lqa.runtime.trajectory)
     overrides: dict | None = None  # NAME -> value already applied to the model: recorded in run.json
 
 
@@ -56,7 +56,7 @@ def run_key(model: Model, opts: RunOptions) -> str:
     import hashlib
     import json
 
-    from lqa.overrides import model_hash
+    from lqa.lang.overrides import model_hash
 
     seed = model.world.seed if opts.seed is None else int(opts.seed)
     what = {"model": model_hash(model), "seed": seed, "time": float(opts.time), "every": float(opts.every),
@@ -172,7 +172,7 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
     painter = movie = None
     frame_steps = max(1, int(round(opts.frame_every / sim.dt)))
     if opts.snapshot or opts.movie:
-        from lqa.draw import MovieWriter, make_painter  # drawing costs nothing unless asked for
+        from lqa.drawing.draw import MovieWriter, make_painter  # drawing costs nothing unless asked for
 
         painter = make_painter(model, pixels=opts.pixels)
         if opts.movie:
@@ -181,7 +181,7 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
             movie = MovieWriter(opts.movie, make_painter(model, pixels=opts.pixels, resample="none"))
     trajectory = None
     if opts.trajectory:
-        from lqa.trajectory import TrajectoryWriter  # gsd is loaded only when a trajectory is asked for
+        from lqa.runtime.trajectory import TrajectoryWriter  # gsd is loaded only when a trajectory is asked for
 
         trajectory = TrajectoryWriter(opts.trajectory, model)
     loop = Simulation(model, sim, horizon=opts.time)  # the one run loop, with the model's events
@@ -224,7 +224,7 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
         if trajectory is not None:
             trajectory.close()
     if painter is not None and opts.snapshot:
-        from lqa.draw import save_snapshot
+        from lqa.drawing.draw import save_snapshot
 
         try:
             save_snapshot(painter, sim.frame(), opts.snapshot)
@@ -234,7 +234,7 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
     sim.invariants.check_mass(sim.invariants.mass_end, sim.t)
     extra: dict = {}
     if model.events:
-        from lqa.events import recovery, write_events_csv
+        from lqa.runtime.events import recovery, write_events_csv
 
         rows = loop.event_rows
         write_events_csv(Path(opts.out), rows)
@@ -278,7 +278,7 @@ def _open_summary(model: Model, sim) -> dict:
 
 
 def _closure(ts: list[float], enclosed: list[float]) -> dict:
-    from lqa.observe import closure_summary
+    from lqa.chem.observe import closure_summary
 
     t = np.array(ts, dtype=float)
     start = 100.0 if t.size and t[-1] > 100.0 else 0.0
@@ -291,7 +291,7 @@ def explain_unstable(model: Model, frame, invariant: str, t: float | None, detai
     """The unstable message: which invariant, which bodies, what to try.
 
     >>> from lqa import load_text
-    >>> from lqa.frame import Frame
+    >>> from lqa.runtime.frame import Frame
     >>> m = load_text("world { size 10 x 10 }\\ntype A\\n")
     >>> f = Frame(1.0, np.array([[0.0, 0.0], [40.0, 0.0]]), np.zeros(2), np.zeros(2, dtype=np.int64),
     ...           np.zeros((0, 2), dtype=np.int64))

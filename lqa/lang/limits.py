@@ -36,7 +36,7 @@ MAX_LATTICE_CELLS = 20_000_000  # cells placement may lay over a region (160 MiB
 MAX_STEPS = 10**9  # steps of one run: --time / dt
 MAX_TIME = 1e9  # simulated seconds of one run (--time, an experiment's time): 30 years of simulated time
 
-# Paths (lqa/paths.py): what the operating system allows, so a longer name is refused with a message
+# Paths (lqa/lang/paths.py): what the operating system allows, so a longer name is refused with a message
 # before pathlib raises on it.
 NAME_MAX = _pathconf("PC_NAME_MAX", 255)  # bytes of one file or folder name (255 on Linux)
 PATH_MAX = _pathconf("PC_PATH_MAX", 4096)  # bytes of a whole path (4096 on Linux)

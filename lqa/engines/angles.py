@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from lqa.model import AngleSpec
+from lqa.lang.model import AngleSpec
 
 DAMPING_RATIO = 0.5  # of each angular spring, as the default bond spring's
 

@@ -2,7 +2,7 @@
 
 What is engine-neutral lives here, once for every engine: when each event
 fires, what a name such as ``decay`` or ``place.S`` means (the vocabulary of
-:mod:`lqa.overrides`), the checks a changed model must pass, the mass books
+:mod:`lqa.lang.overrides`), the checks a changed model must pass, the mass books
 (``mass_added``, ``mass_removed``), events.csv, and the recovery time after a
 damage event. An engine only implements ``add_bodies``, ``remove_bodies`` and
 ``set_value`` (see :class:`lqa.engines.base.Engine`).
@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from lqa.model import Event, Model
-from lqa.source import LqaError
-from lqa.suggest import unknown_type
+from lqa.lang.model import Event, Model
+from lqa.lang.source import LqaError
+from lqa.lang.suggest import unknown_type
 
 EVENTS_CSV = "events.csv"
 EVENT_COLUMNS = ("t", "event", "added", "removed", "refused", "mass_added", "mass_removed", "mass")
@@ -47,7 +47,7 @@ class EventError(Exception):
 
 def fixed_during_run(model: Model, name: str) -> str | None:
     """Why ``name`` cannot be an event's target, or None if it can."""
-    from lqa.overrides import resolve
+    from lqa.lang.overrides import resolve
 
     t = resolve(model, name)
     if name in FIXED_DURING_RUN or (t.kind == "type" and t.key in FIXED_TYPE_KEYS):
@@ -55,13 +55,13 @@ def fixed_during_run(model: Model, name: str) -> str | None:
     return None
 
 
-# ---- lqa check of the events: called by the loader after lqa.check.check -------------------
+# ---- lqa check of the events: called by the loader after lqa.lang.check.check -------------------
 def _event_value_problems(model: Model, ev) -> list[LqaError]:
     """``NAME = V`` must leave a valid model (mass conserved, damping in range, ...), checked like --set."""
     from dataclasses import replace as _replace
 
-    from lqa.overrides import OverrideError, apply_overrides
-    from lqa.source import ModelErrors
+    from lqa.lang.overrides import OverrideError, apply_overrides
+    from lqa.lang.source import ModelErrors
 
     try:
         apply_overrides(_replace(model, events=()), {ev.name: ev.value})
@@ -76,7 +76,7 @@ def _event_value_problems(model: Model, ev) -> list[LqaError]:
 
 def check_events(model: Model) -> list[LqaError]:
     """``at T: ...`` statements: times, known types and names, amounts that make sense."""
-    from lqa.overrides import OverrideError, resolve
+    from lqa.lang.overrides import OverrideError, resolve
 
     errs: list[LqaError] = []
     names = {t.name for t in model.types}
@@ -131,7 +131,7 @@ class Occurrence:
 def occurrences(events: tuple[Event, ...], dt: float, time: float) -> list[Occurrence]:
     """Every firing of the events up to ``time``, on the step grid, in order (ties: file order).
 
-    >>> from lqa.model import Event
+    >>> from lqa.lang.model import Event
     >>> [o.t for o in occurrences((Event(1.0, "set", every=0.5),), 0.25, 2.0)]
     [1.0, 1.5, 2.0]
     """
@@ -224,8 +224,8 @@ class EventRunner:
 
     def _set(self, ev: Event) -> tuple[float, float]:
         """``NAME = V`` / ``NAME += V``: resolve the name, check the changed model, tell the engine."""
-        from lqa.overrides import OverrideError, apply_overrides, get_value, resolve
-        from lqa.source import ModelErrors
+        from lqa.lang.overrides import OverrideError, apply_overrides, get_value, resolve
+        from lqa.lang.source import ModelErrors
 
         try:
             target = resolve(self.model, ev.name)
@@ -276,7 +276,7 @@ class EventRunner:
 
 def _changed_values(old: Model, new: Model) -> list[tuple[str, float]]:
     """The names (other than parameters) whose values differ between two models."""
-    from lqa.overrides import get_value, valid_names
+    from lqa.lang.overrides import get_value, valid_names
 
     params = {p.name for p in old.params}
     out = []

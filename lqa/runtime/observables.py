@@ -5,7 +5,7 @@ what it is, and ``needed(model)``: whether a model can make it other than
 zero. A run's columns are the observables its model needs and its engine
 offers (``Engine.observables``), in registry order (:func:`run_columns`);
 run.json lists them under ``columns``, and every reader (stats, plot, the
-sweep summary, the API) reads them through :func:`lqa.counts.read_counts`.
+sweep summary, the API) reads them through :func:`lqa.runtime.counts.read_counts`.
 
 >>> from lqa import load_text
 >>> from lqa.engines import ENGINES
@@ -21,7 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from lqa.model import Model
+from lqa.lang.model import Model
 
 
 def forms_bonds(model: Model) -> bool:

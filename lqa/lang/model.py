@@ -1,7 +1,7 @@
 """The model: plain immutable data mirroring the paper's L = (W, P, B, J, R).
 
 A :class:`Model` is what the parser yields and the engine runs; it knows
-nothing of lark or pymunk. Each object keeps the :class:`~lqa.source.Span` of
+nothing of lark or pymunk. Each object keeps the :class:`~lqa.lang.source.Span` of
 the text it came from, so later checks can point at it.
 
 >>> from lqa import load_text
@@ -15,8 +15,8 @@ import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
-from lqa.geometry import Obstacle
-from lqa.source import Span
+from lqa.lang.geometry import Obstacle
+from lqa.lang.source import Span
 
 NO_SPAN = Span(0, 0)
 
@@ -520,7 +520,7 @@ class Model:
     placements: tuple[Placement, ...]
     rules: tuple[Rule, ...]
     path: str = "<model>"
-    obstacles: tuple[Obstacle, ...] = ()  # static walls and obstacles inside the arena (lqa.geometry)
+    obstacles: tuple[Obstacle, ...] = ()  # static walls and obstacles inside the arena (lqa.lang.geometry)
     params: tuple[Param, ...] = ()
     events: tuple[Event, ...] = ()
     # Where each parameter was used, (name, span): lets errors point at the 'param' line too.

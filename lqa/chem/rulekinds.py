@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from lqa.model import Model, Rule
+from lqa.lang.model import Model, Rule
 
 
 def _exponent_vars(rule: Rule) -> set[str]:

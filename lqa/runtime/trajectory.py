@@ -1,7 +1,7 @@
 """Trajectories in GSD, the HOOMD-blue file format that OVITO, freud and MDAnalysis read.
 
 :class:`TrajectoryWriter` appends one GSD frame per sample from an engine's
-:class:`~lqa.frame.Frame` (the engine interface only, so every engine gets it),
+:class:`~lqa.runtime.frame.Frame` (the engine interface only, so every engine gets it),
 with as many particles as are alive at that sample:
 
 - ``particles/position`` (N, 3) float32, z = 0 for a frame in the plane; ``particles/orientation``
@@ -22,7 +22,7 @@ never load it.
 
 >>> import numpy as np, tempfile, os
 >>> from lqa import load_text
->>> from lqa.frame import Frame
+>>> from lqa.runtime.frame import Frame
 >>> m = load_text("type A\\ntype B\\n")
 >>> f = Frame(0.5, np.array([[1.0, 2.0]]), np.array([np.pi]), np.array([1]), np.zeros((0, 2), dtype=np.int64))
 >>> path = os.path.join(tempfile.mkdtemp(), "t.gsd")
@@ -41,8 +41,8 @@ from types import TracebackType
 
 import numpy as np
 
-from lqa.frame import Frame
-from lqa.model import Model
+from lqa.runtime.frame import Frame
+from lqa.lang.model import Model
 
 __all__ = ["TrajectoryWriter", "bond_types", "quaternions"]
 

@@ -1,10 +1,10 @@
-"""Watch a simulation live in a window (tkinter, fed with :class:`~lqa.draw.Painter` images).
+"""Watch a simulation live in a window (tkinter, fed with :class:`~lqa.drawing.draw.Painter` images).
 
 Keys: space pause/resume, ``s`` or Right single step (pauses), ``+``/``-``
 doubles/halves the steps per frame, ``q``/Escape quits. Without a display
 :func:`view` raises :class:`NoDisplay`, whose message the CLI can print.
 
->>> # from lqa.draw import Painter
+>>> # from lqa.drawing.draw import Painter
 >>> # view(sim, Painter(sim.model), fps=30)
 """
 from __future__ import annotations
@@ -15,8 +15,8 @@ import time
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from lqa.draw import Painter
-from lqa.frame import Frame
+from lqa.drawing.draw import Painter
+from lqa.runtime.frame import Frame
 
 __all__ = ["view", "Viewer", "Controls", "NoDisplay", "Sim"]
 

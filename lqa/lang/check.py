@@ -3,8 +3,8 @@
 ``check`` returns every problem it finds, each located in the source, so a
 user fixes a file in one go.
 
->>> from lqa.parser import parse
->>> from lqa.source import Source
+>>> from lqa.lang.parser import parse
+>>> from lqa.lang.source import Source
 >>> m = parse(Source("m.lqa", "type A { mass 2 }\\ntype B { mass 3 }\\nA -> B @ 1\\n"))
 >>> [e.message for e in check(m)]
 ["the rule 'A -> B @ 1' does not conserve mass: the reactants weigh 2 but the products weigh 3"]
@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import re
 
-from lqa.keys import KEYS, RULE_OPTION_WORDS
-from lqa.limits import LIMITS, MAX_BODIES, MAX_RULE_COUNT
-from lqa.mass import format_mass, mass_of, same_mass
-from lqa.model import Model, Rule, complexes
-from lqa.source import LqaError, Span
-from lqa.suggest import did_you_mean as _did_you_mean
-from lqa.suggest import unknown_type as _unknown_type
+from lqa.lang.keys import KEYS, RULE_OPTION_WORDS
+from lqa.lang.limits import LIMITS, MAX_BODIES, MAX_RULE_COUNT
+from lqa.chem.mass import format_mass, mass_of, same_mass
+from lqa.lang.model import Model, Rule, complexes
+from lqa.lang.source import LqaError, Span
+from lqa.lang.suggest import did_you_mean as _did_you_mean
+from lqa.lang.suggest import unknown_type as _unknown_type
 
 KNOWN_GUARDS = {"ring": "no bond that would close a ring of fewer bodies",
                 "angle": "no bond at an angle (degrees) below this to a bond either body already has",
@@ -37,7 +37,7 @@ def check(model: Model) -> list[LqaError]:
     rule options) and the engine's own checks (:meth:`lqa.engines.base.Engine.check_model`).
     """
     from lqa.engines import ENGINES
-    from lqa.open import check_open
+    from lqa.lang.open import check_open
 
     kind = model.world.kind
     if kind not in ENGINES:
@@ -83,7 +83,7 @@ def _not_here(what: str, kind: str, takers: list[str], span: Span | None) -> Lqa
 
 def _check_engine_takes(model: Model, engine) -> list[LqaError]:
     """World and type keys, rule kinds and rule options that the model's engine does not declare."""
-    from lqa.rulekinds import kind_of
+    from lqa.chem.rulekinds import kind_of
 
     errs: list[LqaError] = []
     kind = engine.kind
@@ -113,7 +113,7 @@ def _check_engine_takes(model: Model, engine) -> list[LqaError]:
 
 
 def _check_limits(model: Model) -> list[LqaError]:
-    """Every number against its range in :data:`lqa.limits.LIMITS`, located at its item."""
+    """Every number against its range in :data:`lqa.lang.limits.LIMITS`, located at its item."""
     errs: list[LqaError] = []
 
     def need(key: str, value: float, span, what: str) -> None:
@@ -186,7 +186,7 @@ def blame_parameters(model: Model, errors: list[LqaError]) -> list[LqaError]:
     """
     if not model.param_uses:
         return errors
-    from lqa.parser import param_hint
+    from lqa.lang.parser import param_hint
 
     params = {p.name: p for p in model.params}
     rules = {r.span: r for r in model.rules}
@@ -307,10 +307,10 @@ def _check_rules(model: Model) -> list[LqaError]:
                                  r.span, f"add '@ RATE' in events per second, e.g. '{r.text()} @ 0.1'"))
         errs += _check_chains(r, types)
         errs += _check_bond_notation(r, types)
-        if not unknown and not r.is_open:  # open rules (lqa.open) may create or destroy mass
+        if not unknown and not r.is_open:  # open rules (lqa.lang.open) may create or destroy mass
             left, right = mass_of(r.reactants, masses), mass_of(r.products, masses)
             if not same_mass(left, right):
-                from lqa.open import mass_hint
+                from lqa.lang.open import mass_hint
 
                 sym = " for every n" if left[1] or right[1] else ""
                 errs.append(LqaError(f"{r.label} does not conserve mass{sym}: the reactants weigh "

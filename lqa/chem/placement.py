@@ -19,10 +19,10 @@ import math
 
 import numpy as np
 
-from lqa.geometry import Obstacle, clearance, inner_area
-from lqa.limits import MAX_LATTICE_CELLS
-from lqa.model import Model, Placement, Region, Shape
-from lqa.source import LqaError
+from lqa.lang.geometry import Obstacle, clearance, inner_area
+from lqa.lang.limits import MAX_LATTICE_CELLS
+from lqa.lang.model import Model, Placement, Region, Shape
+from lqa.lang.source import LqaError
 
 # Above this covered fraction of the free area, random addition is slow to find room: use the lattice.
 RANDOM_FILL_LIMIT = 0.25

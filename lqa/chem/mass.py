@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import math
 
-from lqa.model import Term
+from lqa.lang.model import Term
 
 
 def mass_of(terms: tuple[Term, ...], masses: dict[str, float]) -> tuple[float, dict[str, float]]:
     """Total mass of one side of a rule as ``const + sum(coef * var)``.
 
-    >>> from lqa.model import Linear
+    >>> from lqa.lang.model import Linear
     >>> mass_of((Term(1, "L", Linear(0, (("n", 1),))), Term(1, "L")), {"L": 10})
     (10.0, {'n': 10.0})
     """

@@ -25,7 +25,7 @@ the override.
 >>> apply_overrides(m, {"decya.rate": 1})
 Traceback (most recent call last):
 ...
-lqa.overrides.OverrideError: unknown name 'decya.rate'; did you mean 'decay.rate'?
+lqa.lang.overrides.OverrideError: unknown name 'decya.rate'; did you mean 'decay.rate'?
 """
 from __future__ import annotations
 
@@ -37,12 +37,12 @@ import math
 from dataclasses import dataclass, replace
 from fractions import Fraction
 
-from lqa.keys import settable
-from lqa.model import Model, Shape
-from lqa.source import LqaError, ModelErrors, Source
+from lqa.lang.keys import settable
+from lqa.lang.model import Model, Shape
+from lqa.lang.source import LqaError, ModelErrors, Source
 
 # Numeric keys that an override may set, and whether they take whole numbers.
-# The names --set and events may set: the settable keys of the one key table (lqa.keys).
+# The names --set and events may set: the settable keys of the one key table (lqa.lang.keys).
 WORLD_KEYS: dict[str, type] = settable("world")
 TYPE_KEYS: dict[str, type] = settable("type")
 
@@ -234,7 +234,7 @@ def apply_overrides(model: Model, overrides: dict, check_result: bool = True) ->
     """A new Model with ``overrides`` (name -> value) applied, and checked.
 
     Raises :class:`OverrideError` for an unknown name or a bad value, and
-    :class:`~lqa.source.ModelErrors` (located in the model file, with a hint
+    :class:`~lqa.lang.source.ModelErrors` (located in the model file, with a hint
     naming the override) when the result is not a valid model.
     """
     if not overrides:
@@ -244,7 +244,7 @@ def apply_overrides(model: Model, overrides: dict, check_result: bool = True) ->
     params = {n: v for n, v in values.items() if targets[n].kind == "param"}
     out = model
     if params:
-        from lqa.parser import parse_partial
+        from lqa.lang.parser import parse_partial
 
         # Parameters are re-parsed, so the new value lands everywhere the file uses the name.
         merged = {p.name: p.value for p in model.params if p.value != p.default}
@@ -258,7 +258,7 @@ def apply_overrides(model: Model, overrides: dict, check_result: bool = True) ->
         if targets[name].kind != "param":
             out = _set_one(out, targets[name], v)
     if check_result:
-        from lqa.check import blame_parameters, check
+        from lqa.lang.check import blame_parameters, check
 
         errors = check(out)
         if errors:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import os
 
-from lqa.limits import NAME_MAX, PATH_MAX
+from lqa.lang.limits import NAME_MAX, PATH_MAX
 
 
 def path_problem(path: str) -> str | None:

@@ -1,7 +1,7 @@
 """Text to model objects: the lark grammar in ``grammars/lqa.lark`` and a Transformer.
 
 The Transformer has one method per alias of the grammar, so the two read side
-by side. It builds :mod:`lqa.model` objects with their source spans and
+by side. It builds :mod:`lqa.lang.model` objects with their source spans and
 collects problems it can see locally (unknown world keys, repeated items)
 instead of stopping at the first.
 
@@ -24,12 +24,12 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput
 
 from lark import Tree
 
-from lqa.geometry import Obstacle
-from lqa.limits import INT_MAX, NUMBER_MAX
-from lqa.model import (AngleSpec, BondSpec, Event, Guard, Linear, Model, Neighbourhood, Param, ParticleType, Placement,
+from lqa.lang.geometry import Obstacle
+from lqa.lang.limits import INT_MAX, NUMBER_MAX
+from lqa.lang.model import (AngleSpec, BondSpec, Event, Guard, Linear, Model, Neighbourhood, Param, ParticleType, Placement,
                        Region, Rule,
                        Shape, Term, World)
-from lqa.source import LqaError, ModelErrors, Source, Span
+from lqa.lang.source import LqaError, ModelErrors, Source, Span
 
 DEFAULT_WALL_THICKNESS = 0.2  # a wall without 'thickness'
 
@@ -46,7 +46,7 @@ def grammar_text() -> str:
     try:
         return resources.files("lqa.grammars").joinpath("lqa.lark").read_text(encoding="utf-8")
     except (ModuleNotFoundError, FileNotFoundError, NotADirectoryError):
-        return (Path(__file__).resolve().parent.parent / "grammars" / "lqa.lark").read_text(encoding="utf-8")
+        return (Path(__file__).resolve().parents[2] / "grammars" / "lqa.lark").read_text(encoding="utf-8")
 
 
 @lru_cache(maxsize=1)

@@ -8,15 +8,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from lqa.check import blame_parameters, check
-from lqa.events import check_events
-from lqa.model import Model
-from lqa.parser import parse_partial
-from lqa.source import LqaError, ModelErrors, Source, Span
+from lqa.lang.check import blame_parameters, check
+from lqa.runtime.events import check_events
+from lqa.lang.model import Model
+from lqa.lang.parser import parse_partial
+from lqa.lang.source import LqaError, ModelErrors, Source, Span
 
 
 def load_text(text: str, path: str = "<model>") -> Model:
-    """Parse and check model text; raise :class:`~lqa.source.ModelErrors` if it is wrong."""
+    """Parse and check model text; raise :class:`~lqa.lang.source.ModelErrors` if it is wrong."""
     source = Source(path, text)
     # Check what parsed even after a syntax error, so one pass reports everything.
     model, errors = parse_partial(source)
