@@ -1,7 +1,8 @@
 """What kind of rule a rule is: the one place that says so; check, compile and every engine ask it.
 
 Each kind is a class with one interface: ``claims(rule)`` (is this rule mine?),
-``check(rule, model)`` (located errors of its own) and a ``name`` that engines
+``check(rule, model)`` (located errors of its own), ``compile(rule, index,
+kinds, model)`` (its plan, :mod:`lqa.chem.plans`) and a ``name`` that engines
 list in their ``rule_kinds``. :func:`kind_of` tries the kinds in order; the first
 that claims a rule owns it, so the order goes from the most specific form to
 the most general.
@@ -16,7 +17,10 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from lqa.lang.model import Model, Rule
+from lqa.chem.plans import (BondPlan, ContactPlan, SourcePlan, SpontaneousPlan, bond_limits, graph_plan,
+                             transform_for)
+from lqa.lang.model import Model, Rule, arena_region
+from lqa.lang.source import LqaError
 
 
 def _exponent_vars(rule: Rule) -> set[str]:
@@ -38,6 +42,11 @@ class RuleKind:
         """Errors of this kind of rule beyond what every rule is checked for."""
         return []
 
+    @staticmethod
+    def compile(rule: Rule, index: int, kinds: dict[str, int], model: Model):
+        """The plan of a checked rule of this kind (``kinds``: type name -> index)."""
+        raise NotImplementedError
+
 
 class GraphRule(RuleKind):
     """Rules that need the bond graph beyond the classic bonding rule: '.', chain members, body guards."""
@@ -53,6 +62,10 @@ class GraphRule(RuleKind):
                 or any(g.name in ("bonds", "chain") or g.of is not None for g in rule.guards)
                 or any(g.name in _exponent_vars(rule) for g in rule.guards))
 
+    @staticmethod
+    def compile(rule: Rule, index: int, kinds: dict[str, int], model: Model):
+        return graph_plan(rule, index, kinds)
+
 
 class BondingRule(RuleKind):
     """``L^n + L -> L^(n+1)``: a chain grows by one bond when its end touches a free body."""
@@ -63,6 +76,11 @@ class BondingRule(RuleKind):
     @staticmethod
     def claims(rule: Rule) -> bool:
         return rule.is_bonding
+
+    @staticmethod
+    def compile(rule: Rule, index: int, kinds: dict[str, int], model: Model):
+        min_ring, min_angle = bond_limits(rule.guards)
+        return BondPlan(rule, index, kinds[rule.products[0].type], min_ring, rule.rate, min_angle)
 
 
 class SpontaneousRule(RuleKind):
@@ -75,6 +93,17 @@ class SpontaneousRule(RuleKind):
     def claims(rule: Rule) -> bool:
         return rule.is_spontaneous
 
+    @staticmethod
+    def check(rule: Rule, model: Model) -> list:
+        if rule.rate is None:
+            return [LqaError(f"{rule.label} is spontaneous (one reactant, no '+') and needs a rate", rule.span,
+                             f"add '@ RATE' in events per second, e.g. '{rule.text()} @ 0.1'")]
+        return []
+
+    @staticmethod
+    def compile(rule: Rule, index: int, kinds: dict[str, int], model: Model):
+        return SpontaneousPlan(rule, index, kinds[rule.reactants[0].type], float(rule.rate), transform_for(rule, kinds))
+
 
 class SourceRule(RuleKind):
     """``0 -> A @ k``: bodies made from nothing at a rate per time unit."""
@@ -86,6 +115,11 @@ class SourceRule(RuleKind):
     def claims(rule: Rule) -> bool:
         return rule.is_source
 
+    @staticmethod
+    def compile(rule: Rule, index: int, kinds: dict[str, int], model: Model):
+        create = tuple(kinds[t.type] for t in rule.products for _ in range(t.count))
+        return SourcePlan(rule, index, float(rule.rate), create, rule.region or arena_region(model.world))
+
 
 class ContactRule(RuleKind):
     """``K + 2S -> K + L``: bodies that touch react (at once, or at a rate while they touch)."""
@@ -96,6 +130,14 @@ class ContactRule(RuleKind):
     @staticmethod
     def claims(rule: Rule) -> bool:
         return bool(rule.reactants)
+
+    @staticmethod
+    def compile(rule: Rule, index: int, kinds: dict[str, int], model: Model):
+        tr = transform_for(rule, kinds)
+        need: dict[int, int] = {}
+        for k in tr.slots[1:]:
+            need[k] = need.get(k, 0) + 1
+        return ContactPlan(rule, index, tr.slots[0], tuple(need.items()), tr, rule.rate)
 
 
 RULE_KINDS: tuple[type[RuleKind], ...] = (GraphRule, BondingRule, SpontaneousRule, SourceRule, ContactRule)

@@ -206,7 +206,7 @@ class LatticeEngine(Engine):
         self._bond_plan: dict[int, BondPlan] = dict(self.plan.bond_rules)
         self._bonding = np.array([k in self._bond_plan for k in range(n)] + [False])
         self._bond_offsets = {k: (bp.rule.near or DEFAULT_NEAR).offsets() for k, bp in self._bond_plan.items()}
-        self._rates = {i: r.rate for i, r in enumerate(model.rules)}
+        self._rates = self.plan.rates()  # rule index -> rate per step
         self._tables: dict[tuple[int, int], np.ndarray] = {}
         self._touched: set[int] | None = None  # cells changed during a batched contact pass
         self._nodes: dict[int, _Node] = {}
@@ -932,7 +932,8 @@ class LatticeEngine(Engine):
                 if r.name == target or r.display_name == target:
                     if value <= 0:
                         raise ValueError(f"a rate must be positive, not {value:g}")
-                    self._rates[i] = float(value)
+                    self.plan = self.plan.with_rates({i: float(value)})  # the Program, as every engine
+                    self._rates = self.plan.rates()
                     return
             raise ValueError(f"no rule named '{target}'")
         if key == "mass":

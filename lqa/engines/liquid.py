@@ -1330,7 +1330,8 @@ class LiquidEngine(ContactChemistry, Engine):
             self.space.damping = w.damping
             self.gamma = w.gamma
         elif target.kind == "rule":
-            self._replan()
+            index = next(i for i, r in enumerate(self.model.rules) if r.name == target.owner)
+            self._replan({index: self.model.rules[index].rate})
             return
         else:
             kind = self.model.type_index(target.owner)
@@ -1354,9 +1355,9 @@ class LiquidEngine(ContactChemistry, Engine):
         self.brownian = bool(np.any(self._kind_force > 0))
         self._rows_dirty = True
 
-    def _replan(self) -> None:
-        """New rates: recompile the rules and redraw every pending waiting time."""
-        self.plan = compile_rules(self.model)
+    def _replan(self, rates: dict[int, float]) -> None:
+        """New rates (rule index -> rate): the Program with them, and every pending waiting time redrawn."""
+        self.plan = self.plan.with_rates(rates)
         self._index_plan()
         self._rate_armed.clear()
         self._armed_by_uid.clear()

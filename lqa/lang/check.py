@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import re
 
+from lqa.chem.rulekinds import kind_of
 from lqa.lang.keys import KEYS, RULE_OPTION_WORDS
 from lqa.lang.limits import LIMITS, MAX_BODIES, MAX_RULE_COUNT
-from lqa.chem.mass import format_mass, mass_of, same_mass
+from lqa.lang.mass import format_mass, mass_of, same_mass
 from lqa.lang.model import Model, Rule, complexes
 from lqa.lang.source import LqaError, Span
 from lqa.lang.suggest import did_you_mean as _did_you_mean
@@ -83,8 +84,6 @@ def _not_here(what: str, kind: str, takers: list[str], span: Span | None) -> Lqa
 
 def _check_engine_takes(model: Model, engine) -> list[LqaError]:
     """World and type keys, rule kinds and rule options that the model's engine does not declare."""
-    from lqa.chem.rulekinds import kind_of
-
     errs: list[LqaError] = []
     kind = engine.kind
     for key, span in model.world.spans.items():
@@ -302,9 +301,8 @@ def _check_rules(model: Model) -> list[LqaError]:
                 errs.append(LqaError("a count in a rule must be at least 1", t.span))
         if r.rate is not None and not r.rate > 0:
             errs.append(LqaError(f"a rate is in events per second and must be positive, not {r.rate:g}", r.rate_span))
-        if r.is_spontaneous and r.rate is None:
-            errs.append(LqaError(f"{r.label} is spontaneous (one reactant, no '+') and needs a rate",
-                                 r.span, f"add '@ RATE' in events per second, e.g. '{r.text()} @ 0.1'"))
+        if r.reactants or r.products:  # the checks of its own kind (lqa.chem.rulekinds)
+            errs += kind_of(r).check(r, model)
         errs += _check_chains(r, types)
         errs += _check_bond_notation(r, types)
         if not unknown and not r.is_open:  # open rules (lqa.lang.open) may create or destroy mass

@@ -192,7 +192,7 @@ def _coefficients(rule: Rule, type_name: str) -> dict[str, float]:
 
 
 def _imbalance(rule: Rule, masses: dict[str, float]) -> dict[str, float]:
-    from lqa.chem.mass import mass_of
+    from lqa.lang.mass import mass_of
 
     (lc, lv), (rc, rv) = mass_of(rule.reactants, masses), mass_of(rule.products, masses)
     out = {"": lc - rc}
