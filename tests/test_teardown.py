@@ -31,9 +31,9 @@ def discs(n: int) -> str:
 
 
 def test_ending_a_20000_body_engine_costs_less_than_making_it():
-    # A ratio of two cpu times in this process, not a time. Measured: set-up 0.65 s; the end
-    # (close, then CPython frees the rest) 0.21 to 0.23 s, a ratio of 0.3; without close, as before
-    # issue 19, 1.3 s after 20 steps and 1.9 s after 30, a ratio of 2 to 3 that grows with N.
+    # A ratio of two cpu times in this process, not a time. Measured: set-up 0.65 to 0.85 s; the end
+    # (close, then CPython frees the rest) 0.21 to 0.23 s, a ratio of 0.3; on the engine before
+    # issue 19 (no close) 1.8 and 2.35 s after these 20 steps, a ratio of 2.1 to 3.1 that grows with N.
     model = load_text(discs(20000))
     gc.collect()
     t0 = time.process_time()
