@@ -49,16 +49,7 @@ PACKAGE = Path(lqa.__file__).resolve().parent  # lqa/ as installed or checked ou
 ROOT = PACKAGE.parent  # the checkout, or the site-packages folder, that holds it
 
 
-def shipped(folder: str, name: str) -> Path:
-    """A file of the repository's models/ or benchmarks/, which 'pip install .' installs as lqa.models and
-    lqa.benchmarks: found there, or in the checkout beside lqa/ (an install made before they shipped)."""
-    from importlib.resources import files
-
-    try:
-        return Path(str(files(f"lqa.{folder}") / name))
-    except ModuleNotFoundError:
-        return ROOT / folder / name
-
+from lqa.shipped import shipped  # noqa: E402  (models/ and benchmarks/, installed or in a checkout)
 
 VARELA = shipped("models", "varela.lqa")
 BARE = shipped("benchmarks", "bare_pymunk.py")

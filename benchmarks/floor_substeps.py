@@ -23,7 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.environ.get("LQA_CODE", str(Path(__file__).resolve().parent.parent)))
 
-from lqa.benchmarks.bench import temperature_model  # noqa: E402
+from bench import temperature_model  # noqa: E402  (benchmarks/bench.py, beside this script)
 from lqa.engines.liquid import LiquidEngine  # noqa: E402
 
 

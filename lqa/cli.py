@@ -630,7 +630,9 @@ def cmd_bench(args) -> int:
     if problem:
         print(f"lqa bench: --out {args.out}: {problem}", file=sys.stderr)
         return 2
-    from lqa.benchmarks.bench import main as bench_main  # benchmarks/bench.py, installed as lqa.benchmarks
+    from lqa.shipped import bench_module  # benchmarks/bench.py, installed as lqa.benchmarks.bench
+
+    bench_main = bench_module().main
 
     return bench_main(quick=args.quick, out=Path(args.out), only=only)
 

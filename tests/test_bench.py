@@ -6,8 +6,10 @@ import time
 
 import pytest
 
-from lqa.benchmarks import bench
-from lqa.benchmarks.bench import Config, Result, Setting
+from lqa.shipped import bench_module
+
+bench = bench_module()  # benchmarks/bench.py, as lqa bench loads it
+Config, Result, Setting = bench.Config, bench.Result, bench.Setting
 
 
 def _result(benchmark="b", metric="m", dt=1 / 60, iterations=10, max_move=None, wall=0.01, error=0.1, noise=math.nan):

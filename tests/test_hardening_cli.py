@@ -92,12 +92,12 @@ def test_sweep_and_bench_out_that_cannot_be_a_folder(model, capsys, where):
 
 @pytest.mark.parametrize("only", [",", "", " , "])
 def test_bench_only_naming_nothing_is_refused(monkeypatch, capsys, tmp_path, only):
-    import lqa.benchmarks.bench
+    from lqa.shipped import bench_module
 
     def ran(**kwargs):
         raise AssertionError(f"the benchmarks ran with {kwargs}")
 
-    monkeypatch.setattr(lqa.benchmarks.bench, "main", ran)
+    monkeypatch.setattr(bench_module(), "main", ran)
     err = _one_line_error(capsys, main(["bench", "--only", only, "--out", str(tmp_path / "b")]), 2)
     assert "names no benchmark" in err
 
