@@ -37,7 +37,6 @@ import json  # noqa: E402
 import math  # noqa: E402
 import os  # noqa: E402
 import shutil  # noqa: E402
-import tempfile  # noqa: E402
 from fractions import Fraction  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -369,16 +368,6 @@ def _engine(model):
     return ENGINES[model.world.kind]
 
 
-def _probe_folder(folder: Path) -> str | None:
-    """Can a file be written in this existing folder? Tried for real: permissions alone can mislead."""
-    try:
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".lqa-probe-"):
-            pass
-    except OSError as err:
-        return f"cannot write in {folder}: {err.strerror}"
-    return None
-
-
 def _check_output_file(target: str | None, flag: str) -> str | None:
     """--snapshot and --movie: checked before the run, so a long run is not lost at the end."""
     if not target:
@@ -391,20 +380,20 @@ def _check_output_file(target: str | None, flag: str) -> str | None:
         return f"{flag} {target}: the folder {folder} does not exist"
     if not folder.is_dir():
         return f"{flag} {target}: {folder} is a file, not a folder"
-    problem = _probe_folder(folder)
+    from lqa.lang.paths import probe_folder
+
+    problem = probe_folder(folder)
     return f"{flag} {target}: {problem}" if problem else None
 
 
 def _prepare_out(out: str, force: bool) -> str | None:
     """Make the --out folder, or say why not. An earlier run there is replaced only with --force."""
+    from lqa.lang.paths import in_the_way, make_folder
+
     d = Path(out)
-    if d.exists() and not d.is_dir():
-        return f"--out {out}: is a file, not a folder"
-    for parent in d.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                return f"--out {out}: {parent} is a file, not a folder"
-            break
+    problem = in_the_way(d)
+    if problem:
+        return f"--out {out}: {problem}"
     if d.is_dir() and any(d.iterdir()):
         is_run = (d / "run.json").exists() or (d / "counts.csv").exists()
         if not is_run:
@@ -416,11 +405,7 @@ def _prepare_out(out: str, force: bool) -> str | None:
         except OSError as err:
             return f"--out {out}: cannot remove the earlier run: {err.strerror}"
         print(f"lqa run: replacing the earlier run in {out}", file=sys.stderr)
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        return f"--out {out}: cannot make the folder: {err.strerror}"
-    problem = _probe_folder(d)
+    problem = make_folder(d)
     return f"--out {out}: {problem}" if problem else None
 
 
@@ -626,7 +611,9 @@ def cmd_bench(args) -> int:
             print(f"lqa bench: --only {args.only!r} names no benchmark; give names separated by commas, "
                   f"or leave --only out to run them all", file=sys.stderr)
             return 2
-    problem = _bench_out_problem(Path(args.out))
+    from lqa.lang.paths import make_folder  # made here: a file in the way is said in a line
+
+    problem = make_folder(Path(args.out))
     if problem:
         print(f"lqa bench: --out {args.out}: {problem}", file=sys.stderr)
         return 2
@@ -635,22 +622,6 @@ def cmd_bench(args) -> int:
     bench_main = bench_module().main
 
     return bench_main(quick=args.quick, out=Path(args.out), only=only)
-
-
-def _bench_out_problem(d: Path) -> str | None:
-    """The bench folder: made here, so a file in the way or a place that cannot be written is said in a line."""
-    if d.exists() and not d.is_dir():
-        return "is a file, not a folder"
-    for parent in d.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                return f"{parent} is a file, not a folder"
-            break
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        return f"cannot make the folder: {err.strerror}"
-    return _probe_folder(d)
 
 
 def main(argv: list[str] | None = None) -> int:

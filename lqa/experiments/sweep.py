@@ -492,26 +492,10 @@ def scheduler_problem(address: str) -> str | None:
 
 
 def _make_out(d: Path) -> str | None:
-    """Make the sweep's folder, or say why not (a file in the way, a place where nothing can be written)."""
-    from lqa.lang.paths import path_problem
+    """Make the sweep's folder, or say why not (a bad name, a file in the way, a place where nothing can be written)."""
+    from lqa.lang.paths import make_folder, path_problem
 
-    problem = path_problem(str(d))
-    if problem:
-        return problem
-    if d.exists() and not d.is_dir():
-        return "is a file, not a folder"
-    for parent in d.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                return f"{parent} is a file, not a folder"
-            break
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=d, prefix=".lqa-probe-"):
-            pass
-    except OSError as err:
-        return f"cannot write the folder: {err.strerror}"
-    return None
+    return path_problem(str(d)) or make_folder(d)
 
 
 def load_experiment(source: str | Path | dict) -> Experiment:

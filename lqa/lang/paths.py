@@ -15,6 +15,8 @@ True
 from __future__ import annotations
 
 import os
+import tempfile
+from pathlib import Path
 
 from lqa.lang.limits import NAME_MAX, PATH_MAX
 
@@ -33,3 +35,40 @@ def path_problem(path: str) -> str | None:
         if len(part) > NAME_MAX:
             return f"a name in the path is {len(part)} bytes long; names on this system are at most {NAME_MAX} bytes"
     return None
+
+
+def in_the_way(folder: Path) -> str | None:
+    """A file where ``folder`` or one of its parents should be, said in one line; or None."""
+    if folder.exists() and not folder.is_dir():
+        return "is a file, not a folder"
+    for parent in folder.parents:
+        if parent.exists():
+            return f"{parent} is a file, not a folder" if not parent.is_dir() else None
+    return None
+
+
+def probe_folder(folder: Path) -> str | None:
+    """Can a file be written in this existing folder? Tried for real: permissions alone can mislead."""
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".lqa-probe-"):
+            pass
+    except OSError as err:
+        return f"cannot write in {folder}: {err.strerror}"
+    return None
+
+
+def make_folder(folder: Path) -> str | None:
+    """Make ``folder`` (and its parents) and try writing in it; why that cannot be done, or None.
+
+    >>> import tempfile, pathlib
+    >>> make_folder(pathlib.Path(tempfile.mkdtemp()) / "a" / "b") is None
+    True
+    """
+    problem = in_the_way(folder)
+    if problem:
+        return problem
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        return f"cannot make the folder: {err.strerror}"
+    return probe_folder(folder)
