@@ -14,7 +14,7 @@ change during a run is ``plan.with_rates({index: rate})``, not a new compile.
 """
 from __future__ import annotations
 
-from lqa.chem.plans import (BodyGuard, BondPlan, ContactPlan, GraphPlan, Plan, SourcePlan,  # noqa: F401
+from lqa.chem.plans import (BodyGuard, BondPlan, ContactPlan, GraphPlan, Program, SourcePlan,  # noqa: F401
                             SpontaneousPlan, Transform, bond_limits, graph_plan, positional_transform, program,
                             transform_for)
 from lqa.chem.rulekinds import GraphRule, kind_of
@@ -27,7 +27,7 @@ def is_graph_rule(rule: Rule) -> bool:
     return GraphRule.claims(rule)
 
 
-def compile_rules(model: Model) -> Plan:
+def compile_rules(model: Model) -> Program:
     """The Program of a checked model: each rule's plan, made by the kind that claims the rule."""
     kinds = {t.name: i for i, t in enumerate(model.types)}
     return program([kind_of(r).compile(r, i, kinds, model) for i, r in enumerate(model.rules)])

@@ -149,7 +149,9 @@ class SourcePlan:
 
 
 @dataclass(frozen=True)
-class Plan:
+class Program:
+    """Every rule's plan, and the indexes the engines look rules up by (made by :func:`program`)."""
+
     contact: tuple[ContactPlan, ...] = ()
     bonds: tuple[BondPlan, ...] = ()
     spontaneous: tuple[SpontaneousPlan, ...] = ()
@@ -170,7 +172,7 @@ class Plan:
         """Rule index -> its rate now (None: a contact rule that fires at once)."""
         return {p.index: p.rate for p in self.plans()}
 
-    def with_rates(self, rates: dict[int, float]) -> "Plan":
+    def with_rates(self, rates: dict[int, float]) -> "Program":
         """The same Program with new rates for some rules (by rule index): for rate changes during a
         run, without compiling the model again.
 
@@ -293,7 +295,7 @@ def bond_limits(guards) -> tuple[int, float]:
     return min_ring, min_angle
 
 
-def program(plans) -> Plan:
+def program(plans) -> Program:
     """The Program: every rule's plan (in rule order), with the indexes the engines look rules up by."""
     contact = [p for p in plans if isinstance(p, ContactPlan)]
     bonds = [p for p in plans if isinstance(p, BondPlan)]
@@ -317,5 +319,5 @@ def program(plans) -> Plan:
             pairs[key] = pairs.get(key, ()) + (g,)
         else:
             graph_hubs[g.hub] = graph_hubs.get(g.hub, ()) + (g,)
-    return Plan(tuple(contact), tuple(bonds), tuple(spont), hub_rules, bond_rules, by_kind, tuple(sources),
+    return Program(tuple(contact), tuple(bonds), tuple(spont), hub_rules, bond_rules, by_kind, tuple(sources),
                 graph=tuple(graph), graph_hub_rules=graph_hubs, pair_rules=pairs)

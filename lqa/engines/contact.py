@@ -7,7 +7,7 @@ rated rules (memoryless: redrawn when contacts change), and fires what is due. I
 as particles with ``uid``, ``kind``, ``alive``, ``version``, ``touching`` (a set) and ``bonds`` (a
 dict: partner -> bond); it never touches a physics library.
 
-The host engine sets ``plan`` (lqa.chem.compile.Plan), ``model``, ``types``, ``rng``, ``t``, ``dt`` and
+The host engine sets ``plan`` (lqa.chem.compile.Program), ``model``, ``types``, ``rng``, ``t``, ``dt`` and
 ``events``, calls :meth:`_init_chemistry` once the plan is made, queues contacts that begin into
 ``_candidates`` and calls :meth:`_react_contacts` and :meth:`_fire_due` each step; and it provides
 the hooks that change bodies: ``_transform`` (destroy, convert, create), ``_try_bond``, ``_bond``,

@@ -26,7 +26,7 @@ import pymunk
 import pymunk.batch as batch
 
 from lqa.chem import bonds as bondgraph
-from lqa.chem.compile import BondPlan, Plan, Transform, compile_rules
+from lqa.chem.compile import BondPlan, Program, Transform, compile_rules
 from lqa.engines.base import Engine, Invariants
 from lqa.engines.contact import ContactChemistry
 from lqa.runtime.frame import Frame
@@ -287,7 +287,7 @@ class LiquidEngine(ContactChemistry, Engine):
         self.rng = np.random.default_rng(self.seed)
         self.t = 0.0
         self.steps = 0
-        self.plan: Plan = compile_rules(model)
+        self.plan: Program = compile_rules(model)
         self.types: tuple[ParticleType, ...] = model.types
         n_kinds = len(model.types)
         self.count_by_kind = np.zeros(n_kinds, dtype=np.int64)
