@@ -44,6 +44,11 @@ from lqa import __version__  # noqa: E402
 from lqa.lang.source import ModelErrors  # noqa: E402
 
 
+# lqa run's options whose default is not None: an option at its default was not given, so an engine
+# that does not take it has nothing to refuse.
+RUN_DEFAULTS = {"threads": 1, "max_move": "auto"}
+
+
 def _positive(kind, most: float = 1e9):
     def parse(text: str):
         try:
@@ -140,12 +145,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--frame-every", type=_positive(float), default=0.5, help="seconds between movie frames (default 0.5)")
     r.add_argument("--pixels", type=_pixels, default=600,
                    help="width of --snapshot and --movie pictures, 100 to 4000 (default 600)")
-    r.add_argument("--max-move", type=_max_move, default="auto", metavar="R",
+    r.add_argument("--max-move", type=_max_move, default=RUN_DEFAULTS["max_move"], metavar="R",
                    help="sub-step when a body would move more than R times the smallest radius in one step; "
                         "0 turns it off; default 'auto': at 1 radius, only for scenes hot or coarse enough to need it")
     r.add_argument("--iterations", type=_limited("iterations"), default=None,
                    help="pymunk solver iterations, 1 to 1000 (default: the model's)")
-    r.add_argument("--threads", type=_threads, default=1,
+    r.add_argument("--threads", type=_threads, default=RUN_DEFAULTS["threads"],
                    help="pymunk solver threads, 1 or 2 (default 1). With 2 threads a run is NOT reproducible: "
                         "the same seed can give different counts")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
@@ -344,10 +349,9 @@ def _check_run_values(args, model) -> str | None:
     from lqa.engines import ENGINES
 
     engine = _engine(model)
-    defaults = {"threads": 1, "max_move": "auto"}  # what argparse gives when the option is not written
     for option in ("dt", "iterations", "threads", "max_move"):
         given = getattr(args, option, None)
-        if given is not None and given != defaults.get(option) and option not in engine.run_options:
+        if given is not None and given != RUN_DEFAULTS.get(option) and option not in engine.run_options:
             flag = "--" + option.replace("_", "-")
             takers = [k for k in ENGINES if option in ENGINES[k].run_options]
             return f"{flag}: the {engine.kind} engine takes no {flag}; the engines that do: {', '.join(takers)}"

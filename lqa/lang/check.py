@@ -73,7 +73,7 @@ def _takers(attribute: str, item: str) -> list[str]:
     return engines_that(lambda e: item in getattr(e, attribute))
 
 
-def _not_here(what: str, kind: str, takers: list[str], span: Span | None) -> LqaError:
+def not_taken(what: str, kind: str, takers: list[str], span: Span | None) -> LqaError:
     """'X is taken by the ... engine(s), not by this one', with a hint naming where it runs."""
     if takers:
         names = " and ".join(f"the {k} engine" for k in takers)
@@ -88,14 +88,14 @@ def _check_engine_takes(model: Model, engine) -> list[LqaError]:
     kind = engine.kind
     for key, span in model.world.spans.items():
         if key != "kind" and key not in engine.world_keys:
-            errs.append(_not_here(f"the world key '{key}'", kind, _takers("world_keys", key), span))
+            errs.append(not_taken(f"the world key '{key}'", kind, _takers("world_keys", key), span))
     for t in model.types:
         for key, span in t.spans.items():
             if not key.endswith("_names") and key not in engine.type_keys:
-                errs.append(_not_here(f"the type key '{key}'", kind, _takers("type_keys", key), span))
+                errs.append(not_taken(f"the type key '{key}'", kind, _takers("type_keys", key), span))
     if model.obstacles and "obstacles" not in engine.features:
         takers = _takers("features", "obstacles")
-        errs += [_not_here("an obstacle", kind, takers, ob.span) for ob in model.obstacles]
+        errs += [not_taken("an obstacle", kind, takers, ob.span) for ob in model.obstacles]
     for r in model.rules:
         if not r.reactants and not r.products:  # '0 -> 0': an error of its own, and of no kind
             continue
@@ -107,7 +107,7 @@ def _check_engine_takes(model: Model, engine) -> list[LqaError]:
         for key, span in r.option_spans.items():
             if key not in engine.rule_options:
                 word = RULE_OPTION_WORDS.get(key, key)
-                errs.append(_not_here(f"the rule option '{word}'", kind, _takers("rule_options", key), span))
+                errs.append(not_taken(f"the rule option '{word}'", kind, _takers("rule_options", key), span))
     return errs
 
 

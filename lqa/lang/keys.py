@@ -68,16 +68,22 @@ KEY: dict[str, Key] = {k.qualified: k for k in KEYS}
 RULE_OPTION_WORDS = {"near": "in", "put": "put in", "rebond": "rebond"}
 
 
-def settable(owner: str) -> dict[str, type]:
-    """The keys of ``owner`` that ``--set`` and events may change, with the type of their value.
+# Keys that --set and events name otherwise: a type's shape is set by its size ('T.size').
+SET_AS = {"shape": "size"}
 
-    ``shape`` is set by its size: ``T.size``.
-    """
+
+def settable(owner: str) -> dict[str, type]:
+    """The names ``--set`` and events give the settable keys of ``owner``, with the type of their value."""
     out = {}
     for k in KEYS:
         if k.owner == owner and k.settable:
-            out["size" if k.name == "shape" else k.name] = int if k.whole else float
+            out[SET_AS.get(k.name, k.name)] = int if k.whole else float
     return out
+
+
+def key_set_as(setting: str) -> str:
+    """The key, as the model writes it, that a --set name sets: ``key_set_as("size") == "shape"``."""
+    return next((key for key, name in SET_AS.items() if name == setting), setting)
 
 
 def engines_taking(key: Key) -> list[str]:

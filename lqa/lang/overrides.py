@@ -37,7 +37,7 @@ import math
 from dataclasses import dataclass, replace
 from fractions import Fraction
 
-from lqa.lang.keys import settable
+from lqa.lang.keys import key_set_as, settable
 from lqa.lang.model import Model, Shape
 from lqa.lang.source import LqaError, ModelErrors, Source
 
@@ -80,7 +80,7 @@ def valid_names(model: Model) -> list[str]:
 
     engine = ENGINES.get(model.world.kind)  # only the keys its engine takes
     world_keys = [k for k in WORLD_KEYS if engine is None or k in engine.world_keys]
-    type_keys = [k for k in TYPE_KEYS if engine is None or ("shape" if k == "size" else k) in engine.type_keys]
+    type_keys = [k for k in TYPE_KEYS if engine is None or key_set_as(k) in engine.type_keys]
     names = [p.name for p in model.params]
     names += [f"world.{k}" for k in world_keys]
     names += [f"{r.name}.rate" for r in model.rules if not r.name.startswith("rule#")]
@@ -122,7 +122,7 @@ def resolve(model: Model, name: str) -> Target:
         return Target(name, "place", key, "count", True)
     types = {t.name for t in model.types}
     if dot and head in types and key in TYPE_KEYS:
-        _engine_takes(model, "type_keys", "shape" if key == "size" else key, name)
+        _engine_takes(model, "type_keys", key_set_as(key), name)
         return Target(name, "type", head, key, TYPE_KEYS[key] is int)
     raise _unknown(model, name)
 
@@ -131,13 +131,13 @@ def _engine_takes(model: Model, declared: str, key: str, name: str) -> None:
     """A key that the model's engine does not declare (``world_keys``, ``type_keys``) cannot be set either:
     the same refusal as the key written in the model, naming the engines that take it."""
     from lqa.engines import ENGINES, engines_that
+    from lqa.lang.check import not_taken
 
     engine = ENGINES.get(model.world.kind)
     if engine is None or key in getattr(engine, declared):
         return
     takers = engines_that(lambda e: key in getattr(e, declared))
-    raise OverrideError(f"'{name}' belongs to {' and '.join(f'the {k} engine' for k in takers) or 'no engine'}; "
-                        f"the {engine.kind} engine has no use for it", name)
+    raise OverrideError(not_taken(f"'{name}'", engine.kind, takers, None).message, name)
 
 
 def parse_value(text) -> float:
