@@ -50,5 +50,4 @@ NON_TYPE_COLUMNS: tuple[str, ...] = ("bonds", *OBSERVABLES)
 
 def run_columns(model: Model, engine) -> tuple[str, ...]:
     """The observables a run of ``model`` on ``engine`` (a class) writes: needed by the model, offered by it."""
-    offered = getattr(engine, "observables", frozenset())
-    return tuple(name for name, o in OBSERVABLES.items() if name in offered and o.needed(model))
+    return tuple(name for name, o in OBSERVABLES.items() if name in engine.observables and o.needed(model))

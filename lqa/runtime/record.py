@@ -119,7 +119,8 @@ class RunRecorder:
             "version": __version__, "python": platform.python_version(), "types": roles(model),
             "rules": rule_table(model), "status": "running",
         })
-        self.columns = ["t"] + [t.name for t in model.types] + ["bonds", *self.observables]
+        self._counted = [t.name for t in model.types] + ["bonds"]  # the columns that counts() gives
+        self.columns = ["t", *self._counted, *self.observables]
         self.meta["columns"] = list(self.columns)  # what every reader of counts.csv goes by
         self._csv = open(self.out / "counts.csv", "w", newline="", encoding="utf-8")
         self._csv.write(",".join(self.columns) + "\n")
@@ -139,7 +140,7 @@ class RunRecorder:
         if events is not None and self._reactions is not None:
             self._reactions_writer.writerow([f"{round(t, 9):.12g}"] + [str(int(n)) for n in events])
             self._reactions.flush()
-        values = [f"{round(t, 9):.12g}"] + [str(counts[n]) for n in self.columns[1:len(self.columns) - len(self.observables)]]
+        values = [f"{round(t, 9):.12g}"] + [str(counts[n]) for n in self._counted]
         values += [_fmt(observed[k]) for k in self.observables]
         self._csv.write(",".join(values) + "\n")
         self._csv.flush()

@@ -50,19 +50,21 @@ class Simulation:
     """A model running on its engine, with its events: stepped, or run with operations.
 
     ``engine`` is one already made (the runner makes it with its options), else
-    one is made from ``seed``, ``dt`` and ``options``. ``horizon`` is how far
-    ahead events are planned at first (they are planned further as time goes on).
+    one is made from ``seed``, ``dt`` and ``options``. ``horizon`` is the end of
+    the run, when it is known (the runner's ``--time``): the events are planned up
+    to it once. Without one they are planned further as the simulation goes on.
     """
 
     def __init__(self, model: Model, engine=None, *, seed: int | None = None, dt: float | None = None,
-                 horizon: float = 0.0, **options):
+                 horizon: float | None = None, **options):
         self.model = model
         self.engine = engine if engine is not None else make_engine(model, seed=seed, dt=dt, **options)
         self._events = None
         if model.events:
             from lqa.runtime.events import EventRunner  # perturbations: applied between steps, before that step's sample
 
-            self._events = EventRunner(model, self.engine, horizon)
+            self._events = EventRunner(model, self.engine, horizon or 0.0)
+        self._open_ended = horizon is None  # plan the events further as time goes on
 
     # ---- the clock ---------------------------------------------------------
     @property
@@ -80,7 +82,8 @@ class Simulation:
 
     def _apply_events(self) -> None:
         if self._events is not None:
-            self._events.extend(self.engine.t + self.engine.dt)
+            if self._open_ended:
+                self._events.extend(self.engine.t + self.engine.dt)
             self._events.apply_due()
 
     def step(self, n: int = 1) -> None:
