@@ -16,7 +16,7 @@ Plans are data: :mod:`lqa.chem.rulekinds` makes one per rule (each kind its own)
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import operator
 
@@ -182,8 +182,6 @@ class Program:
         >>> p.spontaneous_by_kind[0][0].rate
         3.0
         """
-        from dataclasses import replace
-
         return program([replace(p, rate=rates[p.index]) if p.index in rates else p for p in self.plans()])
 
     @property

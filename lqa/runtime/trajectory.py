@@ -100,8 +100,8 @@ class TrajectoryWriter:
         g = self._gsd.Frame()
         g.configuration.step = int(step)
         d = frame.dims  # 2 or 3, as the engine gave it
-        box = list(frame.box or self.model.world.size)[:d] + [0.0] * (3 - min(d, 3))
-        g.configuration.box = [float(x) for x in box[:3]] + [0.0, 0.0, 0.0]
+        lengths = list(frame.box or self.model.world.size)[:d]  # Lx, Ly[, Lz], then no tilt
+        g.configuration.box = [float(x) for x in lengths] + [0.0] * (6 - len(lengths))
         g.configuration.dimensions = d
         n = frame.n
         pos = np.zeros((n, 3), dtype=np.float32)
