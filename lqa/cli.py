@@ -124,6 +124,8 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="parse and check models (exit 0, or 1 with located errors)",
                        description="Parse and check each model: names, mass conservation, rates, sizes, placements.")
     c.add_argument("models", nargs="+", metavar="MODEL")
+    c.add_argument("--explain", action="store_true",
+                   help="also say what the model means physically: each type's diffusion coefficient D")
 
     r = sub.add_parser("run", help="run a model and record counts.csv and run.json",
                        description="Run a model, writing counts.csv (a row per sample) and run.json in --out.")
@@ -230,7 +232,19 @@ def cmd_check(args) -> int:
         opened = open_rules_summary(m)
         if opened:
             print(f"{path}: {opened}")
+        if args.explain:
+            _explain(path, m)
     return status
+
+
+def _explain(path: str, m) -> None:
+    """``lqa check --explain``: each type's free-particle D and where it comes from (engines that move bodies)."""
+    from lqa.lang.model import diffusion_table
+
+    if "diffusion" not in _engine(m).type_keys:
+        return
+    for name, row in diffusion_table(m).items():
+        print(f"{path}: type {name}: D = {row['D']:.6g} (from {row['from']})")
 
 
 def cmd_run(args) -> int:

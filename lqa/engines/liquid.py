@@ -235,7 +235,7 @@ class LiquidEngine(ContactChemistry, Engine):
     features = frozenset({"sources", "sinks", "open rules", "regions", "obstacles"})
     world_keys = frozenset({"size", "boundary", "brownian", "damping", "gravity", "dt", "seed", "iterations",
                             "substeps", "kick"})
-    type_keys = frozenset({"shape", "mass", "valence", "brownian", "tether", "sensor", "bond", "friction",
+    type_keys = frozenset({"shape", "mass", "valence", "brownian", "diffusion", "tether", "sensor", "bond", "friction",
                            "elasticity", "color", "passes", "angle"})
     rule_options = frozenset()
     run_options = frozenset({"dt", "iterations", "threads", "max_move", "kick"})
@@ -1095,8 +1095,10 @@ class LiquidEngine(ContactChemistry, Engine):
         return min(t.shape.radius for t in self.types)
 
     def meta(self) -> dict:
+        from lqa.lang.model import diffusion_table
+
         return {"iterations": self.space.iterations, "max_move": self.max_move, "threads": self.threads,
-                "kick": self.kick}
+                "kick": self.kick, "diffusion": diffusion_table(self.model)}
 
     def close(self) -> None:
         """Free the pymunk space and the bodies in it now, in time linear in their number.

@@ -51,6 +51,8 @@ KEYS: tuple[Key, ...] = (
     Key("type", "mass", "number", 1.0, "mass", True, "the body's mass"),
     Key("type", "valence", "whole number", 0, "valence", True, "the most bonds a body may hold"),
     Key("type", "brownian", "number", "the world's", "brownian", True, "this type's own δ"),
+    Key("type", "diffusion", "number", "none", "diffusion", False,
+        "D: sets δ by the free-particle relation D = δ²/(2m²γ²)"),
     Key("type", "tether", "number", "none", "tether", True, "a spring to a fixed point"),
     Key("type", "sensor", "number", "none", "sensor", True, "a sensor disc reaching past the outline"),
     Key("type", "bond", "spring HZ RATIO, pin, slide MIN MAX", "spring 4 0.5", None, False, "how its bonds behave"),

@@ -94,6 +94,7 @@ def _show(x: float) -> str:
 LIMITS: dict[str, Range] = {
     "size": Range(1e-3, 1e5, unit="(each side)"),
     "brownian": Range(0, 1e6),
+    "diffusion": Range(0, 1e6, unit="(area per second)"),
     "damping": Range(0, 1, lo_open=True),
     "gravity": Range(-1e6, 1e6),
     "dt": Range(1e-5, 1, unit="s"),

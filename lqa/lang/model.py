@@ -132,6 +132,7 @@ class ParticleType:
     mass: float = 1.0
     valence: int = 0
     brownian: float | None = None  # None: the world's delta; 0: off
+    diffusion: float | None = None  # D: sets the Brownian strength from the free-particle relation
     tether: float = 0.0
     sensor: float = 0.0
     bond: BondSpec = BondSpec()
@@ -146,8 +147,56 @@ class ParticleType:
     spans: dict = field(default_factory=dict, compare=False, hash=False)
 
     def delta(self, world: World) -> float:
-        """This type's Brownian strength: its own, or the world's (0 is off)."""
-        return self.brownian if self.brownian is not None else world.brownian
+        """This type's Brownian strength: its own, or from its ``diffusion D``, or the world's (0 is off).
+
+        A free body's velocity is an Ornstein-Uhlenbeck process (docs/language.md, "Brownian motion")
+        whose positions diffuse with D = δ² / (2 m² γ²); ``diffusion D`` inverts it: δ = m γ √(2D).
+
+        >>> w = World(damping=0.5)
+        >>> round(ParticleType("A", mass=2, diffusion=0.5).delta(w), 6) == round(2 * math.log(2), 6)
+        True
+        """
+        if self.brownian is not None:  # its own δ (a --set of brownian wins over the file's diffusion)
+            return self.brownian
+        if self.diffusion is not None:
+            return self.mass * world.gamma * math.sqrt(2 * self.diffusion) if math.isfinite(world.gamma) else 0.0
+        return world.brownian
+
+    def diffusion_coefficient(self, world: World) -> float:
+        """D of a free body of this type: ``diffusion D``, or δ² / (2 m² γ²) from brownian, damping and mass.
+
+        >>> w = World(brownian=3, damping=0.5)
+        >>> round(ParticleType("A", mass=2).diffusion_coefficient(w), 4)   # 9 / (2 * 4 * ln(2)^2)
+        2.3415
+        >>> ParticleType("B", diffusion=0.25).diffusion_coefficient(w)
+        0.25
+        """
+        if self.brownian is None and self.diffusion is not None:
+            return float(self.diffusion)
+        delta, gamma = self.delta(world), world.gamma
+        if delta <= 0:
+            return 0.0
+        if not 0 < gamma < math.inf:
+            return math.inf  # no damping: the velocity itself diffuses, positions do not settle to a D
+        return delta**2 / (2 * self.mass**2 * gamma**2)
+
+    def diffusion_from(self, world: World) -> str:
+        """Which keys give this type's D, for ``lqa check --explain`` and run.json."""
+        if self.brownian is None and self.diffusion is not None:
+            return "diffusion"
+        own = "its brownian" if self.brownian is not None else "the world's brownian"
+        return f"{own}, damping and mass"
+
+
+def diffusion_table(model: "Model") -> dict[str, dict]:
+    """Each type's free-particle D and the keys it comes from (run.json ``diffusion``, ``lqa check --explain``).
+
+    >>> m = Model("", World(brownian=3, damping=0.5), (ParticleType("A", diffusion=0.25),), (), ())
+    >>> diffusion_table(m)
+    {'A': {'D': 0.25, 'from': 'diffusion'}}
+    """
+    return {t.name: {"D": t.diffusion_coefficient(model.world), "from": t.diffusion_from(model.world)}
+            for t in model.types}
 
 
 # ---- Initial bodies B --------------------------------------------------

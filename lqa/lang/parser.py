@@ -265,6 +265,7 @@ class _Build(Transformer):
     def place_at(self, items):
         return ("at", items[0])
 
+    diffusion = _item("diffusion")
     def place_random(self, items):
         return ("random", None)
 
@@ -676,6 +677,10 @@ def _syntax_error(err: UnexpectedInput, text: str) -> LqaError:
         where = "the end of the file"
         span = Span(line if line > 0 else text.count("\n") + 1, max(col, 1))
     else:
+    if "diffusion" in spans and "brownian" in spans:
+        errors.append(LqaError(f"type {name} sets its Brownian motion twice: by 'brownian' (line "
+                               f"{spans['brownian'].line}) and by 'diffusion'", spans["diffusion"],
+                               "give one: 'diffusion D' sets the Brownian strength from D"))
         shown = "end of line" if tok.type == "_SEP" and "\n" in tok else repr(str(tok).strip() or str(tok))
         where = shown
         span = Span(tok.line, tok.column, tok.line, tok.column + max(1, len(str(tok).split("\n")[0])))
