@@ -205,7 +205,7 @@ def test_stats_and_plot_of_a_sweep_folder(tmp_path, monkeypatch, capsys):
     assert main(["stats", "out"]) == 0
     text = capsys.readouterr().out
     assert "4 points, 8 of 8 runs completed" in text and "homeostasis: RMSD and NRMSD" in text
-    assert "S RMSD" in text and "bonds NRMSD" in text
+    assert "S RMSD" in text and "bonds" not in text  # the model makes no bond: no column of zeros
     assert main(["stats", "out", "--json"]) == 0
     import json
 

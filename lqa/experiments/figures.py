@@ -14,11 +14,78 @@ from pathlib import Path
 
 import numpy as np
 
-from lqa.experiments.summary import SweepFolderError, observables, point_stats, read_json_object
+from lqa.experiments.summary import SweepFolderError, observables, parse_summary, point_stats, read_json_object
 
 MAX_TIMESERIES_POINTS = 8  # beyond this many points a time-series figure is a tangle: the swept figures say more
 LABELS = {"enclosed_fraction": "enclosed fraction", "first_closure": "first closure (s)",
           "mean_repair_time": "mean repair time (s)", "mean_recovery_time": "mean recovery time (s)"}
+
+
+def geometric(values) -> bool:
+    """Whether a grid is log-spaced: three or more positive values with one ratio between neighbours
+    (to 1 %), spanning more than a factor of 3.
+
+    >>> geometric([0.1, 0.2, 0.4, 0.8]), geometric([1, 2, 3, 4]), geometric([1, 10])
+    (True, False, False)
+    """
+    v = np.unique(np.asarray([x for x in values if x is not None], dtype=float))
+    if v.size < 3 or v[0] <= 0:
+        return False
+    ratios = v[1:] / v[:-1]
+    return bool(np.ptp(np.log(ratios)) < 0.01 * np.log(ratios).mean() and v[-1] / v[0] > 3)
+
+
+def x_scale(s: dict, name: str) -> str:
+    """"log" or "linear" for a swept name: the experiment's 'scale', else log where its grid is log-spaced."""
+    given = (s.get("scale") or {}).get(name)
+    if given in ("log", "linear"):
+        return given
+    return "log" if geometric([p["values"][name] for p in s["points"]]) else "linear"
+
+
+def column_of(q: str) -> str | None:
+    """The type (or bonds) a quantity is about: ``I_mean`` and ``peak(I)`` are about I."""
+    if q.endswith("_mean"):
+        return q[:-5]
+    try:
+        return parse_summary(q).name
+    except ValueError:
+        return None
+
+
+def shades(color: str | None, n: int) -> list:
+    """``n`` colours for the lines of one type: its own colour, then darker and lighter versions of it, so
+    every line of a type reads as that type (the colour of its snapshot)."""
+    from matplotlib.colors import to_rgb
+
+    if color is None:
+        cycle = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:gray"]
+        return [cycle[i % len(cycle)] for i in range(n)]
+    base = np.array(to_rgb(color))
+    if n == 1:
+        return [tuple(base)]
+    out = []
+    for k in np.linspace(-0.55, 0.55, n):  # dark to light around the type's own colour
+        out.append(tuple(base * (1 + k) if k < 0 else base + (1 - base) * k))
+    return out
+
+
+def _set_x_scale(ax, scale: str, values: list[float]) -> None:
+    """A log axis ticked at the grid's own values (a grid within one decade would otherwise get crowded
+    minor labels such as 2x10^-1, 3x10^-1 that run into each other)."""
+    ax.set_xscale(scale)
+    if scale == "log" and len(values) <= 12:
+        from matplotlib.ticker import NullFormatter
+
+        ax.set_xticks(values, [f"{v:g}" for v in values])
+        ax.xaxis.set_minor_formatter(NullFormatter())
+
+
+def wrap(text: str, width: int) -> str:
+    """A title or label in lines of at most ``width`` characters, so none is cut at the figure's edge."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width, break_on_hyphens=False)) or text
 
 
 def _figure(width: float, height: float):
@@ -31,6 +98,8 @@ def _figure(width: float, height: float):
 
 
 def _quantities(s: dict) -> list[str]:
+    if s.get("summary"):  # the time-course summaries asked for are what the figures are about
+        return list(s["summary"])
     qs = [f"{n}_mean" for n in observables(s["types"])] + list(LABELS)
     # a quantity no run has (no closure in this model, no damage events), or one that is the same
     # everywhere (the one catalyst), would only be an empty or flat panel
@@ -43,8 +112,15 @@ def _quantities(s: dict) -> list[str]:
     return keep
 
 
-def _label(q: str) -> str:
-    return LABELS.get(q, q[:-5] + " (mean count)" if q.endswith("_mean") else q)
+def _label(q: str, unit: str = "s") -> str:
+    if q in LABELS:
+        return LABELS[q].replace("(s)", f"({unit})")
+    if q.endswith("_mean"):
+        return q[:-5] + " (mean count)"
+    try:
+        return parse_summary(q).label(unit)
+    except ValueError:
+        return q
 
 
 def plot_sweep(folder: Path | str, fmt: str = "png") -> list[Path]:
@@ -60,32 +136,30 @@ def plot_sweep(folder: Path | str, fmt: str = "png") -> list[Path]:
         return out
     cols = min(3, len(quantities))
     rows = math.ceil(len(quantities) / cols)
+    unit, colors = s.get("time_unit", "s"), s.get("colors") or {}
     for name in swept:
         others = [n for n in swept if n != name]
-        fig = _figure(4.2 * cols, 3.2 * rows)
+        fig = _figure(4.2 * cols, 3.2 * rows + 0.5)
         groups = sorted({tuple(p["values"][o] for o in others) for p in s["points"]})
         for k, q in enumerate(quantities):
             ax = fig.add_subplot(rows, cols, k + 1)
-            for g in groups:
+            for g, color in zip(groups, shades(colors.get(column_of(q)), len(groups))):
                 pts = sorted((p for p in s["points"] if tuple(p["values"][o] for o in others) == g),
                              key=lambda p: p["values"][name])
                 x = [p["values"][name] for p in pts]
                 y = [p["stats"][q]["mean"] if p["stats"][q]["mean"] is not None else np.nan for p in pts]
                 e = [p["stats"][q]["sd"] if p["stats"][q]["sd"] is not None else np.nan for p in pts]
                 label = ", ".join(f"{o} = {v:g}" for o, v in zip(others, g)) or None
-                ax.errorbar(x, y, yerr=e, marker="o", ms=4, capsize=3, lw=1.2, label=label)
-            ax.set_xlabel(name)
-            ax.set_ylabel(_label(q))
+                ax.errorbar(x, y, yerr=e, marker="o", ms=4, capsize=3, lw=1.2, label=label, color=color)
+            ax.set_xlabel(wrap(name, 40))
+            ax.set_ylabel(wrap(_label(q, unit).replace("$", r"\$"), 30))
             ax.grid(alpha=0.3)
-            if len(set(p["values"][name] for p in s["points"])) > 2 and min(p["values"][name] for p in s["points"]) > 0:
-                vals = sorted(set(p["values"][name] for p in s["points"]))
-                if vals[-1] / vals[0] > 20:
-                    ax.set_xscale("log")
+            _set_x_scale(ax, x_scale(s, name), sorted({p["values"][name] for p in s["points"]}))
             if k == 0 and len(groups) > 1:
                 ax.legend(fontsize=7, framealpha=0.8)
         n_seeds = max((p["seeds"] for p in s["points"]), default=0)
-        fig.suptitle(f"{d.name}: against {name} (mean ± sd over {n_seeds} seeds, window "
-                     f"{s['window'][0]:g}-{s['window'][1]:g} s)".replace("$", r"\$"))
+        fig.suptitle(wrap(f"{s.get('title') or d.name}: against {name} (mean ± sd over {n_seeds} seeds, window "
+                          f"{s['window'][0]:g}-{s['window'][1]:g} {unit})", int(30 * cols)).replace("$", r"\$"))
         path = d / f"sweep-{name}.{fmt}"
         fig.savefig(path, format=fmt, dpi=110)
         out.append(path)
@@ -126,8 +200,9 @@ def _heat_maps(d: Path, s: dict, quantities: list[str], fmt: str) -> list[Path]:
         ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
         ax.set_xlabel(a)
         ax.set_ylabel(b)
-        fig.colorbar(im, ax=ax, label=_label(q))
-        ax.set_title(f"{_label(q)} (mean over seeds)".replace("$", r"\$"), fontsize=10)
+        fig.colorbar(im, ax=ax, label=wrap(_label(q, s.get("time_unit", "s")), 30))
+        ax.set_title(wrap(f"{s.get('title') or d.name}: {_label(q, s.get('time_unit', 's'))} (mean over seeds)",
+                          int(12 * (1.2 * len(xs) + 2.6))).replace("$", r"\$"), fontsize=10)
         path = d / f"heatmap-{q}.{fmt}"
         fig.savefig(path, format=fmt, dpi=110)
         out.append(path)
@@ -165,16 +240,17 @@ def _timeseries(d: Path, s: dict, fmt: str) -> list[Path]:
         return []
     cols = min(2, len(shown))
     rows = math.ceil(len(shown) / cols)
-    fig = _figure(6.0 * cols, 2.8 * rows)
+    fig = _figure(6.0 * cols, 2.8 * rows + 0.5)
+    unit, colors = s.get("time_unit", "s"), s.get("colors") or {}
     for k, name in enumerate(shown):
         ax = fig.add_subplot(rows, cols, k + 1)
-        for p, t, v in data:
+        for (p, t, v), color in zip(data, shades(colors.get(name), len(data))):
             m = np.nanmean(v[name], axis=0)
             sd = np.nanstd(v[name], axis=0, ddof=1) if v[name].shape[0] > 1 else np.zeros_like(m)
             label = ", ".join(f"{n} = {x:g}" for n, x in p["values"].items()) or f"{v[name].shape[0]} seeds"
-            line, = ax.plot(t, m, lw=1.2, label=label)
+            line, = ax.plot(t, m, lw=1.2, label=label, color=color)
             ax.fill_between(t, m - sd, m + sd, color=line.get_color(), alpha=0.18, lw=0)
-        ax.set_xlabel("time (s)")
+        ax.set_xlabel(f"time ({unit})")
         ax.set_ylabel("enclosed catalysts" if name == "enclosed" else f"{name} (count)")
         ax.grid(alpha=0.3)
         if k == 0:
@@ -183,7 +259,8 @@ def _timeseries(d: Path, s: dict, fmt: str) -> list[Path]:
     if first:
         mark_events(fig, first[0])  # every run of a sweep has the same events
     n_seeds = max(p["seeds"] for p, _, _ in data)
-    fig.suptitle(f"{d.name}: mean over up to {n_seeds} seeds, shaded ± sd".replace("$", r"\$"))
+    fig.suptitle(wrap(f"{s.get('title') or d.name}: mean over up to {n_seeds} seeds, shaded ± sd",
+                      int(60 * cols)).replace("$", r"\$"))
     path = d / f"timeseries.{fmt}"
     fig.savefig(path, format=fmt, dpi=110)
     return [path]
@@ -229,8 +306,9 @@ def _recovery(d: Path, s: dict, fmt: str) -> list[Path]:
                 ms=7, label=f"broken, not mended by the end ({len(never)})")
     if held:
         ax.plot(held, [0] * len(held), "s", color="tab:green", ms=5, label=f"held ({len(held)})")
-    ax.set_xlabel("time of the damage event (s)")
-    ax.set_ylabel("time until enclosed again (s)")
+    unit = s.get("time_unit", "s")
+    ax.set_xlabel(f"time of the damage event ({unit})")
+    ax.set_ylabel(f"time until enclosed again ({unit})")
     ax.set_ylim(-2, top * 1.08)
     ax.grid(alpha=0.3)
     if broke or never or held:
@@ -238,8 +316,8 @@ def _recovery(d: Path, s: dict, fmt: str) -> list[Path]:
     else:
         ax.text(0.5, 0.5, "the catalyst was not enclosed at any damage event", transform=ax.transAxes,
                 ha="center", va="center", color="0.4")
-    ax.set_title(f"{d.name}: recovery after damage ({len(points)} events, {open_before} when the catalyst "
-                 f"was not enclosed)".replace("$", r"\$"), fontsize=10)
+    ax.set_title(wrap(f"{s.get('title') or d.name}: recovery after damage ({len(points)} events, {open_before} when "
+                      f"the catalyst was not enclosed)", 90).replace("$", r"\$"), fontsize=10)
     path = d / f"recovery.{fmt}"
     fig.savefig(path, format=fmt, dpi=110)
     return [path]

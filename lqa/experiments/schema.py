@@ -24,6 +24,7 @@ from lqa.lang.limits import LIMITS, MAX_SWEEP_POINTS, MAX_SWEEP_RUNS, MAX_SWEEP_
 from lqa.lang.overrides import parse_value
 from lqa.lang.paths import path_problem
 from lqa.lang.source import LqaError, ModelErrors, Source, Span
+from lqa.experiments.summary import SUMMARY_FUNCTIONS, Summary, parse_summary
 
 # key -> what it holds, for messages and the docs
 KEYS = {
@@ -32,6 +33,9 @@ KEYS = {
     "every": "seconds between rows of counts.csv (default 1)",
     "seeds": "a list of seeds, or a number N for seeds 1..N (default: the model's seed)",
     "window": "[START, END]: the part of each run the summary averages over (default the whole run)",
+    "summary": "a list of time-course summaries per run and type: peak(I), peak_time(I), final(R), time_to(I >= 50)",
+    "scale": "log or linear: the x axis of the sweep figures, for every swept name or as NAME: log "
+             "(default: log where the values are log-spaced)",
     "grid": "NAME: [values]: every combination of the lists is a point",
     "zip": "NAME: [values]: lists taken together, one point per position (all of one length)",
     "set": "NAME: value: overrides for every point",
@@ -63,6 +67,8 @@ class Experiment:
     zip: dict[str, list[float]] = field(default_factory=dict)
     set: dict[str, float] = field(default_factory=dict)
     events: list[str] = field(default_factory=list)
+    summary: list[Summary] = field(default_factory=list)  # peak(I), final(R), ... per run
+    scale: dict[str, str] = field(default_factory=dict)  # swept name -> "log" or "linear", where given
     out: str = ""
     scheduler: str | None = None
     workers: int | None = None
@@ -342,6 +348,49 @@ def parse_experiment(data: Any, path: str = "<experiment>", text: str = "", mark
                 if any(c in x for c in "\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029"):  # what splits lines
                     err("an event is one line, 'at T: ACTION'; this string holds a line break", ("events", i))
             e.events = list(evs)
+    if "summary" in data:
+        items = data["summary"]
+        items = [items] if isinstance(items, str) else items
+        if not isinstance(items, list) or not items:
+            err("'summary' is a list such as [peak(I), peak_time(I), final(R), time_to(I >= 50)]", ("summary",))
+        else:
+            seen: dict[str, int] = {}
+            for i, item in enumerate(items):
+                where = ("summary", i) if isinstance(data["summary"], list) else ("summary",)
+                try:
+                    got = parse_summary(item if isinstance(item, str) else repr(item))
+                except ValueError as problem:
+                    err(str(problem), where, _close(str(item).split("(")[0].strip(), SUMMARY_FUNCTIONS)
+                        if isinstance(item, str) and "(" in item else None)
+                    continue
+                if got.text in seen:
+                    err(f"'{got.text}' is listed twice (items {seen[got.text] + 1} and {i + 1})", where)
+                    continue
+                seen[got.text] = i
+                e.summary.append(got)
+    if "scale" in data:
+        sc = data["scale"]
+        if isinstance(sc, str):
+            if sc not in ("log", "linear"):
+                err(f"'scale' is log or linear, not {sc!r}", ("scale",))
+            else:
+                e.scale = {n: sc for n in e.swept}
+        elif isinstance(sc, dict) and sc:
+            for name, v in sc.items():
+                if str(name) not in e.swept:
+                    err(f"'scale' names '{name}', which is not swept", ("scale", name, "key"),
+                        _close(str(name), e.swept) or ("swept: " + ", ".join(e.swept) if e.swept else None))
+                elif v not in ("log", "linear"):
+                    err(f"the scale of '{name}' is log or linear, not {v!r}", ("scale", name))
+                else:
+                    e.scale[str(name)] = v
+        else:
+            err("'scale' is log or linear, or maps swept names to it: 'scale: {infection.rate: log}'", ("scale",))
+        for name, v in e.scale.items():
+            values = e.grid.get(name) or e.zip.get(name) or []
+            if v == "log" and any(x <= 0 for x in values):
+                err(f"'{name}' takes values <= 0, which a log scale cannot show", ("scale",) if isinstance(sc, str)
+                    else ("scale", name))
     if "out" in data:
         if not isinstance(data["out"], str) or not data["out"]:
             err("'out' is a folder path", ("out",))

@@ -12,6 +12,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,16 +23,117 @@ SUMMARY_CSV = "summary.csv"
 EXPERIMENT_JSON = "experiment.json"  # what the sweep ran: swept names, types, window (for stats and plot)
 
 
+# ---- time-course summaries: the 'summary:' key of an experiment ----------
+SUMMARY_FUNCTIONS = {
+    "peak": "the largest value in the window",
+    "peak_time": "the time of the largest value (its first sample)",
+    "final": "the value at the window's last sample",
+    "time_to": "the first time in the window at which a condition holds, such as time_to(I >= 50)",
+}
+_SUMMARY = re.compile(r"^\s*([A-Za-z_]\w*)\s*\(\s*([A-Za-z][A-Za-z0-9_]*)\s*(?:(>=|<=|>|<)\s*([^()\s]+)\s*)?\)\s*$")
+_OPS = {">=": np.greater_equal, "<=": np.less_equal, ">": np.greater, "<": np.less}
+
+
+@dataclass(frozen=True)
+class Summary:
+    """One summary of a time course: ``peak(I)``, ``peak_time(I)``, ``final(R)``, ``time_to(I>=50)``.
+
+    ``name`` is the column it reads (a type or ``bonds``); ``text`` is its canonical spelling, the
+    column's name in summary.csv.
+
+    >>> parse_summary("time_to( I >= 5e1 )").text
+    'time_to(I>=50)'
+    >>> s = parse_summary("peak_time(I)")
+    >>> s.of(np.array([0.0, 1, 2, 3]), {"I": np.array([1.0, 4, 9, 2])})
+    2.0
+    """
+
+    function: str
+    name: str
+    op: str | None = None
+    threshold: float | None = None
+
+    @property
+    def text(self) -> str:
+        cond = f"{self.op}{self.threshold:g}" if self.op is not None else ""
+        return f"{self.function}({self.name}{cond})"
+
+    @property
+    def is_time(self) -> bool:
+        """Whether its value is a time (in the run's unit), not a count."""
+        return self.function in ("peak_time", "time_to")
+
+    def label(self, unit: str = "s") -> str:
+        """How a figure's axis or a table names it."""
+        if self.function == "time_to":
+            return f"time until {self.name} {self.op} {self.threshold:g} ({unit})"
+        return {"peak": f"peak of {self.name} (count)", "peak_time": f"time of {self.name}'s peak ({unit})",
+                "final": f"final {self.name} (count)"}[self.function]
+
+    def of(self, t: np.ndarray, cols: dict[str, np.ndarray]) -> float | None:
+        """Its value for one run's samples ``t`` (already cut to the window); None where it has none
+        (no samples, the column missing, a threshold never reached)."""
+        x = cols.get(self.name)
+        if x is None or len(t) == 0:
+            return None
+        x = np.asarray(x, dtype=float)
+        ok = np.isfinite(x)
+        if not ok.any():
+            return None
+        if self.function == "peak":
+            return float(np.max(x[ok]))
+        if self.function == "peak_time":
+            return float(t[ok][np.argmax(x[ok])])
+        if self.function == "final":
+            return float(x[ok][-1])
+        hit = np.flatnonzero(ok & _OPS[self.op](np.where(ok, x, 0.0), self.threshold))
+        return float(t[hit[0]]) if hit.size else None
+
+
+def parse_summary(text: str) -> Summary:
+    """``peak(I)`` and the like as a :class:`Summary`; ValueError saying what is wrong.
+
+    >>> parse_summary("top(I)")
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown summary 'top'; the summaries are peak, peak_time, final, time_to
+    """
+    from lqa.lang.overrides import parse_value
+
+    m = _SUMMARY.match(text) if isinstance(text, str) else None
+    if m is None:
+        raise ValueError(f"{text!r} is not a summary; write FUNCTION(TYPE) such as peak(I), "
+                         f"or time_to(TYPE >= N)")
+    function, name, op, value = m.groups()
+    if function not in SUMMARY_FUNCTIONS:
+        raise ValueError(f"unknown summary '{function}'; the summaries are {', '.join(SUMMARY_FUNCTIONS)}")
+    if function == "time_to":
+        if op is None:
+            raise ValueError(f"time_to needs a condition, such as time_to({name} >= 50)")
+        try:
+            threshold = float(parse_value(value))
+        except ValueError:
+            raise ValueError(f"time_to({name} {op} ...): {value!r} is not a number") from None
+        if not math.isfinite(threshold):
+            raise ValueError(f"time_to({name} {op} ...): the threshold must be finite, not {value}")
+        return Summary(function, name, op, threshold)
+    if op is not None:
+        raise ValueError(f"{function} takes a column alone, {function}({name}); only time_to takes a condition")
+    return Summary(function, name)
+
+
 def observables(types: list[str]) -> list[str]:
     """The windowed quantities of every run: each type's count and the bonds."""
     return [*types, "bonds"]
 
 
-def summary_columns(swept: list[str], types: list[str]) -> list[str]:
-    """summary.csv's header: the run, swept values, seed, status, time, the window's means and sds, closure."""
+def summary_columns(swept: list[str], types: list[str], summaries: list[Summary] = ()) -> list[str]:
+    """summary.csv's header: the run, swept values, seed, status, time, the window's means and sds, the
+    time-course summaries (``peak(I)``, ...), closure."""
     cols = ["run", *swept, "seed", "status", "wall_seconds"]
     for name in observables(types):
         cols += [f"{name}_mean", f"{name}_sd"]
+    cols += [s.text for s in summaries]
     return cols + ["enclosed_fraction", "first_closure", "mean_repair_time", "mean_recovery_time", "error"]
 
 
@@ -44,8 +147,10 @@ def _read_counts(path: Path) -> dict[str, np.ndarray]:
         return {}
 
 
-def run_row(folder: Path, types: list[str], window: tuple[float, float]) -> dict[str, Any]:
-    """The summary of one run folder over the window: means, sds, closure, recovery."""
+def run_row(folder: Path, types: list[str], window: tuple[float, float],
+            summaries: list[Summary] = ()) -> dict[str, Any]:
+    """The summary of one run folder over the window: means, sds, the time-course summaries, closure,
+    recovery."""
     from lqa.chem.observe import closure_summary
 
     info = read_json_object(folder / "run.json")
@@ -62,6 +167,8 @@ def run_row(folder: Path, types: list[str], window: tuple[float, float]) -> dict
         w = x[inside]
         row[f"{name}_mean"] = float(np.mean(w))
         row[f"{name}_sd"] = float(np.std(w, ddof=1)) if w.size > 1 else 0.0
+    for s in summaries:
+        row[s.text] = s.of(t[inside], {k: v[inside] for k, v in cols.items() if len(v) == len(t)})
     enclosed = cols.get("enclosed")
     if enclosed is not None and inside.any():
         s = closure_summary(t[inside], enclosed[inside], start=window[0])
@@ -156,6 +263,16 @@ def _check_meta(path: Path, meta: dict) -> None:
     if not (isinstance(w, list) and len(w) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
                                                          and math.isfinite(x) for x in w)):
         raise SweepFolderError(f"{path}: 'window' should be [START, END] in seconds, not {json.dumps(w)[:60]}")
+    # written since the summaries and model-shaped figures (older sweeps lack them: defaults)
+    for key, kind, what in (("title", str, "a text"), ("time_unit", str, "a text"), ("colors", dict, "a mapping"),
+                            ("scale", dict, "a mapping"), ("summary", list, "a list")):
+        if key in meta and not isinstance(meta[key], kind):
+            raise SweepFolderError(f"{path}: '{key}' should be {what}, not {json.dumps(meta[key])[:60]}")
+    for item in meta.get("summary", []):
+        try:
+            parse_summary(item)
+        except ValueError as err:
+            raise SweepFolderError(f"{path}: 'summary' holds {json.dumps(item)[:60]}: {err}") from None
 
 
 TEXT_COLUMNS = ("run", "status", "error")
@@ -209,14 +326,26 @@ def read_sweep(folder: Path | str) -> tuple[dict, list[dict]]:
     return meta, rows
 
 
-def point_stats(folder: Path | str) -> dict:
+CLOSURE_QUANTITIES = ("enclosed_fraction", "first_closure", "mean_repair_time", "mean_recovery_time")
+
+
+def sweep_summaries(meta: dict) -> list[Summary]:
+    """The time-course summaries a sweep was asked for (experiment.json's 'summary'; none for older sweeps)."""
+    return [parse_summary(x) for x in meta.get("summary", [])]
+
+
+def point_stats(folder: Path | str, include_failed: bool = False) -> dict:
     """Per point: mean and sd across its completed seeds of every summary quantity, and the
-    homeostasis figures: RMSD and NRMSD of each point's per-seed means against the first point's mean."""
+    homeostasis figures: RMSD and NRMSD of each point's per-seed means against the first point's mean.
+
+    A run that stopped (``unstable``, ``interrupted``, ``failed``) is named in ``stopped`` with its
+    reason, and left out of the means unless ``include_failed`` (its rows then count as far as they go)."""
     meta, rows = read_sweep(folder)
     swept = meta["swept"]
-    quantities = [f"{n}_mean" for n in observables(meta["types"])] + [
-        "enclosed_fraction", "first_closure", "mean_repair_time", "mean_recovery_time"]
+    summaries = [s.text for s in sweep_summaries(meta)]
+    quantities = [f"{n}_mean" for n in observables(meta["types"])] + summaries + list(CLOSURE_QUANTITIES)
     points: list[dict] = []
+    stopped: list[dict] = []
     index: dict[tuple, dict] = {}
     for r in rows:
         key = tuple(r.get(n) for n in swept)
@@ -229,6 +358,10 @@ def point_stats(folder: Path | str) -> dict:
             index[key]["pending"] += 1
         else:
             index[key]["failed"] += 1
+            stopped.append({"run": r["run"], "status": r["status"] or "failed",
+                            "reason": r.get("error") or "no reason recorded", "included": include_failed})
+            if include_failed and any(isinstance(r.get(q), float) and math.isfinite(r[q]) for q in quantities):
+                index[key]["runs"].append(r)
     for p in points:
         p["seeds"] = len(p["runs"])
         p["stats"] = {}
@@ -247,7 +380,11 @@ def point_stats(folder: Path | str) -> dict:
                 "rmsd": rmsd_against(per_seed, ref) if ref is not None else None,
                 "nrmsd": nrmsd_against(per_seed, ref) if ref is not None else None}
     return _no_nan({"folder": str(folder), "swept": swept, "types": meta["types"], "window": meta["window"],
-                    "points": points, "runs": len(rows), "completed": sum(p["seeds"] for p in points)})
+                    "points": points, "runs": len(rows), "completed": sum(r["status"] == "completed" for r in rows),
+                    "summary": summaries, "stopped": stopped, "include_failed": include_failed,
+                    "time_unit": meta.get("time_unit", "s"), "title": meta.get("title") or Path(
+                        str(meta.get("model") or folder)).stem, "colors": meta.get("colors", {}),
+                    "scale": meta.get("scale", {})})
 
 
 def _no_nan(x):
@@ -270,18 +407,37 @@ def _num(v, digits: int = 4) -> str:
 def format_point_stats(s: dict) -> str:
     """The per-point table (mean ± sd across seeds) and the RMSD/NRMSD table, as text."""
     swept, obs = s["swept"], observables(s["types"])
-    lines = [f"sweep {s['folder']}: {len(s['points'])} points, {s['completed']} of {s['runs']} runs completed, "
-             f"window {s['window'][0]:g}-{s['window'][1]:g} s; mean ± sd across seeds"]
-    head = [*swept, "seeds", *[f"{n} mean" for n in obs], "enclosed", "first closure", "repair", "recovery"]
+    if all(p["stats"]["bonds_mean"]["mean"] in (None, 0.0) for p in s["points"]):
+        obs.remove("bonds")  # a model that makes no bond: a column of zeros says nothing
+    unit = s.get("time_unit", "s")
+    summaries = s.get("summary", [])
+    lines = [f"sweep {s['folder']}: {s.get('title', '')}" if s.get("title") else f"sweep {s['folder']}",
+             f"  {len(s['points'])} points, {s['completed']} of {s['runs']} runs completed, "
+             f"window {s['window'][0]:g}-{s['window'][1]:g} {unit}; mean ± sd across seeds"
+             + (" (stopped runs included)" if s.get("include_failed") else "")]
+    # a quantity no run has (closure in a model without a catalyst) would be a column of dashes
+    closure = [q for q in CLOSURE_QUANTITIES if any(p["stats"][q]["mean"] is not None for p in s["points"])]
+    names = {"enclosed_fraction": "enclosed", "first_closure": f"first closure ({unit})",
+             "mean_repair_time": f"repair ({unit})", "mean_recovery_time": f"recovery ({unit})"}
+    head = [*swept, "seeds", *[f"{n} mean" for n in obs], *summaries, *[names[q] for q in closure]]
     body = []
     for p in s["points"]:
         notes = [f"{p[k]} {k}" for k in ("failed", "pending") if p[k]]
         cells = [_num(p["values"][n]) for n in swept] + [str(p["seeds"]) + (f" ({', '.join(notes)})" if notes else "")]
-        for q in [f"{n}_mean" for n in obs] + ["enclosed_fraction", "first_closure", "mean_repair_time", "mean_recovery_time"]:
+        for q in [f"{n}_mean" for n in obs] + summaries + closure:
             st = p["stats"][q]
-            cells.append("-" if st["mean"] is None else f"{_num(st['mean'])} ± {_num(st['sd'], 2)}")
+            text = "-" if st["mean"] is None else f"{_num(st['mean'])} ± {_num(st['sd'], 2)}"
+            if st["mean"] is not None and st["n"] < p["seeds"]:  # time_to a level some seeds never reach
+                text += f" (n={st['n']})"
+            cells.append(text)
         body.append(cells)
     lines += _table(head, body)
+    if any(parse_summary(x).is_time for x in summaries):
+        lines.append(f"  times in {unit}; (n=K): only K of the point's seeds have a value (a level never reached)")
+    for r in s.get("stopped", []):
+        lines.append(f"  run {r['run']} stopped {r['status']}: {r['reason']}"
+                     + (" (included)" if r.get("included") else " (left out of the means; --include-failed "
+                        "counts it)"))
     lines.append("")
     lines.append("homeostasis: RMSD and NRMSD of each point's per-seed means against the first point's mean")
     head = [*swept] + [f"{n} {k}" for n in obs for k in ("RMSD", "NRMSD")]

@@ -168,6 +168,7 @@ def plan(exp: Experiment) -> tuple[list[Planned], Any]:
             except OverrideError as err:
                 errors.append(LqaError(f"{err.message} in model {exp.model}", exp.marks.get((block, name, "key")),
                                        err.hint))
+    errors += _summary_errors(exp, model)
     if errors:
         raise ExperimentErrors(Source(exp.path, exp.text), errors)
     seeds = exp.seeds or [base.world.seed]
@@ -259,6 +260,29 @@ def _event_errors(exp: Experiment, err: ModelErrors, lines: int) -> ModelErrors:
                         col + (e.span.end_column or e.span.column + 1) - 1)
         moved.append(LqaError(e.message, span, e.hint))
     return ExperimentErrors(Source(exp.path, exp.text), moved)
+
+
+def _summary_errors(exp: Experiment, model) -> list[LqaError]:
+    """Each 'summary:' item must read a column the runs write: a type of the model, or bonds."""
+    from lqa.engines import engine_class
+    from lqa.runtime.observables import run_columns
+
+    columns = [t.name for t in model.types] + ["bonds", *run_columns(model, engine_class(model))]
+    errors = []
+    for i, s in enumerate(exp.summary):
+        if s.name not in columns:
+            import difflib
+
+            near = difflib.get_close_matches(s.name, columns, n=1, cutoff=0.5)
+            where = exp.marks.get(("summary", i)) or exp.marks.get(("summary",))
+            errors.append(LqaError(f"'{s.text}': the runs of {exp.model} have no column '{s.name}'", where,
+                                   f"did you mean '{near[0]}'?" if near else "columns: " + ", ".join(columns)))
+    return errors
+
+
+def figure_title(model, model_path: str) -> str:
+    """What a sweep's figures are titled with: the model's title, else its file's name."""
+    return model.title.strip() if getattr(model, "title", "") and model.title.strip() else Path(model_path).stem
 
 
 def is_done(folder: Path, key: str) -> bool:
@@ -525,12 +549,20 @@ def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: 
     if problem:
         raise SweepError(f"out {out_dir}: {problem}")
     types = [t.name for t in base.types]
-    columns = summary_columns(exp.swept, types)
+    columns = summary_columns(exp.swept, types, exp.summary)
     window = exp.summary_window
+    from lqa.drawing.draw import type_colors
+    from lqa.engines import engine_class
+
     (out_dir / EXPERIMENT_JSON).write_text(json.dumps({
         "experiment": exp.path, "model": exp.model, "swept": exp.swept, "types": types, "window": list(window),
         "time": exp.time, "every": exp.every, "seeds": exp.seeds or [base.world.seed], "set": exp.set,
-        "events": exp.events, "points": exp.points()}, indent=2) + "\n")
+        "events": exp.events, "points": exp.points(),
+        # what the figures and tables are shaped by: the model's title, its types' colours (those of its
+        # snapshots), the engine's time unit, the summaries asked for, the axes' scales where given
+        "title": figure_title(base, exp.model), "colors": type_colors(base),
+        "time_unit": engine_class(base).time_unit, "summary": [s.text for s in exp.summary],
+        "scale": exp.scale}, indent=2) + "\n")
     outcome = SweepOutcome(out_dir, out_dir / SUMMARY_CSV, total=len(runs))
 
     def row_of(r: Planned) -> dict:
@@ -546,7 +578,7 @@ def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: 
         if r.spec is None:
             r.row = {"status": "failed", "error": r.error}
         elif is_done(out_dir / r.folder, r.spec.key):
-            r.row = run_row(out_dir / r.folder, types, window)
+            r.row = run_row(out_dir / r.folder, types, window, exp.summary)
             outcome.skipped += 1
         else:
             todo[i] = r.spec
@@ -569,7 +601,7 @@ def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: 
                 r = runs[i]
                 if result.get("files"):
                     _save(out_dir / r.folder, result["files"])
-                    r.row = run_row(out_dir / r.folder, types, window)
+                    r.row = run_row(out_dir / r.folder, types, window, exp.summary)
                 else:
                     r.row = {"status": result.get("status", "failed"), "error": result.get("error"),
                              "wall_seconds": result.get("wall_seconds")}
