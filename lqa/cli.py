@@ -681,13 +681,19 @@ _PATH_ARGS = {"run": ("out", "snapshot", "movie", "trajectory"), "plot": ("run_d
               "sweep": ("out",), "bench": ("out",)}
 
 
+# The positional files and folders of each command (an empty one is refused here; the rest are the loader's).
+_NAMED_FILES = ("models", "model", "run_dir", "run_dirs", "experiment")
+
+
 def _path_args_problem(args) -> str | None:
     """A path argument the system cannot hold (a name too long, ...), said in one line, or None."""
     from lqa.lang.paths import path_problem
 
-    for dest in _PATH_ARGS.get(args.command, ()):
+    for dest in (*_PATH_ARGS.get(args.command, ()), *_NAMED_FILES):
         value = getattr(args, dest, None)
         for path in value if isinstance(value, list) else [value]:
+            if path == "" and dest in _NAMED_FILES:  # the system reads '' as '.': the message would name nothing
+                return "an empty path names no file; give the file or folder"
             problem = path_problem(path) if path else None
             if problem:
                 flag = f"--{dest.replace('_', '-')} " if dest not in ("run_dir", "run_dirs") else ""

@@ -166,7 +166,13 @@ def read_experiment(path: str | Path) -> Experiment:
             raise ExperimentErrors(Source(str(path), ""), [LqaError(
                 f"the experiment file is larger than {MAX_YAML_BYTES} bytes; an experiment needs far fewer")])
         text = raw.decode("utf-8")
-    except (OSError, UnicodeDecodeError) as err:
+    except UnicodeDecodeError as err:  # located at the byte, as a model that is not UTF-8 is
+        from lqa.lang.loader import _not_utf8
+
+        src, errors = _not_utf8(str(path), raw, err.start)
+        errors[0].message = errors[0].message.replace("the model is", "the experiment file is")
+        raise ExperimentErrors(src, errors) from None
+    except OSError as err:
         raise ExperimentErrors(Source(str(path), ""), [LqaError(
             f"cannot read the experiment: {err.strerror if isinstance(err, OSError) else err}")]) from None
     src = Source(str(path), text)
@@ -179,6 +185,9 @@ def read_experiment(path: str | Path) -> Experiment:
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         span = Span(mark.line + 1, mark.column + 1) if mark is not None else None
+        if mark is None and isinstance(getattr(err, "position", None), int):  # a ReaderError: a character, by index
+            before = text[:err.position]
+            span = Span(before.count("\n") + 1, err.position - (before.rfind("\n") + 1) + 1)
         raise ExperimentErrors(src, [LqaError(f"not valid YAML: {getattr(err, 'problem', None) or err}", span)]) from None
     marks: dict = {}
     if node is not None:
