@@ -69,6 +69,7 @@ statistics agree with the reference's.
 from __future__ import annotations
 
 import math
+from array import array
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -79,7 +80,7 @@ from lqa.chem.compile import BondPlan, ContactPlan, SpontaneousPlan, Transform, 
 from lqa.engines.base import Engine, Invariants
 from lqa.runtime.frame import Frame
 from lqa.lang.model import Model, Neighbourhood
-from lqa.chem.observe import rings_and_enclosed
+from lqa.chem.observe import ring_cycles, rings_and_enclosed
 from lqa.lang.source import LqaError
 from lqa.lang.suggest import did_you_mean
 
@@ -91,6 +92,8 @@ DIRECTION = {d: j for j, d in enumerate(MOORE)}
 OPPOSITE = (2, 3, 0, 1, 6, 7, 4, 5)
 HALF = (2, 3, 4, 7)  # E, S, SW, SE: each bond is listed once, from the end that sees the other here
 POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.int8)
+POP = [bin(i).count("1") for i in range(256)]  # the same as plain ints: indexing a list is faster than numpy
+BITS = tuple(tuple(j for j in range(8) if m >> j & 1) for m in range(256))  # the set bits of each mask
 DEFAULT_NEAR = Neighbourhood("moore", 1)
 DEFAULT_PUT = (Neighbourhood("moore", 1), Neighbourhood("anywhere"))
 
@@ -148,7 +151,13 @@ class LatticeEngine(Engine):
     rule_options = frozenset({"near", "put", "rebond"})
     painter = "lqa.drawing.lattice_draw:LatticePainter"  # the paper's Figure 2 style
     run_options = frozenset()
-    observables = frozenset({"rings", "enclosed"})  # no motion, so no kinetic energy
+    # No motion, so no kinetic energy; cells have no identity, so no msd/D; g(r) of cells is not a gas's.
+    observables = frozenset({"rings", "enclosed", "clusters", "bonds", "bound", "free", "density", "rate"})
+    # Batches of at most this many actors (holes, hubs, arrivals, bonded cells) are worked one by one in
+    # Python, larger ones with numpy; both give the same result for the same random numbers
+    # (tests/test_lattice_speedpath.py), so this is only a question of speed: below about 100 actors
+    # numpy's fixed cost per call is more than Python's cost per actor.
+    small_batch = 128
 
     @classmethod
     def check_model(cls, model: Model) -> list:
@@ -213,8 +222,32 @@ class LatticeEngine(Engine):
         rows, cols = np.divmod(np.arange(self.N), self.W)
         self._rows, self._cols = rows, cols
 
-        self.kind = np.full(self.N, -1, dtype=np.int64)
-        self.bmask = np.zeros(self.N, dtype=np.uint8)
+        # The state lives in two flat buffers seen both ways: ``_k``/``_b`` (array.array, read and written
+        # one cell at a time from Python at list speed) and ``kind``/``bmask`` (numpy views of the same
+        # memory, for the whole-grid scans). At 10 x 10 a step's cost is Python overhead per actor, and
+        # a numpy scalar read costs three list reads.
+        self._k = array("q", [-1]) * self.N
+        self._b = array("B", bytes(self.N))
+        self.kind = np.frombuffer(self._k, dtype=np.int64)
+        self.bmask = np.frombuffer(self._b, dtype=np.uint8)
+        # Per-type facts as plain lists (index -1, a hole, reads the extra last entry as for the arrays).
+        self._movable_l = self._movable.tolist()
+        self._stepper_l = self._stepper.tolist()
+        self._valence_l = self._valence.tolist()
+        self._bonding_l = self._bonding.tolist()
+        self._passes_l = self._passes.tolist()
+        self._displaces_l = self._displaces.tolist()
+        self._has_steppers = bool(self._stepper.any())
+        self._sources = tuple(getattr(self.plan, "sources", ()))
+        self._bond_union = tuple(sorted(set().union(*self._bond_offsets.values()))) if self._bond_plan else ()
+        self._lists: dict = {}  # offset (or tuple of offsets) -> plain-list neighbour tables
+        self._orth_l = [self.table_list(o) for o in ORTHOGONAL]
+        self._orth2_l = [self.table_list((2 * o[0], 2 * o[1])) for o in ORTHOGONAL]
+        self._moore_l = [self.table_list(o) for o in MOORE]
+        self._bond_union_l = [self.table_list(o) for o in self._bond_union]
+        self._ring_cache: tuple | None = None  # (bond mask bytes, cycles over the bonded cells, their cells)
+        self._rings_seen: tuple | None = None  # (bond mask bytes, catalyst cells, (rings, enclosed))
+        self._census_seen: tuple | None = None  # (kind bytes, [holes, bodies of each type])
         for cell, k in place_cells(model, self.rng):
             self.kind[cell] = k
         self.events = np.zeros(len(model.rules), dtype=np.int64)
@@ -223,6 +256,7 @@ class LatticeEngine(Engine):
         self.invariants.holes_start = self.holes()
         self._holes_equal = [t.name for t in types]
         self._catalyst = np.array([t.name in model.catalysts for t in types], dtype=bool)
+        self._catalyst_cell = np.append(self._catalyst, False)  # indexed by a cell's kind; -1, a hole, is False
 
     # ---- geometry -------------------------------------------------------------------------
     def table(self, off: tuple[int, int]) -> np.ndarray:
@@ -235,16 +269,28 @@ class LatticeEngine(Engine):
             self._tables[off] = t
         return t
 
+    def table_list(self, off: tuple[int, int]) -> list[int]:
+        """:meth:`table` as a plain list, for lookups one cell at a time."""
+        t = self._lists.get(off)
+        if t is None:
+            t = self._lists[off] = self.table(off).tolist()
+        return t
+
+    def _around_table(self, offsets) -> list[list[int]]:
+        """For each cell, the cells at ``offsets`` inside the walls, in the offsets' order (computed once)."""
+        key = ("around", tuple(offsets))
+        t = self._lists.get(key)
+        if t is None:
+            cols = [self.table_list(o) for o in offsets]
+            t = self._lists[key] = [[q for q in qs if q >= 0] for qs in zip(*cols)] if cols else [[]] * self.N
+        return t
+
     def around(self, i: int, offsets) -> list[int]:
         """The cells at ``offsets`` from cell ``i`` that lie inside the walls."""
-        r, c = divmod(i, self.W)
-        W, H = self.W, self.H
-        return [(r + dr) * W + c + dc for dr, dc in offsets if 0 <= r + dr < H and 0 <= c + dc < W]
+        return list(self._around_table(offsets)[i])
 
     def _step_to(self, i: int, off: tuple[int, int]) -> int:
-        r, c = divmod(i, self.W)
-        r, c = r + off[0], c + off[1]
-        return r * self.W + c if 0 <= r < self.H and 0 <= c < self.W else -1
+        return self.table_list(off)[i]
 
     def centre(self, i: int) -> tuple[float, float]:
         """The world point (x right, y up, origin at the middle) of cell ``i``'s centre."""
@@ -257,11 +303,11 @@ class LatticeEngine(Engine):
     # ---- bonds ----------------------------------------------------------------------------
     def partners(self, i: int) -> list[int]:
         """The cells bonded to cell ``i``."""
-        m = int(self.bmask[i])
-        return [self._step_to(i, MOORE[j]) for j in range(8) if m >> j & 1]
+        moore = self._moore_l
+        return [moore[j][i] for j in BITS[self._b[i]]]
 
     def nbonds(self, i: int) -> int:
-        return int(POPCOUNT[self.bmask[i]])
+        return POP[self._b[i]]
 
     def _node(self, i: int) -> _Node:
         node = self._nodes.get(i)
@@ -275,20 +321,18 @@ class LatticeEngine(Engine):
         j = DIRECTION[(rb - ra, cb - ca)]
         if self._touched is not None:
             self._touched |= {a, b}
-        self.bmask[a] |= np.uint8(1 << j)
-        self.bmask[b] |= np.uint8(1 << OPPOSITE[j])
+        self._b[a] |= 1 << j
+        self._b[b] |= 1 << OPPOSITE[j]
 
     def _unbond_all(self, i: int) -> list[int]:
         """Break every bond of cell ``i``; returns the former partners."""
         out = self.partners(i)
         if self._touched is not None:
             self._touched |= {i, *out}
-        m = int(self.bmask[i])
-        for j in range(8):
-            if m >> j & 1:
-                other = self._step_to(i, MOORE[j])
-                self.bmask[other] &= np.uint8(~(1 << OPPOSITE[j]) & 0xFF)
-        self.bmask[i] = 0
+        B = self._b
+        for j, other in zip(BITS[B[i]], out):
+            B[other] &= ~(1 << OPPOSITE[j]) & 0xFF
+        B[i] = 0
         return out
 
     def _angle_ok(self, at: int, new: int, min_angle: float, extra: tuple[int, ...] = ()) -> bool:
@@ -299,12 +343,12 @@ class LatticeEngine(Engine):
         return bondlib.angle_ok(self._rc(at), self._rc(new), others, min_angle)
 
     def _ring_ok(self, a: int, b: int, min_ring: int) -> bool:
-        if self.bmask[a] and self.bmask[b] and b in self.partners(a):
+        if self._b[a] and self._b[b] and b in self.partners(a):
             return False  # never a second bond between the same two bodies
         return not bondlib.closes_small_ring(self._node(a), self._node(b), min_ring)
 
     def _free_valence(self, i: int) -> int:
-        return int(self._valence[self.kind[i]]) - self.nbonds(i)
+        return self._valence_l[self._k[i]] - POP[self._b[i]]
 
     def arrive(self, i: int) -> None:
         """A body has just arrived in cell ``i`` (moved or made): bond it as Varela's rule 6 does.
@@ -314,18 +358,18 @@ class LatticeEngine(Engine):
         (closing a ring if they belong to one chain), else one and then free
         neighbours; with no chain end, free neighbours. Up to ``i``'s valence.
         """
-        k = int(self.kind[i])
+        K, B = self._k, self._b
+        k = K[i]
         bp = self._bond_plan.get(k)
-        if bp is None or self.bmask[i]:
+        if bp is None or B[i]:
             return
         rate = self._rates[bp.index]
         if rate is not None and self.rng.random() >= probability(rate):
             return
-        valence = int(self._valence[k])
-        near = [q for q in self.around(i, self._bond_offsets[k]) if self.kind[q] == k]
-        ends = [q for q in near if self.bmask[q] and self._free_valence(q) > 0
-                and self._angle_ok(q, i, bp.min_angle)]
-        free = [q for q in near if not self.bmask[q]]
+        valence = self._valence_l[k]
+        near = [q for q in self._around_table(self._bond_offsets[k])[i] if K[q] == k]
+        ends = [q for q in near if B[q] and valence - POP[B[q]] > 0 and self._angle_ok(q, i, bp.min_angle)]
+        free = [q for q in near if not B[q]]
         made = 0
         if len(ends) >= 2 and valence >= 2:
             order = self.rng.permutation(len(ends)).tolist()
@@ -361,7 +405,7 @@ class LatticeEngine(Engine):
             free = [q for q in free if q != f]
             made = 1
         while made < valence:
-            ok = [q for q in free if not self.bmask[q] and self._angle_ok(i, q, bp.min_angle)]
+            ok = [q for q in free if not B[q] and self._angle_ok(i, q, bp.min_angle)]
             if not ok:
                 return
             f = ok[int(self.rng.integers(len(ok)))]
@@ -374,11 +418,28 @@ class LatticeEngine(Engine):
         """Bond each arrival in order; a numpy pass first drops those with no possible partner."""
         if not self._bond_plan:
             return
-        if len(cells) <= 4:  # a few cells: numpy's set-up costs more than it saves
+        K, B = self._k, self._b
+        bonding = self._bonding_l
+        if len(cells) <= 4:  # a few cells: no pre-filter
             for i in cells:
                 i = int(i)
-                if self.kind[i] >= 0 and self._bonding[self.kind[i]]:
+                if K[i] >= 0 and bonding[K[i]]:
                     self.arrive(i)
+            return
+        if len(cells) <= self.small_batch:  # the numpy pass below, one cell at a time (same cells, same order)
+            cells = [int(i) for i in cells if K[i] >= 0 and bonding[K[i]]]
+            tabs = self._bond_union_l
+            valence = self._valence_l
+            hope = []
+            for i in cells:  # all judged on the state before the first arrival, as the numpy pass
+                ki = K[i]
+                for t in tabs:
+                    q = t[i]
+                    if q >= 0 and K[q] == ki and POP[B[q]] < valence[ki]:
+                        hope.append(i)
+                        break
+            for i in hope:
+                self.arrive(i)
             return
         cells = np.asarray(cells, dtype=np.int64)
         k = self.kind[cells]
@@ -410,7 +471,8 @@ class LatticeEngine(Engine):
         bp = self._bond_plan[kind]
         min_ring, min_angle = bond_limits(guards)
         pair_offsets = set((pairs or bp.rule.near or DEFAULT_NEAR).offsets())
-        cells = [q for q in self.around(site, around.offsets()) if self.kind[q] == kind]
+        K, B = self._k, self._b
+        cells = [q for q in self._around_table(around.offsets())[site] if K[q] == kind]
 
         def ok(a: int, b: int) -> bool:
             return (self._ring_ok(a, b, min_ring) and self._angle_ok(a, b, min_angle)
@@ -432,10 +494,10 @@ class LatticeEngine(Engine):
                     done |= {a, b}
             return done
 
-        ends = [q for q in cells if self.bmask[q] and self._free_valence(q) > 0]
+        ends = [q for q in cells if B[q] and self._free_valence(q) > 0]
         joined = join(ends)
         rest = [q for q in cells if (q not in joined and self._free_valence(q) > 0)]
-        join([q for q in rest if self.bmask[q]] + [q for q in rest if not self.bmask[q]])
+        join([q for q in rest if B[q]] + [q for q in rest if not B[q]])
 
     # ---- reactions ------------------------------------------------------------------------
     def _put_cells(self, site: int, n: int, tiers: tuple[Neighbourhood, ...]) -> list[int] | None:
@@ -451,7 +513,8 @@ class LatticeEngine(Engine):
                 chosen += [int(q) for q in self.rng.choice(pool, size=need, replace=False)]
                 holes = []
             else:
-                holes = [q for q in self.around(site, tier.offsets()) if q not in looked and self.kind[q] < 0]
+                K = self._k
+                holes = [q for q in self._around_table(tier.offsets())[site] if q not in looked and K[q] < 0]
                 looked |= set(holes)
                 holes = [q for q in holes if q not in chosen]
             while holes and len(chosen) < n:
@@ -470,18 +533,19 @@ class LatticeEngine(Engine):
         if self._touched is not None:
             self._touched |= set(cells)
         broken: list[tuple[int, int]] = []  # (cell, kind) of bonded bodies that left
+        K, B = self._k, self._b
         for slot, new in tr.convert:
             c = cells[slot]
-            if self.bmask[c]:
-                broken.append((c, int(self.kind[c])))
+            if B[c]:
+                broken.append((c, K[c]))
                 self._unbond_all(c)
-            self.kind[c] = new
+            K[c] = new
         for slot in tr.destroy:
             c = cells[slot]
-            if self.bmask[c]:
-                broken.append((c, int(self.kind[c])))
+            if B[c]:
+                broken.append((c, K[c]))
                 self._unbond_all(c)
-            self.kind[c] = -1
+            K[c] = -1
         if rule.rebond is not None:
             for c, k in broken:
                 if k in self._bond_plan:
@@ -492,7 +556,7 @@ class LatticeEngine(Engine):
             if self._touched is not None:
                 self._touched |= set(spots)
             for c, k in zip(spots, tr.create):
-                self.kind[c] = k
+                K[c] = k
             arrived += spots
         self.events[rule_index] += 1
         if rule.is_open:  # a sink or an 'open' rule: the shared books follow it
@@ -506,7 +570,8 @@ class LatticeEngine(Engine):
         for tier in tiers:
             if tier.kind == "anywhere":
                 return int(np.count_nonzero(self.kind < 0)) + len(destroyed) >= n
-            free |= {q for q in self.around(site, tier.offsets()) if self.kind[q] < 0}
+            K = self._k
+            free |= {q for q in self._around_table(tier.offsets())[site] if K[q] < 0}
         return len(free) >= n
 
     def _group(self, hub: int, cp: ContactPlan, offsets) -> list[int] | None:
@@ -515,32 +580,35 @@ class LatticeEngine(Engine):
         start a group, each next one uniformly among the group's orthogonal neighbours."""
         need = Counter(dict(cp.partners))
         kinds = set(need)
-        cand = [q for q in self.around(hub, offsets) if int(self.kind[q]) in kinds and not self.bmask[q]]
+        K, B = self._k, self._b
+        cand = [q for q in self._around_table(offsets)[hub] if K[q] in kinds and not B[q]]
         total = sum(need.values())
         if len(cand) < total:
             return None
         cset = set(cand)
 
+        orth = self._around_table(ORTHOGONAL)
+
         def adjacent(q: int) -> list[int]:
-            return [p for p in self.around(q, ORTHOGONAL) if p in cset]
+            return [p for p in orth[q] if p in cset]
 
         def can_start(q: int) -> bool:  # some orthogonal neighbour is still wanted once q is taken
-            kq = int(self.kind[q])
-            return any(need[int(self.kind[p])] - (int(self.kind[p]) == kq) > 0 for p in adjacent(q))
+            kq = K[q]
+            return any(need[K[p]] - (K[p] == kq) > 0 for p in adjacent(q))
 
         first = cand if total == 1 else [q for q in cand if can_start(q)]
         if not first:
             return None
         group = [first[int(self.rng.integers(len(first)))]]
         left = need.copy()
-        left[int(self.kind[group[0]])] -= 1
+        left[K[group[0]]] -= 1
         while len(group) < total:
-            frontier = sorted({p for q in group for p in adjacent(q) if p not in group and left[int(self.kind[p])] > 0})
+            frontier = sorted({p for q in group for p in adjacent(q) if p not in group and left[K[p]] > 0})
             if not frontier:
                 return None
             p = frontier[int(self.rng.integers(len(frontier)))]
             group.append(p)
-            left[int(self.kind[p])] -= 1
+            left[K[p]] -= 1
         return self._to_slots(cp, group)
 
     def _stack(self, offsets) -> tuple[np.ndarray, np.ndarray]:
@@ -565,12 +633,15 @@ class LatticeEngine(Engine):
         fire only thanks to an earlier firing of the same pass waits a step.
         """
         offsets = (cp.rule.near or DEFAULT_NEAR).offsets()
-        hubs = np.flatnonzero(self.kind == cp.hub)
+        hubs = (self.kind == cp.hub).nonzero()[0]
         if not hubs.size:
             return
         rate = self._rates[cp.index]
         p = probability(rate) if rate is not None else 1.0
         need = [k for k, n in cp.partners for _ in range(n)]
+        if len(need) <= 2 and hubs.size <= self.small_batch:
+            self._contact_small(cp, offsets, hubs.tolist(), need, p)
+            return
         table, adj = self._stack(offsets)
         cells = table[:, hubs].T  # (hubs, M)
         inside = cells >= 0
@@ -618,27 +689,89 @@ class LatticeEngine(Engine):
         finally:
             self._touched = None
 
+    def _contact_small(self, cp: ContactPlan, offsets, hubs: list[int], need: list[int], p: float) -> None:
+        """:meth:`_contact` with one or two partners for a few hubs, in Python: the same random numbers
+        drawn in the same calls, and the same choices made from them."""
+        K, B = self._k, self._b
+        key = ("contact", offsets)
+        got = self._lists.get(key)
+        if got is None:  # the neighbour tables, and for each offset the offsets one orthogonal step from it
+            got = self._lists[key] = ([self.table_list(off) for off in offsets],
+                                      [[m for m, b in enumerate(offsets) if abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1]
+                                       for a in offsets])
+        tabs, adj = got
+        M = len(offsets)
+        rows, starts, pairs = [], [], []
+        for h in hubs:
+            row = [t[h] for t in tabs]
+            kc = [K[q] if q >= 0 and not B[q] else -1 for q in row]
+            if len(need) == 1:
+                start = [x == need[0] for x in kc]
+                pair = None
+            else:
+                k1, k2 = need
+                pair = [[(a == k1 and kc[m] == k2) or (a == k2 and kc[m] == k1) for m in adj[j]] if a in need
+                        else None for j, a in enumerate(kc)]
+                start = [bool(pr) and any(pr) for pr in pair]
+            rows.append(row)
+            starts.append(start)
+            pairs.append(pair)
+        can = [n for n, st in enumerate(starts) if any(st)]
+        if p < 1.0:
+            draw = self.rng.random(len(can)).tolist()
+            can = [n for n, u in zip(can, draw) if u < p]
+        if not can:
+            return
+        u1 = self.rng.random((len(can), M)).tolist()
+        first = [_masked_argmax(u, starts[n]) for n, u in zip(can, u1)]
+        if len(need) == 2:
+            u2 = self.rng.random((len(can), M)).tolist()
+            second = []
+            for n, f, u in zip(can, first, u2):
+                ok = [False] * M
+                for m, hit in zip(adj[f], pairs[n][f]):
+                    ok[m] = hit
+                second.append(_masked_argmax(u, ok))
+        self._touched = set()
+        try:
+            for j, n in enumerate(can):
+                h = hubs[n]
+                if self._touched and (h in self._touched or not self._touched.isdisjoint(rows[n])):
+                    if K[h] != cp.hub:
+                        continue
+                    group = self._group(h, cp, offsets)  # the state near h changed: choose again
+                    if group is None:
+                        continue
+                else:
+                    drawn = [rows[n][first[j]]] + ([rows[n][second[j]]] if len(need) == 2 else [])
+                    group = self._to_slots(cp, drawn)
+                self._apply(cp.index, cp.transform, [h] + group, site=h)
+        finally:
+            self._touched = None
+
     def _to_slots(self, cp: ContactPlan, drawn: list[int]) -> list[int]:
         """Partner cells in the order drawn, placed on the rule's slots by kind."""
         pool = list(drawn)
         slots = []
+        K = self._k
         for k in cp.transform.slots[1:]:
-            q = next(c for c in pool if int(self.kind[c]) == k)
+            q = next(c for c in pool if K[c] == k)
             pool.remove(q)
             slots.append(q)
         return slots
 
     def _spontaneous(self, sp: SpontaneousPlan) -> None:
-        cells = np.flatnonzero(self.kind == sp.kind)
-        region = getattr(sp.rule, "region", None)
+        cells = (self.kind == sp.kind).nonzero()[0]
+        region = sp.rule.region
         if region is not None and cells.size:  # 'A -> B @ k in REGION': only bodies whose cell centre is inside
             r, c = np.divmod(cells, self.W)
             cells = cells[np.asarray(region.contains(c - self.W / 2 + 0.5, self.H / 2 - 0.5 - r), dtype=bool)]
         if not cells.size:
             return
         fire = cells[self.rng.random(cells.size) < probability(self._rates[sp.index])]
+        K = self._k
         for c in fire.tolist():
-            if self.kind[c] == sp.kind:
+            if K[c] == sp.kind:
                 self._apply(sp.index, sp.transform, [c], site=c)
 
     def _source(self, src) -> None:
@@ -668,8 +801,11 @@ class LatticeEngine(Engine):
     def _holes_pull(self) -> None:
         """Phase 1, one numpy batch: each hole pulls a random orthogonal neighbour (or, through a
         permeable body that cannot move, the body behind it); contested bodies go to the first hole."""
-        holes = np.flatnonzero(self.kind < 0)
+        holes = (self.kind < 0).nonzero()[0]
         if not holes.size:
+            return
+        if holes.size <= self.small_batch:
+            self._holes_pull_small(holes.tolist(), self.rng.integers(0, 4, holes.size).tolist())
             return
         d = self.rng.integers(0, 4, holes.size)
         if not hasattr(self, "_orth"):
@@ -705,31 +841,72 @@ class LatticeEngine(Engine):
         self.kind[src] = -1
         self._bond_arrivals(dst)
 
+    def _holes_pull_small(self, holes: list[int], dirs: list[int]) -> None:
+        """:meth:`_holes_pull` for a few holes, one by one in Python: the same moves for the same draws."""
+        K, B = self._k, self._b
+        orth, orth2 = self._orth_l, self._orth2_l
+        movable, passes = self._movable_l, self._passes_l
+        dst: list[int] = []
+        src: list[int] = []
+        for h, d in zip(holes, dirs):
+            q = orth[d][h]
+            if q < 0:
+                continue
+            kq = K[q]
+            if kq < 0:
+                continue
+            if movable[kq] and not B[q]:
+                dst.append(h)
+                src.append(q)
+                continue
+            f = orth2[d][h]  # q stays: through it, if it passes the body behind it
+            if f >= 0:
+                kf = K[f]
+                if kf >= 0 and passes[kq][kf] and movable[kf] and not B[f]:
+                    dst.append(h)
+                    src.append(f)
+        if not dst:
+            return
+        if len(dst) > 1:  # the same random order as the batch, and the first hole wins a contested body
+            order = self.rng.random(len(dst)).argsort().tolist()
+            seen: set[int] = set()
+            pairs = [(dst[o], src[o]) for o in order if not (src[o] in seen or seen.add(src[o]))]
+        else:
+            pairs = [(dst[0], src[0])]
+        for h, q in pairs:
+            K[h] = K[q]
+            K[q] = -1
+        self._bond_arrivals([h for h, _ in pairs])
+
     def _steppers_step(self) -> None:
         """Phase 2: free bodies of 'moves step' types each take one random orthogonal step, one by one
         in a random order (a uniform permutation each step; the reference's row order lets a body
         step into the holes that bodies before it in the order have just left, which favours steps
         up and left: a drift, issue 18). A body steps at most once a phase."""
-        k = self.kind
-        cand = np.flatnonzero((k >= 0) & self._stepper[np.where(k < 0, self._ntypes, k)] & (self.bmask == 0))
+        if not self._has_steppers:
+            return
+        # kind -1 (a hole) reads the last entry of _stepper, which is False
+        cand = (self._stepper[self.kind] & (self.bmask == 0)).nonzero()[0]
         if not cand.size:
             return
         if cand.size > 1:
             cand = cand[self.rng.random(cand.size).argsort()]
         dirs = self.rng.integers(0, 4, cand.size).tolist()
+        k, B = self._k, self._b
+        orth, displaces, movable = self._orth_l, self._displaces_l, self._movable_l
         moved: list[int] = []
         arrived: set[int] = set()  # cells a body has stepped into this phase: it does not step again
         for i, d in zip(cand.tolist(), dirs):
-            ki = int(k[i])
-            if ki < 0 or self.bmask[i] or i in arrived:
+            ki = k[i]
+            if ki < 0 or B[i] or i in arrived:
                 continue
-            t = self._step_to(i, ORTHOGONAL[d])
+            t = orth[d][i]
             if t < 0:
                 continue
-            kt = int(k[t])
+            kt = k[t]
             if kt < 0:
                 k[t], k[i] = ki, -1
-            elif self._displaces[ki, kt] and not self.bmask[t] and self._movable[kt]:
+            elif displaces[ki][kt] and not B[t] and movable[kt]:
                 to = self._displace_target(t, kt)
                 if to is None:  # no room: the two swap places
                     k[t], k[i] = ki, kt
@@ -739,22 +916,23 @@ class LatticeEngine(Engine):
                 continue
             moved.append(t)
             arrived.add(t)
-        self._bond_arrivals([m for m in moved if not self.bmask[m]])
+        self._bond_arrivals([m for m in moved if not B[m]])
 
     def _displace_target(self, t: int, kt: int) -> int | None:
         """Where a body pushed out of cell ``t`` goes: a hole among its 8 neighbours, else the hole
         behind a neighbouring body that cannot move and lets it through (``passes``)."""
-        holes = [q for q in self.around(t, MOORE) if self.kind[q] < 0]
+        K, B = self._k, self._b
+        holes = [q for q in self._around_table(MOORE)[t] if K[q] < 0]
         if not holes:
-            for o in ORTHOGONAL:
-                u = self._step_to(t, o)
+            for d in range(4):
+                u = self._orth_l[d][t]
                 if u < 0:
                     continue
-                ku = int(self.kind[u])
-                if ku < 0 or (self._movable[ku] and not self.bmask[u]) or not self._passes[ku, kt]:
+                ku = K[u]
+                if ku < 0 or (self._movable_l[ku] and not B[u]) or not self._passes_l[ku][kt]:
                     continue
-                beyond = self._step_to(t, (2 * o[0], 2 * o[1]))
-                if beyond >= 0 and self.kind[beyond] < 0:
+                beyond = self._orth2_l[d][t]
+                if beyond >= 0 and K[beyond] < 0:
                     holes.append(beyond)
         if not holes:
             return None
@@ -769,7 +947,7 @@ class LatticeEngine(Engine):
             self._contact(cp)
         for sp in self.plan.spontaneous:
             self._spontaneous(sp)
-        for src in getattr(self.plan, "sources", ()):
+        for src in self._sources:
             self._source(src)
         self.steps += 1
         self.t = float(self.steps)
@@ -817,13 +995,21 @@ class LatticeEngine(Engine):
         """Flat index of (row, column), rows counted from the top as the reference does."""
         return row * self.W + col
 
+    def _census(self) -> list[int]:
+        """Holes, then the number of bodies of each type; kept until a cell changes kind (a sample asks
+        for it three times: counts, the invariants and the mass)."""
+        key = self.kind.tobytes()
+        got = self._census_seen
+        if got is None or got[0] != key:
+            got = self._census_seen = (key, np.bincount(self.kind + 1, minlength=self._ntypes + 1).tolist())
+        return got[1]
+
     def holes(self) -> int:
-        return int(np.count_nonzero(self.kind < 0))
+        return self._census()[0]
 
     def counts(self) -> dict[str, int]:
-        occ = self.kind[self.kind >= 0]
-        n = np.bincount(occ, minlength=self._ntypes)
-        out = {t.name: int(n[i]) for i, t in enumerate(self.model.types)}
+        n = self._census()
+        out = {t.name: n[i + 1] for i, t in enumerate(self.model.types)}
         out["bonds"] = int(POPCOUNT[self.bmask].sum()) // 2
         return out
 
@@ -843,15 +1029,14 @@ class LatticeEngine(Engine):
                      kinds=self.kind[occ].copy(), bonds=bonds.astype(np.int64))
 
     def total_mass(self) -> float:
-        return float(np.dot(np.bincount(self.kind[self.kind >= 0], minlength=self._ntypes), self.mass[:-1]))
+        return float(np.dot(self._census()[1:], self.mass[:-1]))
 
     def observe(self, names=None) -> dict[str, float]:
         """Rings and enclosed catalysts (those of ``names``), and the lattice's invariant checks."""
         want = self.observables if names is None else frozenset(names)
         out: dict[str, float] = {}
         if want & {"rings", "enclosed"}:
-            f = self.frame()
-            rings, enclosed = rings_and_enclosed(f.positions, f.bonds, self._catalyst[f.kinds])
+            rings, enclosed = self._rings_enclosed()
             out.update({k: v for k, v in (("rings", rings), ("enclosed", enclosed)) if k in want})
         self._check_invariants()
         return out
@@ -869,8 +1054,57 @@ class LatticeEngine(Engine):
         if not self._bonds_consistent() and inv.first_failure is None:
             inv.first_failure, inv.first_failure_t = "bonds", self.t
 
+    def _rings_enclosed(self) -> tuple[int, int]:
+        """:func:`rings_and_enclosed` of :meth:`frame`, computed on the bonded cells and the catalysts only.
+
+        Bonded bodies never move, so the bond graph and its cycle basis change only when a bond does: they
+        are kept until the bond masks change, and the whole answer until a catalyst moves as well. The
+        cells are listed in row order, as the frame lists them, so the basis is the frame's, relabelled.
+        """
+        bonded = self.bmask != 0
+        key = self._b.tobytes() + self.kind[bonded].tobytes()  # the bonds, and what holds them
+        cats = self._catalyst_cell[self.kind].nonzero()[0]
+        ckey = cats.tobytes()
+        seen = self._rings_seen
+        if seen is not None and seen[0] == key and seen[1] == ckey:
+            return seen[2]
+        got = self._ring_cache
+        if got is None or got[0] != key:
+            nodes = np.flatnonzero((self.kind >= 0) & bonded)
+            index = np.full(self.N, -1, dtype=np.int64)
+            index[nodes] = np.arange(nodes.size)
+            pairs = []
+            for j in HALF:
+                a = np.flatnonzero(self.bmask & np.uint8(1 << j))
+                if a.size:
+                    pairs.append(np.column_stack((index[a], index[self.table(MOORE[j])[a]])))
+            edges = np.vstack(pairs) if pairs else np.zeros((0, 2), dtype=np.int64)
+            got = self._ring_cache = (key, nodes, edges, ring_cycles(edges) if edges.size else [])
+        _, nodes, edges, cycles = got
+        if not cycles:
+            result = (0, 0)
+        else:
+            cells = np.concatenate((nodes, cats[self.bmask[cats] == 0]))
+            r, c = np.divmod(cells, self.W)
+            pos = np.column_stack((c - self.W / 2 + 0.5, self.H / 2 - 0.5 - r)).astype(float)
+            result = rings_and_enclosed(pos, edges, self._catalyst_cell[self.kind[cells]], cycles=cycles)
+        self._rings_seen = (key, ckey, result)
+        return result
+
     def _bonds_consistent(self) -> bool:
         """Every bond is held at both ends, joins two bodies of a bonding type, and no valence is exceeded."""
+        bonded = self.bmask.nonzero()[0]
+        if bonded.size <= self.small_batch:  # the same tests, one bonded cell at a time
+            K, B, moore, valence = self._k, self._b, self._moore_l, self._valence_l
+            for a in bonded.tolist():
+                ka, m = K[a], B[a]
+                if ka < 0 or POP[m] > valence[ka]:
+                    return False
+                for j in BITS[m]:
+                    b = moore[j][a]
+                    if b < 0 or not B[b] >> OPPOSITE[j] & 1 or K[b] != ka:
+                        return False
+            return True
         for j in range(8):
             a = np.flatnonzero(self.bmask & np.uint8(1 << j))
             if not a.size:
@@ -934,6 +1168,7 @@ class LatticeEngine(Engine):
                         raise ValueError(f"a rate must be positive, not {value:g}")
                     self.plan = self.plan.with_rates({i: float(value)})  # the Program, as every engine
                     self._rates = self.plan.rates()
+                    self._sources = tuple(getattr(self.plan, "sources", ()))
                     return
             raise ValueError(f"no rule named '{target}'")
         if key == "mass":
@@ -941,6 +1176,15 @@ class LatticeEngine(Engine):
             self.mass[k] = float(value)  # the caller (lqa.runtime.events) enters the change in the books
             return
         raise ValueError(f"'{name}' cannot be changed on a lattice: the values are RULE.rate and TYPE.mass")
+
+
+def _masked_argmax(values: list[float], mask: list[bool]) -> int:
+    """``np.argmax(np.where(mask, values, -1.0))`` for plain lists (the first largest; values in [0, 1))."""
+    best, top = 0, -1.0
+    for j, (v, ok) in enumerate(zip(values, mask)):
+        if ok and v > top:
+            best, top = j, v
+    return best
 
 
 # ---- lqa check of the lattice's own forms ---------------------------------------------------
