@@ -144,6 +144,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--trajectory", metavar="FILE.gsd",
                    help="write positions, orientations, types and bonds at every sample to a GSD file "
                         "(HOOMD-blue's format, read by OVITO, freud, MDAnalysis)")
+    r.add_argument("--observe", action="append", default=[], metavar="NAME[,NAME]",
+                   help="observables to write besides the model's observe block: clusters, bonds(A-B), bound(A), "
+                        "free(A), msd(A), D(A), rdf(A,B), density(A), rate(RULE) (docs/analysis.md)")
     r.add_argument("--frame-every", type=_positive(float), default=0.5, help="seconds between movie frames (default 0.5)")
     r.add_argument("--pixels", type=_pixels, default=600,
                    help="width of --snapshot and --movie pictures, 100 to 4000 (default 600)")
@@ -280,6 +283,15 @@ def cmd_run(args) -> int:
     except ModelErrors as err:
         print(err.render(), file=sys.stderr)
         return 1
+    observe: tuple = ()
+    if args.observe:
+        from lqa.runtime.observables import parse_observe
+
+        try:
+            observe = parse_observe(args.observe, checked)
+        except ModelErrors as err:
+            print(err.render(), file=sys.stderr)
+            return 2
     out = args.out or str(Path("runs") / Path(args.model).stem)
     problem = _check_run_values(args, checked) or _check_output_file(args.snapshot, "--snapshot") \
         or _check_output_file(args.movie, "--movie") or _check_output_file(args.trajectory, "--trajectory") \
@@ -292,7 +304,7 @@ def cmd_run(args) -> int:
         time=args.time, seed=args.seed, every=args.every, out=out, quiet=args.quiet,
         overrides={k: float(v) for k, v in overrides.items()}, dt=args.dt, snapshot=args.snapshot,
         movie=args.movie, trajectory=args.trajectory, frame_every=args.frame_every, pixels=args.pixels,
-        max_move=args.max_move, iterations=args.iterations, threads=args.threads), keep=_KEPT)
+        max_move=args.max_move, iterations=args.iterations, threads=args.threads, observe=observe), keep=_KEPT)
     counts = " ".join(f"{k}={v}" for k, v in summary["counts"].items())
     speed = summary["t_end"] / max(summary["wall_seconds"], 1e-9)
     unit = _engine(model).time_unit

@@ -239,7 +239,9 @@ class LiquidEngine(ContactChemistry, Engine):
                            "elasticity", "color", "passes", "angle"})
     rule_options = frozenset()
     run_options = frozenset({"dt", "iterations", "threads", "max_move", "kick"})
-    observables = frozenset({"ke", "rings", "enclosed"})
+    # Its own (ke, rings, enclosed), and those the run computes from its frames and firings (lqa.runtime.observers).
+    observables = frozenset({"ke", "rings", "enclosed", "clusters", "bonds", "bound", "free", "msd", "D", "rdf",
+                             "density", "rate"})
 
     @classmethod
     def header(cls) -> str:

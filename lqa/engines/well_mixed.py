@@ -122,7 +122,7 @@ class WellMixedEngine(Engine):
     run_options = frozenset({"dt"})
     painter = "lqa.engines.well_mixed:WellMixedPainter"  # a bar a type: there are no positions to draw
     # Nothing moves (no kinetic energy) and nothing bonds (no rings): counts.csv holds the counts and bonds.
-    observables = frozenset()
+    observables = frozenset({"rate"})  # counts and firings only: nothing spatial, no bonds
     # Options lqa.runtime.runner may offer any engine at their do-nothing values; anything else is refused.
     _IGNORED: ClassVar[dict] = {"iterations": (None,), "max_move": (None, "auto"), "threads": (1, None)}
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from lqa.lang.check import blame_parameters, check
 from lqa.runtime.events import check_events
+from lqa.runtime.observables import check_observe
 from lqa.lang.model import Model
 from lqa.lang.parser import parse_partial
 from lqa.lang.source import LqaError, ModelErrors, Source, Span
@@ -20,7 +21,7 @@ def load_text(text: str, path: str = "<model>") -> Model:
     source = Source(path, text)
     # Check what parsed even after a syntax error, so one pass reports everything.
     model, errors = parse_partial(source)
-    errors = blame_parameters(model, errors + check(model) + check_events(model))
+    errors = blame_parameters(model, errors + check(model) + check_events(model) + check_observe(model))
     if errors:
         raise ModelErrors(source, errors)
     return model

@@ -560,6 +560,28 @@ class Event:
 
 
 @dataclass(frozen=True)
+class ObserveItem:
+    """One entry of an ``observe { ... }`` block (or of ``--observe``): ``clusters``, ``bonds(H-T)``, ``rdf(A,B)``.
+
+    ``args`` are the names in the parentheses: types, a type pair (``H-T`` gives
+    ``("H", "T")`` with ``pair`` true) or a rule's name; ``arg_spans`` locate each.
+    """
+
+    name: str
+    args: tuple[str, ...] = ()
+    pair: bool = False  # written 'A-B' (a bond's two ends), not 'A,B'
+    span: Span | None = field(default=None, compare=False, hash=False)
+    arg_spans: tuple[Span, ...] = field(default=(), compare=False, hash=False)
+
+    @property
+    def column(self) -> str:
+        """Its name as written in counts.csv and run.json: ``clusters``, ``bonds(H-T)``, ``rdf(A,B)``."""
+        if not self.args:
+            return self.name
+        return f"{self.name}({('-' if self.pair else ',').join(self.args)})"
+
+
+@dataclass(frozen=True)
 class Model:
     """A whole liquid automaton: L = (W, P, B, J, R), plus its name and source."""
 
@@ -572,6 +594,7 @@ class Model:
     obstacles: tuple[Obstacle, ...] = ()  # static walls and obstacles inside the arena (lqa.lang.geometry)
     params: tuple[Param, ...] = ()
     events: tuple[Event, ...] = ()
+    observe: tuple[ObserveItem, ...] = ()  # the observe block: what the run computes and writes besides the counts
     # Where each parameter was used, (name, span): lets errors point at the 'param' line too.
     param_uses: tuple[tuple[str, Span], ...] = field(default=(), compare=False, hash=False)
     text: str = field(default="", compare=False, hash=False, repr=False)  # the source, to re-parse with overrides

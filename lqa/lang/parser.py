@@ -26,7 +26,8 @@ from lark import Tree
 
 from lqa.lang.geometry import Obstacle
 from lqa.lang.limits import INT_MAX, NUMBER_MAX
-from lqa.lang.model import (AngleSpec, BondSpec, Event, Guard, Linear, Model, Neighbourhood, Param, ParticleType, Placement,
+from lqa.lang.model import (AngleSpec, BondSpec, Event, Guard, Linear, Model, Neighbourhood, ObserveItem, Param,
+                       ParticleType, Placement,
                        Region, Rule,
                        Shape, Term, World)
 from lqa.lang.source import LqaError, ModelErrors, Source, Span
@@ -153,6 +154,33 @@ class _Build(Transformer):
         name = str(items[0])
         return ("param", self.params.get(name) or Param(name, items[1][0], items[1][0], _span(meta)))
 
+    # ---- observe { clusters; bonds(H-T); rdf(A,B) }: what the run writes (lqa.runtime.observables)
+    @v_args(meta=True)
+    def observe(self, meta, items):
+        return ("observe", tuple(i for i in items if i is not None), _span(meta))
+
+    observe_line = observe
+
+    @v_args(meta=True)
+    def observe_item(self, meta, items):
+        name, *args = items
+        args = [a for a in args if a is not None]
+        pair = any(a[2] for a in args)
+        if pair and len(args) > 1:
+            self.errors.append(LqaError("a bond's type pair is the one argument: write bonds(A-B)", _span(meta)))
+        names = tuple(n for a in args for n in (a[0] if a[2] else (a[0],)))
+        spans = tuple(sp for a in args for sp in (a[1] if a[2] else (a[1],)))
+        return ObserveItem(str(name), names, pair, _span(meta), spans)
+
+    def observe_arg(self, items):
+        return (str(items[0]), _span(items[0]), False)
+
+    def observe_pair(self, items):
+        a, sign, b = items
+        if str(sign) != "-":
+            self.errors.append(LqaError(f"a type pair is written with '-', not '{sign}': {a}-{b}", _span(sign)))
+        return ((str(a), str(b)), (_span(a), _span(b)), True)
+
     # ---- events (perturbations during a run)
     @v_args(meta=True)
     def event(self, meta, items):
@@ -237,6 +265,7 @@ class _Build(Transformer):
     mass = _item("mass")
     valence = _item("valence")
     type_brownian = _item("brownian")
+    diffusion = _item("diffusion")
     tether = _item("tether")
     sensor = _item("sensor")
     bond_spring = _item("bond_spring")
@@ -265,7 +294,6 @@ class _Build(Transformer):
     def place_at(self, items):
         return ("at", items[0])
 
-    diffusion = _item("diffusion")
     def place_random(self, items):
         return ("random", None)
 
@@ -552,6 +580,7 @@ def _assemble(source: Source, statements: list, errors: list[LqaError], params: 
     rules: list[Rule] = []
     obstacles: list[Obstacle] = []
     events: list[Event] = []
+    observe: list[ObserveItem] = []
     seen_world: Span | None = None
     for i, st in enumerate(statements):
         kind = st[0]
@@ -580,9 +609,15 @@ def _assemble(source: Source, statements: list, errors: list[LqaError], params: 
             obstacles += st[1]
         elif kind == "event":
             events.append(st[1])
+        elif kind == "observe":
+            for item in st[1]:
+                if item.column in (o.column for o in observe):
+                    errors.append(LqaError(f"'{item.column}' is observed twice", item.span))
+                else:
+                    observe.append(item)
     return Model(title=title, world=world, types=tuple(types), placements=tuple(placements),
                  rules=tuple(rules), path=source.path, obstacles=tuple(obstacles), params=tuple((params or {}).values()),
-                 events=tuple(events), param_uses=tuple(uses or ()), text=source.text)
+                 events=tuple(events), observe=tuple(observe), param_uses=tuple(uses or ()), text=source.text)
 
 
 def _once(key: str, span: Span, seen: dict, errors: list[LqaError], where: str) -> None:
@@ -642,6 +677,10 @@ def _build_type(st: tuple, errors: list[LqaError]) -> ParticleType:
             values["angle"] = AngleSpec(args[0][0], mode, args[1][0] if len(args) > 1 else 0.0)
         else:
             values[key] = args[0][0]
+    if "diffusion" in spans and "brownian" in spans:
+        errors.append(LqaError(f"type {name} sets its Brownian motion twice: by 'brownian' (line "
+                               f"{spans['brownian'].line}) and by 'diffusion'", spans["diffusion"],
+                               "give one: 'diffusion D' sets the Brownian strength from D"))
     return ParticleType(name=str(name), label=label[1:-1] if label else "", span=span, spans=spans, **values)
 
 
@@ -677,10 +716,6 @@ def _syntax_error(err: UnexpectedInput, text: str) -> LqaError:
         where = "the end of the file"
         span = Span(line if line > 0 else text.count("\n") + 1, max(col, 1))
     else:
-    if "diffusion" in spans and "brownian" in spans:
-        errors.append(LqaError(f"type {name} sets its Brownian motion twice: by 'brownian' (line "
-                               f"{spans['brownian'].line}) and by 'diffusion'", spans["diffusion"],
-                               "give one: 'diffusion D' sets the Brownian strength from D"))
         shown = "end of line" if tok.type == "_SEP" and "\n" in tok else repr(str(tok).strip() or str(tok))
         where = shown
         span = Span(tok.line, tok.column, tok.line, tok.column + max(1, len(str(tok).split("\n")[0])))

@@ -44,6 +44,7 @@ class RunOptions:
     strict: bool = True  # an invariant that fails ends the run
     trajectory: str | None = None  # a GSD file: one frame per sample (lqa.runtime.trajectory)
     overrides: dict | None = None  # NAME -> value already applied to the model: recorded in run.json
+    observe: tuple = ()  # ObserveItems from --observe, besides the model's observe block (lqa.runtime.observers)
 
 
 def run_key(model: Model, opts: RunOptions) -> str:
@@ -62,6 +63,8 @@ def run_key(model: Model, opts: RunOptions) -> str:
     what = {"model": model_hash(model), "seed": seed, "time": float(opts.time), "every": float(opts.every),
             "dt": opts.dt, "max_move": opts.max_move, "iterations": opts.iterations, "threads": opts.threads,
             "strict": opts.strict}
+    if opts.observe:  # more columns in counts.csv: another record (a key without it stays as it was)
+        what["observe"] = [i.column for i in opts.observe]
     return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:32]
 
 
@@ -168,7 +171,16 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
     meta = {"seed": sim.seed, "dt": sim.dt, "time": opts.time, "every": steps_per_sample * sim.dt,
             "engine": type(sim).kind, "time_unit": sim.time_unit, **sim.meta(),
             "overrides": dict(opts.overrides or {}), "key": run_key(model, opts)}
-    rec = RunRecorder(Path(opts.out), model, meta)
+    from lqa.runtime.observables import OBSERVABLES, run_columns
+    from lqa.runtime.observers import Observers
+
+    observers = Observers(model, tuple(opts.observe), Path(opts.out), opts.time, sim.time_unit,
+                          getattr(model.world, "dims", 2))
+    columns = run_columns(model, type(sim), tuple(opts.observe))
+    own = tuple(c for c in columns if c in OBSERVABLES and not OBSERVABLES[c].asked)  # what the engine computes
+    if observers.items:
+        meta["observe"] = [i.column for i in observers.items]
+    rec = RunRecorder(Path(opts.out), model, meta, observables=columns)
     painter = movie = None
     frame_steps = max(1, int(round(opts.frame_every / sim.dt)))
     if opts.snapshot or opts.movie:
@@ -193,7 +205,9 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
     def sample(loop: Simulation) -> str | None:
         nonlocal error
         counts = sim.counts()
-        obs = sim.observe(rec.observables)  # only the columns this model needs are computed
+        obs = sim.observe(own)  # only the columns this model needs are computed
+        if observers.items:  # and those asked for, from the frame and the firings
+            obs.update(observers.sample(sim.t, counts, sim.events, sim.frame() if observers.needs_frame else None))
         rec.row(sim.t, counts, obs, sim.events)
         if trajectory is not None:
             trajectory.write(sim.frame(), sim.steps)
@@ -254,6 +268,7 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
         "substeps_taken": getattr(sim, "substeps_taken", 0),
         "invariants": {**sim.invariants.as_dict(), "mass_expected": sim.invariants.expected_mass()},
         "closure": _closure(ts, enclosed) if "enclosed" in rec.observables else None,
+        **({"observables": observers.close()} if observers.items else {}),
         **extra,
     }
     rec.close(**summary)
