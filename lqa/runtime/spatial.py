@@ -116,7 +116,7 @@ def pair_fraction(r: np.ndarray, shape: str, size: tuple[float, ...], periodic: 
     4/3 π r³ / V, periodic or not (edges then bias g(r) low at large r).
 
     >>> round(float(pair_fraction(np.array([1.0]), "box", (10.0, 10.0))[0]), 6)  # (100π - 80/3 + 1/2) / 10⁴
-    0.028784
+    0.028799
     """
     r = np.asarray(r, dtype=float)
     if len(size) == 3:
