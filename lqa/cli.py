@@ -139,8 +139,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default=None, help="output folder (default runs/MODEL-NAME); an existing run folder "
                    "is refused unless --force")
     r.add_argument("--force", action="store_true", help="replace the --out folder if it holds an earlier run")
-    r.add_argument("--snapshot", metavar="FILE.png", help="draw the final state to a PNG")
-    r.add_argument("--movie", metavar="FILE.gif", help="record a movie (.gif, or .mp4 where ffmpeg exists)")
+    r.add_argument("--snapshot", metavar="FILE.png", help="draw the final state to a PNG (a bare file name goes "
+                   "into the --out folder; missing folders of a path are made)")
+    r.add_argument("--movie", metavar="FILE.gif", help="record a movie (.gif, or .mp4 where ffmpeg exists; "
+                   "a bare file name goes into the --out folder)")
     r.add_argument("--trajectory", metavar="FILE.gsd",
                    help="write positions, orientations, types and bonds at every sample to a GSD file "
                         "(HOOMD-blue's format, read by OVITO, freud, MDAnalysis)")
@@ -166,7 +168,8 @@ def _parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="draw the paper's figures from a run folder",
                         description="Write counts, rates, phase and closure figures next to a run's counts.csv.")
     pl.add_argument("run_dir", metavar="DIR")
-    pl.add_argument("--window", type=_positive(float), default=20.0, help="moving-average window in s (default 20)")
+    pl.add_argument("--window", type=_positive(float), default=None,
+                    help="moving-average window of the rates, in the run's time unit (default: a tenth of the run)")
     pl.add_argument("--format", choices=("png", "svg", "pdf"), default="png")
     pl.add_argument("--types", default=None, metavar="X,Y", help="type columns to draw (default: all)")
     pl.add_argument("--roles", default=None, metavar="S=substrate,...",
@@ -177,7 +180,10 @@ def _parser() -> argparse.ArgumentParser:
                         description="Means, Pearson r with p-values, the check dS = -2 dL, closure statistics; "
                                     "with several folders, the mean and spread across them.")
     st.add_argument("run_dirs", nargs="+", metavar="DIR")
-    st.add_argument("--window", type=_positive(float), default=20.0)
+    st.add_argument("--window", type=_positive(float), default=None,
+                    help="moving-average window of the smoothed rates (default: a tenth of each run)")
+    st.add_argument("--include-failed", action="store_true",
+                    help="count runs that stopped (unstable, interrupted) in the means across runs")
     st.add_argument("--json", action="store_true", help="print JSON for machines")
     st.add_argument("--types", default=None, metavar="X,Y", help="type columns to report (default: all)")
     st.add_argument("--roles", default=None, metavar="S=substrate,...",
@@ -293,9 +299,19 @@ def cmd_run(args) -> int:
             print(err.render(), file=sys.stderr)
             return 2
     out = args.out or str(Path("runs") / Path(args.model).stem)
+    from lqa.lang.paths import into_run_folder, make_folder
+
+    # a bare file name goes into the run folder; a path's missing folders are made once all is checked
+    args.snapshot, args.movie, args.trajectory = (into_run_folder(f, out) for f in (args.snapshot, args.movie,
+                                                                                    args.trajectory))
     problem = _check_run_values(args, checked) or _check_output_file(args.snapshot, "--snapshot") \
         or _check_output_file(args.movie, "--movie") or _check_output_file(args.trajectory, "--trajectory") \
         or _prepare_out(out, args.force)
+    for flag, target in (("--snapshot", args.snapshot), ("--movie", args.movie), ("--trajectory", args.trajectory)):
+        folder = Path(target).parent if target else None
+        if problem is None and folder is not None and not folder.is_dir():
+            made = make_folder(folder)
+            problem = f"{flag} {target}: {made}" if made else None
     if problem:
         print(f"lqa run: {problem}", file=sys.stderr)
         return 2
@@ -406,11 +422,13 @@ def _check_output_file(target: str | None, flag: str) -> str | None:
     folder = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
         return f"{flag} {target}: is a folder; give a file name"
-    if not folder.exists():
-        return f"{flag} {target}: the folder {folder} does not exist"
+    from lqa.lang.paths import can_make, probe_folder
+
+    if not folder.exists():  # made before the run, if it can be: nothing is made until all is checked
+        problem = can_make(folder)
+        return f"{flag} {target}: {problem}" if problem else None
     if not folder.is_dir():
         return f"{flag} {target}: {folder} is a file, not a folder"
-    from lqa.lang.paths import probe_folder
 
     problem = probe_folder(folder)
     return f"{flag} {target}: {problem}" if problem else None
@@ -563,7 +581,7 @@ def cmd_stats(args) -> int:
         from lqa.experiments.summary import format_point_stats, point_stats
 
         try:
-            s = point_stats(sweeps[0])
+            s = point_stats(sweeps[0], include_failed=args.include_failed)
         except (ValueError, OSError, RecursionError) as err:  # a damaged file: SweepFolderError names it
             print(f"lqa stats: {_sweep_problem(sweeps[0], err)}", file=sys.stderr)
             return 1
@@ -583,7 +601,8 @@ def cmd_stats(args) -> int:
     from lqa.analysis.stats import format_stats, jsonable, run_stats
 
     try:
-        result = run_stats(dirs, window=args.window, types=chosen[0], roles=chosen[1])
+        result = run_stats(dirs, window=args.window, types=chosen[0], roles=chosen[1],
+                           include_failed=args.include_failed)
     except (ValueError, OSError) as err:
         print(f"lqa stats: {err}", file=sys.stderr)
         return 1

@@ -17,11 +17,11 @@ def test_run_with_pictures_then_plot_and_stats(tmp_path):
     out = lqa("run", str(MODELS / "varela.lqa"), "--time", "100", "--out", "D", "--snapshot", "s.png",
               "--movie", "m.gif", "--quiet", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    with Image.open(tmp_path / "s.png") as im:
+    with Image.open(tmp_path / "D" / "s.png") as im:  # a bare file name goes into the run folder
         im.verify()
-    with Image.open(tmp_path / "s.png") as im:
+    with Image.open(tmp_path / "D" / "s.png") as im:
         assert im.format == "PNG" and im.size[0] >= 300
-    with Image.open(tmp_path / "m.gif") as gif:
+    with Image.open(tmp_path / "D" / "m.gif") as gif:
         assert gif.n_frames > 10
     plotted = lqa("plot", "D", cwd=tmp_path)
     assert plotted.returncode == 0, plotted.stderr
@@ -44,7 +44,7 @@ def test_pixels_sets_the_width_of_snapshot_and_movie(tmp_path):
     out = lqa("run", str(MODELS / "decay.lqa"), "--time", "2", "--out", "D", "--snapshot", "s.png",
               "--movie", "m.gif", "--pixels", "300", "--quiet", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    with Image.open(tmp_path / "s.png") as snap, Image.open(tmp_path / "m.gif") as gif:
+    with Image.open(tmp_path / "D" / "s.png") as snap, Image.open(tmp_path / "D" / "m.gif") as gif:
         assert snap.size[0] == 300 and gif.size == snap.size and gif.n_frames == 5
     bad = lqa("run", str(MODELS / "decay.lqa"), "--pixels", "20000", "--out", "E", cwd=tmp_path)
     assert bad.returncode == 2 and "--pixels: must be from 100 to 4000" in bad.stderr

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import textwrap
 from pathlib import Path
 
@@ -181,3 +182,269 @@ def _fits(fig) -> None:
     for what, ext in boxes:
         assert ext.x0 >= box.x0 - 1 and ext.x1 <= box.x1 + 1 and ext.y0 >= box.y0 - 1 and ext.y1 <= box.y1 + 1, \
             f"{what} at {ext} leaves the figure {box}"
+
+
+# ---- item 4: figures --------------------------------------------------------------------------
+def _sir_run(tmp_path: Path, *extra: str, time: str = "20") -> Path:
+    from lqa.cli import main
+
+    out = tmp_path / "sir"
+    assert main(["run", str(ROOT / "models" / "sir.lqa"), "--time", time, "--quiet", "--out", str(out), *extra]) == 0
+    return out
+
+
+def _figures(monkeypatch) -> list:
+    """Every figure lqa.analysis.plot makes from here on, to look at what it drew."""
+    from lqa.analysis import plot
+
+    made = []
+    real = plot._figure
+
+    def keep(*a, **k):
+        fig = real(*a, **k)
+        made.append(fig)
+        return fig
+
+    monkeypatch.setattr(plot, "_figure", keep)
+    return made
+
+
+def test_plot_lines_take_the_types_colours_that_the_snapshot_draws(tmp_path, monkeypatch):
+    from matplotlib.colors import to_hex
+
+    from lqa import load
+    from lqa.analysis.plot import plot_run
+    from lqa.drawing.draw import make_painter
+
+    out = _sir_run(tmp_path)
+    meta = json.loads((out / "run.json").read_text())
+    assert [(t["name"], t["color"]) for t in meta["types"]] == [("S", "#1f77b4"), ("I", "#d62728"), ("R", "#7f7f7f")]
+    made = _figures(monkeypatch)
+    plot_run(out)
+    counts, rates = made[0], made[1]
+    painter = make_painter(load(str(ROOT / "models" / "sir.lqa")), pixels=200)
+    drawn = {t.name: "#%02x%02x%02x" % rgb for t, rgb in zip(painter.model.types, painter._fill)}
+    for fig in (counts, rates):
+        lines = {ln.get_label().split(" (")[0].split(":")[0]: to_hex(ln.get_color()) for ax in fig.axes
+                 for ln in ax.get_lines() if not ln.get_label().startswith("_")}
+        assert lines["susceptible"] == drawn["S"] and lines["infected"] == drawn["I"]
+        assert lines["recovered"] == drawn["R"]
+    legend = counts.axes[0].get_legend()
+    assert [to_hex(h.get_color()) for h in legend.legend_handles] == [drawn["S"], drawn["I"], drawn["R"]]
+
+
+def test_a_run_recorded_without_colours_takes_them_from_its_unchanged_model(tmp_path):
+    from lqa.analysis.stats import load_run
+
+    out = _sir_run(tmp_path, time="2")
+    meta = json.loads((out / "run.json").read_text())
+    for t in meta["types"]:
+        del t["color"]
+    (out / "run.json").write_text(json.dumps(meta))
+    assert load_run(out).colors["I"] == "#d62728"
+    meta["model_sha256"] = "0" * 64  # the model file changed since: its colours are not trusted
+    (out / "run.json").write_text(json.dumps(meta))
+    assert load_run(out).colors == {}
+
+
+LONG_TITLE = ("An SIR epidemic among moving agents in a crowded square, with imported cases, "
+              "a vaccination drive and a second wave")
+
+
+@pytest.mark.parametrize("size", [(4.0, 3.0), (8.0, 4.5), (14.0, 6.0)])
+def test_no_title_label_or_event_is_cut_at_any_figure_size(tmp_path, monkeypatch, size):
+    from lqa.analysis import plot
+
+    d = _run_folder(tmp_path / "r", title=LONG_TITLE, seed=3, time_unit="s",
+                    types=[{"name": n, "label": w, "color": c} for n, w, c in
+                           (("S", "susceptible", "#1f77b4"), ("I", "infected", "#d62728"),
+                            ("R", "recovered", "#7f7f7f"))])
+    (d / "events.csv").write_text('t,event\n2,"at 2: place 10 I random within 4 of (10.5, -3.25) in the square"\n'
+                                  '2,at 2: remove 20 S nearest I\n4,at 4: remove 10% S\n')
+    real = plot._figure
+    made = []
+    monkeypatch.setattr(plot, "_figure", lambda w=8.0, h=4.5: made.append(real(*size)) or made[-1])
+    plot.plot_run(d, window=2.0)
+    assert len(made) >= 2
+    for fig in made:
+        _fits(fig)
+
+
+def test_events_at_one_time_share_one_marker_with_all_their_labels(tmp_path, monkeypatch):
+    from lqa.analysis.plot import plot_run
+
+    d = _run_folder(tmp_path / "r")
+    (d / "events.csv").write_text('t,event\n2,"at 2: place 10 I random within 4 of (0, 0)"\n'
+                                  '2,at 2: remove 3 S nearest I\n4,at 4: remove 10% S\n')
+    made = _figures(monkeypatch)
+    plot_run(d)
+    counts = made[0]
+    ax = counts.axes[0]
+    marks = [ln.get_xdata()[0] for ln in ax.get_lines() if ln.get_linestyle() == ":"]
+    assert sorted(marks) == [2, 4]  # one line per time, not one per event
+    numbers = [t.get_text() for t in ax.texts]
+    assert numbers == ["1", "2"]
+    key = [t.get_text() for t in counts.legends[0].get_texts()]
+    assert key[0].replace("\n", " ") == "1: t = 2 s: place 10 I random within 4 of (0, 0); remove 3 S nearest I"
+    assert key[1] == "2: t = 4 s: remove 10% S"
+
+
+def test_the_moving_average_window_is_a_tenth_of_the_run_unless_given(tmp_path, monkeypatch, capsys):
+    from lqa.cli import main
+
+    rows = "".join(f"{t},{100 - t},{t},0,0\n" for t in range(61))
+    d = _run_folder(tmp_path / "r", "t,S,I,R,bonds\n" + rows)
+    made = _figures(monkeypatch)
+    assert main(["plot", str(d)]) == 0
+    assert "(6 s centred moving average)" in made[1].axes[0].get_title()
+    assert len(made) == 2  # counts and rates (no rules, no roles: nothing else)
+    assert main(["plot", str(d), "--window", "15"]) == 0
+    assert "(15 s centred moving average)" in made[3].axes[0].get_title()
+
+
+# ---- item 5: statistics -----------------------------------------------------------------------
+def test_time_units_come_from_run_json(tmp_path, monkeypatch):
+    from lqa.analysis.plot import plot_run
+    from lqa.analysis.stats import format_stats, run_stats
+
+    d = _run_folder(tmp_path / "lat", time_unit="steps")
+    (d / "reactions.csv").write_text("t,grow\n" + "".join(f"{t},{2 * t}\n" for t in range(6)))
+    made = _figures(monkeypatch)
+    plot_run(d)
+    seconds = re.compile(r"\(s\)|\bper s\b|\d s\b|/s\b")  # "s" as a unit, not inside "steps"
+    for fig in made:
+        for ax in fig.axes:
+            for text in (ax.get_xlabel(), ax.get_ylabel(), ax.get_title()):
+                assert not seconds.search(text), text
+    assert made[0].axes[0].get_xlabel() == "time (steps)" and "per step" in made[1].axes[0].get_ylabel()
+    assert "(0.5 steps centred moving average)" in made[1].axes[0].get_title()
+    text = format_stats(run_stats([d]))
+    assert "t_end 5.0 steps" in text and "per step" in text and not seconds.search(text)
+
+
+def _correlated(seed: int, n: int, rho: float) -> str:
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=n)
+    y = rho * x + math.sqrt(1 - rho ** 2) * rng.normal(size=n)
+    return "t,A,B,bonds\n" + "".join(f"{i},{100 + 10 * a:.6f},{100 + 10 * b:.6f},0\n" for i, (a, b) in enumerate(zip(x, y)))
+
+
+def test_correlations_across_seeds_are_pooled_by_fisher_z_against_scipy(tmp_path):
+    from scipy import stats as sp
+
+    from lqa.analysis.stats import format_stats, run_stats
+
+    sizes = (30, 50, 80)
+    dirs = [_run_folder(tmp_path / f"s{k}", _correlated(k, n, 0.3)) for k, n in enumerate(sizes)]
+    got = run_stats(dirs)
+    rs = []
+    for d, n in zip(dirs, sizes):
+        c = np.loadtxt(d / "counts.csv", delimiter=",", skiprows=1)
+        rs.append(sp.pearsonr(c[:, 1], c[:, 2]).statistic)
+    w = np.array(sizes) - 3
+    z = np.dot(w, np.arctanh(rs)) / w.sum()
+    pooled = got["pooled"]["A~B"]
+    assert pooled["r"] == pytest.approx(np.tanh(z), rel=1e-12)
+    assert pooled["p"] == pytest.approx(2 * sp.norm.sf(abs(z) * math.sqrt(w.sum())), rel=1e-9)
+    # never the mean of the runs' p-values
+    ps = [r["pearson"]["A~B"]["p"] for r in got["runs"]]
+    assert abs(pooled["p"] - np.mean(ps)) > 1e-3
+    assert "pearson.A~B.p" not in got["aggregate"] and "pearson.A~B.r" not in got["aggregate"]
+    text = format_stats(got)
+    assert "correlations pooled across runs (Fisher z" in text and f"r(A, B) = {np.tanh(z):.3f}" in text
+
+
+def test_a_single_run_pooled_is_the_fisher_test_of_its_r():
+    from scipy import stats as sp
+
+    from lqa.analysis.stats import pool_correlations
+
+    d = pool_correlations([(0.4, 28)])
+    assert d["r"] == pytest.approx(0.4) and d["p"] == pytest.approx(2 * sp.norm.sf(np.arctanh(0.4) * 5), rel=1e-12)
+    assert pool_correlations([(None, 10), (0.5, 3)])["runs"] == 0  # no weight: undefined, not 0
+
+
+def test_stopped_runs_are_named_with_their_reason_and_left_out_unless_asked(tmp_path, capsys):
+    from lqa.cli import main
+
+    ok = [_run_folder(tmp_path / f"ok{k}", _correlated(k, 40, 0.5)) for k in range(2)]
+    bad = _run_folder(tmp_path / "bad", "t,A,B,bonds\n" + "".join(f"{i},{1000 + i},{-i},0\n" for i in range(40)))
+    meta = json.loads((bad / "run.json").read_text())
+    meta.update(status="unstable", error="mass drifted by 3 at t = 12 s: try a smaller dt")
+    (bad / "run.json").write_text(json.dumps(meta))
+    cut = _run_folder(tmp_path / "cut", _correlated(7, 40, 0.5))
+    meta = json.loads((cut / "run.json").read_text())
+    meta.update(status="interrupted", signal="SIGTERM", error=None)
+    (cut / "run.json").write_text(json.dumps(meta))
+    dirs = [str(d) for d in (*ok, bad, cut)]
+    assert main(["stats", *dirs]) == 0
+    text = capsys.readouterr().out
+    assert "STOPPED unstable: mass drifted by 3 at t = 12 s: try a smaller dt" in text
+    assert "bad (" in text and "left out of the figures across runs" in text and "interrupted by SIGTERM" in text
+    assert "across 2 runs" in text
+    assert main(["stats", *dirs, "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    means = [r["columns"]["A"]["mean"] for r in got["runs"][:2]]
+    assert got["aggregate"]["columns.A.mean"]["mean"] == pytest.approx(np.mean(means))  # 1000s left out
+    assert [r["name"] for r in got["left_out"]] == ["bad", "cut"] and got["pooled"]["A~B"]["runs"] == 2
+    assert main(["stats", *dirs, "--json", "--include-failed"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["aggregate"]["columns.A.mean"]["n"] == 4 and got["left_out"] == []
+
+
+def test_a_sweep_names_its_stopped_runs_and_can_include_them(tmp_path, monkeypatch, capsys):
+    from lqa.cli import main
+
+    out = _sir_sweep(tmp_path, monkeypatch)
+    run = next(out.glob("infection.rate=0.4/seed-1"))
+    meta = json.loads((run / "run.json").read_text())
+    meta.update(status="unstable", error="a body escaped the arena at t = 3 s")
+    (run / "run.json").write_text(json.dumps(meta))
+    rows = (out / "summary.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    i = head.index("status")
+    fixed = [rows[0]] + [",".join(c if j != i or "0.4" not in r.split(",")[0] else "unstable"
+                                   for j, c in enumerate(r.split(","))) for r in rows[1:]]
+    (out / "summary.csv").write_text("\n".join(fixed) + "\n")
+    capsys.readouterr()
+    assert main(["stats", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "run infection.rate=0.4/seed-1 stopped unstable" in text and "left out of the means" in text
+    assert main(["stats", str(out), "--include-failed"]) == 0
+    assert "(stopped runs included)" in capsys.readouterr().out
+
+
+# ---- item 6: paths ----------------------------------------------------------------------------
+def test_bare_file_names_go_into_the_run_folder(tmp_path, monkeypatch):
+    from lqa.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", str(ROOT / "models" / "sir.lqa"), "--time", "2", "--quiet", "--out", "runs/sir",
+                 "--snapshot", "end.png", "--movie", "m.gif", "--trajectory", "t.gsd"]) == 0
+    assert all((tmp_path / "runs" / "sir" / f).stat().st_size > 0 for f in ("end.png", "m.gif", "t.gsd"))
+    assert not (tmp_path / "end.png").exists()
+    # a path that names a folder, even the current one, is taken as written
+    assert main(["run", str(ROOT / "models" / "sir.lqa"), "--time", "1", "--quiet", "--out", "runs/b",
+                 "--snapshot", "./here.png"]) == 0
+    assert (tmp_path / "here.png").is_file() and not (tmp_path / "runs" / "b" / "here.png").exists()
+
+
+def test_missing_parent_folders_of_outputs_are_made(tmp_path, monkeypatch):
+    from lqa.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", str(ROOT / "models" / "sir.lqa"), "--time", "2", "--quiet", "--out", "runs/sir",
+                 "--snapshot", "runs/sir/end.png", "--movie", "pics/deep/m.gif"]) == 0
+    assert (tmp_path / "runs" / "sir" / "end.png").is_file() and (tmp_path / "pics" / "deep" / "m.gif").is_file()
+
+
+def test_a_file_in_the_way_of_an_output_folder_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
+    from lqa.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("x")
+    assert main(["run", str(ROOT / "models" / "sir.lqa"), "--time", "2", "--quiet", "--out", "r",
+                 "--snapshot", "afile/deeper/end.png"]) == 2
+    err = capsys.readouterr().err
+    assert "--snapshot afile/deeper/end.png: afile is a file, not a folder" in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()  # nothing made: refused before the run

@@ -81,10 +81,10 @@ def test_output_paths_are_checked_before_the_run(tmp_path, capsys):
         (("--out", str(tmp_path / "afile" / "sub")), "is a file, not a folder"),
         (("--out", "/proc/lqa-cannot-be-here"), "cannot make the folder"),
         (("--snapshot", "/proc/lqa.png"), "cannot write in /proc"),
-        (("--snapshot", str(tmp_path / "missing" / "s.png")), "does not exist"),
+        (("--snapshot", "/proc/lqa-missing/s.png"), "cannot write in /proc"),  # a missing folder is made if it can be
         (("--snapshot", str(tmp_path / "afile" / "s.png")), "is a file, not a folder"),
         (("--snapshot", str(tmp_path)), "expected a file ending in"),
-        (("--movie", str(tmp_path / "missing" / "m.gif")), "does not exist"),
+        (("--movie", str(tmp_path / "afile" / "sub" / "m.gif")), "is a file, not a folder"),
         (("--movie", "/proc/lqa.gif"), "cannot write in /proc"),
     ]
     for args, message in cases:

@@ -430,7 +430,7 @@ def test_cli_run_plot_stats_and_snapshot_on_a_lattice(tmp_path):
     assert all(int(r["S"]) + 2 * int(r["L"]) == 99 for r in rows)
     run = json.loads((tmp_path / "r" / "run.json").read_text())
     assert run["engine"] == "lattice" and run["time_unit"] == "steps" and run["invariants"]["holes_equal"] == ["L"]
-    assert (tmp_path / "s.png").stat().st_size > 1000
+    assert (tmp_path / "r" / "s.png").stat().st_size > 1000  # a bare file name goes into the run folder
     assert lqa("plot", "r").returncode == 0 and (tmp_path / "r" / "counts.png").is_file()
     stats = lqa("stats", "r", "--json")
     assert stats.returncode == 0, stats.stderr

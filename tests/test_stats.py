@@ -240,14 +240,18 @@ def test_run_stats_aggregates_runs(tmp_path: Path):
     assert agg["columns.L.mean"]["std"] == pytest.approx(np.std(means, ddof=1))
     assert agg["columns.L.mean"]["n"] == 3
     rs = [r["pearson"]["L~bonds"]["r"] for r in s["runs"]]
-    assert agg["pearson.L~bonds.r"]["mean"] == pytest.approx(np.mean(rs))
+    ns = [r["pearson"]["L~bonds"]["n"] for r in s["runs"]]
+    # correlations are pooled by Fisher's z weighted by n - 3, never averaged (nor their p-values)
+    assert "pearson.L~bonds.r" not in agg and "pearson.L~bonds.p" not in agg
+    z = np.dot(np.subtract(ns, 3), np.arctanh(rs)) / np.sum(np.subtract(ns, 3))
+    assert s["pooled"]["L~bonds"]["r"] == pytest.approx(np.tanh(z))
     assert agg["conservation.slope"]["mean"] == pytest.approx(-2.0)
     assert agg["conservation.slope"]["std"] == pytest.approx(0.0, abs=1e-12)
     assert agg["closure_json.first_closure"]["mean"] == pytest.approx(41.0)
     assert agg["closure_json.first_closure"]["std"] == pytest.approx(1.0)
     assert agg["closure.mean_repair_time"]["n"] == 3
     # The undefined r of a constant catalyst is left out, not averaged into nan.
-    assert "pearson.S~K.r" not in agg
+    assert "pearson.S~K.r" not in agg and s["pooled"]["S~K"]["runs"] == 0
     text = format_stats(s)
     assert "across 3 runs" in text and "columns.L.mean" in text
 

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from lqa.analysis.stats import Run, conservation, load_run, moving_rate
+from lqa.analysis.stats import Run, conservation, default_window, load_run, moving_rate
 
 __all__ = ["plot_run", "plot_counts", "plot_rates", "plot_phase", "plot_closure", "plot_reactions", "phase_field"]
 
@@ -42,21 +42,16 @@ def _figure(width: float = 8.0, height: float = 4.5) -> Any:
     return fig
 
 
-def _save(fig: Any, path: Path) -> Path:
-    fmt = path.suffix.lstrip(".")
-    mark_events(fig, Path(path).parent)
-    fig.savefig(path, format=fmt, dpi=120)
-    return path
+MAX_EVENT_LABELS = 8  # beyond this many event times, the key names how many, not each
 
 
-def mark_events(fig: Any, folder: Path) -> None:
-    """Dotted lines at the times of the run's perturbations (events.csv) on every time axis, labelled
-    with what happened when there are few enough to read."""
+def read_events(folder: Path) -> dict[float, list[str]]:
+    """events.csv as {time: [what happened, ...]}, the events of one time together (a damaged row skipped)."""
     import csv
 
     path = Path(folder) / "events.csv"
     if not path.is_file():
-        return
+        return {}
     with open(path, newline="", encoding="utf-8", errors="replace") as f:  # marks only: a damaged row is skipped
         rows = list(csv.DictReader(line.replace("\0", "") for line in f))
     times: dict[float, list[str]] = {}
@@ -65,16 +60,57 @@ def mark_events(fig: Any, folder: Path) -> None:
             times.setdefault(float(r["t"]), []).append(r["event"].split(":", 1)[-1].strip())
         except (KeyError, ValueError, AttributeError, TypeError):  # a cell missing or cut short
             continue
-    for ax in fig.axes:
-        if not ax.get_xlabel().startswith("time"):
-            continue
-        for i, (t, what) in enumerate(sorted(times.items())):
-            ax.axvline(t, color="0.3", ls=":", lw=1.0, zorder=0.5, label="events" if i == 0 else None)
-            if len(times) <= 8:
-                text = "; ".join(what)
-                ax.text(t, 0.98, " " + (text if len(text) <= 32 else text[:31] + "…").replace("$", r"\$"),
-                        transform=ax.get_xaxis_transform(), rotation=90, va="top", ha="right", fontsize=7,
-                        color="0.25", bbox={"facecolor": "white", "alpha": 0.7, "lw": 0, "pad": 0.4})
+    return dict(sorted(times.items()))
+
+
+def wrap(text: str, width: int) -> str:
+    """``text`` in lines of at most ``width`` characters (a long word stays whole), so no title or label
+    runs off a figure of any size."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, max(width, 12), break_on_hyphens=False)) or text
+
+
+def _chars(fig: Any, fontsize: float = 10.0, share: float = 1.0) -> int:
+    """About how many characters of ``fontsize`` points fit across ``share`` of the figure's width."""
+    return int(fig.get_figwidth() * share * 72 / (0.62 * fontsize))
+
+
+def mark_events(fig: Any, folder: Path, unit: str = "s") -> None:
+    """The run's perturbations (events.csv) on every time axis: one dotted line and one numbered marker
+    per time, however many events share it, and a key under the figure that lists each time with all
+    its events, wrapped to the figure's width (none is cut)."""
+    from matplotlib.lines import Line2D
+
+    times = read_events(folder)
+    axes = [ax for ax in fig.axes if ax.get_xlabel().startswith("time")]
+    if not times or not axes:
+        return
+    numbered = len(times) <= MAX_EVENT_LABELS
+    for ax in axes:
+        for i, t in enumerate(times):
+            ax.axvline(t, color="0.3", ls=":", lw=1.0, zorder=0.5)
+            if numbered:
+                # inside the top of the axes: above it the number would run into the title
+                ax.annotate(str(i + 1), (t, 1.0), xycoords=ax.get_xaxis_transform(), xytext=(2, -2),
+                            textcoords="offset points", ha="left", va="top", fontsize=7, color="0.2",
+                            bbox={"facecolor": "white", "alpha": 0.8, "lw": 0, "pad": 0.5})
+    width = _chars(fig, 8, 0.9)
+    if numbered:
+        labels = [wrap(f"{i + 1}: t = {t:g} {unit}: " + "; ".join(what), width).replace("$", r"\$")
+                  for i, (t, what) in enumerate(times.items())]
+    else:
+        labels = [f"{sum(len(w) for w in times.values())} events at {len(times)} times (events.csv)"]
+    handles = [Line2D([], [], color="0.3", ls=":", lw=1.0) for _ in labels]
+    fig.legend(handles, labels, loc="outside lower center", fontsize=8, frameon=False, ncol=1,
+               title="events", title_fontsize=8, alignment="left")
+
+
+def _save(fig: Any, path: Path, unit: str = "s") -> Path:
+    fmt = path.suffix.lstrip(".")
+    mark_events(fig, Path(path).parent, unit)
+    fig.savefig(path, format=fmt, dpi=120)
+    return path
 
 
 def _label(run: Run, name: str) -> str:
@@ -93,6 +129,20 @@ def _title(run: Run, what: str) -> str:
     seed = run.meta.get("seed")
     tail = f"{run.title}, seed {seed}" if isinstance(seed, int) else run.title
     return f"{what} - {tail}".replace("$", r"\$")
+
+
+def _ncol(fig: Any, labels: list[str], fontsize: float, most: int) -> int:
+    """Columns for a legend under the axes: as many as fit across the figure (a legend is never shrunk
+    by the layout, so one too wide would run off a small figure), at most ``most``."""
+    if not labels:
+        return 1
+    entry = max(len(x) for x in labels) + 6  # the handle and the gap between columns, in characters
+    return max(1, min(most, len(labels), _chars(fig, fontsize, 0.95) // entry))
+
+
+def _set_title(ax: Any, text: str, fontsize: float = 12.0) -> None:
+    """An axes title wrapped to the figure's width, so a long model title is never cut."""
+    ax.set_title(wrap(text, _chars(ax.figure, fontsize, 0.95)), fontsize=fontsize)
 
 
 def _unit(run) -> str:
@@ -116,10 +166,16 @@ def _series(run: Run, types: list[str] | None) -> list[str]:
 
 
 def _colour(run: Run, name: str) -> str:
-    """Substrate and link keep the paper's colours; other types take the tab10 cycle in column order."""
-    role = run.roles.get(name)
+    """A type in its snapshot colour; bonds in the snapshot's bond blue; else the paper's roles' colours
+    and the tab10 cycle in column order (a run with no colours recorded)."""
+    colours = run.colors
     if name == "bonds":
-        return _COLOURS["bonds"]
+        from lqa.drawing.colors import BOND_COLOR, _hex
+
+        return _hex(BOND_COLOR)
+    if name in colours:
+        return colours[name]
+    role = run.roles.get(name)
     if role in ("substrate", "link"):
         return _COLOURS[role]
     cycle = ["tab:red", "tab:cyan", "tab:brown", "tab:pink", "tab:olive", "tab:gray", "tab:purple", "k"]
@@ -162,19 +218,20 @@ def plot_counts(run: Run, path: Path, types: list[str] | None = None) -> Path:
         words = ", ".join(group)
         axis.set_ylabel(f"{words} (count)" if len(words) < 40 else "count")
     ax.set_xlabel(_time_label(run))
-    ax.set_title(_title(run, "Counts"))
+    _set_title(ax, _title(run, "Counts"))
     if len(t) == 0:
         _no_data(ax, "no samples")
     if handles:
         # Below the axes: inside, it would sit on the plateau of some curve.
         ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13),
-                  ncol=min(len(handles), 5), frameon=False)
+                  ncol=_ncol(fig, [h.get_label() for h in handles], 10, 5), frameon=False)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return _save(fig, path, run.time_unit)
 
 
-def plot_rates(run: Run, path: Path, window: float = 20.0, types: list[str] | None = None) -> Path:
-    """Rates of change per second of every drawn series, centred ``window``-second moving average.
+def plot_rates(run: Run, path: Path, window: float | None = None, types: list[str] | None = None) -> Path:
+    """Rates of change per unit of time of every drawn series, centred ``window`` moving average (default
+    a tenth of the run: :func:`default_window`).
 
     With a known substrate S and link L (and the rule that turns one into the
     other, k S per L), ``-k dL/dt`` is drawn over ``dS/dt``: the paper's figure 4.
@@ -182,6 +239,7 @@ def plot_rates(run: Run, path: Path, window: float = 20.0, types: list[str] | No
     fig = _figure()
     ax = fig.add_subplot()
     t = run.t
+    window = default_window(t) if window is None else window
     sub, link = run.column_for("substrate"), run.column_for("link")
     names = _series(run, types)
     drawn = False
@@ -211,14 +269,16 @@ def plot_rates(run: Run, path: Path, window: float = 20.0, types: list[str] | No
     if not drawn:
         _no_data(ax, "too few samples for rates")
     else:
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=min(3, len(names) + 1), frameon=False,
-                  fontsize=9, title=note, title_fontsize=9)
+        shown = [ln.get_label() for ln in ax.get_lines() if not ln.get_label().startswith("_")]
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=_ncol(fig, shown, 9, 3), frameon=False,
+                  fontsize=9, title=wrap(note, _chars(fig, 9, 0.9)) if note else None, title_fontsize=9)
     ax.set_xlabel(_time_label(run))
     unit = _unit(run)
     ax.set_ylabel(f"rate of change (per {unit.rstrip('s') if unit == 'steps' else unit})")
-    ax.set_title(_title(run, f"Rates of change ({window:g} {unit} centred moving average)"))
+    _set_title(ax, _title(run, f"Rates of change ({window:.3g} {unit} centred moving average)" if window > 0
+                            else "Rates of change (between samples, not smoothed)"))
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return _save(fig, path, run.time_unit)
 
 
 def plot_reactions(run: Run, path: Path) -> Path:
@@ -231,7 +291,8 @@ def plot_reactions(run: Run, path: Path) -> Path:
         n = run.reactions[name]
         total = int(n[-1]) if len(n) else 0
         rate = total / (t[-1] - t[0]) if len(t) > 1 and t[-1] > t[0] else float("nan")
-        label = f"{name}: {total} ({rate:.3g}/s)" if np.isfinite(rate) else f"{name}: {total}"
+        per = "step" if run.time_unit == "steps" else run.time_unit
+        label = f"{name}: {total} ({rate:.3g}/{per})" if np.isfinite(rate) else f"{name}: {total}"
         ax.plot(t, n, color=cycle[i % len(cycle)], marker="." if len(t) < 20 else None, label=label.replace("$", r"\$"))
     if len(t) == 0:
         _no_data(ax, "no samples")
@@ -240,9 +301,9 @@ def plot_reactions(run: Run, path: Path) -> Path:
                   title_fontsize=8)
     ax.set_xlabel(_time_label(run))
     ax.set_ylabel("firings since t = 0")
-    ax.set_title(_title(run, "Reactions"))
+    _set_title(ax, _title(run, "Reactions"))
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return _save(fig, path, run.time_unit)
 
 
 def phase_field(db: np.ndarray, ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -313,13 +374,13 @@ def plot_phase(run: Run, path: Path) -> Path:
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend(loc="upper right", framealpha=0.8, fontsize=8)
-    step = f"{dt:g} s" if np.isfinite(dt) else "one sample"
+    step = f"{dt:g} {run.time_unit}" if np.isfinite(dt) else "one sample"
     bonds_name = "bonds"
     ax.set_xlabel(f"\u0394{bonds_name} per sample interval ({step}), count")
     ax.set_ylabel(f"\u0394{sub or 'substrate'} per sample interval ({step}), particles")
-    ax.set_title(_title(run, "Phase plot: mean direction of travel"))
+    _set_title(ax, _title(run, "Phase plot: mean direction of travel"))
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return _save(fig, path, run.time_unit)
 
 
 def plot_closure(run: Run, path: Path) -> Path:
@@ -343,7 +404,7 @@ def plot_closure(run: Run, path: Path) -> Path:
                             color=_COLOURS["enclosed"], alpha=0.12, lw=0)
             handles.append(Patch(color=_COLOURS["enclosed"], alpha=0.12, label="catalyst enclosed"))
             t0 = float(t[np.argmax(on)])
-            handles.append(ax.axvline(t0, color="black", ls="--", lw=1, label=f"first closure, t = {t0:.3g} s"))
+            handles.append(ax.axvline(t0, color="black", ls="--", lw=1, label=f"first closure, t = {t0:.3g} {run.time_unit}"))
     if len(t) == 0:
         _no_data(ax, "no samples")
     peak = max((np.nanmax(run.columns[k]) for k in ("rings", "enclosed") if k in run.columns and len(t)
@@ -352,14 +413,14 @@ def plot_closure(run: Run, path: Path) -> Path:
     ax.yaxis.get_major_locator().set_params(integer=True)
     ax.set_xlabel(_time_label(run))
     ax.set_ylabel("count")
-    ax.set_title(_title(run, "Structural closure"))
+    _set_title(ax, _title(run, "Structural closure"))
     if handles:
         ax.legend(handles=handles, loc="upper left", framealpha=0.8, fontsize=8)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return _save(fig, path, run.time_unit)
 
 
-def plot_run(dir: Path | str, window: float = 20.0, fmt: str = "png", types: list[str] | None = None,
+def plot_run(dir: Path | str, window: float | None = None, fmt: str = "png", types: list[str] | None = None,
              roles: dict[str, str] | None = None, notes: list[str] | None = None) -> list[Path]:
     """Write the figures that this run supports next to its counts.csv; returns their paths.
 

@@ -15,6 +15,7 @@ import csv
 import json
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -41,6 +42,9 @@ __all__ = [
     "jsonable",
     "parse_roles",
     "undefined_reason",
+    "default_window",
+    "pool_correlations",
+    "stop_reason",
 ]
 
 ROLES = ("substrate", "link", "catalyst", "other")
@@ -82,6 +86,36 @@ class Run:
         if isinstance(model, str) and model and not model.startswith("<"):
             return Path(model).stem
         return self.name
+
+    @cached_property
+    def colors(self) -> dict[str, str]:
+        """Each type's colour as its snapshots draw it (:func:`lqa.drawing.colors.type_colors`, the one
+        source): from run.json's ``types``, or, for a run recorded before they were, from its model file
+        if that is unchanged (its sha256); else none."""
+        types = self.meta.get("types") if isinstance(self.meta.get("types"), list) else []
+        found = {str(e["name"]): e["color"] for e in types
+                 if isinstance(e, dict) and isinstance(e.get("color"), str) and "name" in e}
+        model = self.meta.get("model")
+        if found or not (isinstance(model, str) and Path(model).is_file()):
+            return found
+        try:
+            import hashlib
+
+            data = Path(model).read_bytes()
+            if hashlib.sha256(data).hexdigest() != self.meta.get("model_sha256"):
+                return {}  # the file changed since the run: its colours may not be the run's
+            from lqa.drawing.colors import type_colors
+            from lqa.lang.loader import load_text
+
+            return type_colors(load_text(data.decode("utf-8"), model))
+        except Exception:  # a model that no longer loads: the plot still draws, in default colours
+            return {}
+
+    @property
+    def time_unit(self) -> str:
+        """The run's time unit from run.json: ``s``, or ``steps`` for an engine that counts steps."""
+        unit = self.meta.get("time_unit")
+        return unit if isinstance(unit, str) and unit else "s"
 
     @property
     def rule_names(self) -> list[str]:
@@ -439,18 +473,60 @@ def undefined_reason(names: tuple[str, str], x: np.ndarray, y: np.ndarray) -> st
     return None
 
 
-def single_run_stats(run: Run, window: float = 20.0, types: list[str] | None = None) -> dict:
-    """All statistics for one loaded run (see :func:`run_stats`); ``types`` limits them to those type columns."""
+def default_window(t: np.ndarray) -> float:
+    """The moving average's window when none is given: a tenth of the run's span (a 60 s epidemic is
+    smoothed over 6 s, not flattened by a fixed 20 s), 0 (raw rates) for a run of under two samples.
+
+    >>> default_window(np.arange(0, 61.0))
+    6.0
+    """
+    t = np.asarray(t, dtype=float)
+    t = t[np.isfinite(t)]
+    return float(t[-1] - t[0]) / 10 if len(t) >= 2 else 0.0
+
+
+STOPPED = ("unstable", "interrupted", "failed", "running")  # run.json statuses of a run that did not complete
+
+
+def stop_reason(meta: dict) -> str | None:
+    """Why a run stopped before its end, from run.json (``unstable``: the invariant that failed, and what to
+    try; ``interrupted``: the signal), or None for a run that completed (or has no run.json).
+
+    >>> stop_reason({"status": "interrupted", "signal": "SIGTERM", "error": None})
+    'interrupted by SIGTERM'
+    >>> stop_reason({"status": "completed"}) is None
+    True
+    """
+    status = meta.get("status")
+    if status not in STOPPED:
+        return None
+    error = meta.get("error") if isinstance(meta.get("error"), str) and meta.get("error") else None
+    if status == "interrupted":
+        sig = meta.get("signal") if isinstance(meta.get("signal"), str) else "a signal"
+        return f"interrupted by {sig}" + (f": {error}" if error and "interrupted" not in error else "")
+    if status == "running":
+        return "run.json still says running: the process ended without closing the run"
+    return f"{status}: {error}" if error else f"{status} (no reason recorded)"
+
+
+def single_run_stats(run: Run, window: float | None = None, types: list[str] | None = None) -> dict:
+    """All statistics for one loaded run (see :func:`run_stats`); ``types`` limits them to those type columns;
+    ``window`` (the smoothed rates' moving average) defaults to a tenth of the run."""
     cols = run.columns
     t = run.t
     n = len(t)
     duration = float(t[-1] - t[0]) if n else 0.0
+    window = default_window(t) if window is None else float(window)
     chosen = list(run.types) if types is None else [c for c in types if c in run.types]
     count_cols = [c for c in cols if c != "t" and (c not in run.types or c in chosen)]
     out: dict[str, Any] = {
         "dir": str(run.path),
         "name": run.name,
         "title": run.title,
+        "status": run.meta.get("status") if isinstance(run.meta.get("status"), str) else None,
+        "stopped": stop_reason(run.meta),  # None for a run that completed
+        "time_unit": run.time_unit,
+        "window": window,
         "samples": n,
         "t_end": float(t[-1]) if n else math.nan,
         "duration": duration,
@@ -479,7 +555,8 @@ def single_run_stats(run: Run, window: float = 20.0, types: list[str] | None = N
         for b in group[i + 1:]:
             why = undefined_reason((a, b), cols[a], cols[b])
             r, p = (None, None) if why else pearson(cols[a], cols[b])
-            out["pearson"][_pair_key(a, b)] = {"a": a, "b": b, "r": r, "p": p, "undefined": why}
+            pairs = int(np.sum(np.isfinite(cols[a]) & np.isfinite(cols[b])))
+            out["pearson"][_pair_key(a, b)] = {"a": a, "b": b, "r": r, "p": p, "n": pairs, "undefined": why}
 
     sub, link = run.column_for("substrate"), run.column_for("link")
     if sub in chosen and link in chosen:
@@ -520,11 +597,56 @@ def _flatten(d: Any, prefix: str = "") -> dict[str, float]:
     return flat
 
 
+def norm_sf2(z: float) -> float:
+    """Two-sided tail P(|Z| >= |z|) of the standard normal.
+
+    >>> round(norm_sf2(1.959963985), 6)
+    0.05
+    """
+    return math.erfc(abs(z) / math.sqrt(2.0))
+
+
+def pool_correlations(items: list[tuple[float, int]]) -> dict:
+    """Correlations of several runs pooled by Fisher's z: each r as z = atanh(r), weighted by n - 3 (the
+    inverse of z's variance), the mean z back to r = tanh(z), and p from the pooled test
+    Z = mean z * sqrt(sum(n - 3)) against the standard normal. Never an average of p-values: that is not
+    a p-value of anything. ``items`` are (r, n samples); a run of fewer than 4 samples carries no weight.
+
+    >>> d = pool_correlations([(0.5, 13), (0.5, 13)])
+    >>> round(d["r"], 6), d["weight"], d["runs"]
+    (0.5, 20, 2)
+    """
+    used = [(max(-1 + 1e-15, min(1 - 1e-15, float(r))), int(n)) for r, n in items
+            if r is not None and math.isfinite(r) and n > 3]
+    if not used:
+        return {"r": math.nan, "z": math.nan, "se": math.nan, "p": math.nan, "runs": 0, "weight": 0, "samples": 0}
+    w = np.array([n - 3 for _, n in used], dtype=float)
+    z = np.arctanh(np.array([r for r, _ in used]))
+    zbar = float(np.dot(w, z) / w.sum())
+    se = 1.0 / math.sqrt(float(w.sum()))
+    return {"r": math.tanh(zbar), "z": zbar, "se": se, "p": norm_sf2(zbar / se), "runs": len(used),
+            "weight": int(w.sum()), "samples": int(sum(n for _, n in used))}
+
+
+def _pooled(runs: list[dict]) -> dict[str, dict]:
+    """Each pair's correlation pooled over the runs (:func:`pool_correlations`)."""
+    keys: list[str] = []
+    for r in runs:
+        keys.extend(k for k in r.get("pearson", {}) if k not in keys)
+    out = {}
+    for k in keys:
+        got = [r["pearson"][k] for r in runs if k in r.get("pearson", {})]
+        out[k] = {"a": got[0]["a"], "b": got[0]["b"],
+                  **pool_correlations([(g["r"], g.get("n", 0)) for g in got if g.get("r") is not None])}
+    return out
+
+
 def _aggregate(runs: list[dict]) -> dict[str, dict]:
     keys: list[str] = []
     flats = []
     for r in runs:
-        f = _flatten({k: r.get(k) for k in ("samples", "duration", "columns", "pearson", "conservation", "events",
+        # correlations are pooled by Fisher's z (_pooled), never averaged, nor their p-values
+        f = _flatten({k: r.get(k) for k in ("samples", "duration", "columns", "conservation", "events",
                                              "closure", "closure_json")})
         flats.append(f)
         keys.extend(k for k in f if k not in keys)
@@ -540,11 +662,14 @@ def _aggregate(runs: list[dict]) -> dict[str, dict]:
     return agg
 
 
-def run_stats(dirs: list[Path] | list[str], window: float = 20.0, types: list[str] | None = None,
-              roles: dict[str, str] | None = None) -> dict:
+def run_stats(dirs: list[Path] | list[str], window: float | None = None, types: list[str] | None = None,
+              roles: dict[str, str] | None = None, include_failed: bool = False) -> dict:
     """Statistics of one or more run folders.
 
-    Returns ``{"window", "runs": [per-run dict], "aggregate": {dotted key: {mean, std, n}}}``.
+    Returns ``{"window", "runs": [per-run dict], "aggregate": {dotted key: {mean, std, n}}, "pooled":
+    {pair: pooled correlation}, "left_out": [runs]}``. ``window`` defaults to a tenth of each run. A run
+    that stopped (``unstable``, ``interrupted``: its ``stopped`` says why) is left out of ``aggregate``
+    and ``pooled`` unless ``include_failed``; ``left_out`` names those that were.
     Each run dict holds ``columns`` (mean, std, min, max of every count column),
     ``pearson`` (``"A~B": {a, b, r, p}`` for each pair of substrate, link, bonds
     of type columns and bonds; ``r`` and ``p`` are None and ``undefined`` says why when
@@ -563,10 +688,16 @@ def run_stats(dirs: list[Path] | list[str], window: float = 20.0, types: list[st
     (-1.0, -2.0)
     """
     runs = [single_run_stats(load_run(Path(d), roles=roles), window, types) for d in dirs]
+    kept = [r for r in runs if include_failed or not r["stopped"]]
+    many = len(runs) > 1
     return {
-        "window": float(window),
+        "window": window,
         "runs": runs,
-        "aggregate": _aggregate(runs) if len(runs) > 1 else {},
+        "aggregate": _aggregate(kept) if many and kept else {},
+        "pooled": _pooled(kept) if many and kept else {},
+        "included": len(kept),
+        "left_out": [{"name": r["name"], "dir": r["dir"], "stopped": r["stopped"]} for r in runs if r not in kept],
+        "include_failed": include_failed,
     }
 
 
@@ -616,8 +747,12 @@ def _table(header: list[str], rows: list[list[str]], align: str = "", indent: st
 
 def _format_run(r: dict) -> list[str]:
     title = r.get("title") or r["name"]
-    lines = [f"run {r['name']}: {title}  ({r['dir']})" if title != r["name"] else f"run {r['name']}  ({r['dir']})",
-             f"  samples {r['samples']}, t_end {_num(r['t_end'], 1)} s"]
+    unit = r.get("time_unit") or "s"
+    per = "step" if unit == "steps" else unit
+    lines = [f"run {r['name']}: {title}  ({r['dir']})" if title != r["name"] else f"run {r['name']}  ({r['dir']})"]
+    if r.get("stopped"):
+        lines.append(f"  STOPPED {r['stopped']}")
+    lines.append(f"  samples {r['samples']}, t_end {_num(r['t_end'], 1)} {unit}")
     role_of = r["roles"]
     rows = []
     for c, s in r["columns"].items():
@@ -633,9 +768,9 @@ def _format_run(r: dict) -> list[str]:
             else:
                 lines.append(f"    r({v['a']}, {v['b']}) = {v['r']:.3f} ({format_p(v['p'])})")
     if r.get("events"):
-        lines.append("  reactions (firings in the run, mean per second):")
+        lines.append(f"  reactions (firings in the run, mean per {per}):")
         rows = [[name, str(e["total"]), _num(e["rate"])] for name, e in r["events"].items()]
-        lines += _table(["rule", "total", "per s"], rows, "lrr", indent="    ")
+        lines += _table(["rule", "total", f"per {per}"], rows, "lrr", indent="    ")
     c = r["conservation"]
     if c:
         s, l, k = c["s"], c["l"], c.get("ratio", 2.0)
@@ -644,16 +779,17 @@ def _format_run(r: dict) -> list[str]:
         else:
             lines.append(f"  d{s} = -{k:g} d{l} check: slope d{s}/d{l} = {_num(c['slope'])} (expect -{k:g}), "
                          f"max |d{s} + {k:g} d{l}| = {_num(c['max_residual'])}, "
-                         f"smoothed-rate slope = {_num(c['rate_slope'])}")
+                         f"smoothed-rate slope = {_num(c['rate_slope'])} ({_num(r.get('window'), 3)} {unit} "
+                         f"moving average)")
     if r.get("conservation_note"):
         lines.append(f"  {r['conservation_note']}")
     cl = r["closure"]
     if cl:
         first = cl["first_closure"]
-        first_text = "never" if first is None or math.isnan(first) else f"{_num(first, 2)} s"
+        first_text = "never" if first is None or math.isnan(first) else f"{_num(first, 2)} {unit}"
         repair = cl["mean_repair_time"]
-        repair_text = "" if repair is None or math.isnan(repair) else f", mean repair time {_num(repair, 2)} s"
-        lines.append(f"  closure (from t >= {_num(cl['start'], 0)} s): first closure "
+        repair_text = "" if repair is None or math.isnan(repair) else f", mean repair time {_num(repair, 2)} {unit}"
+        lines.append(f"  closure (from t >= {_num(cl['start'], 0)} {unit}): first closure "
                      f"{first_text}, enclosed fraction {_num(cl['enclosed_fraction'])}, "
                      f"breaks {cl['breaks']}, repairs {len(cl['repair_times'])}{repair_text}")
     if r["closure_json"] is not None and cl:
@@ -697,9 +833,33 @@ def format_stats(d: dict) -> str:
         lines += _format_run(r)
         lines.append("")
     agg = d.get("aggregate") or {}
+    left = d.get("left_out") or []
+    for r in left:
+        lines.append(f"left out of the figures across runs: {r['name']} ({r['dir']}) stopped {r['stopped']}; "
+                     f"--include-failed counts it")
+    if d.get("include_failed") and len(d["runs"]) > 1:
+        stopped = [r for r in d["runs"] if r.get("stopped")]
+        for r in stopped:
+            lines.append(f"included although it stopped: {r['name']} ({r['stopped']})")
+    if left:
+        lines.append("")
     if agg:
-        lines.append(f"across {len(d['runs'])} runs (mean, sample std, runs with a value):")
+        n = d.get("included", len(d["runs"]))
+        lines.append(f"across {n} runs (mean, sample std, runs with a value):")
         rows = [[k, _num(v["mean"]), _num(v["std"]), str(v["n"])] for k, v in agg.items()
                 if not k.endswith(_QUIET)]
         lines += _table(["quantity", "mean", "std", "n"], rows)
+    pooled = d.get("pooled") or {}
+    if pooled:
+        lines.append("")
+        lines.append("correlations pooled across runs (Fisher z = atanh r, weighted by samples - 3; p from the "
+                     "pooled z test):")
+        for v in pooled.values():
+            if not v["runs"]:
+                lines.append(f"  r({v['a']}, {v['b']}) undefined in every run")
+            else:
+                lines.append(f"  r({v['a']}, {v['b']}) = {v['r']:.3f} ({format_p(v['p'])}; {v['runs']} runs, "
+                             f"{v['samples']} samples)")
+        lines.append("  (samples of one run follow each other in time: they are not independent, and p is "
+                     "smaller than it would be for independent draws)")
     return "\n".join(lines).rstrip() + "\n"

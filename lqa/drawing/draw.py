@@ -30,6 +30,8 @@ from typing import IO, Mapping
 import numpy as np
 from PIL import GifImagePlugin, Image, ImageChops, ImageColor, ImageDraw, ImageFont
 
+from lqa.drawing.colors import (BOND_COLOR, CATALYST_COLOR, LINK_COLOR, PALETTE, SUBSTRATE_COLOR,  # noqa: F401
+                                RGB, _hex, _rgb, _role, type_colors)
 from lqa.runtime.frame import Frame
 from lqa.lang.model import Model, ParticleType
 
@@ -43,17 +45,8 @@ __all__ = [
     "MOVIE_SUFFIXES",
 ]
 
-RGB = tuple[int, int, int]
-
 # ---- colours -------------------------------------------------------------
-# The roles of figure 1; the first type of each role gets its colour.
-CATALYST_COLOR = "#e0332b"  # red triangle
-SUBSTRATE_COLOR = "#b4c6d8"  # light grey-blue circles
-LINK_COLOR = "#f28e1c"  # orange squares
-# For further types: distinct, and no blue, which bonds own.
-PALETTE = ("#59a14f", "#b07aa1", "#edc948", "#9c755f", "#76b7b2", "#ff9da7",
-           "#8c8c8c", "#d4a6c8", "#86bcb6", "#e15759", "#b6992d", "#499894")
-BOND_COLOR: RGB = (31, 78, 224)
+# Each type's colour comes from lqa.drawing.colors (type_colors), the one source that plots use too.
 WALL_COLOR: RGB = (34, 38, 44)
 ARENA_BG: RGB = (252, 252, 249)
 STRIP_BG: RGB = (236, 237, 240)
@@ -62,61 +55,6 @@ TITLE_COLOR: RGB = (90, 94, 102)
 STRIP_LINE: RGB = (200, 202, 208)
 
 SS = 2  # supersampling: draw bodies at 2x, downsample for smooth edges
-
-
-def _rgb(color: str, who: str) -> RGB:
-    try:
-        r, g, b = ImageColor.getrgb(color)[:3]
-    except ValueError:
-        raise ValueError(f"type {who}: {color!r} is not a colour (use a name or '#rrggbb')") from None
-    return (r, g, b)
-
-
-def _hex(c: RGB) -> str:
-    return "#%02x%02x%02x" % c
-
-
-def _role(t: ParticleType, catalysts: tuple[str, ...]) -> str:
-    """Guess which part of figure 1 a type plays, to colour it as the paper does."""
-    if t.name in catalysts or (not catalysts and t.shape.kind == "triangle"):
-        return "catalyst"
-    if t.valence > 0 or t.shape.kind == "square":
-        return "link"
-    if t.shape.kind == "circle":
-        return "substrate"
-    return ""
-
-
-def type_colors(model: Model) -> dict[str, str]:
-    """Colour of each type as '#rrggbb': its own ``color``, else a default by role.
-
-    Plots can call this too so their lines match the pictures.
-
-    >>> from lqa.lang.model import Model, World, ParticleType, Shape
-    >>> m = Model("m", World(), types=(ParticleType("K", shape=Shape("triangle", 1)),
-    ...           ParticleType("S")), placements=(), rules=())
-    >>> type_colors(m)
-    {'K': '#e0332b', 'S': '#b4c6d8'}
-    """
-    try:
-        catalysts = model.catalysts
-    except Exception:  # a half-built model must still be drawable
-        catalysts = ()
-    given = {t.name: _hex(_rgb(t.color, t.name)) for t in model.types if t.color}
-    role_color = {"catalyst": CATALYST_COLOR, "substrate": SUBSTRATE_COLOR, "link": LINK_COLOR}
-    used = set(given.values())
-    out: dict[str, str] = {}
-    spare = iter([c for c in PALETTE if c not in used])
-    for t in model.types:
-        if t.name in given:
-            out[t.name] = given[t.name]
-            continue
-        c = role_color.pop(_role(t, catalysts), None)
-        if c is None or c in used:
-            c = next(spare, None) or PALETTE[len(out) % len(PALETTE)]
-        used.add(c)
-        out[t.name] = c
-    return out
 
 
 def _shade(c: RGB, k: float) -> RGB:

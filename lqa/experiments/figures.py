@@ -257,7 +257,7 @@ def _timeseries(d: Path, s: dict, fmt: str) -> list[Path]:
             ax.legend(fontsize=7, framealpha=0.8)
     first = _runs_of(d, data[0][0])
     if first:
-        mark_events(fig, first[0])  # every run of a sweep has the same events
+        mark_events(fig, first[0], unit)  # every run of a sweep has the same events
     n_seeds = max(p["seeds"] for p, _, _ in data)
     fig.suptitle(wrap(f"{s.get('title') or d.name}: mean over up to {n_seeds} seeds, shaded ± sd",
                       int(60 * cols)).replace("$", r"\$"))

@@ -551,7 +551,7 @@ def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: 
     types = [t.name for t in base.types]
     columns = summary_columns(exp.swept, types, exp.summary)
     window = exp.summary_window
-    from lqa.drawing.draw import type_colors
+    from lqa.drawing.colors import type_colors
     from lqa.engines import engine_class
 
     (out_dir / EXPERIMENT_JSON).write_text(json.dumps({

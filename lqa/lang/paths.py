@@ -72,3 +72,31 @@ def make_folder(folder: Path) -> str | None:
     except OSError as err:
         return f"cannot make the folder: {err.strerror}"
     return probe_folder(folder)
+
+
+def can_make(folder: Path) -> str | None:
+    """Why ``folder``, which does not exist yet, could not be made (a file in the way, a parent that cannot
+    be written in), or None; nothing is made.
+
+    >>> can_make(Path("/proc/lqa-not-here/sub")).startswith("cannot write in /proc")
+    True
+    """
+    problem = in_the_way(folder)
+    if problem:
+        return problem
+    parent = next((p for p in folder.parents if p.exists()), Path("."))
+    return probe_folder(parent)
+
+
+def into_run_folder(target: str | None, out: str | Path) -> str | None:
+    """Where an output file of a run goes: a bare file name (``end.png``) into the run folder ``out``;
+    any path with a folder in it (``./end.png``, ``pics/end.png``, ``/tmp/end.png``) where it says.
+
+    >>> into_run_folder("end.png", "runs/sir"), into_run_folder("./end.png", "runs/sir")
+    ('runs/sir/end.png', './end.png')
+    >>> into_run_folder(None, "runs/sir") is None
+    True
+    """
+    if not target or os.sep in target or (os.altsep and os.altsep in target):
+        return target
+    return str(Path(out) / target)

@@ -68,9 +68,16 @@ def infer_roles(model: Model) -> dict[str, str]:
 
 
 def roles(model: Model) -> list[dict]:
-    """Each type with its label and role (:func:`infer_roles`, else "other"), for run.json."""
+    """Each type with its label, role (:func:`infer_roles`, else "other") and colour, for run.json.
+
+    The colour is the one its snapshots are drawn in (:func:`lqa.drawing.colors.type_colors`), so that
+    plots of the run draw the type in it too."""
+    from lqa.drawing.colors import type_colors  # no painter, no PIL for '#rrggbb' colours
+
     found = infer_roles(model)
-    return [{"name": t.name, "label": t.label, "role": found.get(t.name, "other")} for t in model.types]
+    colors = type_colors(model)
+    return [{"name": t.name, "label": t.label, "role": found.get(t.name, "other"), "color": colors[t.name]}
+            for t in model.types]
 
 
 def rule_table(model: Model) -> list[dict]:
