@@ -690,7 +690,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         _end_if_signalled_at_start()
         _import_deferring_signals({"check": ("lqa.lang.loader",), "run": ("lqa.lang.loader", "lqa.runtime.runner", "lqa.lang.overrides"),
-                                   "view": ("lqa.lang.loader",)}.get(args.command, ()))
+                                   "view": ("lqa.lang.loader",),
+                                   # a sweep plans every run (the runner's run_key) before its pool starts
+                                   "sweep": ("lqa.experiments", "lqa.lang.loader", "lqa.lang.overrides",
+                                             "lqa.runtime.runner")}.get(args.command, ()))
         code = handler(args)
         leaving = argv is None and args.command == "run"
     except KeyboardInterrupt as err:

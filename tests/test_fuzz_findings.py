@@ -55,3 +55,37 @@ def test_an_empty_path_is_refused_by_name(here, capsys, argv):
     err = _err(capsys)
     assert err.startswith(f"lqa {argv[0]}: an empty path"), err
     assert not (here / "runs").exists()
+
+
+def test_a_sweep_imports_its_modules_with_signals_held(here, monkeypatch):
+    # before: a Ctrl-C that landed in the sweep's imports printed 'interrupted' and then the process killed
+    # itself with SIGINT at exit (exit -2, not 130; strace shows Python's own kill(self, SIGINT)), 5 in 30
+    # times with the signal 0.5-0.9 s after start. The sweep's modules are now imported as run's are.
+    import lqa.cli as cli
+
+    seen: list = []
+    monkeypatch.setattr(cli, "_import_deferring_signals", lambda modules: seen.extend(modules))
+    (here / "exp.yaml").write_text("model: m.lqa\ntime: 1\nout: sw\n")
+    cli.main(["sweep", "exp.yaml", "--quiet", "--workers", "1"])
+    assert {"lqa.experiments", "lqa.runtime.runner", "lqa.lang.loader"} <= set(seen)
+
+
+def test_ctrl_c_early_in_a_sweep_exits_130(here):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import ROOT
+
+    (here / "exp.yaml").write_text("model: m.lqa\ntime: 5000\nseeds: 2\nout: sw\n")
+    codes = []
+    for delay in (0.5, 0.6, 0.7, 0.8, 0.9):  # where the fuzzer found it: the sweep's imports and planning
+        p = subprocess.Popen([sys.executable, "-m", "lqa", "sweep", "exp.yaml", "--workers", "1", "--quiet"],
+                             cwd=here, stderr=subprocess.PIPE, env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+        time.sleep(delay)
+        p.send_signal(signal.SIGINT)
+        err = p.communicate(timeout=60)[1].decode()
+        assert "Traceback" not in err, err
+        codes.append(p.returncode)
+    assert codes == [130] * 5, codes
