@@ -405,7 +405,7 @@ def test_check_rejects_liquid_settings_on_a_lattice_and_lattice_forms_in_liquid(
     assert any(e.startswith("2:10: the type key 'moves' belongs to the lattice engine; the liquid engine") for e in errs)
     assert any(e.startswith("4:13: the rule option 'put in' belongs to the lattice engine") for e in errs)
     assert _errors("world lattis { }\n") == [
-        "1:7: unknown world kind 'lattis'; the kinds are liquid, lattice, well-mixed"]
+        "1:7: unknown world kind 'lattis'; the kinds are liquid, lattice, well-mixed, spheres"]
     errs = _errors("world lattice { size 2 x 2 }\ntype S\nplace 5 S random\n")
     assert errs == ["3:1: cannot place 5 S here: 4 free cells (4 in the whole 2 x 2 grid)"]
     errs = _errors("world lattice { size 4 x 4 }\ntype A { valence 1 }\ntype B { valence 1 }\nA + B -> A.B\n")

@@ -156,8 +156,8 @@ def test_no_module_outside_the_engines_asks_which_engine_runs():
 
 def test_a_world_key_of_another_engine_is_refused_naming_the_engines_that_take_it():
     errs = _errors("world lattice { size 5 x 5; brownian 2 }\ntype A\n")
-    assert errs == ["1:29: the world key 'brownian' belongs to the liquid engine; the lattice engine has no use "
-                    "for it"]
+    assert errs == ["1:29: the world key 'brownian' belongs to the liquid engine and the spheres engine; the lattice "
+                    "engine has no use for it"]
 
 
 # ---- frames in d dimensions ------------------------------------------------------------------------

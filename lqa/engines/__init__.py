@@ -9,7 +9,7 @@ asks the registry, never which engine it is. Adding an engine is one line here.
 >>> type(make_engine(load_text("type A\\n"))).__name__
 'LiquidEngine'
 >>> sorted(ENGINES)
-['lattice', 'liquid', 'well-mixed']
+['lattice', 'liquid', 'spheres', 'well-mixed']
 >>> ENGINES["lattice"].time_unit
 'steps'
 """
@@ -28,6 +28,7 @@ _REGISTRY: dict[str, str] = {
     "liquid": "lqa.engines.liquid:LiquidEngine",
     "lattice": "lqa.engines.lattice:LatticeEngine",
     "well-mixed": "lqa.engines.well_mixed:WellMixedEngine",
+    "spheres": "lqa.engines.spheres:SpheresEngine",
 }
 
 

@@ -107,6 +107,8 @@ class Engine(ABC):
     # World and type keys a model may set for it (as named in World.spans / ParticleType.spans).
     world_keys: ClassVar[frozenset[str]] = frozenset({"seed"})
     type_keys: ClassVar[frozenset[str]] = frozenset({"mass", "color"})
+    # The outlines ('shape KIND R') its bodies may have; lqa check refuses others at their line.
+    shapes: ClassVar[frozenset[str]] = frozenset({"circle", "square", "triangle"})
     # Observables its observe() can compute (names of lqa.runtime.observables.OBSERVABLES); a run asks for those
     # its model needs (lqa.runtime.observables.run_columns), and only those are computed.
     observables: ClassVar[frozenset[str]] = frozenset()

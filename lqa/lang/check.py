@@ -93,6 +93,11 @@ def _check_engine_takes(model: Model, engine) -> list[LqaError]:
         for key, span in t.spans.items():
             if not key.endswith("_names") and key not in engine.type_keys:
                 errs.append(not_taken(f"the type key '{key}'", kind, _takers("type_keys", key), span))
+        if "shape" in t.spans and "shape" in engine.type_keys and t.shape.kind not in engine.shapes:
+            from lqa.engines import engines_that
+
+            takers = engines_that(lambda e: t.shape.kind in e.shapes and "shape" in e.type_keys)
+            errs.append(not_taken(f"the shape '{t.shape.kind}'", kind, takers, t.spans["shape"]))
     if model.obstacles and "obstacles" not in engine.features:
         takers = _takers("features", "obstacles")
         errs += [not_taken("an obstacle", kind, takers, ob.span) for ob in model.obstacles]

@@ -37,8 +37,9 @@ class Key:
 
 
 KEYS: tuple[Key, ...] = (
-    Key("world", "size", "W x H", "30 x 30", "size", False, "the arena (cells, on a lattice; the reactor's area, well mixed)"),
-    Key("world", "boundary", "word", "walls", None, False, "walls, circle or none"),
+    Key("world", "size", "W x H [x D]", "30 x 30", "size", False,
+        "the arena (cells, on a lattice; the reactor's area, well mixed; a box of three lengths in 3D)"),
+    Key("world", "boundary", "word", "walls", None, False, "walls, circle or none (walls or periodic: spheres)"),
     Key("world", "brownian", "number", 1.0, "brownian", True, "δ, the strength of Brownian motion"),
     Key("world", "damping", "number", 0.5, "damping", True, "fraction of velocity kept after a second"),
     Key("world", "gravity", "gx gy", "0 0", "gravity", False, "a uniform acceleration"),
@@ -47,7 +48,11 @@ KEYS: tuple[Key, ...] = (
     Key("world", "iterations", "whole number", 10, "iterations", True, "pymunk solver iterations"),
     Key("world", "substeps", "whole number", 1, "substeps", True, "pymunk steps per time step"),
     Key("world", "kick", "word", "force", None, False, "how the Brownian kick enters a step: force or velocity"),
-    Key("type", "shape", "circle R, square S, triangle R", "circle 0.5", "shape", True, "the body's outline ('T.size')"),
+    Key("world", "dims", "whole number", 2, "dims", False, "2 (discs) or 3 (spheres)"),
+    Key("world", "dynamics", "word", "brownian", None, False, "brownian (overdamped) or langevin (with inertia)"),
+    Key("world", "repulsion", "number", "chosen stable", "repulsion", False,
+        "stiffness of the soft repulsion (force per overlap)"),
+    Key("type", "shape", "circle R, square S, triangle R, sphere R", "circle 0.5", "shape", True, "the body's outline ('T.size')"),
     Key("type", "mass", "number", 1.0, "mass", True, "the body's mass"),
     Key("type", "valence", "whole number", 0, "valence", True, "the most bonds a body may hold"),
     Key("type", "brownian", "number", "the world's", "brownian", True, "this type's own δ"),

@@ -106,6 +106,8 @@ LIMITS: dict[str, Range] = {
     "valence": Range(0, 1000, whole=True),
     "tether": Range(0, 1e9),
     "sensor": Range(0, 1e4),
+    "dims": Range(2, 3, whole=True),
+    "repulsion": Range(0, 1e9),
     "friction": Range(0, 1e3),
     "elasticity": Range(0, 1),
     "bond_frequency": Range(0, 1e4, lo_open=True, unit="Hz"),

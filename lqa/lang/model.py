@@ -40,6 +40,10 @@ class World:
     iterations: int = 10  # pymunk solver iterations
     substeps: int = 1
     kick: str = "force"  # how the Brownian kick enters pymunk's step: "force" or "velocity"
+    dims: int = 2  # world spheres: 2 (discs) or 3 (spheres)
+    depth: float = 0.0  # world spheres in 3D: the third length of 'size X x Y x Z' (0: none written)
+    dynamics: str = "brownian"  # world spheres: "brownian" (overdamped) or "langevin" (with inertia)
+    repulsion: float = 0.0  # world spheres: stiffness of the soft repulsion, force per overlap (0: chosen stable)
     kind: str = "liquid"  # which engine runs it: "liquid" (pymunk) or "lattice"
     spans: dict = field(default_factory=dict, compare=False, hash=False)
 
@@ -57,7 +61,7 @@ class World:
 # ---- Particle types P --------------------------------------------------
 @dataclass(frozen=True)
 class Shape:
-    """``circle R`` (radius), ``square SIDE``, ``triangle R`` (centre to corner)."""
+    """``circle R`` (radius), ``square SIDE``, ``triangle R`` (centre to corner), ``sphere R`` (world spheres)."""
 
     kind: str = "circle"
     size: float = 0.5
@@ -71,7 +75,7 @@ class Shape:
 
     @property
     def area(self) -> float:
-        if self.kind == "circle":
+        if self.kind in ("circle", "sphere"):  # a sphere's: its cross-section, what a picture from above shows
             return math.pi * self.size**2
         if self.kind == "square":
             return self.size**2

@@ -246,6 +246,10 @@ class _Build(Transformer):
         return method
 
     size = _item("size")
+    size3 = _item("size3")  # size X x Y x Z: world spheres in 3D
+    dims = _item("dims")
+    dynamics = _item("dynamics")
+    repulsion = _item("repulsion")
     boundary = _item("boundary")
     world_brownian = _item("brownian")
     damping = _item("damping")
@@ -528,7 +532,8 @@ class _Build(Transformer):
         return [i for i in items if i is not None]
 
 
-_WORLD_KEYS = {"size", "boundary", "brownian", "damping", "gravity", "dt", "seed", "iterations", "substeps", "kick"}
+_WORLD_KEYS = {"size", "boundary", "brownian", "damping", "gravity", "dt", "seed", "iterations", "substeps", "kick",
+               "dims", "dynamics", "repulsion"}
 
 
 def param_hint(p: Param) -> str:
@@ -631,14 +636,17 @@ def _build_world(items: list, errors: list[LqaError]) -> World:
     values: dict = {}
     spans: dict[str, Span] = {}
     for key, args, span in items:
-        _once(key, span, spans, errors, "world block")
+        _once("size" if key == "size3" else key, span, spans, errors, "world block")
         if key == "size":
             values["size"] = (args[0][0], args[1][0])
-        elif key in ("boundary", "kick"):
+        elif key == "size3":  # X x Y x Z (world spheres in 3D): the third length is the depth
+            values["size"] = (args[0][0], args[1][0])
+            values["depth"] = args[2][0]
+        elif key in ("boundary", "kick", "dynamics"):
             values[key] = str(args[0])
         elif key == "gravity":
             values["gravity"] = (args[0][0], args[1][0])
-        elif key in ("seed", "iterations", "substeps"):
+        elif key in ("seed", "iterations", "substeps", "dims"):
             values[key] = int(args[0])
         else:
             values[key] = args[0][0]

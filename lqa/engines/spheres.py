@@ -1,0 +1,630 @@
+"""``world spheres``: discs (2D) or spheres (3D) that diffuse, repel softly and react, in compiled code.
+
+Bodies are centres with their type's radius; a step (``dt``) is one call of the compiled
+:func:`lqa.engines.spheres_kernels.advance`, which runs its sub-steps for all bodies (motion,
+soft repulsion, walls or periodic sides, noise) and returns the contacts that rules watch,
+as pairs that began and ended since the last step. Only those reach Python: the rule layer
+is :class:`~lqa.engines.contact.ContactChemistry`, the same matching and scheduling as the
+liquid engine's (rates per contact per second, memoryless waiting times, spontaneous rules,
+sources, events), so the same rule text means the same chemistry. docs/spheres.md gives the
+physics and its equations.
+
+>>> from lqa import load_text
+>>> m = load_text("world spheres { size 10 x 10; boundary periodic; seed 2 }\\n"
+...               "type A { shape circle 0.5; diffusion 0.05 }\\ntype B { shape circle 0.5; diffusion 0.05 }\\n"
+...               "place 40 A random\\nA -> B @ 1\\n")
+>>> sim = SpheresEngine(m)
+>>> sim.run_until(1.0)
+>>> sim.counts()["A"] + sim.counts()["B"], sim.frame().positions.shape
+(40, (40, 2))
+"""
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+
+from lqa.chem.compile import BondPlan, Program, Transform, compile_rules
+from lqa.engines.base import Engine, Invariants
+from lqa.engines.contact import ContactChemistry
+from lqa.lang.limits import MAX_BODIES
+from lqa.lang.model import Model, ParticleType, Region, diffusion_table
+from lqa.lang.source import LqaError
+from lqa.lang.suggest import did_you_mean
+from lqa.runtime.frame import Frame
+
+BOUNDARIES = ("walls", "periodic")
+DYNAMICS = ("brownian", "langevin")
+STEP_FRACTION = 0.1  # the rms move of a body per sub-step, at most this many of the smallest radius
+RELAX = 0.25  # the chosen repulsion removes at most this fraction of an overlap per sub-step (and body)
+LANGEVIN_OMEGA_DT = 0.3  # Langevin: the repulsion's frequency times the sub-step, at most this
+STIFF_KT = 200.0  # Langevin's chosen repulsion: K σ² / kT for the smallest pair (overlaps of ~0.1 σ)
+MAX_SUBSTEPS = 4096
+RSA_TRIES = 1000  # 3D placement: uniform draws per body before it counts as not fitting
+RSA_LIMIT = 0.30  # 3D placement: the volume fraction random addition reaches readily (jamming is 0.38)
+
+
+class Body:
+    """What the rule layer knows of a body (lqa.engines.contact.Particle) and its row in the arrays."""
+
+    __slots__ = ("uid", "kind", "alive", "version", "touching", "bonds", "row")
+
+    def __init__(self, uid: int, kind: int, row: int):
+        self.uid, self.kind, self.row = uid, kind, row
+        self.alive, self.version = True, 0
+        self.touching: set[Body] = set()
+        self.bonds: dict = {}  # world spheres makes no bonds (bonding rules are refused by lqa check)
+
+    def __repr__(self) -> str:
+        return f"Body({self.uid}, kind={self.kind})"
+
+
+def _liquid_header() -> str:
+    return "world { ... }"
+
+
+class SpheresEngine(ContactChemistry, Engine):
+    """Discs or spheres in a box: compiled Brownian or Langevin dynamics, soft repulsion, contact rules."""
+
+    kind = "spheres"
+    summary = "discs (2D) or spheres (3D), compiled: Brownian or Langevin dynamics, soft repulsion"
+    time_unit = "s"
+    default_time = 100.0
+    rule_kinds = frozenset({"contact", "spontaneous", "source"})
+    features = frozenset({"sources", "sinks", "open rules", "regions"})
+    world_keys = frozenset({"size", "boundary", "brownian", "damping", "dt", "seed", "dims", "dynamics",
+                            "repulsion", "substeps"})
+    type_keys = frozenset({"shape", "mass", "brownian", "diffusion", "sensor", "color"})
+    shapes = frozenset({"circle", "sphere"})
+    rule_options = frozenset()
+    run_options = frozenset({"dt"})
+    observables = frozenset()
+    _IGNORED: ClassVar[dict] = {"iterations": (None,), "max_move": (None, "auto"), "threads": (1, None),
+                                "kick": (None,)}
+
+    # ---- lqa check -----------------------------------------------------------------------------
+    @classmethod
+    def check_model(cls, model: Model) -> list[LqaError]:
+        """The box, its dimensions, boundary and dynamics; shapes that fit the dimensions; no 2D-only forms in 3D."""
+        w, errs = model.world, []
+        sp = w.spans.get
+        if w.dims not in (2, 3):
+            errs.append(LqaError(f"dims is 2 (discs) or 3 (spheres), not {w.dims}", sp("dims")))
+            return errs
+        if w.boundary not in BOUNDARIES:
+            errs.append(LqaError(f"world spheres has the boundaries {' and '.join(BOUNDARIES)}, not '{w.boundary}'",
+                                 sp("boundary"), did_you_mean(w.boundary, BOUNDARIES) or
+                                 f"a circular arena is the liquid engine's ('{_liquid_header()}')"))
+        if w.dynamics not in DYNAMICS:
+            errs.append(LqaError(f"the dynamics are {' or '.join(DYNAMICS)}, not '{w.dynamics}'", sp("dynamics"),
+                                 did_you_mean(w.dynamics, DYNAMICS)))
+        if w.size[0] <= 0 or w.size[1] <= 0 or (w.dims == 3 and w.depth <= 0):
+            errs.append(LqaError("the box must have a positive size", sp("size")))
+        if w.dims == 3 and "size" in w.spans and not w.depth:
+            errs.append(LqaError("a box in 3D has three lengths: 'size X x Y x Z'", sp("size")))
+        if w.dims == 2 and w.depth:
+            errs.append(LqaError("'size X x Y x Z' is a 3D box: add 'dims 3', or give two lengths", sp("size")))
+        if not 0 < w.dt <= 1:
+            errs.append(LqaError(f"dt must be a time step in seconds, above 0 and at most 1, not {w.dt:g}", sp("dt")))
+        if not 0 < w.damping < 1:
+            errs.append(LqaError(f"world spheres needs damping between 0 and 1 (the friction γ = -ln damping), "
+                                 f"not {w.damping:g}", sp("damping")))
+        want = "sphere" if w.dims == 3 else "circle"
+        for t in model.types:
+            if t.shape.kind in cls.shapes and t.shape.kind != want:
+                errs.append(LqaError(f"type {t.name} is a {t.shape.kind} in a {w.dims}D world", t.spans.get("shape", t.span),
+                                     f"write 'shape {want} {t.shape.size:g}'"))
+        if w.dims == 3:
+            flat = "is a 2D form; world spheres in 3D places bodies 'random' in the whole box"
+            for p in model.placements:
+                if p.at is not None or p.within is not None or p.region is not None:
+                    errs.append(LqaError(f"'place {p.count} {p.type} ...' {flat}", p.span,
+                                         f"write 'place {p.count} {p.type} random'"))
+            for r in model.rules:
+                if r.region is not None:
+                    errs.append(LqaError(f"{r.label}: a rule's region is 2D; world spheres in 3D has none", r.span))
+            for ev in model.events:
+                if (ev.action == "place" and ev.within is not None) or (ev.action == "remove" and ev.nearest):
+                    errs.append(LqaError(f"'{ev.text}' is a 2D form here: place and remove at random in 3D", ev.span))
+        return errs
+
+    @classmethod
+    def placement_problem(cls, model: Model):
+        """2D: the liquid engine's placement (the same spots for the same seed); 3D: a volume it can fill."""
+        if model.world.dims != 3:
+            from lqa.chem.placement import capacity_problem
+
+            return capacity_problem(model)
+        w = model.world
+        volume = w.size[0] * w.size[1] * w.depth
+        taken = sum(p.count * 4 / 3 * math.pi * model.type(p.type).shape.size ** 3 for p in model.placements
+                    if p.type in {t.name for t in model.types})
+        if volume > 0 and taken > RSA_LIMIT * volume:
+            span = model.placements[-1].span if model.placements else None
+            return LqaError(f"the spheres placed fill {taken / volume:.0%} of the box; random placement reaches "
+                            f"{RSA_LIMIT:.0%}", span, "make the box larger or place fewer or smaller spheres")
+        return None
+
+    @classmethod
+    def failure_hint(cls, invariant: str, model: Model, frame) -> str:
+        return {"nonfinite": "a position became infinite or NaN: this is a bug in world spheres; please report it",
+                "escaped": "a body is outside the box: this is a bug in world spheres; please report it",
+                "mass_balance": "the mass differs from the books: this is a bug; please report the model"}.get(
+                    invariant, f"invariant '{invariant}' failed")
+
+    # ---- the engine ----------------------------------------------------------------------------
+    def __init__(self, model: Model, seed: int | None = None, dt: float | None = None, **options):
+        from lqa.engines import spheres_kernels as K
+
+        bad = {k: v for k, v in options.items() if v not in self._IGNORED.get(k, ())}
+        if bad:
+            raise TypeError(f"world spheres takes no options {sorted(bad)}")
+        self._K = K
+        self.model = model
+        w = model.world
+        self.seed = w.seed if seed is None else int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.dt = float(w.dt if dt is None else dt)
+        self.t, self.steps = 0.0, 0
+        self.dims = int(w.dims)
+        self.periodic = w.boundary == "periodic"
+        self.langevin = w.dynamics == "langevin"
+        self.box = np.array([*w.size, w.depth][:self.dims], dtype=float)
+        self.plan: Program = compile_rules(model)
+        self.types: tuple[ParticleType, ...] = model.types
+        nk = len(self.types)
+        self.events = np.zeros(len(model.rules), dtype=np.int64)
+        self.invariants = Invariants()
+        self.count_by_kind = np.zeros(nk, dtype=np.int64)
+        self._open_rules = {i for i, r in enumerate(model.rules) if r.is_open and not r.is_source}
+        self.refused_by_rule = np.zeros(len(model.rules), dtype=np.int64)
+        self._state = K.seed_state(self.seed)
+        watched = self.plan.watched_pairs
+        self._watched = np.zeros((nk, nk) if watched else (0, 0), dtype=np.bool_)
+        for a, b in watched:
+            self._watched[a, b] = self._watched[b, a] = True
+        self._radius = np.array([t.shape.size for t in self.types] or [0.5], dtype=float)
+        # A sensor R reaches past the outline: a contact for rules, never a collision (as in the liquid).
+        self._reach = np.array([max(t.sensor, t.shape.size) for t in self.types] or [0.5], dtype=float)
+        self._physics()
+        cap = 64
+        self._pos = np.zeros((cap, self.dims))
+        self._vel = np.zeros((cap, self.dims))
+        self._force = np.zeros((cap, self.dims))
+        self._image = np.zeros((cap, self.dims), dtype=np.int64)
+        self._kind = np.zeros(cap, dtype=np.int64)
+        self._uid = np.zeros(cap, dtype=np.int64)
+        self._rows: list[Body] = []
+        self._by_uid: dict[int, Body] = {}
+        self._next_uid = 0
+        self._fresh = True  # forces must be computed before the next move
+        self._keys = np.zeros(1024, dtype=np.int64)
+        self._contacts = np.zeros(0, dtype=np.int64)  # sorted keys of the watched contacts at the last step
+        self._deepest = 0.0
+        self._grid()
+        self._init_chemistry()
+        for k, x in zip(*self._initial_positions()):
+            self._new_body(int(k), x)
+        self._thermalize()
+        self._workspace()
+        self.invariants.mass_start = self.total_mass()
+
+    def _physics(self) -> None:
+        """Per kind: D, mobility, noise, mass, Langevin coefficients; the sub-steps and the stiffness."""
+        w = self.model.world
+        self.gamma = float(w.gamma)
+        self._D = np.array([t.diffusion_coefficient(w) for t in self.types] or [0.0], dtype=float)
+        self._mass = np.array([t.mass for t in self.types] or [1.0], dtype=float)
+        self._mobility = 1.0 / (self._mass * self.gamma)  # μ = D / kT with kT = m γ D: the liquid's temperature
+        self._kT = self._mass * self.gamma * self._D
+        r_min = float(self._radius.min())
+        sigma_min = 2 * r_min
+        nsub = max(1, int(w.substeps))
+        if self.langevin:
+            speed = float(np.sqrt(self._kT / self._mass).max())  # thermal speed per axis
+            if speed > 0:
+                nsub = max(nsub, math.ceil(speed * self.dt / (STEP_FRACTION * r_min)))
+            stiffness = w.repulsion or STIFF_KT * max(float(self._kT.max()), 1e-12) / sigma_min**2
+            omega = math.sqrt(2 * stiffness / float(self._mass.min()))
+            nsub = max(nsub, math.ceil(omega * self.dt / LANGEVIN_OMEGA_DT))
+        else:
+            d_max = float(self._D.max())
+            if d_max > 0:
+                nsub = max(nsub, math.ceil(2 * d_max * self.dt / (STEP_FRACTION * r_min) ** 2))
+            mu = float(self._mobility.max())
+            dt_sub = self.dt / nsub
+            stiffness = w.repulsion or RELAX / (mu * dt_sub)
+            nsub = max(nsub, math.ceil(stiffness * mu * self.dt / RELAX))
+        if nsub > MAX_SUBSTEPS:
+            raise ValueError(f"world spheres would need {nsub} sub-steps per step of {self.dt:g} s "
+                             f"(at most {MAX_SUBSTEPS}): use a smaller dt, smaller D or a softer repulsion")
+        self.nsub = nsub
+        self.dt_sub = self.dt / nsub
+        self.stiffness = float(stiffness)
+        self._noise_amp = np.sqrt(2 * self._D * self.dt_sub)
+        c1 = np.exp(-self.gamma * self.dt_sub) * np.ones_like(self._D)
+        self._c1 = c1
+        self._c2 = np.sqrt((1 - c1**2) * self._kT / self._mass)
+        self._inv_mass = 1.0 / self._mass
+
+    def _grid(self) -> None:
+        """Cells at least a largest diameter wide, and their half-shell neighbour table."""
+        self._cutoff = float(self._radius.max() + self._reach.max())
+        bodies = max(len(getattr(self, "_rows", ())), sum(p.count for p in self.model.placements))
+        self._grid_bodies = bodies
+        self._nc, self._table = self._K.cell_grid(self.box, self._cutoff, self.periodic, bodies)
+
+    def _workspace(self) -> None:
+        """Arrays the kernels sort bodies into: as large as the body arrays (grown with them)."""
+        cap = self._pos.shape[0]
+        ncells = int(np.prod(self._nc))
+        self._ws = (np.zeros(cap, dtype=np.int64), np.zeros(ncells + 1, dtype=np.int64),
+                    np.zeros(cap, dtype=np.int64), np.zeros((cap, self.dims)), np.zeros(cap, dtype=np.int64),
+                    np.zeros((cap, self.dims)))
+        self._noise = np.zeros(cap * self.dims)
+
+    def _initial_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """2D: the liquid engine's placement (same spots for the same seed); 3D: random sequential addition."""
+        if self.dims == 2:
+            from lqa.chem.placement import place_seeded
+
+            kinds, xy, _ = place_seeded(self.model, self.seed, self.rng)
+            return kinds, xy
+        kinds = np.concatenate([np.full(p.count, self.model.type_index(p.type), dtype=np.int64)
+                                for p in self.model.placements] or [np.zeros(0, dtype=np.int64)])
+        out = np.zeros((kinds.size, 3))
+        cells = np.maximum(1, np.floor(self.box / self._cutoff).astype(np.int64))
+        while int(np.prod(cells)) > 8_000_000:
+            cells = np.maximum(1, cells // 2)
+        placed = self._K.random_addition(self.box, self._radius, kinds, RSA_TRIES, self._state, out, cells)
+        if placed < kinds.size:
+            raise ValueError(f"only {placed} of {kinds.size} spheres found room in the box")
+        return kinds, out
+
+    # ---- bodies --------------------------------------------------------------------------------
+    def _grow(self) -> None:
+        cap = 2 * self._pos.shape[0]
+        for name in ("_pos", "_vel", "_force", "_image"):
+            old = getattr(self, name)
+            new = np.zeros((cap, self.dims), dtype=old.dtype)
+            new[:old.shape[0]] = old
+            setattr(self, name, new)
+        for name in ("_kind", "_uid"):
+            old = getattr(self, name)
+            new = np.zeros(cap, dtype=old.dtype)
+            new[:old.size] = old
+            setattr(self, name, new)
+        self._workspace()
+
+    def _new_body(self, kind: int, x, v=None) -> Body:
+        n = len(self._rows)
+        if n > 4 * max(self._grid_bodies, 16) and hasattr(self, "_ws"):  # grown well past the grid: finer cells
+            self._grid()
+            self._workspace()
+        if n >= MAX_BODIES:
+            raise ValueError(f"the rules made more than {MAX_BODIES} bodies, the most a run holds")
+        if n >= self._pos.shape[0]:
+            self._grow()
+        self._next_uid += 1
+        b = Body(self._next_uid, kind, n)
+        self._pos[n] = x
+        self._vel[n] = 0.0 if v is None else v
+        self._force[n] = 0.0
+        self._image[n] = 0
+        self._kind[n] = kind
+        self._uid[n] = b.uid
+        self._rows.append(b)
+        self._by_uid[b.uid] = b
+        self.count_by_kind[kind] += 1
+        self._fresh = True
+        self._schedule_spontaneous(b)
+        return b
+
+    def _thermalize(self) -> None:
+        """Langevin: start every body at its type's temperature (velocities of variance kT/m per axis)."""
+        if not self.langevin:
+            return
+        n = len(self._rows)
+        sd = np.sqrt(self._kT / self._mass)[self._kind[:n]]
+        self._vel[:n] = self.rng.standard_normal((n, self.dims)) * sd[:, None]
+
+    def _destroy(self, b: Body) -> None:
+        """Remove a body: its contacts end, the last row moves into its place."""
+        for q in list(b.touching):
+            q.touching.discard(b)
+            if self._rate_armed:
+                self._rearm(q)
+        b.touching.clear()
+        b.alive = False
+        b.version += 1
+        row, last = b.row, len(self._rows) - 1
+        if row != last:
+            moved = self._rows[last]
+            for name in ("_pos", "_vel", "_force", "_image", "_kind", "_uid"):
+                arr = getattr(self, name)
+                arr[row] = arr[last]
+            moved.row = row
+            self._rows[row] = moved
+        self._rows.pop()
+        del self._by_uid[b.uid]
+        self.count_by_kind[b.kind] -= 1
+        self._fresh = True
+
+    def _convert(self, b: Body, kind: int) -> None:
+        """A body changes type in place: its radius and motion are its new type's from the next step."""
+        self.count_by_kind[b.kind] -= 1
+        self.count_by_kind[kind] += 1
+        b.kind = kind
+        b.version += 1
+        self._kind[b.row] = kind
+        self._fresh = True
+        self._schedule_spontaneous(b)
+
+    def _position(self, p: Body) -> tuple[float, ...]:
+        return tuple(self._pos[p.row].tolist())
+
+    # ---- what ContactChemistry asks of its host ------------------------------------------------
+    def _transform(self, index: int, tr: Transform, bodies: list[Body], keep_bonds: bool = False,
+                   thermal_start: bool = True) -> list[Body]:
+        """Destroy, convert and create; products made from nothing are placed touching the site of the
+        changed bodies (their mass-weighted centre, by the minimum image) in a random direction, and
+        the repulsion resolves what they overlap. Returns the bodies created."""
+        changed = [bodies[s] for s in range(len(bodies)) if s not in tr.keep]
+        anchor = self._pos[bodies[0].row].copy()
+        mass = 0.0
+        site = np.zeros(self.dims)
+        momentum = np.zeros(self.dims)
+        for p in changed:
+            m = self._mass[p.kind]
+            x = self._pos[p.row] - anchor
+            if self.periodic:
+                x -= self.box * np.rint(x / self.box)
+            site += m * x
+            momentum += m * self._vel[p.row]
+            mass += m
+        site = anchor + (site / mass if mass else 0.0)
+        new_mass = sum(self.types[k].mass for _, k in tr.convert) + sum(self.types[k].mass for k in tr.create)
+        v = momentum / new_mass if new_mass else np.zeros(self.dims)
+        if index in self._open_rules:
+            self.invariants.account(new_mass - mass)
+        for s in tr.destroy:
+            self._destroy(bodies[s])
+        near = 0.0
+        for s, k in tr.convert:
+            p = bodies[s]
+            self._convert(p, k)
+            self._vel[p.row] = v
+            near = max(near, float(self._radius[k]))
+        created = []
+        for k in tr.create:
+            r = float(self._radius[k])
+            x = self._inside(site + self._direction() * ((near + r) if near else 0.0), r)
+            vel = v if mass or not thermal_start else self._thermal_velocity(k)
+            created.append(self._new_body(k, x, vel))
+            near = max(near, r)
+        return created
+
+    def _direction(self) -> np.ndarray:
+        u = self.rng.standard_normal(self.dims)
+        return u / max(float(np.linalg.norm(u)), 1e-12)
+
+    def _inside(self, x: np.ndarray, r: float) -> np.ndarray:
+        """A point wrapped into a periodic box, or pulled a radius inside the walls."""
+        if self.periodic:
+            return (x + self.box / 2) % self.box - self.box / 2
+        lim = np.maximum(self.box / 2 - r, 0.0)
+        return np.clip(x, -lim, lim)
+
+    def _thermal_velocity(self, kind: int) -> np.ndarray:
+        if not self.langevin:
+            return np.zeros(self.dims)
+        return self.rng.standard_normal(self.dims) * math.sqrt(self._kT[kind] / self._mass[kind])
+
+    def _try_bond(self, plan: BondPlan, a, b) -> bool:  # lqa check refuses bonding rules on this engine
+        raise NotImplementedError("world spheres makes no bonds")
+
+    def _bond(self, a, b, spec_kind=None) -> None:
+        raise NotImplementedError("world spheres makes no bonds")
+
+    def _unbond(self, a, b) -> None:
+        raise NotImplementedError("world spheres makes no bonds")
+
+    # ---- sources -------------------------------------------------------------------------------
+    def _random_spot(self, region: Region | None, r: float) -> np.ndarray:
+        if self.dims == 3 or region is None:
+            lim = np.maximum(self.box / 2 - (0.0 if self.periodic else r), 0.0)
+            return self.rng.uniform(-lim, lim)
+        xs, ys = region.sample(self.rng, 1, margin=0.0 if self.periodic else r)
+        return self._inside(np.array([float(xs[0]), float(ys[0])]), r)
+
+    def _source_size(self, region: Region) -> float:
+        return float(np.prod(self.box)) if self.dims == 3 else float(region.area)
+
+    def _feed(self) -> None:
+        """Sources fire a Poisson(k · area · dt) number of times (k · volume · dt in 3D): exact for any dt."""
+        for sp in self.plan.sources:
+            n = int(self.rng.poisson(sp.rate * self._source_size(sp.region) * self.dt))
+            for _ in range(n):
+                for k in sp.create:
+                    self._new_body(k, self._random_spot(sp.region, float(self._radius[k])), self._thermal_velocity(k))
+                    self.invariants.account(self.types[k].mass)
+                self.events[sp.index] += 1
+
+    # ---- stepping ------------------------------------------------------------------------------
+    def _kernel_args(self):
+        ws = self._ws
+        return (*ws, self._noise)
+
+    def step(self) -> None:
+        """One dt: the compiled sub-steps, then the contacts that began and ended, then the reactions."""
+        K = self._K
+        n = len(self._rows)
+        while True:
+            found, deepest = K.advance(self._pos, self._vel, self._force, self._image, self._kind, self._uid, n,
+                                       self._radius, self._reach, self._mobility, self._noise_amp, self._inv_mass, self._c1,
+                                       self._c2, self.box, self.periodic, self.langevin, self.nsub, self.dt_sub,
+                                       self.stiffness, self._nc, self._table, self._watched, self._keys, self._fresh,
+                                       self._state, *self._kernel_args())
+            self._fresh = False
+            if found <= self._keys.size:
+                break
+            # More contacts than the buffer holds: a larger one, and the contacts counted again (no motion).
+            self._keys = np.zeros(2 * found, dtype=np.int64)
+            found, deepest = K.contacts_now(self._pos, self._kind, self._uid, n, self._radius, self._reach, self.box, self.periodic,
+                                            self._nc, self._table, self._watched, self._keys, self._force,
+                                            *self._ws)
+            self._fresh = True  # contacts_now left zero forces
+            break
+        self._deepest = max(self._deepest, float(deepest))
+        self.steps += 1
+        self.t = self.steps * self.dt
+        # What fell due during the step fires first, on the contacts that held through it: a contact seen
+        # at k step ends is then exposed to its rated rules for k steps, the time counted at step ends.
+        if self._schedule and self._schedule[0][0] <= self.t:
+            self._fire_due()
+        if self._watched.size:
+            self._contacts_changed(np.sort(self._keys[:found]))
+        if self._retry:
+            self._candidates.extend(self._retry)
+            self._retry = []
+        if self._candidates:
+            self._react_contacts()
+        if self.plan.sources:
+            self._feed()
+
+    def _contacts_changed(self, now: np.ndarray) -> None:
+        """The contacts that began (candidates for rules) and ended (rated rules redrawn) since the last step."""
+        begun, ended = self._K.diff_sorted(self._contacts, now)
+        self._contacts = now
+        by_uid = self._by_uid
+        for key in ended.tolist():
+            a, b = by_uid.get(key >> 32), by_uid.get(key & 0xFFFFFFFF)
+            if a is None or b is None:
+                continue  # one of them is gone: its contacts ended when it went
+            a.touching.discard(b)
+            b.touching.discard(a)
+            if self._rate_armed:
+                self._rearm(a)
+                self._rearm(b)
+        for key in begun.tolist():
+            a, b = by_uid.get(key >> 32), by_uid.get(key & 0xFFFFFFFF)
+            if a is None or b is None:
+                continue  # destroyed by a firing of this step, after the kernel saw the contact
+            a.touching.add(b)
+            b.touching.add(a)
+            self._candidates.append((a, b))
+
+    # ---- what a run reads ----------------------------------------------------------------------
+    def counts(self) -> dict[str, int]:
+        out = {t.name: int(c) for t, c in zip(self.types, self.count_by_kind)}
+        out["bonds"] = 0
+        return out
+
+    def observe(self, names=None) -> dict[str, float]:
+        """No columns of its own yet; the invariants: finite positions, every body inside, the deepest overlap."""
+        n = len(self._rows)
+        pos = self._pos[:n]
+        inv = self.invariants
+        nonfinite = int(n - np.count_nonzero(np.isfinite(pos).all(axis=1)))
+        r = self._radius[self._kind[:n]]
+        lim = (self.box / 2)[None, :] - (0.0 if self.periodic else r[:, None])
+        escaped = int(np.count_nonzero((np.abs(pos) > lim + 1e-9).any(axis=1)))
+        inv.nonfinite = max(inv.nonfinite, nonfinite)
+        inv.escaped = max(inv.escaped, escaped)
+        if (nonfinite or escaped) and inv.first_failure is None:
+            inv.first_failure = "nonfinite" if nonfinite else "escaped"
+            inv.first_failure_t = self.t
+        inv.max_overlap = max(inv.max_overlap or 0.0, self._deepest)
+        self._deepest = 0.0
+        return {}
+
+    def deepest_overlap(self) -> float:
+        """The deepest overlap of two bodies now (σ − r at its largest), by the compiled pair search."""
+        n = len(self._rows)
+        _, deepest = self._K.contacts_now(self._pos, self._kind, self._uid, n, self._radius, self._reach, self.box, self.periodic,
+                                          self._nc, self._table, np.zeros((0, 0), dtype=np.bool_), self._keys,
+                                          self._force, *self._ws)
+        self._fresh = True
+        return float(deepest)
+
+    def frame(self) -> Frame:
+        n = len(self._rows)
+        return Frame(self.t, self._pos[:n].copy(), np.zeros(n), self._kind[:n].copy(),
+                     np.zeros((0, 2), dtype=np.int64), self._uid[:n].copy(), box=tuple(self.box.tolist()))
+
+    def unwrapped(self) -> tuple[np.ndarray, np.ndarray]:
+        """Body uids and positions with the periodic images added back: paths as if the box had no sides."""
+        n = len(self._rows)
+        return self._uid[:n].copy(), self._pos[:n] + self._image[:n] * self.box
+
+    def total_mass(self) -> float:
+        return math.fsum(c * m for c, m in zip(self.count_by_kind.tolist(), self._mass.tolist()))
+
+    def meta(self) -> dict:
+        return {"dims": self.dims, "boundary": self.model.world.boundary, "dynamics": self.model.world.dynamics,
+                "substeps": self.nsub, "repulsion": self.stiffness, "cells": self._nc.tolist(),
+                "diffusion": diffusion_table(self.model)}
+
+    # ---- perturbations -------------------------------------------------------------------------
+    def add_bodies(self, type_name: str, count: int, within: float | None = None,
+                   center: tuple[float, float] = (0.0, 0.0)) -> float:
+        """``count`` bodies at uniform random spots of the box (or of the disc ``within`` of ``center``, 2D)."""
+        kind = self.model.type_index(type_name)
+        r = float(self._radius[kind])
+        region = Region("disc", tuple(center), radius=within) if within is not None else None
+        for _ in range(int(count)):
+            self._new_body(kind, self._random_spot(region, r), self._thermal_velocity(kind))
+        return int(count) * self.types[kind].mass
+
+    def remove_bodies(self, type_name: str, count: int, nearest: str | None = None) -> float:
+        """``count`` bodies of a type, at random or those nearest a type's bodies (minimum image)."""
+        kind = self.model.type_index(type_name)
+        pool = [b for b in self._rows if b.kind == kind]
+        pool.sort(key=lambda b: b.uid)  # rows move when bodies go: choose by age, not row
+        count = min(int(count), len(pool))
+        if count <= 0:
+            return 0.0
+        if nearest is None:
+            chosen = [pool[i] for i in sorted(self.rng.choice(len(pool), size=count, replace=False).tolist())]
+        else:
+            near = self.model.type_index(nearest)
+            targets = self._pos[[b.row for b in self._rows if b.kind == near]]
+            if targets.size == 0:
+                return 0.0
+            pos = self._pos[[b.row for b in pool]]
+            diff = pos[:, None, :] - targets[None, :, :]
+            if self.periodic:
+                diff -= self.box * np.rint(diff / self.box)
+            d = np.sqrt((diff ** 2).sum(axis=2)).min(axis=1)
+            chosen = [pool[i] for i in np.argsort(d, kind="stable")[:count].tolist()]
+        for b in chosen:
+            self._destroy(b)
+        return count * self.types[kind].mass
+
+    def set_value(self, name: str, value: float) -> None:
+        """A rule's rate (every waiting time redrawn), or a world or type key of the motion, from now on."""
+        from lqa.lang.overrides import apply_overrides, resolve
+
+        target = resolve(self.model, name)
+        if target.kind in ("param", "place") or name in ("world.dt", "world.seed") or (
+                target.kind == "type" and target.key == "size"):
+            raise ValueError(f"'{name}' cannot change during a run on world spheres")
+        self.model = apply_overrides(self.model, {name: value}, check_result=False)
+        self.types = self.model.types
+        if target.kind == "rule":
+            index = next(i for i, r in enumerate(self.model.rules) if r.name == target.owner)
+            self._replan({index: self.model.rules[index].rate})
+            return
+        self._physics()  # D, mobility, noise, mass and the sub-steps they need
+
+    def _replan(self, rates: dict[int, float]) -> None:
+        self.plan = self.plan.with_rates(rates)
+        self._index_plan()
+        self._rate_armed.clear()
+        self._armed_by_uid.clear()
+        for b in self._rows:
+            b.version += 1
+        for b in self._rows:
+            self._schedule_spontaneous(b)
+            self._rearm(b)

@@ -1,0 +1,401 @@
+"""The compiled kernels of ``world spheres`` (numba, cached on disk): motion, repulsion, contacts, noise.
+
+One call of :func:`advance` runs a whole step of ``nsub`` sub-steps for every body and
+returns the contacts that rules watch; nothing per body runs in Python. Per sub-step:
+
+- the bodies are binned into square (cubic) cells at least one cut-off wide by a counting
+  sort, and copied into cell order (positions, kinds, radii), so that neighbours lie
+  close in memory;
+- pairs are visited once, over a half-shell of neighbour cells (each cell and the
+  neighbours with a larger index: 4 of 8 in 2D, 13 of 26 in 3D, fewer at walls), with
+  the minimum image across periodic sides;
+- a soft harmonic repulsion F = K (σ − r) n̂ acts between bodies closer than σ, the sum
+  of their radii;
+- the noise is drawn here, from a xoshiro256** stream per engine (seeded from the
+  run's seed), by Box–Muller: the same seed gives the same run on every machine.
+
+Dynamics (docs/spheres.md): overdamped Euler–Maruyama, x' = x + μF dt + √(2D dt) ξ, with
+mobility μ = 1/(mγ), exact for a free body at any dt; or Langevin BAOAB, whose O part
+is the exact Ornstein–Uhlenbeck step v' = c₁v + c₂ξ, c₁ = e^(−γdt), c₂ = √((1 − c₁²) kT/m).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_U = np.uint64
+
+
+# ---- random numbers: xoshiro256** (Blackman and Vigna 2018), seeded by splitmix64 -------------
+@njit(cache=True)
+def _rotl(x, k):
+    return (x << _U(k)) | (x >> _U(64 - k))
+
+
+@njit(cache=True)
+def _next(s):
+    """The next 64 random bits of state ``s`` (four uint64)."""
+    result = _rotl(s[1] * _U(5), 7) * _U(9)
+    t = s[1] << _U(17)
+    s[2] ^= s[0]
+    s[3] ^= s[1]
+    s[1] ^= s[2]
+    s[0] ^= s[3]
+    s[2] ^= t
+    s[3] = _rotl(s[3], 45)
+    return result
+
+
+@njit(cache=True)
+def uniform(s):
+    """A uniform number in [0, 1) from the top 53 bits."""
+    return float(_next(s) >> _U(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True)
+def fill_normal(s, out):
+    """Standard normal numbers into ``out`` (1-D) by Box–Muller, two per pair of uniforms."""
+    n = out.size
+    i = 0
+    while i < n:
+        u1 = 1.0 - uniform(s)  # in (0, 1]: the logarithm is finite
+        u2 = uniform(s)
+        rad = np.sqrt(-2.0 * np.log(u1))
+        out[i] = rad * np.cos(2.0 * np.pi * u2)
+        if i + 1 < n:
+            out[i + 1] = rad * np.sin(2.0 * np.pi * u2)
+        i += 2
+
+
+def seed_state(seed: int) -> np.ndarray:
+    """Four uint64 of xoshiro state from a seed, by splitmix64 (never all zero)."""
+    mask = (1 << 64) - 1
+    x = (int(seed) * 0x9E3779B97F4A7C15 + 0x632BE59BD9B4E019) & mask
+    out = []
+    for _ in range(4):
+        x = (x + 0x9E3779B97F4A7C15) & mask
+        z = x
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & mask
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & mask
+        out.append(z ^ (z >> 31))
+    return np.array(out, dtype=np.uint64)
+
+
+# ---- cells -----------------------------------------------------------------------------------
+def cell_grid(box: np.ndarray, cutoff: float, periodic: bool, bodies: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Cells per axis (each at least ``cutoff`` wide) and the half-shell neighbour table.
+
+    A dilute box gets coarser cells, about one per body (at least 64 in all): every cell is
+    visited each sub-step, so empty cells would cost more than the pairs they save.
+
+    ``table[c]`` lists cell c's neighbours with a larger index (and -1 after them): with the
+    pairs inside c itself, every pair of bodies within the cut-off is visited exactly once.
+    Neighbours are found with wrap-around on periodic sides and deduplicated, so a side of
+    one or two cells is still right.
+    """
+    d = box.size
+    nc = np.maximum(1, np.floor(box / max(cutoff, 1e-12)).astype(np.int64))
+    limit = min(8_000_000, max(64, int(bodies)))
+    while int(np.prod(nc)) > limit and np.any(nc > 1):
+        nc = np.maximum(1, (nc * 0.8).astype(np.int64))
+    total = int(np.prod(nc))
+    coords = np.stack(np.unravel_index(np.arange(total), tuple(nc)), axis=1)  # (total, d)
+    offsets = np.stack(np.meshgrid(*([np.array([-1, 0, 1])] * d), indexing="ij"), axis=-1).reshape(-1, d)
+    offsets = offsets[np.any(offsets != 0, axis=1)]
+    nb = coords[:, None, :] + offsets[None, :, :]  # (total, 3^d - 1, d)
+    if periodic:
+        nb %= nc
+        ok = np.ones(nb.shape[:2], dtype=bool)
+    else:
+        ok = np.all((nb >= 0) & (nb < nc), axis=2)
+        nb = np.clip(nb, 0, nc - 1)
+    ids = np.ravel_multi_index(tuple(nb[..., a] for a in range(d)), tuple(nc))
+    big = np.iinfo(np.int64).max
+    ids = np.where(ok & (ids > np.arange(total)[:, None]), ids, big)
+    ids.sort(axis=1)
+    dup = ids[:, 1:] == ids[:, :-1]  # a periodic side of one or two cells repeats a neighbour
+    ids[:, 1:][dup] = big
+    ids.sort(axis=1)
+    width = int((ids < big).sum(axis=1).max()) if total else 0
+    table = np.where(ids < big, ids, -1)
+    return nc, np.ascontiguousarray(table[:, :max(width, 1)])
+
+
+@njit(cache=True)
+def _bin(pos, n, box, nc, cell_of, start, order):
+    """Counting sort of rows 0..n-1 into cells: ``order[start[c]:start[c+1]]`` are cell c's rows."""
+    d = pos.shape[1]
+    ncells = start.size - 1
+    for c in range(ncells + 1):
+        start[c] = 0
+    for i in range(n):
+        c = 0
+        for a in range(d):
+            k = int((pos[i, a] / box[a] + 0.5) * nc[a])
+            if k < 0:
+                k = 0
+            elif k >= nc[a]:
+                k = nc[a] - 1
+            c = c * nc[a] + k
+        cell_of[i] = c
+        start[c + 1] += 1
+    for c in range(ncells):
+        start[c + 1] += start[c]
+    fill = start[:ncells].copy()
+    for i in range(n):
+        c = cell_of[i]
+        order[fill[c]] = i
+        fill[c] += 1
+
+
+@njit(cache=True)
+def _pairs(pos, kind, radius, reach, n, box, periodic, nc, table, stiffness, force, watched, uid, keys, want_keys,
+           ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f):
+    """Repulsion forces into ``force`` (rows 0..n-1) and, if ``want_keys``, the watched contacts' keys.
+
+    Returns (contacts found, deepest overlap). A contact is a pair whose kinds some rule watches,
+    closer than one's reach plus the other's radius (the reach is the radius, or a type's
+    ``sensor``); its key is min(uid) * 2^32 + max(uid). Bodies repel closer than σ, the sum of radii.
+    """
+    d = pos.shape[1]
+    _bin(pos, n, box, nc, ws_cell, ws_start, ws_order)
+    for s in range(n):  # copy into cell order: neighbours are near in memory
+        i = ws_order[s]
+        for a in range(d):
+            ws_pos[s, a] = pos[i, a]
+            ws_f[s, a] = 0.0
+        ws_kind[s] = kind[i]
+    ncells = ws_start.size - 1
+    width = table.shape[1]
+    found = 0
+    deepest = 0.0
+    cap = keys.size
+    dx = np.empty(d)
+    for c in range(ncells):
+        a0, a1 = ws_start[c], ws_start[c + 1]
+        if a0 == a1:
+            continue
+        for w in range(-1, width):
+            if w == -1:
+                cn = c
+            else:
+                cn = table[c, w]
+                if cn < 0:
+                    break
+            b0, b1 = ws_start[cn], ws_start[cn + 1]
+            for s in range(a0, a1):
+                ks = ws_kind[s]
+                rs = radius[ks]
+                t0 = s + 1 if cn == c else b0
+                for t in range(t0, b1):
+                    kt = ws_kind[t]
+                    sigma = rs + radius[kt]
+                    touch = max(reach[ks] + radius[kt], rs + reach[kt])
+                    r2 = 0.0
+                    for a in range(d):
+                        x = ws_pos[s, a] - ws_pos[t, a]
+                        if periodic:
+                            x -= box[a] * np.rint(x / box[a])
+                        dx[a] = x
+                        r2 += x * x
+                    if r2 >= touch * touch:
+                        continue
+                    if r2 < sigma * sigma:
+                        r = np.sqrt(r2)
+                        over = sigma - r
+                        if over > deepest:
+                            deepest = over
+                        if r > 0.0:
+                            f = stiffness * over / r
+                            for a in range(d):
+                                ws_f[s, a] += f * dx[a]
+                                ws_f[t, a] -= f * dx[a]
+                    if want_keys and watched[ks, kt]:
+                        if found < cap:
+                            u, v = uid[ws_order[s]], uid[ws_order[t]]
+                            if u > v:
+                                u, v = v, u
+                            keys[found] = (u << 32) + v
+                        found += 1
+    for s in range(n):
+        i = ws_order[s]
+        for a in range(d):
+            force[i, a] = ws_f[s, a]
+    return found, deepest
+
+
+@njit(cache=True)
+def _confine(pos, vel, image, kind, radius, n, box, periodic, langevin):
+    """Periodic sides: wrap into the box (counting images, for unwrapped paths). Walls: reflect the
+    centre off the plane a radius inside each wall (and the velocity with it), then clamp."""
+    d = pos.shape[1]
+    for i in range(n):
+        r = radius[kind[i]]
+        for a in range(d):
+            half = 0.5 * box[a]
+            x = pos[i, a]
+            if periodic:
+                if x >= half or x < -half:
+                    k = np.floor((x + half) / box[a])
+                    pos[i, a] = x - k * box[a]
+                    image[i, a] += int(k)
+            else:
+                lim = half - r
+                if lim < 0.0:
+                    lim = 0.0
+                if x > lim:
+                    x = 2.0 * lim - x
+                    if langevin:
+                        vel[i, a] = -vel[i, a]
+                elif x < -lim:
+                    x = -2.0 * lim - x
+                    if langevin:
+                        vel[i, a] = -vel[i, a]
+                if x > lim:
+                    x = lim
+                elif x < -lim:
+                    x = -lim
+                pos[i, a] = x
+
+
+@njit(cache=True)
+def advance(pos, vel, force, image, kind, uid, n, radius, reach, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
+            langevin, nsub, dt_sub, stiffness, nc, table, watched, keys, fresh, state,
+            ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, noise):
+    """One step of ``nsub`` sub-steps for rows 0..n-1; returns (watched contacts at its end, deepest overlap).
+
+    ``fresh``: the forces in ``force`` are stale (bodies changed between steps): compute them first.
+    Brownian: x += μ F dt + A ξ (A = √(2 D dt)). Langevin BAOAB: v += F/m dt/2; x += v dt/2;
+    v = c₁ v + c₂ ξ; x += v dt/2; F(x); v += F/m dt/2.
+    """
+    d = pos.shape[1]
+    want = watched.shape[0] > 0
+    found, deepest = 0, 0.0
+    if fresh:
+        _pairs(pos, kind, radius, reach, n, box, periodic, nc, table, stiffness, force, watched, uid, keys, False,
+               ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f)
+    buf = noise[:n * d]
+    for step in range(nsub):
+        fill_normal(state, buf)
+        if langevin:
+            for i in range(n):
+                k = kind[i]
+                for a in range(d):
+                    v = vel[i, a] + 0.5 * dt_sub * inv_mass[k] * force[i, a]
+                    pos[i, a] += 0.5 * dt_sub * v
+                    v = c1[k] * v + c2[k] * buf[i * d + a]
+                    pos[i, a] += 0.5 * dt_sub * v
+                    vel[i, a] = v
+        else:
+            for i in range(n):
+                k = kind[i]
+                for a in range(d):
+                    pos[i, a] += mobility[k] * force[i, a] * dt_sub + noise_amp[k] * buf[i * d + a]
+        _confine(pos, vel, image, kind, radius, n, box, periodic, langevin)
+        last = step == nsub - 1
+        found, deepest = _pairs(pos, kind, radius, reach, n, box, periodic, nc, table, stiffness, force, watched, uid, keys,
+                                want and last, ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f)
+        if langevin:
+            for i in range(n):
+                k = kind[i]
+                for a in range(d):
+                    vel[i, a] += 0.5 * dt_sub * inv_mass[k] * force[i, a]
+    return found, deepest
+
+
+@njit(cache=True)
+def contacts_now(pos, kind, uid, n, radius, reach, box, periodic, nc, table, watched, keys, force,
+                 ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f):
+    """The watched contacts and the deepest overlap at the positions as they are (no motion)."""
+    return _pairs(pos, kind, radius, reach, n, box, periodic, nc, table, 0.0, force, watched, uid, keys,
+                  watched.shape[0] > 0, ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f)
+
+
+@njit(cache=True)
+def diff_sorted(old, new):
+    """Keys in ``new`` and not ``old`` (begun) and in ``old`` and not ``new`` (ended); both sorted."""
+    begun = np.empty(new.size, dtype=np.int64)
+    ended = np.empty(old.size, dtype=np.int64)
+    i = j = nb = ne = 0
+    while i < old.size and j < new.size:
+        if old[i] == new[j]:
+            i += 1
+            j += 1
+        elif old[i] < new[j]:
+            ended[ne] = old[i]
+            ne += 1
+            i += 1
+        else:
+            begun[nb] = new[j]
+            nb += 1
+            j += 1
+    while i < old.size:
+        ended[ne] = old[i]
+        ne += 1
+        i += 1
+    while j < new.size:
+        begun[nb] = new[j]
+        nb += 1
+        j += 1
+    return begun[:nb], ended[:ne]
+
+
+@njit(cache=True)
+def random_addition(box, radius_of, kinds, tries, state, out, nc):
+    """Random sequential addition (3D placement): each body at a uniform spot of the box where it
+    overlaps none placed before, ``tries`` draws each, checked against a grid of cells ``nc`` (each
+    at least a largest diameter wide); returns how many were placed."""
+    d = box.size
+    n = kinds.size
+    ncells = 1
+    for a in range(d):
+        ncells *= nc[a]
+    head = np.full(ncells, -1, dtype=np.int64)
+    nxt = np.full(n, -1, dtype=np.int64)
+    cc = np.empty(d, dtype=np.int64)
+    for i in range(n):
+        r = radius_of[kinds[i]]
+        ok = False
+        for _ in range(tries):
+            for a in range(d):
+                lim = max(0.5 * box[a] - r, 0.0)
+                out[i, a] = (2.0 * uniform(state) - 1.0) * lim
+                k = int((out[i, a] / box[a] + 0.5) * nc[a])
+                cc[a] = min(max(k, 0), nc[a] - 1)
+            ok = True
+            for off in range(3 ** d):  # the 3^d cells around the spot
+                o = off
+                c = 0
+                inside = True
+                for a in range(d):
+                    k = cc[a] + (o % 3) - 1
+                    o //= 3
+                    if k < 0 or k >= nc[a]:
+                        inside = False
+                        break
+                    c = c * nc[a] + k
+                if not inside:
+                    continue
+                j = head[c]
+                while j >= 0:
+                    sigma = r + radius_of[kinds[j]]
+                    r2 = 0.0
+                    for a in range(d):
+                        x = out[i, a] - out[j, a]
+                        r2 += x * x
+                    if r2 < sigma * sigma:
+                        ok = False
+                        break
+                    j = nxt[j]
+                if not ok:
+                    break
+            if ok:
+                break
+        if not ok:
+            return i
+        c = 0
+        for a in range(d):
+            c = c * nc[a] + cc[a]
+        nxt[i] = head[c]
+        head[c] = i
+    return n

@@ -1,0 +1,210 @@
+"""``world spheres``: compiled discs and spheres (issue 16). Physics against analytic values, the rule
+layer against its rate semantics, reproducibility, the refusals, and the shipped disc-only models.
+
+Statistical tests use fixed seeds and tolerances of about 4 standard errors of the quantity tested
+(each test states its standard error), so they give the same answer on every machine.
+"""
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+
+from lqa import load_text
+from lqa.chem.rulekinds import kind_of
+from lqa.cli import main
+from lqa.engines import ENGINES, make_engine
+from lqa.engines.spheres import SpheresEngine
+from lqa.lang.source import ModelErrors
+from tests.conftest import MODELS
+
+
+def _msd(sim: SpheresEngine, window_steps: int, windows: int) -> np.ndarray:
+    """Squared displacements (unwrapped through periodic sides) of every body over consecutive windows."""
+    out = []
+    _, before = sim.unwrapped()
+    for _ in range(windows):
+        for _ in range(window_steps):
+            sim.step()
+        _, now = sim.unwrapped()
+        out.append(((now - before) ** 2).sum(axis=1))
+        before = now
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("dims", [2, 3])
+def test_msd_of_free_bodies_is_2dDt(dims):
+    """4000 dilute bodies (volume fraction 0.002 in 2D, 0.0005 in 3D: collisions change D by well under
+    0.5 %), 10 windows of 5 s: 40 000 squared displacements. Euler-Maruyama is exact for a free body,
+    so MSD = 2 d D t with no dt error. The relative sd of |Δr|² is √(2/d), so the standard error is
+    0.50 % (2D) and 0.41 % (3D); 2 % is 4 of them or more."""
+    size = "size 1200 x 1200" if dims == 2 else "dims 3; size 160 x 160 x 160"
+    shape = "circle" if dims == 2 else "sphere"
+    m = load_text(f"world spheres {{ {size}; boundary periodic; dt 1/20; seed 5 }}\n"
+                  f"type A {{ shape {shape} 0.5; diffusion 0.04 }}\nplace 4000 A random\n")
+    with make_engine(m) as sim:
+        x = _msd(sim, window_steps=100, windows=10)
+    expected = 2 * dims * 0.04 * 5.0
+    se = x.std(ddof=1) / math.sqrt(x.size) / expected
+    assert se < 0.0055
+    assert abs(x.mean() / expected - 1) < 0.02, (x.mean(), expected, se)
+
+
+def test_langevin_msd_and_boltzmann_velocities():
+    """Langevin BAOAB with an exact OU part: each velocity component has variance kT/m = D γ, and at
+    t ≫ 1/γ the MSD is 2 d D [t − (1 − e^(−γt))/γ]. 2000 bodies x 2 axes x 20 samples of the velocity
+    (samples 1 s apart, 1/γ = 0.22 s: nearly independent): the variance's standard error is
+    √(2/80 000) = 0.5 %; the MSD's (20 000 windows) 0.7 %. Both within 3 %."""
+    m = load_text("world spheres { size 1000 x 1000; boundary periodic; dynamics langevin; damping 0.01; "
+                  "dt 1/30; seed 8 }\ntype A { shape circle 0.5; mass 2; diffusion 0.03 }\nplace 2000 A random\n")
+    with make_engine(m) as sim:
+        gamma = m.world.gamma
+        v2 = []
+        x = []
+        _, before = sim.unwrapped()
+        for _ in range(10):
+            for _ in range(2):
+                for _ in range(30):
+                    sim.step()
+                v2.append(sim._vel[:len(sim._rows)] ** 2)
+            _, now = sim.unwrapped()
+            x.append(((now - before) ** 2).sum(axis=1))
+            before = now
+    var = np.concatenate(v2).mean()
+    assert abs(var / (0.03 * gamma) - 1) < 0.03
+    tau = 2.0
+    expected = 4 * 0.03 * (tau - (1 - math.exp(-gamma * tau)) / gamma)
+    assert abs(np.concatenate(x).mean() / expected - 1) < 0.03
+
+
+@pytest.mark.parametrize("dynamics", ["brownian", "langevin"])
+def test_no_body_leaves_the_walls_and_overlaps_stay_bounded(dynamics):
+    """Area fraction 0.3 of discs in walls: every centre stays a radius inside, and no two discs ever
+    overlap by more than 0.4 of their contact distance σ. The chosen stiffness makes K σ²/kT about 200,
+    so an overlap x has a Boltzmann weight near exp(−200 x²/2): 1e−7 at x = 0.4 σ, against some 10^5
+    contacts seen over a run (the deepest seen is 0.24–0.31 σ)."""
+    m = load_text(f"world spheres {{ size 30 x 30; boundary walls; dynamics {dynamics}; seed 3 }}\n"
+                  "type A { shape circle 0.5; diffusion 0.5 }\nplace 344 A random\n")
+    with make_engine(m) as sim:
+        worst = 0.0
+        for _ in range(20):
+            for _ in range(15):
+                sim.step()
+            sim.observe()
+            worst = max(worst, sim.deepest_overlap())
+            pos = sim.frame().positions
+            assert np.all(np.abs(pos) <= 15 - 0.5 + 1e-12)
+        assert sim.invariants.escaped == 0 and sim.invariants.nonfinite == 0
+        assert worst < 0.4 and sim.invariants.max_overlap < 0.4
+
+
+def _live_contacts(sim: SpheresEngine, kinds: set[int]) -> int:
+    """Watched contacts at the end of the step whose two bodies are still there, of the given kinds."""
+    by_uid, n = sim._by_uid, 0
+    for key in sim._contacts.tolist():
+        a, b = by_uid.get(key >> 32), by_uid.get(key & 0xFFFFFFFF)
+        n += a is not None and b is not None and {a.kind, b.kind} == kinds
+    return n
+
+
+def test_a_contact_rule_fires_at_its_rate_per_contact_per_second():
+    """'A + B -> C @ k' fires at k per second for each A-B contact: the firings are k times the
+    contact-seconds (A-B contacts at each step's end, times dt). 4 seeds give about 700 firings: a
+    Poisson standard error of 3.8 %; within 15 %, 4 of them."""
+    fired = exposure = 0.0
+    for seed in range(1, 5):
+        m = load_text(f"world spheres {{ size 40 x 40; boundary periodic; seed {seed} }}\n"
+                      "type A { shape circle 0.5; diffusion 0.05 }\ntype B { shape circle 0.5; diffusion 0.05 }\n"
+                      "type C { shape circle 0.5; mass 2; diffusion 0.05 }\n"
+                      "place 300 A random\nplace 300 B random\nbind: A + B -> C @ 1\n")
+        with make_engine(m) as sim:
+            for _ in range(1200):
+                sim.step()
+                exposure += _live_contacts(sim, {0, 1}) * sim.dt
+            counts = sim.counts()
+            assert counts["A"] == counts["B"] == 300 - sim.events[0] and counts["C"] == sim.events[0]
+            fired += sim.events[0]
+    assert fired > 500
+    assert abs(fired / (1.0 * exposure) - 1) < 0.15, (fired, exposure)
+
+
+def test_reversible_binding_conserves_mass_and_settles(tmp_path):
+    m = load_text("world spheres { dims 3; size 14 x 14 x 14; boundary periodic; seed 2 }\n"
+                  "type A { shape sphere 0.5; diffusion 0.05 }\ntype B { shape sphere 0.5; diffusion 0.05 }\n"
+                  "type C { shape sphere 0.6; mass 2; diffusion 0.05 }\n"
+                  "place 200 A random\nplace 200 B random\nbind: A + B -> C @ 2\nunbind: C -> A + B @ 0.2\n")
+    with make_engine(m) as sim:
+        cs = []
+        for _ in range(30):
+            sim.run_until(sim.t + 1.0)
+            c = sim.counts()
+            assert c["A"] == c["B"] and c["A"] + c["C"] == 200
+            assert sim.total_mass() == sim.invariants.expected_mass() == 400
+            cs.append(c["C"])
+    assert 0 < np.mean(cs[-10:]) < 200 and sim.events[0] > 100 and sim.events[1] > 50
+
+
+def test_counts_are_byte_identical_for_a_seed(tmp_path):
+    p = tmp_path / "m.lqa"
+    p.write_text("world spheres { size 20 x 20; boundary walls; seed 4 }\n"
+                 "type A { shape circle 0.5; diffusion 0.1 }\ntype B { shape circle 0.5; diffusion 0.1 }\n"
+                 "type C { shape circle 0.7; mass 2; diffusion 0.05 }\n"
+                 "place 80 A random\nplace 80 B random\nA + B -> C @ 1\nC -> A + B @ 0.1\nfeed: 0 -> A @ 0.001\n"
+                 "A -> 0 @ 0.01\n")
+    for out in ("a", "b"):
+        assert main(["run", str(p), "--time", "5", "--out", str(tmp_path / out)]) == 0
+    a, b = ((tmp_path / o / "counts.csv").read_bytes() for o in ("a", "b"))
+    assert a == b and len(a.splitlines()) == 7
+
+
+@pytest.mark.parametrize("text,where,says", [
+    ("world spheres { }\ntype A { shape square 1 }\n", ":2:10:", "belongs to the liquid engine"),
+    ("world spheres { }\ntype A { shape circle 1; valence 2 }\nA + A -> A.A\n", ":3:1:", "engines that fire them: liquid"),
+    ("world spheres { }\ntype A { tether 2 }\n", ":2:10:", "belongs to the liquid engine"),
+    ("world spheres { dims 3; size 9 x 9 x 9 }\ntype A { shape circle 1 }\n", ":2:10:", "write 'shape sphere 1'"),
+    ("world spheres { dims 3; size 9 x 9 x 9 }\ntype A { shape sphere 0.5 }\nplace 3 A at (1, 1)\n", ":3:1:", "random"),
+    ("world spheres { boundary circle }\ntype A\n", ":1:17:", "walls and periodic"),
+    ("world { }\ntype A { shape sphere 1 }\n", ":2:10:", "world spheres"),
+    ("world { dims 3 }\ntype A\n", ":1:9:", "spheres engine"),
+])
+def test_what_it_cannot_do_is_refused_at_its_line(tmp_path, capsys, text, where, says):
+    p = tmp_path / "m.lqa"
+    p.write_text(text)
+    assert main(["check", str(p)]) == 1
+    err = capsys.readouterr().err
+    assert where in err and says in err, err
+
+
+def _disc_only(path) -> bool:
+    """Every type a circle with keys world spheres takes, and every rule of a kind it fires."""
+    try:
+        m = load_text(path.read_text(), path=str(path))
+    except ModelErrors:
+        return False
+    if m.world.kind != "liquid" or m.obstacles:
+        return False
+    e = ENGINES["spheres"]
+    return (all(t.shape.kind == "circle" and set(t.spans) <= e.type_keys for t in m.types)
+            and all(kind_of(r).name in e.rule_kinds for r in m.rules)
+            and all(key in e.world_keys for key in m.world.spans))
+
+
+SHIPPED = sorted(p for p in MODELS.glob("*.lqa") if _disc_only(p))
+
+
+def test_the_shipped_disc_only_models_are_found():
+    names = {p.name for p in SHIPPED}
+    assert {"chemostat.lqa", "decay.lqa", "lotka-volterra.lqa", "michaelis-menten.lqa", "bimolecular.lqa"} <= names
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+def test_shipped_disc_only_models_run_on_spheres_by_their_world_line(tmp_path, path):
+    text = re.sub(r"^world\s*\{", "world spheres {", path.read_text(), count=1, flags=re.M)
+    p = tmp_path / path.name
+    p.write_text(text)
+    assert main(["check", str(p)]) == 0
+    assert main(["run", str(p), "--time", "2", "--out", str(tmp_path / "run")]) == 0
+    rows = (tmp_path / "run" / "counts.csv").read_text().splitlines()
+    assert rows[0].startswith("t,") and len(rows) == 4
