@@ -49,6 +49,10 @@ _ID_POS_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyF
 _ID_ANGLE_POS = batch.BodyFields.BODY_ID | batch.BodyFields.ANGLE | batch.BodyFields.POSITION  # floats: angle, x, y
 
 
+NOTHING = pymunk.ShapeFilter(categories=0, mask=0)  # a parked body's shapes: they meet and are found by nothing
+PROBE = pymunk.ShapeFilter(categories=ALL_CATEGORIES)  # a free-spot query: finds every outline but parked ones
+
+
 class BodyLimit(RuntimeError):
     """A run would hold more bodies than fit in memory."""
 
@@ -135,12 +139,13 @@ def release_space(space: pymunk.Space) -> bool:
 class Particle:
     """One body of the world: its pymunk body and shapes, its kind and bonds."""
 
-    __slots__ = ("uid", "kind", "body", "shapes", "bonds", "touching", "tether", "alive", "version")
+    __slots__ = ("uid", "kind", "body", "bid", "shapes", "bonds", "touching", "tether", "alive", "version")
 
-    def __init__(self, uid: int, kind: int, body: pymunk.Body):
+    def __init__(self, uid: int, kind: int, body: pymunk.Body, bid: int | None = None):
         self.uid = uid
         self.kind = kind
         self.body = body
+        self.bid = body.id if bid is None else bid  # pymunk's body id, read once (the property costs 1.6 us)
         self.shapes: list[pymunk.Shape] = []
         self.bonds: dict[Particle, pymunk.Constraint] = {}
         self.touching: dict[Particle, int] = {}  # partner -> number of shape pairs in contact
@@ -327,15 +332,36 @@ class LiquidEngine(ContactChemistry, Engine):
         self._radius = np.array([t.shape.radius for t in model.types], float)
         self._kind_force = self._kick_forces(self.dt / self._substeps)
         self.brownian = bool(np.any(self._kind_force > 0))
-        self._rows_dirty = True
+        # The kick rows, in pymunk's body order: the engine's dynamic bodies in the order they were
+        # added (a body never leaves the space: a destroyed one is parked, below), then the static body.
+        self._rows_dirty = True  # rebuild every row from pymunk's ids (at the start, after set_value)
         self._row_scale = np.zeros(0)
         self._row_kind = np.zeros(0, dtype=np.int64)
         self._row_real = np.zeros(0, dtype=bool)
         self._row_kicked: np.ndarray | None = None
+        self._kicked_stale = False  # a row turned kicked or unkicked since _row_kicked was made
         self._row_ids = np.zeros(0, dtype=np.int64)
-        self._row_lookup: tuple[np.ndarray, np.ndarray] | None = None  # (argsort of ids, sorted ids)
         self._row_scale_by_n: dict[int, np.ndarray] = {}  # sub-step count -> row kick scales
-        self._pending_rows: list[int] = []  # body ids whose kind changed in place since the rows were built
+        self._row_of: dict[int, int] = {}  # body id -> its row, for every body the engine ever added
+        self._rows_dyn = 0  # the rows of the arrays that are dynamic bodies (the static body's follow)
+        self._appended: list[int] = []  # ids of bodies added since the arrays were last extended
+        self._row_pending: dict[int, int] = {}  # row -> kind, changed since the rows were last patched
+        # Pools (issue 18): pymunk's cpSpaceRemoveShape walks the space's whole contact cache, so
+        # removing a body costs time linear in N. A destroyed body is parked instead: it stays in the
+        # space, colliding with nothing, at a spot of its own outside the arena, and the next body of
+        # the same geometry reuses it. It waits one pymunk step first (_parking), in which pymunk
+        # reports the end of its old contacts, so a reused body's contacts begin afresh.
+        geometries: list = []
+        for t in model.types:
+            if (t.shape, t.sensor) not in geometries:
+                geometries.append((t.shape, t.sensor))
+        self._geometry = [geometries.index((t.shape, t.sensor)) for t in model.types]
+        self._pools: list[list[tuple]] = [[] for _ in geometries]  # (body, shapes, id, last kind), ready
+        self._parking: list[tuple] = []  # (geometry, body, shapes, id, last kind) parked since the last step
+        reach = max((max(t.shape.radius, t.sensor or 0.0) for t in model.types), default=1.0)
+        span = max(*w.size, 2 * w.arena.radius)
+        self._park_gap = 2 * reach + 1.0
+        self._park_origin = (-span / 2, -(2.5 * span + 10.0 + self._park_gap))  # below the thick walls
         self._retyped: list[tuple[Particle, int]] = []  # converted in place: contacts to settle after a step
         self._handled: set[tuple[int, int]] = set()  # collision-type pairs with lqa's contact callbacks
         self._get = batch.Buffer()
@@ -343,6 +369,8 @@ class LiquidEngine(ContactChemistry, Engine):
 
         watched = self.plan.watched_pairs
         self._sensor_mask = self._sensor_masks(watched)
+        self._sensor_filter = {k: pymunk.ShapeFilter(categories=self._category(k), mask=m)
+                               for k, m in self._sensor_mask.items()}
         self._body_filter = [self._filter_for(k) for k in range(n_kinds)]
         self._guard_blocked: dict[tuple[int, int], tuple[Particle, Particle]] = {}
         self._angle_blocked: dict[tuple[int, int], tuple[Particle, Particle]] = {}
@@ -529,30 +557,101 @@ class LiquidEngine(ContactChemistry, Engine):
         if len(self._particles) >= MAX_BODIES:
             raise BodyLimit(f"the rules made more than {MAX_BODIES} bodies, the most a run holds "
                             f"(lqa/lang/limits.py); the run stops here")
-        t = self.types[kind]
-        body = pymunk.Body(t.mass, self._moment(kind))
-        body.position = pos
-        body.angle = angle
-        body.velocity = velocity
+        body, shapes, bid = self._body_for(kind, pos, angle, velocity)
         self._uid += 1
-        p = Particle(self._uid, kind, body)
-        p.shapes = self._shapes_for(kind, body)
+        p = Particle(self._uid, kind, body, bid)
+        p.shapes = shapes
         self._by_body[body] = p
-        self._by_id[body.id] = p
-        self._kind_by_id[body.id] = kind
+        self._by_id[bid] = p
+        self._kind_by_id[bid] = kind
+        self._set_row(bid, kind)
         self._particles[p.uid] = p
-        self.space.add(body, *p.shapes)
         self._attach_tether(p)
         self.count_by_kind[kind] += 1
-        self._rows_dirty = True
         self._graph_version += 1
         self._schedule_spontaneous(p)
         return p
+
+    def _body_for(self, kind: int, pos, angle: float, velocity) -> tuple[pymunk.Body, list[pymunk.Shape], int]:
+        """A body and shapes of ``kind`` at ``pos``, in the space: a parked one of its geometry if there
+        is one (set to the kind and reset: position, angle, velocity, spin, shapes' properties), else new."""
+        pool = self._pools[self._geometry[kind]]
+        if not pool:
+            t = self.types[kind]
+            body = pymunk.Body(t.mass, self._moment(kind))
+            body.position = pos
+            body.angle = angle
+            body.velocity = velocity
+            shapes = self._shapes_for(kind, body)
+            self.space.add(body, *shapes)  # appended to pymunk's bodies: the next row
+            bid = body.id
+            self._row_of[bid] = len(self._row_of)
+            self._appended.append(bid)
+            return body, shapes, bid
+        body, shapes, bid, last = pool.pop()
+        t = self.types[kind]
+        if body.mass != t.mass:  # the moment follows the mass (the geometry is the same)
+            body.mass = t.mass
+            body.moment = self._moment(kind)
+        if last != kind:  # -1 after set_value: every property is set again
+            shape = shapes[0]
+            shape.friction = t.friction
+            shape.elasticity = t.elasticity
+            shape.collision_type = kind + 1
+            if t.sensor:
+                shapes[1].collision_type = len(self.types) + kind + 1
+        shapes[0].filter = self._body_filter[kind]
+        if len(shapes) > 1:
+            shapes[1].filter = self._sensor_filter[kind]
+        body.position = pos
+        body.angle = angle
+        body.velocity = velocity
+        body.angular_velocity = 0.0
+        self.space.reindex_shapes_for_body(body)  # queries see it at once, as an added body
+        return body, shapes, bid
+
+    def _park(self, kind: int, body: pymunk.Body, shapes: list[pymunk.Shape], bid: int) -> None:
+        """Take a body out of the world without removing it from the space (O(log N), not O(N)).
+
+        It collides with and is found by nothing (a filter of no categories), rests at a spot of its
+        own below the arena (bodies never stack, so the broadphase finds no pairs among them), gets
+        no kick (its row's kind is -1), and is reused after the next step (:meth:`_after_pymunk_step`).
+        """
+        for shape in shapes:
+            shape.filter = NOTHING
+        row = self._row_of[bid]
+        x0, y0 = self._park_origin
+        gap = self._park_gap
+        body.position = (x0 + (row % 1024) * gap, y0 - (row // 1024) * gap)
+        body.velocity = (0.0, 0.0)
+        body.angular_velocity = 0.0
+        self.space.reindex_shapes_for_body(body)
+        self._set_row(bid, -1)
+        self._parking.append((self._geometry[kind], body, shapes, bid, kind))
+
+    def _after_pymunk_step(self) -> None:
+        """Bodies parked before this step have had their contacts' ends reported: they may be reused."""
+        pools = self._pools
+        for geometry, body, shapes, bid, kind in self._parking:
+            pools[geometry].append((body, shapes, bid, kind))
+        self._parking.clear()
+
+    def _end_contacts(self, p: Particle) -> None:
+        """p's contacts end now, as pymunk's ``separate`` would report them (p leaves, or changes kind)."""
+        armed = bool(self._rate_armed)
+        for q in list(p.touching):
+            q.touching.pop(p, None)
+            if armed:
+                self._rearm(q)  # its rated rules lost a partner: redraw (memoryless)
+        p.touching.clear()
+        self._disarm(p)
 
     def _attach_tether(self, p: Particle) -> None:
         """``tether F``: a zero-length spring of stiffness F to where the body is now."""
         f = self.types[p.kind].tether
         if f > 0:
+            if getattr(self.space, "_static_body", True) is None:
+                self._rows_dirty = True  # pymunk makes its static body now: a row after the dynamic ones
             spring = pymunk.DampedSpring(self.space.static_body, p.body, tuple(p.body.position), (0, 0), 0.0, f, 0.0)
             p.tether = spring
             self.space.add(spring)
@@ -566,17 +665,18 @@ class LiquidEngine(ContactChemistry, Engine):
             p.tether = None
 
     def _destroy(self, p: Particle) -> None:
+        """A body leaves the world: its bonds and contacts end, and its pymunk body is parked for reuse."""
         self._detach(p)
-        self.space.remove(p.body, *p.shapes)  # pymunk calls separate for its contacts
+        self._end_contacts(p)
         p.alive = False
         p.version += 1
         del self._by_body[p.body]
-        del self._by_id[p.body.id]
-        del self._kind_by_id[p.body.id]
+        del self._by_id[p.bid]
+        del self._kind_by_id[p.bid]
         del self._particles[p.uid]
         self.count_by_kind[p.kind] -= 1
-        self._rows_dirty = True
         self._graph_version += 1
+        self._park(p.kind, p.body, p.shapes, p.bid)
 
     def _convert(self, p: Particle, kind: int, keep_bonds: bool = False) -> None:
         """Change a body's type: same body and position, new shape and mass.
@@ -584,9 +684,11 @@ class LiquidEngine(ContactChemistry, Engine):
         It loses its bonds, except in rules that write bonds (``keep_bonds``), where a
         body is an atom changing state: it keeps the bonds the rule does not break.
         When the old and new kinds have the same geometry the shapes are retyped in
-        place (:meth:`_retype`); otherwise they are removed and new ones added, which
-        makes chipmunk scan every cached contact of the space. Either way the body
-        keeps its row in pymunk's body order, so only its kick row is patched.
+        place (:meth:`_retype`). Otherwise the particle moves to a body of the new
+        geometry (a parked one, or a new one) at the same place, angle and velocity,
+        and its old body is parked (:meth:`_swap_body`); only a body that keeps bonds
+        (whose joints hold its pymunk body) has its shapes removed and new ones
+        added, which makes chipmunk scan every cached contact of the space.
         """
         if keep_bonds:
             if p.tether is not None:
@@ -598,10 +700,13 @@ class LiquidEngine(ContactChemistry, Engine):
             self._retype(p, kind)
         else:
             old_kind = p.kind
-            self.space.remove(*p.shapes)
-            self._set_kind(p, kind)
-            p.shapes = self._shapes_for(kind, p.body)
-            self.space.add(*p.shapes)
+            if p.bonds:
+                self.space.remove(*p.shapes)
+                self._set_kind(p, kind)
+                p.shapes = self._shapes_for(kind, p.body)
+                self.space.add(*p.shapes)
+            else:
+                self._swap_body(p, kind)
             if self.types[kind].shape.radius > self.types[old_kind].shape.radius:
                 self._make_room(p)
         self._attach_tether(p)
@@ -666,16 +771,35 @@ class LiquidEngine(ContactChemistry, Engine):
             self.space.reindex_shapes_for_body(q.body)
             self._clamp_inside(q.body, rq)
 
-    def _set_kind(self, p: Particle, kind: int) -> None:
+    def _set_kind(self, p: Particle, kind: int, body_ready: bool = False) -> None:
         self.count_by_kind[p.kind] -= 1
         p.kind = kind
         p.version += 1
-        p.body.mass = self.types[kind].mass
-        p.body.moment = self._moment(kind)
+        if not body_ready:
+            p.body.mass = self.types[kind].mass
+            p.body.moment = self._moment(kind)
         self.count_by_kind[kind] += 1
-        self._kind_by_id[p.body.id] = kind
-        self._pending_rows.append(p.body.id)
+        self._kind_by_id[p.bid] = kind
+        self._set_row(p.bid, kind)
         self._graph_version += 1
+
+    def _swap_body(self, p: Particle, kind: int) -> None:
+        """A change of shape without removals: p moves to a body of the new kind's geometry, placed
+        where its old body is (angle, velocity and spin too); the old body is parked. p's contacts
+        end now and the new body's begin after the next step, as a removal and an addition report them."""
+        old_kind, old_body, old_shapes, old_bid = p.kind, p.body, p.shapes, p.bid
+        self._end_contacts(p)
+        spin = old_body.angular_velocity
+        body, shapes, bid = self._body_for(kind, old_body.position, old_body.angle, old_body.velocity)
+        body.angular_velocity = spin
+        del self._by_body[old_body]
+        del self._by_id[old_bid]
+        del self._kind_by_id[old_bid]
+        p.body, p.shapes, p.bid = body, shapes, bid
+        self._by_body[body] = p
+        self._by_id[bid] = p
+        self._set_kind(p, kind, body_ready=True)
+        self._park(old_kind, old_body, old_shapes, old_bid)
 
     def _same_geometry(self, a: int, b: int) -> bool:
         ta, tb = self.types[a], self.types[b]
@@ -914,15 +1038,14 @@ class LiquidEngine(ContactChemistry, Engine):
         """The first of ``points`` inside the arena where a body of this kind would overlap no outline."""
         r = self.types[kind].shape.radius
         w, h = self.model.world.size
-        probe_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        probe = pymunk.Circle(probe_body, r)
-        probe.filter = pymunk.ShapeFilter(categories=ALL_CATEGORIES)
+        nearest, query = self.space.point_query_nearest, self.space.point_query
         for x, y in points:
             if abs(x) > w / 2 - r or abs(y) > h / 2 - r or not self._arena.contains(x, y, r):
                 continue
-            probe_body.position = (x, y)
-            probe.cache_bb()
-            if not any(not q.shape.sensor for q in self.space.shape_query(probe)):
+            # The outlines within r of the point are those a disc of radius r there would overlap
+            # (a point query: no probe body to make, no contact sets built as a shape query does).
+            hit = nearest((x, y), r, PROBE)
+            if hit is None or (hit.shape.sensor and not any(not q.shape.sensor for q in query((x, y), r, PROBE))):
                 return (x, y)
         return None
 
@@ -943,15 +1066,25 @@ class LiquidEngine(ContactChemistry, Engine):
 
     # ---- stepping -----------------------------------------------------------
     def _rebuild_rows(self, ids: np.ndarray) -> None:
-        """Per-row kick scale and mass, in pymunk's body order (which changes when bodies come and go)."""
-        # pymunk's batch also lists the space's static body (it holds the walls): kind -1, never kicked.
-        kinds = np.fromiter(map(self._kind_by_id.get, ids.tolist(), repeat(-1, ids.size)), dtype=np.int64,
+        """Every row from scratch, from body ids in pymunk's order: kind, kick scale, and which row is
+        whose. The rows are kept up to date by :meth:`_set_row` and :meth:`_extend_rows` in between."""
+        # pymunk's batch also lists the space's static body (it holds the walls): kind -1, never kicked,
+        # as are parked bodies (absent from _kind_by_id).
+        id_list = ids.tolist()
+        kinds = np.fromiter(map(self._kind_by_id.get, id_list, repeat(-1, ids.size)), dtype=np.int64,
                             count=ids.size)
         self._row_kind = kinds
         self._row_real = kinds >= 0
         self._row_ids = ids.copy()
-        self._row_lookup = None
-        self._pending_rows.clear()
+        mine = self._row_of
+        self._row_of = {bid: row for row, bid in enumerate(id_list) if bid in mine}
+        self._rows_dyn = len(self._row_of)
+        if self._rows_dyn != len(mine) or any(b not in self._row_of for b in id_list[:self._rows_dyn]):
+            # Not the layout that _extend_rows assumes (the engine's bodies first, in the order added):
+            # a pymunk that orders its bodies otherwise; rebuild at every change rather than be wrong.
+            self._rows_dyn = -1
+        self._appended.clear()
+        self._row_pending.clear()
         self._rows_dirty = False
         self._rescale_rows()
 
@@ -960,41 +1093,73 @@ class LiquidEngine(ContactChemistry, Engine):
         force = np.where(self._row_real, np.append(self._kind_force, 0.0)[self._row_kind], 0.0)
         self._row_scale = np.repeat(force, 2)
         self._row_scale_by_n = {}
-        kicked = np.flatnonzero(self._row_scale)
-        # Index only when it saves draws: the static body row alone is not worth it.
-        self._row_kicked = kicked if kicked.size < 0.9 * self._row_scale.size else None
+        self._kicked_stale = True
+
+    def _set_row(self, bid: int, kind: int) -> None:
+        """One body's kind changed (-1: parked): noted, O(1); the rows are patched in one go before
+        they are next read (:meth:`_patch_rows`)."""
+        self._row_pending[self._row_of[bid]] = kind
 
     def _patch_rows(self) -> None:
-        """Bodies converted in place keep their rows: change only those rows' kinds and scales."""
-        if self._row_lookup is None:
-            order = np.argsort(self._row_ids, kind="stable")
-            self._row_lookup = (order, self._row_ids[order])
-        order, sorted_ids = self._row_lookup
-        ids = np.array(self._pending_rows, dtype=np.int64)
-        self._pending_rows.clear()
-        rows = order[np.searchsorted(sorted_ids, ids)]
-        kinds = np.fromiter(map(self._kind_by_id.__getitem__, ids.tolist()), dtype=np.int64, count=ids.size)
-        kicked_before = self._row_scale[2 * rows] != 0
+        """The rows noted by :meth:`_set_row`: kinds, kick scales, and whether the kicked set changed."""
+        pending = self._row_pending
+        rows = np.fromiter(pending.keys(), dtype=np.int64, count=len(pending))
+        kinds = np.fromiter(pending.values(), dtype=np.int64, count=len(pending))
+        pending.clear()
+        inside = rows < self._rows_dyn  # (rows of bodies added since are made by _extend_rows)
+        rows, kinds = rows[inside], kinds[inside]
+        force = np.where(kinds >= 0, np.append(self._kind_force, 0.0)[kinds], 0.0)
+        if not np.array_equal(self._row_scale[2 * rows] != 0, force != 0):
+            self._kicked_stale = True
         self._row_kind[rows] = kinds
-        force = self._kind_force[kinds]
+        self._row_real[rows] = kinds >= 0
         self._row_scale[2 * rows] = force
         self._row_scale[2 * rows + 1] = force
         self._row_scale_by_n = {}
-        if not np.array_equal(kicked_before, force != 0):
+
+    def _extend_rows(self) -> None:
+        """Rows for the bodies added since, between the dynamic rows and the static body's (one copy)."""
+        new = self._appended
+        kinds = np.fromiter(map(self._kind_by_id.get, new, repeat(-1, len(new))), dtype=np.int64, count=len(new))
+        ids = np.array(new, dtype=np.int64)
+        force = np.where(kinds >= 0, np.append(self._kind_force, 0.0)[kinds], 0.0)
+        d = self._rows_dyn
+        self._row_kind = np.concatenate([self._row_kind[:d], kinds, self._row_kind[d:]])
+        self._row_real = self._row_kind >= 0
+        self._row_ids = np.concatenate([self._row_ids[:d], ids, self._row_ids[d:]])
+        self._row_scale = np.concatenate([self._row_scale[:2 * d], np.repeat(force, 2), self._row_scale[2 * d:]])
+        self._rows_dyn += len(new)
+        self._appended.clear()
+        self._row_scale_by_n = {}
+        self._kicked_stale = True
+
+    def _kicked_rows(self) -> np.ndarray | None:
+        """The rows that get a kick, or None when nearly all do (index only when it saves draws:
+        the static body row alone is not worth it)."""
+        if self._kicked_stale:
             kicked = np.flatnonzero(self._row_scale)
             self._row_kicked = kicked if kicked.size < 0.9 * self._row_scale.size else None
+            self._kicked_stale = False
+        return self._row_kicked
 
     def _rows_for(self, ids: np.ndarray) -> None:
-        """Bring the rows up to date with body ids just read from pymunk (a sample or a frame)."""
-        if ids.size and (self._rows_dirty or not np.array_equal(ids, self._row_ids)):
-            self._rebuild_rows(ids)
-        elif self._pending_rows:
+        """Bring the rows up to date and check them against body ids just read from pymunk (a sample
+        or a frame); rebuild them if they disagree."""
+        if self._rows_dirty or (self._appended and self._rows_dyn < 0):
+            self._rebuild_rows(ids)  # (not _rows_current: the caller's arrays are views of self._get)
+        elif self._appended:
+            self._extend_rows()
+        if self._row_pending:
             self._patch_rows()
+        if ids.size and not np.array_equal(ids, self._row_ids):
+            self._rebuild_rows(ids)
 
     def _rows_current(self) -> None:
-        if self._rows_dirty:
+        if self._rows_dirty or (self._appended and self._rows_dyn < 0):
             self._rebuild_rows(np.frombuffer(self._ids_buffer(), dtype=np.int64))
-        elif self._pending_rows:
+        elif self._appended:
+            self._extend_rows()
+        if self._row_pending:
             self._patch_rows()
 
     def _scale_for(self, n: int) -> np.ndarray:
@@ -1021,12 +1186,13 @@ class LiquidEngine(ContactChemistry, Engine):
         """
         self._rows_current()
         scale = self._scale_for(self._substeps if n is None else n)
-        if self._row_kicked is None:
+        kicked = self._kicked_rows()
+        if kicked is None:
             noise = self.rng.standard_normal(scale.size)
             noise *= scale
-        else:  # some bodies have no Brownian motion: draw numbers only for those that do
+        else:  # some bodies have no Brownian motion (or are parked): draw numbers only for those that do
             noise = np.zeros(scale.size)
-            noise[self._row_kicked] = self.rng.standard_normal(self._row_kicked.size) * scale[self._row_kicked]
+            noise[kicked] = self.rng.standard_normal(kicked.size) * scale[kicked]
         if self.kick == "velocity":
             noise += self._velocities()
             self._set.set_float_buf(noise)
@@ -1070,6 +1236,8 @@ class LiquidEngine(ContactChemistry, Engine):
             if self._angles is not None:
                 self._angles.apply(self._particles.values())
             self.space.step(dt_sub)
+            if self._parking:
+                self._after_pymunk_step()
             if self._retyped:
                 self._settle_retyped()
             if n > 1 and self._candidates and i < n - 1:
@@ -1358,6 +1526,9 @@ class LiquidEngine(ContactChemistry, Engine):
         self._kind_force = self._kick_forces(self.dt / self._substeps)
         self.brownian = bool(np.any(self._kind_force > 0))
         self._rows_dirty = True
+        # Parked bodies take every property of their next kind afresh (a mass, friction... changed).
+        self._pools = [[(b, s, i, -1) for b, s, i, _ in pool] for pool in self._pools]
+        self._parking = [(g, b, s, i, -1) for g, b, s, i, _ in self._parking]
 
     def _replan(self, rates: dict[int, float]) -> None:
         """New rates (rule index -> rate): the Program with them, and every pending waiting time redrawn."""

@@ -1,0 +1,189 @@
+"""What one reaction event costs on the liquid engine: (cpu of the run - cpu of its same-scene floor) / events.
+
+Usage:
+    nice -n 10 python benchmarks/event_cost.py [--sizes 1000,10000,100000] [--rounds 3]
+        [--only ab,births,deaths,shape] [--code DIR] [--markdown]
+
+Every run is a whole ``lqa run`` process (start-up, check, placement, stepping, samples, output,
+exit), its cpu time (user + system) read from ``os.wait4``; its events are the last row of the
+reactions.csv it writes, summed over the rules. Scenes, at N bodies (discs at area fraction 0.3
+in a walled square, brownian 15, damping 0.5, dt 1/60):
+
+  ab      ``bind: A + B -> C`` on contact, ``split: C -> A + B @ 1``, started near its steady state
+          (0.3 N A, 0.3 N B, 0.4 N C): a binding destroys a body, a split creates one beside its parent
+  births  ``birth: 0 -> A`` (a source over the arena) matched by ``death: A -> 0 @ 0.5``: N stays level
+  deaths  ``death: C -> 0 @ 0.5`` alone: N falls by about a sixth over the run
+  shape   ``grow: A -> T @ 0.5`` and ``shrink: T -> A @ 0.5``, T a disc of radius 0.7: shape changes
+
+The floor of ab, births and deaths is their common scene (the same model text, the same seeded
+placement of A, B, C) with no rules; shape's floor is its own A and T bodies with no rules. A scene
+whose body count drifts (deaths) pays for fewer bodies than its floor: the floor is scaled to the
+run's body-steps (from counts.csv) with the floor's own cost per body-step, measured from a floor
+run twice as long. Rounds are interleaved (all the scenes of a round, then the next round), and the
+figure is the median over rounds of the per-round cost per event.
+
+``--code DIR`` runs the lqa found in DIR (a checkout, e.g. ``git archive`` of an earlier commit)
+instead of this one, for before/after tables.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+PY = sys.executable
+PHI = 0.3  # area fraction of the discs
+DT = 1 / 60
+
+
+def side(n: int, area_each: float = math.pi * 0.25) -> float:
+    """The side of the square arena that holds n discs of radius 0.5 at area fraction PHI.
+
+    >>> round(side(10000), 1)
+    161.8
+    """
+    return math.sqrt(n * area_each / PHI)
+
+
+def scene(kind: str, n: int) -> str:
+    """The model text of a scene (``floor`` and ``shape-floor`` are the scenes without rules).
+
+    >>> "place 3000 A random" in scene("ab", 10000), "->" in scene("floor", 10000)
+    (True, False)
+    """
+    size = side(n, math.pi * (0.25 + 0.49) / 2) if kind.startswith("shape") else side(n)
+    head = f"world {{ size {size:.3f} x {size:.3f}; boundary walls; brownian 15; damping 0.5; dt 1/60; seed 1 }}\n"
+    if kind.startswith("shape"):
+        body = ("type A { shape circle 0.5; mass 5; friction 0.2 }\n"
+                "type T { shape circle 0.7; mass 5; friction 0.2 }\n"
+                f"place {n // 2} A random\nplace {n - n // 2} T random\n")
+        rules = "grow: A -> T @ 0.5\nshrink: T -> A @ 0.5\n" if kind == "shape" else ""
+        return head + body + rules
+    n_a = n_b = round(0.3 * n)
+    body = ("type A { shape circle 0.5; mass 5; friction 0.2 }\n"
+            "type B { shape circle 0.5; mass 5; friction 0.2 }\n"
+            "type C { shape circle 0.5; mass 10; friction 0.2 }\n"
+            f"place {n_a} A random\nplace {n_b} B random\nplace {n - n_a - n_b} C random\n")
+    area = side(n) ** 2
+    rules = {
+        "ab": "bind: A + B -> C\nsplit: C -> A + B @ 1\n",
+        # births per unit area and second that replace the deaths of 0.3 N A at 0.5 each per second
+        "births": f"birth: 0 -> A @ {0.5 * n_a / area:.6g}\ndeath: A -> 0 @ 0.5\n",
+        "deaths": "death: C -> 0 @ 0.5\n",
+        "floor": "",
+    }[kind]
+    return head + body + rules
+
+
+def floor_of(kind: str) -> str:
+    return "shape-floor" if kind.startswith("shape") else "floor"
+
+
+def measure(cmd: list[str], env: dict) -> float:
+    """Cpu seconds (user + system) of a whole process, from its start to its exit."""
+    with tempfile.TemporaryFile() as err:
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err, env=env)
+        _, status, usage = os.wait4(proc.pid, 0)
+        if os.waitstatus_to_exitcode(status) != 0:
+            err.seek(0)
+            raise RuntimeError(f"{' '.join(cmd)} failed: {err.read().decode()[-800:]}")
+    return usage.ru_utime + usage.ru_stime
+
+
+def events_of(out: Path) -> int:
+    """Firings of all rules over the run: the last row of reactions.csv (cumulative counts)."""
+    path = out / "reactions.csv"
+    if not path.exists():
+        return 0
+    rows = list(csv.reader(path.open()))
+    return sum(int(x) for x in rows[-1][1:]) if len(rows) > 1 else 0
+
+
+def body_steps(out: Path, time: float) -> float:
+    """Bodies summed over the steps of a run, from counts.csv's type columns (trapezoid between rows)."""
+    with (out / "counts.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    skip = {"t", "bonds", "ke", "rings", "enclosed"}
+    t = [float(r["t"]) for r in rows]
+    n = [sum(float(v) for k, v in r.items() if k not in skip) for r in rows]
+    total = sum((t1 - t0) * (n0 + n1) / 2 for t0, t1, n0, n1 in zip(t, t[1:], n, n[1:]))
+    return total / DT * (time / max(t[-1], 1e-12))
+
+
+def run_once(kind: str, n: int, time: float, folder: Path, env: dict) -> tuple[float, int, float]:
+    """(cpu seconds, events, body-steps) of one ``lqa run`` of a scene."""
+    model = folder / f"{kind}-{n}.lqa"
+    model.write_text(scene(kind, n))
+    out = folder / f"run-{kind}-{n}-{time:g}"
+    cmd = [PY, "-m", "lqa", "run", str(model), "--time", f"{time:g}", "--every", f"{time / 10:g}",
+           "--out", str(out), "--force", "--quiet"]
+    cpu = measure(cmd, env)
+    return cpu, events_of(out), body_steps(out, time)
+
+
+def run_time(n: int) -> float:
+    """Simulated seconds per size: long enough for thousands of events, short enough for 10^5 bodies."""
+    return {1000: 20.0, 10000: 4.0}.get(n, 1.0 if n <= 100000 else 0.5)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--sizes", default="1000,10000,100000")
+    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--only", default="ab,births,deaths,shape")
+    p.add_argument("--code", default=None, help="run the lqa of this source tree instead")
+    p.add_argument("--markdown", action="store_true")
+    args = p.parse_args(argv)
+    env = dict(os.environ)
+    if args.code:
+        env["PYTHONPATH"] = str(Path(args.code).resolve()) + os.pathsep + env.get("PYTHONPATH", "")
+    kinds = args.only.split(",")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        for n in (int(s) for s in args.sizes.split(",")):
+            time = run_time(n)
+            floors = sorted({floor_of(k) for k in kinds})
+            per: dict[str, list[float]] = {k: [] for k in kinds}
+            info: dict[str, tuple] = {}
+            for r in range(args.rounds):
+                got = {}
+                for name in kinds + floors:
+                    got[name] = run_once(name, n, time, folder, env)
+                for f in floors:  # the floor's cpu per body-step: a run twice as long, less the first
+                    cpu2, _, steps2 = run_once(f, n, 2 * time, folder, env)
+                    cpu1, _, steps1 = got[f]
+                    got[f + "/body-step"] = (cpu2 - cpu1) / max(steps2 - steps1, 1.0)
+                for k in kinds:
+                    cpu, ev, steps = got[k]
+                    fcpu, _, fsteps = got[floor_of(k)]
+                    floor = fcpu + (steps - fsteps) * got[floor_of(k) + "/body-step"]
+                    per[k].append((cpu - floor) / max(ev, 1))
+                    info.setdefault(k, []).append((cpu, floor, ev, steps / (time / DT)))
+                    print(f"N={n} round {r + 1} {k}: cpu {cpu:.2f} s, floor {floor:.2f} s, {ev} events, "
+                          f"{(cpu - floor) / max(ev, 1) * 1e6:.1f} us/event, ratio {cpu / floor:.2f}", flush=True)
+            for k in kinds:
+                cpu = statistics.median(i[0] for i in info[k])
+                floor = statistics.median(i[1] for i in info[k])
+                ev = statistics.median(i[2] for i in info[k])
+                bodies = statistics.median(i[3] for i in info[k])
+                rows.append((k, n, bodies, time, ev, cpu, floor, statistics.median(per[k]) * 1e6))
+    print()
+    head = "| scene | N | mean bodies | s | events | cpu s | floor s | run / floor | µs per event |"
+    print(head)
+    print("|" + "---|" * 9)
+    for k, n, bodies, time, ev, cpu, floor, us in rows:
+        print(f"| {k} | {n} | {bodies:.0f} | {time:g} | {ev:.0f} | {cpu:.2f} | {floor:.2f} | {cpu / floor:.2f} | {us:.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
