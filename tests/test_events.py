@@ -138,8 +138,10 @@ def test_a_step_that_breaks_the_model_mid_run_fails_the_run_and_says_which_event
 
 
 def test_recovery_after_damage_is_in_run_json():
-    m = load_text("world { size 10 x 10 }\ntype L { valence 2 }\ntype K\nplace 1 K at (0, 0)\nplace 3 L random\n"
-                  "at 1: remove 1 L nearest K\n")
+    # recovery is written for models that can enclose a catalyst (rings and a catalyst: issue 15), so the
+    # model has Varela's rules, with no substrate to fire them
+    m = load_text("world { size 10 x 10 }\ntype S\ntype L { valence 2; mass 2 }\ntype K\nplace 1 K at (0, 0)\n"
+                  "place 3 L random\nK + 2S -> K + L\nL^n + L -> L^(n+1)\nat 1: remove 1 L nearest K\n")
     r = lqa.run(m, time=2, seed=1)
     assert r.info["recovery"] == [{"t": 1.0, "event": "at 1: remove 1 L nearest K", "enclosed_before": False,
                                    "broken": False, "recovery_time": None}]

@@ -300,3 +300,31 @@ def test_lqa_run_observe_adds_columns_and_refuses_bad_names_at_their_column(tmp_
     assert ok.returncode == 0, ok.stderr
     header = (tmp_path / "b" / "counts.csv").read_text().splitlines()[0]
     assert header.endswith(",free(H),clusters,cluster_mean,cluster_max")
+
+
+# ---- closure's outputs only where closure means something --------------------------------------------
+def test_a_model_without_a_catalyst_writes_no_closure_output(tmp_path, capsys):
+    """Chains that close rings but hold no catalyst: rings are counted, nothing is said of enclosure."""
+    from lqa.analysis.plot import plot_run
+    from lqa.cli import main
+    from lqa.experiments.summary import summary_columns
+    from lqa.runtime.observables import encloses, forms_rings
+    from lqa.runtime.record import infer_roles
+
+    text = ("world { size 15 x 15; seed 3 }\ntype L { valence 2 }\nplace 60 L random\n"
+            "join: L^n + L -> L^(n+1) where ring >= 4\nat 5: remove 5 L\n")
+    model = load_text(text)
+    assert forms_rings(model) and not encloses(model) and infer_roles(model) == {}
+    run(model, RunOptions(time=10, out=tmp_path, quiet=True))
+    info = json.loads((tmp_path / "run.json").read_text())
+    assert "enclosed" not in info["columns"] and "rings" in info["columns"]
+    assert info["closure"] is None and "recovery" not in info
+    assert [t["role"] for t in info["types"]] == ["other"]
+    assert "closure.png" not in [p.name for p in plot_run(tmp_path)]
+    assert main(["stats", str(tmp_path)]) == 0
+    assert "enclos" not in capsys.readouterr().out
+    assert "enclosed_fraction" not in summary_columns(["x"], ["L"], closure=encloses(model))
+    dimers = load_text("type A { valence 1 }\nA + A -> A.A\n")
+    assert run_columns(dimers, ENGINES["liquid"]) == ("ke",)  # valence 1 closes no ring
+    varela = load_text(open(_shipped("varela.lqa"), encoding="utf-8").read())
+    assert encloses(varela) and run_columns(varela, ENGINES["liquid"]) == ("ke", "rings", "enclosed")

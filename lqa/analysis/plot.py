@@ -445,6 +445,6 @@ def plot_run(dir: Path | str, window: float | None = None, fmt: str = "png", typ
     elif sub is None and (bonded or link):
         notes.append(f"phase.{ext} left out: it plots the substrate's change against the bonds', and the model "
                      "implies no single substrate (name one: --roles TYPE=substrate)")
-    if ("rings" in run.columns or "enclosed" in run.columns) and (bonded or link):
+    if "enclosed" in run.columns and (bonded or link):  # closure: rings that can hold a catalyst
         out.append(plot_closure(run, d / f"closure.{ext}"))
     return out

@@ -127,14 +127,16 @@ def observables(types: list[str]) -> list[str]:
     return [*types, "bonds"]
 
 
-def summary_columns(swept: list[str], types: list[str], summaries: list[Summary] = ()) -> list[str]:
+def summary_columns(swept: list[str], types: list[str], summaries: list[Summary] = (),
+                    closure: bool = True) -> list[str]:
     """summary.csv's header: the run, swept values, seed, status, time, the window's means and sds, the
-    time-course summaries (``peak(I)``, ...), closure."""
+    time-course summaries (``peak(I)``, ...), and closure's columns where the model can close around a
+    catalyst (``closure``: :func:`lqa.runtime.observables.encloses`)."""
     cols = ["run", *swept, "seed", "status", "wall_seconds"]
     for name in observables(types):
         cols += [f"{name}_mean", f"{name}_sd"]
     cols += [s.text for s in summaries]
-    return cols + ["enclosed_fraction", "first_closure", "mean_repair_time", "mean_recovery_time", "error"]
+    return cols + (list(CLOSURE_QUANTITIES) if closure else []) + ["error"]
 
 
 def _read_counts(path: Path) -> dict[str, np.ndarray]:

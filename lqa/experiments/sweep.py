@@ -549,7 +549,9 @@ def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: 
     if problem:
         raise SweepError(f"out {out_dir}: {problem}")
     types = [t.name for t in base.types]
-    columns = summary_columns(exp.swept, types, exp.summary)
+    from lqa.runtime.observables import encloses
+
+    columns = summary_columns(exp.swept, types, exp.summary, closure=encloses(base))
     window = exp.summary_window
     from lqa.drawing.colors import type_colors
     from lqa.engines import engine_class

@@ -25,8 +25,8 @@ reads them through :func:`lqa.runtime.counts.read_counts`.
 >>> run_columns(varela, ENGINES["liquid"]), run_columns(varela, ENGINES["lattice"])
 (('ke', 'rings', 'enclosed'), ('rings', 'enclosed'))
 >>> asked = load_text("type A { valence 1 }\\nA + A -> A.A\\nobserve { clusters; bonds(A-A); msd(A) }\\n")
->>> run_columns(asked, ENGINES["liquid"])
-('ke', 'rings', 'clusters', 'cluster_mean', 'cluster_max', 'bonds(A-A)', 'msd(A)')
+>>> run_columns(asked, ENGINES["liquid"])  # dimers close no ring: no rings column
+('ke', 'clusters', 'cluster_mean', 'cluster_max', 'bonds(A-A)', 'msd(A)')
 """
 from __future__ import annotations
 
@@ -39,6 +39,37 @@ from lqa.lang.model import Model, ObserveItem
 def forms_bonds(model: Model) -> bool:
     """Some rule makes a bond: a bonding rule (L^n + L -> L^(n+1)) or one that writes bonds (A + B -> A.B)."""
     return any(r.is_bonding or (r.writes_bonds and r.products) for r in model.rules)
+
+
+def forms_rings(model: Model) -> bool:
+    """Some rule makes a bond that a ring can hold: between two types that each take two bonds or more.
+
+    A ring needs every member to hold two bonds, so dimers (valence 1) or chains capped by a
+    type of valence 1 never close one, and a model of them writes no ``rings``.
+
+    >>> from lqa import load_text
+    >>> forms_rings(load_text("type A { valence 1 }\\ntype B { valence 2 }\\nA + B -> A.B\\n"))
+    False
+    >>> forms_rings(load_text("type L { valence 2 }\\nL^n + L -> L^(n+1)\\n"))
+    True
+    """
+    from lqa.lang.model import complexes
+
+    valence = {t.name: t.valence for t in model.types}
+    for r in model.rules:
+        if r.is_bonding and r.products and valence.get(r.products[0].type, 0) >= 2:
+            return True
+        if r.writes_bonds and r.products:
+            for group in complexes(r.products):
+                names = [r.products[i].type for i in group]
+                if any(valence.get(a, 0) >= 2 and valence.get(b, 0) >= 2 for a, b in zip(names, names[1:])):
+                    return True
+    return False
+
+
+def encloses(model: Model) -> bool:
+    """Varela's closure applies: rings can form and some type (a catalyst) can be held inside one."""
+    return forms_rings(model) and bool(model.catalysts)
 
 
 def _never(model: Model) -> bool:
@@ -68,9 +99,8 @@ class Observable:
 
 OBSERVABLES: dict[str, Observable] = {o.name: o for o in (
     Observable("ke", "mean kinetic energy per body", lambda m: True, units="mass length^2 / time^2"),
-    Observable("rings", "closed rings of bonds (cycles of the bond graph)", forms_bonds, units="count"),
-    Observable("enclosed", "catalysts inside a closed ring", lambda m: forms_bonds(m) and bool(m.catalysts),
-               units="count"),
+    Observable("rings", "closed rings of bonds (cycles of the bond graph)", forms_rings, units="count"),
+    Observable("enclosed", "catalysts inside a closed ring", encloses, units="count"),
     Observable("clusters", "bonded complexes: the number of two or more bodies, their mean and largest size; "
                "the size histogram and the compositions per sample", asked=True, units="count, bodies",
                files=("clusters.csv", "compositions.csv")),

@@ -28,7 +28,8 @@ def infer_roles(model: Model) -> dict[str, str]:
     link is the product of a bonding rule (``L^n + L -> L^(n+1)``); a substrate
     is a type that a catalyst's rule consumes. A role is given only when exactly
     one type fits it (two candidate links, or a type fitting two roles, leave
-    it unassigned), so Lotka-Volterra's ``X + Y -> 2Y`` names no catalyst.
+    it unassigned), so Lotka-Volterra's ``X + Y -> 2Y`` names no catalyst, and
+    a model without a catalyst names no link either (polymers' ``L^n + L`` makes chains, not a membrane).
 
     >>> from lqa import load_text
     >>> m = load_text("type S\\ntype L { valence 2; mass 2 }\\ntype K\\n"
@@ -36,6 +37,8 @@ def infer_roles(model: Model) -> dict[str, str]:
     >>> infer_roles(m)
     {'S': 'substrate', 'L': 'link', 'K': 'catalyst'}
     >>> infer_roles(load_text("type X\\ntype Y\\nX + Y -> 2Y\\nY -> X @ 1\\n"))
+    {}
+    >>> infer_roles(load_text("type L { valence 2 }\\nL^n + L -> L^(n+1)\\n"))
     {}
     """
     def tally(terms) -> dict[str, int]:
@@ -53,6 +56,8 @@ def infer_roles(model: Model) -> dict[str, str]:
         left, right = tally(r.reactants), tally(r.products)
         catalysts |= {n for n, c in left.items() if right.get(n) == c}
     catalysts -= links
+    if not catalysts:  # a chain's member is Varela's link only beside a catalyst (polymers have no roles)
+        links = set()
     substrates: set[str] = set()
     for r in model.rules:
         left, right = tally(r.reactants), tally(r.products)

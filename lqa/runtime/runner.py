@@ -45,6 +45,7 @@ class RunOptions:
     trajectory: str | None = None  # a GSD file: one frame per sample (lqa.runtime.trajectory)
     overrides: dict | None = None  # NAME -> value already applied to the model: recorded in run.json
     observe: tuple = ()  # ObserveItems from --observe, besides the model's observe block (lqa.runtime.observers)
+    observe: tuple = ()  # ObserveItems from --observe, besides the model's observe block (lqa.runtime.observers)
 
 
 def run_key(model: Model, opts: RunOptions) -> str:
@@ -252,7 +253,9 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
 
         rows = loop.event_rows
         write_events_csv(Path(opts.out), rows)
-        extra = {"perturbations": len(rows), "recovery": recovery(rows, ts, enclosed)}
+        extra = {"perturbations": len(rows)}
+        if "enclosed" in rec.observables:  # recovery is the catalyst's enclosure mended: closure's models only
+            extra["recovery"] = recovery(rows, ts, enclosed)
     if status == "interrupted":
         stop.signal = stop.signal or "SIGINT"
     summary = {
@@ -268,6 +271,7 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
         "substeps_taken": getattr(sim, "substeps_taken", 0),
         "invariants": {**sim.invariants.as_dict(), "mass_expected": sim.invariants.expected_mass()},
         "closure": _closure(ts, enclosed) if "enclosed" in rec.observables else None,
+        **({"observables": observers.close()} if observers.items else {}),
         **({"observables": observers.close()} if observers.items else {}),
         **extra,
     }
