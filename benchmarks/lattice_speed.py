@@ -1,33 +1,66 @@
-"""Steps per second of the lattice engine at 10 x 10 and 200 x 200, for docs/lattice.md (not a test).
+"""Steps per cpu-second of the lattice engine at 10 x 10, 50 x 50 and 200 x 200, for docs/lattice.md (not a test).
 
-    nice -n 10 python benchmarks/lattice_speed.py
+    python benchmarks/lattice_speed.py                                # this checkout alone
+    git worktree add /tmp/main-d4d8365 d4d8365                        # the code before issue 18's item 5
+    nice -n 10 python benchmarks/lattice_speed.py --against /tmp/main-d4d8365
 
-The 200 x 200 world is models/varela-ca.lqa scaled up: 400 catalysts, one at
-the reference's place in each 10 x 10 block, and substrate in every other
-cell. Each size is timed (CPU time of this process, so that other jobs on a
-shared machine do not count) three times, interleaved, and the median is kept:
-``step`` alone, and ``step`` plus ``observe`` every step (what ``lqa run``
-does with a row every step). Also the share of a step spent in each phase.
+The 10 x 10 world is models/varela-ca.lqa; the larger ones are the model scaled
+up, one catalyst at the reference's place in each 10 x 10 block and substrate in
+every other cell. Every measurement is a fresh process that imports lqa from one
+checkout (PYTHONPATH), steps past the start (50 steps, where nothing is bonded
+yet) and then times a run in CPU time of that process (``time.process_time``: on
+a shared machine wall time would measure the neighbours). Two loops: ``step``
+alone, and ``step + row``, a step plus what ``lqa run`` does for a row of
+counts.csv (``counts``, ``observe``, ``total_mass``), as it does every step by
+default. With ``--against`` both checkouts run in the same round, one after the
+other, for ``--rounds`` rounds; the table gives the medians and their ratio, and
+whether both ended in the same state (cells, bonds and event counts: the same
+seed must give the same run). ``--phases`` adds the share of a step each phase
+takes in this checkout.
 """
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import statistics
+import subprocess
 import sys
-import time
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from lqa import load_text  # noqa: E402
-from lqa.engines import make_engine  # noqa: E402
-
 BASE = (ROOT / "models" / "varela-ca.lqa").read_text()
+
+# world name -> (blocks of 10 x 10, steps timed with 'step', steps timed with 'step + row')
+WORLDS = {"10 x 10": (1, 4000, 1500), "50 x 50": (5, 400, 200), "200 x 200": (20, 40, 20)}
+
+WORKER = r"""
+import hashlib, json, sys, time
+from lqa import load_text
+from lqa.engines import make_engine
+path, steps, mode = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+sim = make_engine(load_text(open(path).read(), path), seed=1)
+for _ in range(50):  # past the start, where nothing is bonded yet
+    sim.step()
+t0 = time.process_time()
+if mode == "step":
+    for _ in range(steps):
+        sim.step()
+else:  # a step and a row of counts.csv, as lqa run does every step by default
+    for _ in range(steps):
+        sim.step()
+        sim.counts(); sim.observe(); sim.total_mass()
+cpu = time.process_time() - t0
+h = hashlib.sha1(sim.kind.tobytes() + sim.bmask.tobytes() + sim.events.tobytes()).hexdigest()[:12]
+print(json.dumps({"steps_per_s": steps / cpu, "state": h}))
+"""
 
 
 def scaled(blocks: int) -> str:
     """varela-ca.lqa on a (10 * blocks)^2 grid with one catalyst per 10 x 10 block."""
+    if blocks == 1:
+        return BASE
     side = 10 * blocks
     text = BASE.replace("size 10 x 10", f"size {side} x {side}")
     places = []
@@ -41,21 +74,24 @@ def scaled(blocks: int) -> str:
     return text.replace("place 99 S random", f"place {side * side - blocks * blocks} S random")
 
 
-def timed(model, steps: int, observe: bool, warm: int) -> float:
-    sim = make_engine(model, seed=1)
-    for _ in range(warm):  # past the start, where nothing is bonded yet
-        sim.step()
-    t0 = time.process_time()  # CPU time: the machine is shared, wall time would measure the neighbours
-    for _ in range(steps):
-        sim.step()
-        if observe:
-            sim.observe()
-    return steps / (time.process_time() - t0)
+def measure(code: Path, model: Path, steps: int, mode: str) -> dict:
+    """One timed run in a fresh process that imports lqa from ``code``."""
+    env = dict(os.environ, PYTHONPATH=str(code))
+    out = subprocess.run([sys.executable, "-c", WORKER, str(model), str(steps), mode], env=env, cwd=code,
+                         check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def phases(model, steps: int, warm: int) -> dict[str, float]:
-    sim = make_engine(model, seed=1)
-    for _ in range(warm):
+def phases(model_text: str, steps: int) -> dict[str, float]:
+    """The share of a step each phase takes, in this checkout."""
+    import time
+
+    sys.path.insert(0, str(ROOT))
+    from lqa import load_text
+    from lqa.engines import make_engine
+
+    sim = make_engine(load_text(model_text, "varela-ca.lqa"), seed=1)
+    for _ in range(50):
         sim.step()
     spent = dict.fromkeys(("holes", "steppers", "contact", "spontaneous"), 0.0)
     for _ in range(steps):
@@ -75,26 +111,52 @@ def phases(model, steps: int, warm: int) -> dict[str, float]:
         for k, dt in zip(spent, (t1 - t, t2 - t1, t3 - t2, t4 - t3)):
             spent[k] += dt
     total = sum(spent.values())
-    return {k: round(v / total, 3) for k, v in spent.items()} | {"ms_per_step": round(1000 * total / steps, 2)}
+    return {k: round(v / total, 3) for k, v in spent.items()} | {"ms_per_step": round(1000 * total / steps, 3)}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--against", type=Path, help="another checkout (e.g. a git worktree of an earlier commit)")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=list(WORLDS))
+    ap.add_argument("--phases", action="store_true", help="also the share of a step each phase takes here")
     a = ap.parse_args()
-    worlds = {"10 x 10 (1 K, 99 S)": (load_text(BASE, "varela-ca.lqa"), 2000, 50),
-              "200 x 200 (400 K, 39600 S)": (load_text(scaled(20), "varela-ca-200.lqa"), 100, 50)}
-    results: dict = {name: {"step": [], "step+observe": []} for name in worlds}
-    for _ in range(a.repeats):
-        for name, (model, steps, warm) in worlds.items():
-            results[name]["step"].append(timed(model, steps, False, warm))
-            results[name]["step+observe"].append(timed(model, max(steps // 2, 20), True, warm))
-    print("| world | steps/s, step only | steps/s, step + observe |")
-    print("|---|---:|---:|")
-    for name, r in results.items():
-        print(f"| {name} | {statistics.median(r['step']):.0f} | {statistics.median(r['step+observe']):.0f} |")
-    for name, (model, steps, warm) in worlds.items():
-        print(name, phases(model, min(steps, 100), warm))
+    codes = {"this": ROOT} | ({"against": a.against.resolve()} if a.against else {})
+    got: dict = {(w, m, c): [] for w in a.worlds for m in ("step", "row") for c in codes}
+    states: dict = {}
+    with tempfile.TemporaryDirectory(prefix="lqa-lattice-speed-") as tmp:
+        files = {}
+        for w in a.worlds:
+            files[w] = Path(tmp) / f"varela-ca-{w.split()[0]}.lqa"
+            files[w].write_text(scaled(WORLDS[w][0]))
+        for _ in range(a.rounds):  # interleaved: every world and loop, both checkouts, in each round
+            for w in a.worlds:
+                _, n_step, n_row = WORLDS[w]
+                for mode, n in (("step", n_step), ("row", n_row)):
+                    for c, code in reversed(list(codes.items())):
+                        r = measure(code, files[w], n, mode)
+                        got[(w, mode, c)].append(r["steps_per_s"])
+                        states.setdefault((w, mode, c), set()).add(r["state"])
+    med = {k: statistics.median(v) for k, v in got.items()}
+    print(f"steps per cpu-second, median of {a.rounds} interleaved rounds"
+          + (f"; against {a.against}" if a.against else ""))
+    if a.against:
+        print("| world | loop | before | now | now / before | same state |")
+        print("|---|---|---:|---:|---:|---|")
+        for w in a.worlds:
+            for mode, label in (("step", "step"), ("row", "step + row")):
+                old, new = med[(w, mode, "against")], med[(w, mode, "this")]
+                same = states[(w, mode, "this")] == states[(w, mode, "against")]
+                print(f"| {w} | {label} | {old:.0f} | {new:.0f} | {new / old:.2f} | {'yes' if same else 'NO'} |")
+    else:
+        print("| world | step | step + row |")
+        print("|---|---:|---:|")
+        for w in a.worlds:
+            print(f"| {w} | {med[(w, 'step', 'this')]:.0f} | {med[(w, 'row', 'this')]:.0f} |")
+    print("all rounds:", json.dumps({f"{w} {m} {c}": [round(x) for x in v] for (w, m, c), v in got.items()}))
+    if a.phases:
+        for w in a.worlds:
+            print(w, phases(scaled(WORLDS[w][0]), min(WORLDS[w][1], 200)))
 
 
 if __name__ == "__main__":

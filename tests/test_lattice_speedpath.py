@@ -127,3 +127,27 @@ def test_both_bond_checks_catch_a_bond_held_at_one_end(small_batch):
     c = int(np.flatnonzero(sim.bmask)[0])
     sim.bmask[c] = 0
     assert not sim._bonds_consistent()
+
+
+def test_directions_from_raw_words_are_numpys_integers():
+    """The faster draw of directions gives ``rng.integers(0, 4, n)``'s numbers and leaves the generator
+    as ``rng.integers`` would, whatever other draws come between (they share a half-word buffer)."""
+    from lqa.engines.lattice import _directions_ok, _directions_raw, _half_word
+
+    assert _directions_ok()  # on this numpy the fast draw is in use, so the tests above exercise it
+    picks = np.random.default_rng(99)
+    for seed in range(20):
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        buf = _half_word(b)
+        for _ in range(40):
+            n = int(picks.integers(0, 40))
+            assert a.integers(0, 4, n).tolist() == _directions_raw(b, buf, n)
+            other = int(picks.integers(4))  # a bounded draw, a float, a permutation, or nothing
+            if other == 0:
+                k = int(picks.integers(1, 10 ** 6))
+                assert a.integers(k) == b.integers(k)
+            elif other == 1:
+                assert a.random() == b.random()
+            elif other == 2:
+                assert (a.permutation(7) == b.permutation(7)).all()
+        assert a.bit_generator.state == b.bit_generator.state

@@ -68,6 +68,7 @@ statistics agree with the reference's.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 from array import array
 from collections import Counter
@@ -103,6 +104,69 @@ UPDATE_ORDER = ("holes: one batch on the state at the start of the phase, first 
                 "spontaneous bodies: one by one in row order")
 
 
+class _HalfWord(ctypes.Structure):
+    """The head of numpy's ``pcg64_state``: after the pointer to the generator, the buffered 32-bit half
+    of its last 64-bit word (numpy draws bounded integers below 2**32 from 32-bit halves)."""
+
+    _fields_ = [("pcg_state", ctypes.c_void_p), ("has_uint32", ctypes.c_int), ("uinteger", ctypes.c_uint32)]
+
+
+def _half_word(rng: np.random.Generator) -> _HalfWord | None:
+    """The buffer of ``rng``'s bit generator, if it is numpy's PCG64 (what ``default_rng`` makes)."""
+    bg = rng.bit_generator
+    if type(bg) is not np.random.PCG64:
+        return None
+    return ctypes.cast(bg.ctypes.state, ctypes.POINTER(_HalfWord)).contents
+
+
+def _directions_raw(rng: np.random.Generator, buf: _HalfWord, n: int) -> list[int]:
+    """``rng.integers(0, 4, n).tolist()``, the same numbers and the same generator state after, at a
+    quarter of its cost for a few values (the call's set-up, not the numbers, is what costs).
+
+    numpy takes each value below 4 from a 32-bit half-word as its top two bits (Lemire's method, which
+    never rejects when the range divides 2**32), the halves coming low first from 64-bit words, and
+    a half left over is kept in the generator for its next bounded draw. :func:`_directions_ok`
+    checks all of this against ``rng.integers`` before the engine uses it.
+    """
+    out: list[int] = []
+    if n and buf.has_uint32:
+        buf.has_uint32 = 0
+        out.append(buf.uinteger >> 30)
+        n -= 1
+    if n > 0:
+        w = 0
+        for w in rng.bit_generator.random_raw((n + 1) >> 1).tolist():
+            out.append((w >> 30) & 3)
+            out.append(w >> 62)
+        if n & 1:  # the high half of the last word stays in the generator, for its next bounded draw
+            out.pop()
+        buf.has_uint32, buf.uinteger = n & 1, w >> 32  # as numpy leaves them (the half is kept even if used)
+    return out
+
+
+_DIRECTIONS_OK: bool | None = None
+
+
+def _directions_ok() -> bool:
+    """Does :func:`_directions_raw` give exactly ``rng.integers(0, 4, n)`` on this numpy? Checked once
+    per process, with other bounded draws between (they share the half-word buffer)."""
+    global _DIRECTIONS_OK
+    if _DIRECTIONS_OK is None:
+        try:
+            ok = True
+            for seed in range(4):
+                a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+                buf = _half_word(b)
+                for n in (1, 2, 3, 5, 9, 4, 7, 1, 1, 2, 0, 6, 33):
+                    ok &= a.integers(0, 4, n).tolist() == _directions_raw(b, buf, n)
+                    ok &= int(a.integers(7)) == int(b.integers(7)) and a.random() == b.random()
+                ok &= a.bit_generator.state == b.bit_generator.state
+        except (AttributeError, TypeError, ValueError, ImportError):
+            ok = False
+        _DIRECTIONS_OK = bool(ok)
+    return _DIRECTIONS_OK
+
+
 def probability(rate: float) -> float:
     """The chance per step that a rule of rate ``k`` fires: ``1 - exp(-k)`` (one step is 1 time unit).
 
@@ -135,6 +199,24 @@ class _Node:
     def bonds(self) -> dict:
         e = self.engine
         return {e._node(j): None for j in e.partners(self.i)}
+
+
+class _Around(dict):
+    """Cell -> the cells at some offsets from it that lie inside the walls, in the offsets' order.
+
+    Filled as cells are asked for: a whole table of a 200 x 200 grid would cost more to build than
+    many steps, and a cell asked for again is a dict hit.
+    """
+
+    __slots__ = ("columns",)
+
+    def __init__(self, columns: list[list[int]]):
+        super().__init__()
+        self.columns = columns  # one neighbour table (flat index, -1 beyond the walls) per offset
+
+    def __missing__(self, i: int) -> list[int]:
+        got = self[i] = [q for q in (t[i] for t in self.columns) if q >= 0]
+        return got
 
 
 class LatticeEngine(Engine):
@@ -245,6 +327,9 @@ class LatticeEngine(Engine):
         self._orth2_l = [self.table_list((2 * o[0], 2 * o[1])) for o in ORTHOGONAL]
         self._moore_l = [self.table_list(o) for o in MOORE]
         self._bond_union_l = [self.table_list(o) for o in self._bond_union]
+        self._bond_around = {k: self._around_table(offs) for k, offs in self._bond_offsets.items()}
+        self._contact_specs: dict[int, tuple] = {}  # rule index -> what a contact pass needs, worked out once
+        self._buffer = (self.rng, _half_word(self.rng)) if _directions_ok() else None
         self._ring_cache: tuple | None = None  # (bond mask bytes, cycles over the bonded cells, their cells)
         self._rings_seen: tuple | None = None  # (bond mask bytes, catalyst cells, (rings, enclosed))
         self._census_seen: tuple | None = None  # (kind bytes, [holes, bodies of each type])
@@ -276,13 +361,19 @@ class LatticeEngine(Engine):
             t = self._lists[off] = self.table(off).tolist()
         return t
 
-    def _around_table(self, offsets) -> list[list[int]]:
-        """For each cell, the cells at ``offsets`` inside the walls, in the offsets' order (computed once)."""
+    def _around_table(self, offsets) -> "_Around":
+        """Cell -> the cells at ``offsets`` inside the walls, in the offsets' order (each worked out once)."""
         key = ("around", tuple(offsets))
         t = self._lists.get(key)
         if t is None:
-            cols = [self.table_list(o) for o in offsets]
-            t = self._lists[key] = [[q for q in qs if q >= 0] for qs in zip(*cols)] if cols else [[]] * self.N
+            t = self._lists[key] = _Around([self.table_list(o) for o in offsets])
+        return t
+
+    def _near(self, n: Neighbourhood) -> "_Around":
+        """:meth:`_around_table` of a neighbourhood, found without building its offsets again."""
+        t = self._lists.get((n.kind, n.radius))
+        if t is None:
+            t = self._lists[(n.kind, n.radius)] = self._around_table(n.offsets())
         return t
 
     def around(self, i: int, offsets) -> list[int]:
@@ -367,7 +458,7 @@ class LatticeEngine(Engine):
         if rate is not None and self.rng.random() >= probability(rate):
             return
         valence = self._valence_l[k]
-        near = [q for q in self._around_table(self._bond_offsets[k])[i] if K[q] == k]
+        near = [q for q in self._bond_around[k][i] if K[q] == k]
         ends = [q for q in near if B[q] and valence - POP[B[q]] > 0 and self._angle_ok(q, i, bp.min_angle)]
         free = [q for q in near if not B[q]]
         made = 0
@@ -472,7 +563,7 @@ class LatticeEngine(Engine):
         min_ring, min_angle = bond_limits(guards)
         pair_offsets = set((pairs or bp.rule.near or DEFAULT_NEAR).offsets())
         K, B = self._k, self._b
-        cells = [q for q in self._around_table(around.offsets())[site] if K[q] == kind]
+        cells = [q for q in self._near(around)[site] if K[q] == kind]
 
         def ok(a: int, b: int) -> bool:
             return (self._ring_ok(a, b, min_ring) and self._angle_ok(a, b, min_angle)
@@ -514,7 +605,7 @@ class LatticeEngine(Engine):
                 holes = []
             else:
                 K = self._k
-                holes = [q for q in self._around_table(tier.offsets())[site] if q not in looked and K[q] < 0]
+                holes = [q for q in self._near(tier)[site] if q not in looked and K[q] < 0]
                 looked |= set(holes)
                 holes = [q for q in holes if q not in chosen]
             while holes and len(chosen) < n:
@@ -571,7 +662,9 @@ class LatticeEngine(Engine):
             if tier.kind == "anywhere":
                 return int(np.count_nonzero(self.kind < 0)) + len(destroyed) >= n
             K = self._k
-            free |= {q for q in self._around_table(tier.offsets())[site] if K[q] < 0}
+            free |= {q for q in self._near(tier)[site] if K[q] < 0}
+            if len(free) >= n:  # enough already: later tiers only add (and 'anywhere' counts every hole)
+                return True
         return len(free) >= n
 
     def _group(self, hub: int, cp: ContactPlan, offsets) -> list[int] | None:
@@ -632,15 +725,17 @@ class LatticeEngine(Engine):
         this is distributed exactly as the one-by-one sweep; a hub that could
         fire only thanks to an earlier firing of the same pass waits a step.
         """
-        offsets = (cp.rule.near or DEFAULT_NEAR).offsets()
         hubs = (self.kind == cp.hub).nonzero()[0]
         if not hubs.size:
             return
+        spec = self._contact_specs.get(cp.index)
+        if spec is None:
+            spec = self._contact_specs[cp.index] = self._contact_spec(cp)
+        offsets, need = spec[0], spec[1]
         rate = self._rates[cp.index]
         p = probability(rate) if rate is not None else 1.0
-        need = [k for k, n in cp.partners for _ in range(n)]
         if len(need) <= 2 and hubs.size <= self.small_batch:
-            self._contact_small(cp, offsets, hubs.tolist(), need, p)
+            self._contact_small(cp, spec, hubs.tolist(), p)
             return
         table, adj = self._stack(offsets)
         cells = table[:, hubs].T  # (hubs, M)
@@ -689,34 +784,53 @@ class LatticeEngine(Engine):
         finally:
             self._touched = None
 
-    def _contact_small(self, cp: ContactPlan, offsets, hubs: list[int], need: list[int], p: float) -> None:
+    def _contact_spec(self, cp: ContactPlan) -> tuple:
+        """(offsets, partner kinds one per body, neighbour tables, for each offset the offsets one
+        orthogonal step from it) of a contact rule."""
+        offsets = (cp.rule.near or DEFAULT_NEAR).offsets()
+        need = [k for k, n in cp.partners for _ in range(n)]
+        adj = [[m for m, b in enumerate(offsets) if abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1] for a in offsets]
+        return offsets, need, [self.table_list(off) for off in offsets], adj
+
+    def _contact_small(self, cp: ContactPlan, spec: tuple, hubs: list[int], p: float) -> None:
         """:meth:`_contact` with one or two partners for a few hubs, in Python: the same random numbers
-        drawn in the same calls, and the same choices made from them."""
+        drawn in the same calls, and the same choices made from them.
+
+        With two partners, an offset can start a group when it holds a free body of one partner kind
+        and an orthogonally neighbouring offset holds one of the other (the numpy pass's ``pair``
+        matrix, row by row, worked out only where it is needed).
+        """
+        offsets, need, tabs, adj = spec
         K, B = self._k, self._b
-        key = ("contact", offsets)
-        got = self._lists.get(key)
-        if got is None:  # the neighbour tables, and for each offset the offsets one orthogonal step from it
-            got = self._lists[key] = ([self.table_list(off) for off in offsets],
-                                      [[m for m, b in enumerate(offsets) if abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1]
-                                       for a in offsets])
-        tabs, adj = got
+        k1, k2 = need[0], need[-1]
+        single = len(need) == 1
         M = len(offsets)
-        rows, starts, pairs = [], [], []
+        rows, kcs, starts = [], [], []
         for h in hubs:
             row = [t[h] for t in tabs]
             kc = [K[q] if q >= 0 and not B[q] else -1 for q in row]
-            if len(need) == 1:
-                start = [x == need[0] for x in kc]
-                pair = None
+            if single:
+                start = [x == k1 for x in kc]
             else:
-                k1, k2 = need
-                pair = [[(a == k1 and kc[m] == k2) or (a == k2 and kc[m] == k1) for m in adj[j]] if a in need
-                        else None for j, a in enumerate(kc)]
-                start = [bool(pr) and any(pr) for pr in pair]
+                start = []
+                for x, near in zip(kc, adj):
+                    if x == k1:  # the kind that completes a pair with x
+                        want = k2
+                    elif x == k2:
+                        want = k1
+                    else:
+                        start.append(False)
+                        continue
+                    for m in near:
+                        if kc[m] == want:
+                            start.append(True)
+                            break
+                    else:
+                        start.append(False)
             rows.append(row)
+            kcs.append(kc)
             starts.append(start)
-            pairs.append(pair)
-        can = [n for n, st in enumerate(starts) if any(st)]
+        can = [n for n, st in enumerate(starts) if True in st]
         if p < 1.0:
             draw = self.rng.random(len(can)).tolist()
             can = [n for n, u in zip(can, draw) if u < p]
@@ -724,13 +838,15 @@ class LatticeEngine(Engine):
             return
         u1 = self.rng.random((len(can), M)).tolist()
         first = [_masked_argmax(u, starts[n]) for n, u in zip(can, u1)]
-        if len(need) == 2:
+        if not single:
             u2 = self.rng.random((len(can), M)).tolist()
             second = []
             for n, f, u in zip(can, first, u2):
+                kc = kcs[n]
+                want = k2 if kc[f] == k1 else k1
                 ok = [False] * M
-                for m, hit in zip(adj[f], pairs[n][f]):
-                    ok[m] = hit
+                for m in adj[f]:
+                    ok[m] = kc[m] == want
                 second.append(_masked_argmax(u, ok))
         self._touched = set()
         try:
@@ -743,7 +859,7 @@ class LatticeEngine(Engine):
                     if group is None:
                         continue
                 else:
-                    drawn = [rows[n][first[j]]] + ([rows[n][second[j]]] if len(need) == 2 else [])
+                    drawn = [rows[n][first[j]]] if single else [rows[n][first[j]], rows[n][second[j]]]
                     group = self._to_slots(cp, drawn)
                 self._apply(cp.index, cp.transform, [h] + group, site=h)
         finally:
@@ -805,7 +921,7 @@ class LatticeEngine(Engine):
         if not holes.size:
             return
         if holes.size <= self.small_batch:
-            self._holes_pull_small(holes.tolist(), self.rng.integers(0, 4, holes.size).tolist())
+            self._holes_pull_small(holes.tolist(), self._directions(holes.size))
             return
         d = self.rng.integers(0, 4, holes.size)
         if not hasattr(self, "_orth"):
@@ -840,6 +956,14 @@ class LatticeEngine(Engine):
         self.kind[dst] = self.kind[src]
         self.kind[src] = -1
         self._bond_arrivals(dst)
+
+    def _directions(self, n: int) -> list[int]:
+        """``n`` random directions (0 to 3): ``rng.integers(0, 4, n)``, drawn from the raw words when that
+        is known to give the same numbers (a few values cost a quarter as much)."""
+        b = self._buffer
+        if b is not None and b[0] is self.rng:
+            return _directions_raw(self.rng, b[1], n)
+        return self.rng.integers(0, 4, n).tolist()
 
     def _holes_pull_small(self, holes: list[int], dirs: list[int]) -> None:
         """:meth:`_holes_pull` for a few holes, one by one in Python: the same moves for the same draws."""
@@ -891,7 +1015,7 @@ class LatticeEngine(Engine):
             return
         if cand.size > 1:
             cand = cand[self.rng.random(cand.size).argsort()]
-        dirs = self.rng.integers(0, 4, cand.size).tolist()
+        dirs = self._directions(cand.size) if cand.size <= self.small_batch else self.rng.integers(0, 4, cand.size).tolist()
         k, B = self._k, self._b
         orth, displaces, movable = self._orth_l, self._displaces_l, self._movable_l
         moved: list[int] = []
