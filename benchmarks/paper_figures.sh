@@ -5,7 +5,7 @@ cd "$(dirname "$0")/.."
 out=${1:-runs/paper}
 mkdir -p "$out" docs/img
 lqa run models/varela.lqa --time 100 --seed 1 --out "$out/p100" --quiet --snapshot "$out/snapshot.png"
-lqa plot "$out/p100" >/dev/null
+lqa plot "$out/p100" --window 20 >/dev/null  # the paper's figure 4 is a 20 s moving average
 for f in counts rates phase closure; do cp "$out/p100/$f.png" "docs/img/varela-$f.png"; done
 python -c "
 from PIL import Image

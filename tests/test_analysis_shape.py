@@ -448,3 +448,14 @@ def test_a_file_in_the_way_of_an_output_folder_is_refused_before_the_run(tmp_pat
     err = capsys.readouterr().err
     assert "--snapshot afile/deeper/end.png: afile is a file, not a folder" in err and "Traceback" not in err
     assert not (tmp_path / "r").exists()  # nothing made: refused before the run
+
+
+def test_the_shipped_sir_sweep_plans_its_summaries_on_a_log_spaced_grid(monkeypatch):
+    from lqa.experiments.figures import geometric
+    from lqa.experiments.sweep import plan
+
+    monkeypatch.chdir(ROOT)
+    e = read_experiment(ROOT / "models" / "experiments" / "sir-sweep.yaml")
+    runs, base = plan(e)
+    assert [s.text for s in e.summary] == ["peak(I)", "peak_time(I)", "final(R)", "time_to(I>=50)"]
+    assert len(runs) == 20 and geometric(e.grid["infection.rate"]) and base.title == "SIR epidemic among moving agents"

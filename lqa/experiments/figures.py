@@ -134,7 +134,7 @@ def plot_sweep(folder: Path | str, fmt: str = "png") -> list[Path]:
     out += _recovery(d, s, fmt)
     if not swept or not quantities:
         return out
-    cols = min(3, len(quantities))
+    cols = 2 if len(quantities) == 4 else min(3, len(quantities))  # four panels as 2 x 2, not 3 + 1
     rows = math.ceil(len(quantities) / cols)
     unit, colors = s.get("time_unit", "s"), s.get("colors") or {}
     for name in swept:
@@ -151,6 +151,11 @@ def plot_sweep(folder: Path | str, fmt: str = "png") -> list[Path]:
                 e = [p["stats"][q]["sd"] if p["stats"][q]["sd"] is not None else np.nan for p in pts]
                 label = ", ".join(f"{o} = {v:g}" for o, v in zip(others, g)) or None
                 ax.errorbar(x, y, yerr=e, marker="o", ms=4, capsize=3, lw=1.2, label=label, color=color)
+                for p, xv, yv in zip(pts, x, y):  # a level some seeds never reached: how many did
+                    n = p["stats"][q]["n"]
+                    if np.isfinite(yv) and 0 < n < p["seeds"]:
+                        ax.annotate(f"{n} of {p['seeds']} seeds", (xv, yv), xytext=(6, -3), textcoords="offset points", va="top",
+                                    fontsize=7, color="0.3")
             ax.set_xlabel(wrap(name, 40))
             ax.set_ylabel(wrap(_label(q, unit).replace("$", r"\$"), 30))
             ax.grid(alpha=0.3)

@@ -369,8 +369,9 @@ def parse_experiment(data: Any, path: str = "<experiment>", text: str = "", mark
                 try:
                     got = parse_summary(item if isinstance(item, str) else repr(item))
                 except ValueError as problem:
-                    err(str(problem), where, _close(str(item).split("(")[0].strip(), SUMMARY_FUNCTIONS)
-                        if isinstance(item, str) and "(" in item else None)
+                    word = str(item).split("(")[0].strip()
+                    err(str(problem), where, _close(word, SUMMARY_FUNCTIONS)
+                        if isinstance(item, str) and "(" in item and word not in SUMMARY_FUNCTIONS else None)
                     continue
                 if got.text in seen:
                     err(f"'{got.text}' is listed twice (items {seen[got.text] + 1} and {i + 1})", where)

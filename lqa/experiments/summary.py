@@ -428,7 +428,8 @@ def format_point_stats(s: dict) -> str:
         cells = [_num(p["values"][n]) for n in swept] + [str(p["seeds"]) + (f" ({', '.join(notes)})" if notes else "")]
         for q in [f"{n}_mean" for n in obs] + summaries + closure:
             st = p["stats"][q]
-            text = "-" if st["mean"] is None else f"{_num(st['mean'])} ± {_num(st['sd'], 2)}"
+            text = "-" if st["mean"] is None else _num(st["mean"]) if st["n"] == 1 and p["seeds"] > 1 else \
+                f"{_num(st['mean'])} ± {_num(st['sd'], 2)}"  # one value has no spread to show
             if st["mean"] is not None and st["n"] < p["seeds"]:  # time_to a level some seeds never reach
                 text += f" (n={st['n']})"
             cells.append(text)
