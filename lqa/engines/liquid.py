@@ -49,6 +49,102 @@ _ID_POS_VEL = batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyF
 _ID_ANGLE_POS = batch.BodyFields.BODY_ID | batch.BodyFields.ANGLE | batch.BodyFields.POSITION  # floats: angle, x, y
 
 
+def _c_setters() -> bool:
+    """Can the hot paths call chipmunk's setters directly? pymunk's properties are thin wrappers over
+    them, but each set costs about 1.5 us in Python (a mixin's __setattr__, then the property), and an
+    event sets a dozen: half the cost of an event at 10 000 bodies. Needs pymunk's ``_body``,
+    ``_shape`` and ``_space`` (pymunk 7.4); without them the properties are used."""
+    try:
+        probe = pymunk.Body(1, 1)
+        return hasattr(probe, "_body") and hasattr(pymunk.Circle(probe, 1), "_shape") and \
+            hasattr(pymunk.Space(), "_space") and hasattr(_cp, "cpSpaceReindexShapesForBody")
+    except Exception:  # noqa: BLE001 - any pymunk that differs: the properties
+        return False
+
+
+try:
+    from pymunk._chipmunk import lib as _cp
+except ImportError:  # pragma: no cover - pymunk without its cffi module
+    _cp = None
+C_SETTERS = _c_setters()
+
+
+def put_body(space: pymunk.Space, body: pymunk.Body, pos, angle: float, velocity, spin: float) -> None:
+    """Place a body (position, angle, velocity, spin) and reindex its shapes, so queries see it at once."""
+    if C_SETTERS:
+        b = body._body
+        _cp.cpBodySetPosition(b, pos)
+        _cp.cpBodySetAngle(b, angle)
+        _cp.cpBodySetVelocity(b, velocity)
+        _cp.cpBodySetAngularVelocity(b, spin)
+        _cp.cpSpaceReindexShapesForBody(space._space, b)
+        return
+    body.position, body.angle, body.velocity, body.angular_velocity = pos, angle, velocity, spin
+    space.reindex_shapes_for_body(body)
+
+
+def set_velocity(body: pymunk.Body, velocity) -> None:
+    if C_SETTERS:
+        _cp.cpBodySetVelocity(body._body, velocity)
+    else:
+        body.velocity = velocity
+
+
+def set_mass(body: pymunk.Body, mass: float, moment: float) -> None:
+    if C_SETTERS:
+        _cp.cpBodySetMass(body._body, mass)
+        _cp.cpBodySetMoment(body._body, moment)
+    else:
+        body.mass, body.moment = mass, moment
+
+
+def set_shape(shape: pymunk.Shape, friction: float, elasticity: float, collision_type: int) -> None:
+    if C_SETTERS:
+        s = shape._shape
+        _cp.cpShapeSetFriction(s, friction)
+        _cp.cpShapeSetElasticity(s, elasticity)
+        _cp.cpShapeSetCollisionType(s, collision_type)
+    else:
+        shape.friction, shape.elasticity, shape.collision_type = friction, elasticity, collision_type
+
+
+def set_filter(shape: pymunk.Shape, f: pymunk.ShapeFilter) -> None:
+    if C_SETTERS:
+        _cp.cpShapeSetFilter(shape._shape, f)
+    else:
+        shape.filter = f
+
+
+def mass_momentum_centre(body: pymunk.Body) -> tuple[float, float, float, float, float]:
+    """(m, vx, vy, x, y) of a body, read without making Vec2d objects."""
+    if C_SETTERS:
+        b = body._body
+        v, p = _cp.cpBodyGetVelocity(b), _cp.cpBodyGetPosition(b)
+        return _cp.cpBodyGetMass(b), v.x, v.y, p.x, p.y
+    (vx, vy), (x, y) = body.velocity, body.position
+    return body.mass, vx, vy, x, y
+
+
+def nearest_outline(space: pymunk.Space):
+    """``near((x, y), r)``: None if no outline (parked bodies aside) lies within r of the point, else
+    whether the nearest one is a sensor's. Chipmunk's query without pymunk's result object (1.5 us
+    against 5.4 us for a hit)."""
+    if C_SETTERS:
+        from pymunk._chipmunk import ffi
+
+        raw, null, query, sensor = space._space, ffi.NULL, _cp.cpSpacePointQueryNearest, _cp.cpShapeGetSensor
+
+        def near(point, r):
+            shape = query(raw, point, r, PROBE, null)
+            return None if shape == null else bool(sensor(shape))
+        return near
+
+    def near_slow(point, r):
+        hit = space.point_query_nearest(point, r, PROBE)
+        return None if hit is None else hit.shape.sensor
+    return near_slow
+
+
 NOTHING = pymunk.ShapeFilter(categories=0, mask=0)  # a parked body's shapes: they meet and are found by nothing
 PROBE = pymunk.ShapeFilter(categories=ALL_CATEGORIES)  # a free-spot query: finds every outline but parked ones
 
@@ -323,6 +419,7 @@ class LiquidEngine(ContactChemistry, Engine):
         space.damping = w.damping
         space.gravity = w.gravity
         self.space = space
+        self._nearest = nearest_outline(space)
         self.gamma = w.gamma
         self._substeps = max(1, int(w.substeps))
 
@@ -330,6 +427,7 @@ class LiquidEngine(ContactChemistry, Engine):
         self._delta = np.array([t.delta(w) for t in model.types], float)
         self._mass = np.array([t.mass for t in model.types], float)
         self._radius = np.array([t.shape.radius for t in model.types], float)
+        self._moments = [self._moment(k) for k in range(n_kinds)]
         self._kind_force = self._kick_forces(self.dt / self._substeps)
         self.brownian = bool(np.any(self._kind_force > 0))
         # The kick rows, in pymunk's body order: the engine's dynamic bodies in the order they were
@@ -589,25 +687,16 @@ class LiquidEngine(ContactChemistry, Engine):
             self._appended.append(bid)
             return body, shapes, bid
         body, shapes, bid, last = pool.pop()
-        t = self.types[kind]
-        if body.mass != t.mass:  # the moment follows the mass (the geometry is the same)
-            body.mass = t.mass
-            body.moment = self._moment(kind)
         if last != kind:  # -1 after set_value: every property is set again
-            shape = shapes[0]
-            shape.friction = t.friction
-            shape.elasticity = t.elasticity
-            shape.collision_type = kind + 1
+            t = self.types[kind]
+            set_mass(body, t.mass, self._moments[kind])
+            set_shape(shapes[0], t.friction, t.elasticity, kind + 1)
             if t.sensor:
                 shapes[1].collision_type = len(self.types) + kind + 1
-        shapes[0].filter = self._body_filter[kind]
+        set_filter(shapes[0], self._body_filter[kind])
         if len(shapes) > 1:
-            shapes[1].filter = self._sensor_filter[kind]
-        body.position = pos
-        body.angle = angle
-        body.velocity = velocity
-        body.angular_velocity = 0.0
-        self.space.reindex_shapes_for_body(body)  # queries see it at once, as an added body
+            set_filter(shapes[1], self._sensor_filter[kind])
+        put_body(self.space, body, pos, angle, velocity, 0.0)  # queries see it at once, as an added body
         return body, shapes, bid
 
     def _park(self, kind: int, body: pymunk.Body, shapes: list[pymunk.Shape], bid: int) -> None:
@@ -618,14 +707,11 @@ class LiquidEngine(ContactChemistry, Engine):
         no kick (its row's kind is -1), and is reused after the next step (:meth:`_after_pymunk_step`).
         """
         for shape in shapes:
-            shape.filter = NOTHING
+            set_filter(shape, NOTHING)
         row = self._row_of[bid]
         x0, y0 = self._park_origin
         gap = self._park_gap
-        body.position = (x0 + (row % 1024) * gap, y0 - (row // 1024) * gap)
-        body.velocity = (0.0, 0.0)
-        body.angular_velocity = 0.0
-        self.space.reindex_shapes_for_body(body)
+        put_body(self.space, body, (x0 + (row % 1024) * gap, y0 - (row // 1024) * gap), 0.0, (0.0, 0.0), 0.0)
         self._set_row(bid, -1)
         self._parking.append((self._geometry[kind], body, shapes, bid, kind))
 
@@ -776,8 +862,7 @@ class LiquidEngine(ContactChemistry, Engine):
         p.kind = kind
         p.version += 1
         if not body_ready:
-            p.body.mass = self.types[kind].mass
-            p.body.moment = self._moment(kind)
+            set_mass(p.body, self.types[kind].mass, self._moments[kind])
         self.count_by_kind[kind] += 1
         self._kind_by_id[p.bid] = kind
         self._set_row(p.bid, kind)
@@ -790,8 +875,9 @@ class LiquidEngine(ContactChemistry, Engine):
         old_kind, old_body, old_shapes, old_bid = p.kind, p.body, p.shapes, p.bid
         self._end_contacts(p)
         spin = old_body.angular_velocity
-        body, shapes, bid = self._body_for(kind, old_body.position, old_body.angle, old_body.velocity)
-        body.angular_velocity = spin
+        body, shapes, bid = self._body_for(kind, tuple(old_body.position), old_body.angle, tuple(old_body.velocity))
+        if spin:
+            body.angular_velocity = spin
         del self._by_body[old_body]
         del self._by_id[old_bid]
         del self._kind_by_id[old_bid]
@@ -815,23 +901,17 @@ class LiquidEngine(ContactChemistry, Engine):
         contacts themselves, with their warm-started impulses, so the trajectory
         after the conversion differs from that of a removal, not its statistics.
         """
-        for q in list(p.touching):
-            del p.touching[q]
-            q.touching.pop(p, None)
-            if self._rate_armed:
-                self._rearm(q)
-        self._disarm(p)
-        self._set_kind(p, kind)
+        self._end_contacts(p)
+        old = self.types[p.kind]
         t = self.types[kind]
+        self._set_kind(p, kind, body_ready=old.mass == t.mass)  # the same geometry: the same moment
         body_shape = p.shapes[0]
-        body_shape.friction = t.friction
-        body_shape.elasticity = t.elasticity
-        body_shape.collision_type = kind + 1
-        body_shape.filter = self._body_filter[kind]
+        set_shape(body_shape, t.friction, t.elasticity, kind + 1)
+        set_filter(body_shape, self._body_filter[kind])
         if t.sensor:
             sensor = p.shapes[1]
             sensor.collision_type = len(self.types) + kind + 1
-            sensor.filter = pymunk.ShapeFilter(categories=self._category(kind), mask=self._sensor_mask[kind])
+            set_filter(sensor, self._sensor_filter[kind])
         if self._handled:
             self._retyped.append((p, p.version))
 
@@ -985,12 +1065,11 @@ class LiquidEngine(ContactChemistry, Engine):
         ``thermal_start``: a body made from nothing (no reactant changed) starts at the temperature
         rather than at rest.
         """
-        changed = [bodies[s] for s in range(len(bodies)) if s not in tr.keep]
+        keep = tr.keep
+        changed = [b for s, b in enumerate(bodies) if s not in keep]
         momentum_x = momentum_y = mass = cx = cy = 0.0
         for p in changed:
-            m = p.body.mass
-            vx, vy = p.body.velocity
-            x, y = p.body.position
+            m, vx, vy, x, y = mass_momentum_centre(p.body)
             momentum_x += m * vx
             momentum_y += m * vy
             cx += m * x
@@ -1007,7 +1086,7 @@ class LiquidEngine(ContactChemistry, Engine):
         for s, k in tr.convert:
             p = bodies[s]
             self._convert(p, k, keep_bonds=keep_bonds)
-            p.body.velocity = v
+            set_velocity(p.body, v)
             near = max(near, self.types[k].shape.radius)
         created = []
         for k in tr.create:
@@ -1038,14 +1117,15 @@ class LiquidEngine(ContactChemistry, Engine):
         """The first of ``points`` inside the arena where a body of this kind would overlap no outline."""
         r = self.types[kind].shape.radius
         w, h = self.model.world.size
-        nearest, query = self.space.point_query_nearest, self.space.point_query
+        query = self.space.point_query
+        nearest = self._nearest
         for x, y in points:
             if abs(x) > w / 2 - r or abs(y) > h / 2 - r or not self._arena.contains(x, y, r):
                 continue
             # The outlines within r of the point are those a disc of radius r there would overlap
             # (a point query: no probe body to make, no contact sets built as a shape query does).
-            hit = nearest((x, y), r, PROBE)
-            if hit is None or (hit.shape.sensor and not any(not q.shape.sensor for q in query((x, y), r, PROBE))):
+            hit = nearest((x, y), r)
+            if hit is None or (hit and not any(not q.shape.sensor for q in query((x, y), r, PROBE))):
                 return (x, y)
         return None
 
@@ -1525,6 +1605,7 @@ class LiquidEngine(ContactChemistry, Engine):
         self._mass = np.array([t.mass for t in self.types], float)
         self._kind_force = self._kick_forces(self.dt / self._substeps)
         self.brownian = bool(np.any(self._kind_force > 0))
+        self._moments = [self._moment(k) for k in range(len(self.types))]
         self._rows_dirty = True
         # Parked bodies take every property of their next kind afresh (a mass, friction... changed).
         self._pools = [[(b, s, i, -1) for b, s, i, _ in pool] for pool in self._pools]
