@@ -404,7 +404,9 @@ def _check_run_values(args, model) -> str | None:
                 f"give a --time of at least {dt:g}" + (", or a smaller --dt" if "dt" in engine.run_options else ""))
     if args.time / dt > MAX_STEPS:
         return f"--time {args.time:g} at {dt:g} {unit} a step is {args.time / dt:.3g} steps; a run takes at most {MAX_STEPS:.0e}"
-    return None
+    from lqa.runtime.events import firings_problem
+
+    return firings_problem(model, args.time)  # the run's events are planned before it starts
 
 
 def _engine(model):

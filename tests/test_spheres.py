@@ -21,14 +21,20 @@ from lqa.lang.source import ModelErrors
 from tests.conftest import MODELS
 
 
+def _paths(sim: SpheresEngine) -> np.ndarray:
+    """Unwrapped positions in the order of the bodies' uids (rows are reordered by cell as the run goes)."""
+    uids, x = sim.unwrapped()
+    return x[np.argsort(uids)]
+
+
 def _msd(sim: SpheresEngine, window_steps: int, windows: int) -> np.ndarray:
     """Squared displacements (unwrapped through periodic sides) of every body over consecutive windows."""
     out = []
-    _, before = sim.unwrapped()
+    before = _paths(sim)
     for _ in range(windows):
         for _ in range(window_steps):
             sim.step()
-        _, now = sim.unwrapped()
+        now = _paths(sim)
         out.append(((now - before) ** 2).sum(axis=1))
         before = now
     return np.concatenate(out)
@@ -63,13 +69,13 @@ def test_langevin_msd_and_boltzmann_velocities():
         gamma = m.world.gamma
         v2 = []
         x = []
-        _, before = sim.unwrapped()
+        before = _paths(sim)
         for _ in range(10):
             for _ in range(2):
                 for _ in range(30):
                     sim.step()
                 v2.append(sim._vel[:len(sim._rows)] ** 2)
-            _, now = sim.unwrapped()
+            now = _paths(sim)
             x.append(((now - before) ** 2).sum(axis=1))
             before = now
     var = np.concatenate(v2).mean()
@@ -183,7 +189,7 @@ def _disc_only(path) -> bool:
         m = load_text(path.read_text(), path=str(path))
     except ModelErrors:
         return False
-    if m.world.kind != "liquid" or m.obstacles:
+    if m.world.kind != "liquid" or m.obstacles or getattr(m, "observe", ()):  # observables: issue 15's, not here yet
         return False
     e = ENGINES["spheres"]
     return (all(t.shape.kind == "circle" and set(t.spans) <= e.type_keys for t in m.types)

@@ -80,6 +80,7 @@ from lqa.chem import bonds as bondlib
 from lqa.chem.compile import BondPlan, ContactPlan, SpontaneousPlan, Transform, bond_limits, compile_rules
 from lqa.engines.base import Engine, Invariants
 from lqa.runtime.frame import Frame
+from lqa.lang.limits import LIMITS, MAX_GRID_CELLS, MAX_NEIGHBOUR_TABLE
 from lqa.lang.model import Model, Neighbourhood
 from lqa.chem.observe import ring_cycles, rings_and_enclosed
 from lqa.lang.source import LqaError
@@ -1447,6 +1448,9 @@ def check_lattice(model: Model) -> list[LqaError]:
     if sw != int(sw) or sh != int(sh) or sw < 1 or sh < 1:
         errs.append(LqaError(f"a lattice's size is whole numbers of cells, at least 1 x 1, not {sw:g} x {sh:g}",
                              w.spans.get("size") or w.spans.get("kind")))
+    elif sw * sh > MAX_GRID_CELLS:  # refused before placement allocates a cell array of W x H
+        errs.append(LqaError(f"a lattice holds at most {MAX_GRID_CELLS} cells, not {sw:g} x {sh:g} = {sw * sh:g}",
+                             w.spans.get("size") or w.spans.get("kind"), "make the grid smaller"))
     if w.boundary != "walls":
         errs.append(LqaError(f"a lattice has walls ('boundary walls'), not '{w.boundary}'", w.spans.get("boundary")))
     names = {t.name for t in model.types}
@@ -1464,6 +1468,10 @@ def check_lattice(model: Model) -> list[LqaError]:
     for r in model.rules:
         if r.near is not None:
             errs += check_neighbourhood(r.near, max_radius=1 if r.is_bonding else None)
+            if 1 <= r.near.radius <= LIMITS["radius"].hi and sw * sh * len(r.near.offsets()) > MAX_NEIGHBOUR_TABLE:
+                errs.append(LqaError(f"'in {r.near}' on a {sw:g} x {sh:g} grid needs a table of "
+                                     f"{sw * sh * len(r.near.offsets()):g} neighbours; at most {MAX_NEIGHBOUR_TABLE}",
+                                     r.near.span, "make the grid or the neighbourhood smaller"))
             if r.is_spontaneous:
                 errs.append(LqaError("'in' says where a rule finds its partners; a spontaneous rule has none",
                                      r.option_spans.get("near")))

@@ -41,8 +41,10 @@ RELAX = 0.25  # the chosen repulsion removes at most this fraction of an overlap
 LANGEVIN_OMEGA_DT = 0.3  # Langevin: the repulsion's frequency times the sub-step, at most this
 STIFF_KT = 200.0  # Langevin's chosen repulsion: K σ² / kT for the smallest pair (overlaps of ~0.1 σ)
 MAX_SUBSTEPS = 4096
+RESORT_EVERY = 50  # steps between reorderings of the body arrays by cell (from RESORT_FROM bodies)
+RESORT_FROM = 2000
 RSA_TRIES = 1000  # 3D placement: uniform draws per body before it counts as not fitting
-RSA_LIMIT = 0.30  # 3D placement: the volume fraction random addition reaches readily (jamming is 0.38)
+RSA_LIMIT = 0.25  # 3D placement: the volume fraction random addition reaches readily (jamming is 0.38)
 
 
 class Body:
@@ -187,6 +189,9 @@ class SpheresEngine(ContactChemistry, Engine):
         self._radius = np.array([t.shape.size for t in self.types] or [0.5], dtype=float)
         # A sensor R reaches past the outline: a contact for rules, never a collision (as in the liquid).
         self._reach = np.array([max(t.sensor, t.shape.size) for t in self.types] or [0.5], dtype=float)
+        r, reach = self._radius, self._reach
+        self._sig2 = np.add.outer(r, r) ** 2  # repulsion closer than σ = r_i + r_j
+        self._touch2 = np.maximum(np.add.outer(reach, r), np.add.outer(r, reach)) ** 2  # a contact for rules
         self._physics()
         cap = 64
         self._pos = np.zeros((cap, self.dims))
@@ -260,8 +265,8 @@ class SpheresEngine(ContactChemistry, Engine):
         cap = self._pos.shape[0]
         ncells = int(np.prod(self._nc))
         self._ws = (np.zeros(cap, dtype=np.int64), np.zeros(ncells + 1, dtype=np.int64),
-                    np.zeros(cap, dtype=np.int64), np.zeros((cap, self.dims)), np.zeros(cap, dtype=np.int64),
-                    np.zeros((cap, self.dims)))
+                    np.zeros(cap, dtype=np.int64), np.zeros((cap, 3)), np.zeros(cap, dtype=np.int64),
+                    np.zeros((cap, 3)))  # sorted copies in three coordinates (z = 0 in 2D)
         self._noise = np.zeros(cap * self.dims)
 
     def _initial_positions(self) -> tuple[np.ndarray, np.ndarray]:
@@ -462,7 +467,7 @@ class SpheresEngine(ContactChemistry, Engine):
         n = len(self._rows)
         while True:
             found, deepest = K.advance(self._pos, self._vel, self._force, self._image, self._kind, self._uid, n,
-                                       self._radius, self._reach, self._mobility, self._noise_amp, self._inv_mass, self._c1,
+                                       self._radius, self._sig2, self._touch2, self._mobility, self._noise_amp, self._inv_mass, self._c1,
                                        self._c2, self.box, self.periodic, self.langevin, self.nsub, self.dt_sub,
                                        self.stiffness, self._nc, self._table, self._watched, self._keys, self._fresh,
                                        self._state, *self._kernel_args())
@@ -471,12 +476,14 @@ class SpheresEngine(ContactChemistry, Engine):
                 break
             # More contacts than the buffer holds: a larger one, and the contacts counted again (no motion).
             self._keys = np.zeros(2 * found, dtype=np.int64)
-            found, deepest = K.contacts_now(self._pos, self._kind, self._uid, n, self._radius, self._reach, self.box, self.periodic,
+            found, deepest = K.contacts_now(self._pos, self._kind, self._uid, n, self._sig2, self._touch2, self.box, self.periodic,
                                             self._nc, self._table, self._watched, self._keys, self._force,
                                             *self._ws)
             self._fresh = True  # contacts_now left zero forces
             break
         self._deepest = max(self._deepest, float(deepest))
+        if n >= RESORT_FROM and self.steps % RESORT_EVERY == 0:
+            self._sort_rows(n)
         self.steps += 1
         self.t = self.steps * self.dt
         # What fell due during the step fires first, on the contacts that held through it: a contact seen
@@ -492,6 +499,15 @@ class SpheresEngine(ContactChemistry, Engine):
             self._react_contacts()
         if self.plan.sources:
             self._feed()
+
+    def _sort_rows(self, n: int) -> None:
+        """Bodies reordered by cell in memory (the kernels' copy into cell order then reads in sequence)."""
+        order = self._K.sort_by_cell(self._pos, self._vel, self._force, self._image, self._kind, self._uid, n,
+                                     self.box, self._nc, self._ws[0], self._ws[1], self._ws[2])
+        rows = self._rows
+        self._rows = rows = [rows[i] for i in order.tolist()]
+        for r, b in enumerate(rows):
+            b.row = r
 
     def _contacts_changed(self, now: np.ndarray) -> None:
         """The contacts that began (candidates for rules) and ended (rated rules redrawn) since the last step."""
@@ -542,7 +558,7 @@ class SpheresEngine(ContactChemistry, Engine):
     def deepest_overlap(self) -> float:
         """The deepest overlap of two bodies now (σ − r at its largest), by the compiled pair search."""
         n = len(self._rows)
-        _, deepest = self._K.contacts_now(self._pos, self._kind, self._uid, n, self._radius, self._reach, self.box, self.periodic,
+        _, deepest = self._K.contacts_now(self._pos, self._kind, self._uid, n, self._sig2, self._touch2, self.box, self.periodic,
                                           self._nc, self._table, np.zeros((0, 0), dtype=np.bool_), self._keys,
                                           self._force, *self._ws)
         self._fresh = True

@@ -54,16 +54,20 @@ def uniform(s):
 
 @njit(cache=True)
 def fill_normal(s, out):
-    """Standard normal numbers into ``out`` (1-D) by Box–Muller, two per pair of uniforms."""
+    """Standard normal numbers into ``out`` (1-D) by Marsaglia's polar method: two per accepted pair of
+    uniforms (4/π of the pairs are accepted), with no trigonometry."""
     n = out.size
     i = 0
     while i < n:
-        u1 = 1.0 - uniform(s)  # in (0, 1]: the logarithm is finite
-        u2 = uniform(s)
-        rad = np.sqrt(-2.0 * np.log(u1))
-        out[i] = rad * np.cos(2.0 * np.pi * u2)
+        u = 2.0 * uniform(s) - 1.0
+        v = 2.0 * uniform(s) - 1.0
+        q = u * u + v * v
+        if q >= 1.0 or q == 0.0:
+            continue
+        f = np.sqrt(-2.0 * np.log(q) / q)
+        out[i] = u * f
         if i + 1 < n:
-            out[i + 1] = rad * np.sin(2.0 * np.pi * u2)
+            out[i + 1] = v * f
         i += 2
 
 
@@ -83,19 +87,19 @@ def seed_state(seed: int) -> np.ndarray:
 
 # ---- cells -----------------------------------------------------------------------------------
 def cell_grid(box: np.ndarray, cutoff: float, periodic: bool, bodies: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Cells per axis (each at least ``cutoff`` wide) and the half-shell neighbour table.
+    """Cells per axis (each at least ``cutoff`` wide) and the half-shell table of neighbour runs.
 
-    A dilute box gets coarser cells, about one per body (at least 64 in all): every cell is
-    visited each sub-step, so empty cells would cost more than the pairs they save.
-
-    ``table[c]`` lists cell c's neighbours with a larger index (and -1 after them): with the
-    pairs inside c itself, every pair of bodies within the cut-off is visited exactly once.
-    Neighbours are found with wrap-around on periodic sides and deduplicated, so a side of
-    one or two cells is still right.
+    ``runs[c, k] = (first, end)``: cells first..end-1, a run of consecutive indices; together the
+    runs of cell c are c itself and its neighbours with a larger index, so that with the pairs
+    inside c every pair of bodies within the cut-off is visited exactly once. Bodies are sorted by
+    cell, so a run is one contiguous range of bodies (in 2D a cell's half shell is two runs: its
+    right neighbour and the three cells of the row above). Neighbours wrap on periodic sides and
+    are deduplicated, so a side of one or two cells is still right. A dilute box gets coarser
+    cells, at most about two per body (at least 64): every cell is visited each sub-step.
     """
     d = box.size
     nc = np.maximum(1, np.floor(box / max(cutoff, 1e-12)).astype(np.int64))
-    limit = min(8_000_000, max(64, int(bodies)))
+    limit = min(8_000_000, max(64, 2 * int(bodies)))
     while int(np.prod(nc)) > limit and np.any(nc > 1):
         nc = np.maximum(1, (nc * 0.8).astype(np.int64))
     total = int(np.prod(nc))
@@ -112,13 +116,25 @@ def cell_grid(box: np.ndarray, cutoff: float, periodic: bool, bodies: int = 0) -
     ids = np.ravel_multi_index(tuple(nb[..., a] for a in range(d)), tuple(nc))
     big = np.iinfo(np.int64).max
     ids = np.where(ok & (ids > np.arange(total)[:, None]), ids, big)
+    ids = np.concatenate([np.arange(total)[:, None], ids], axis=1)  # the cell itself first
     ids.sort(axis=1)
     dup = ids[:, 1:] == ids[:, :-1]  # a periodic side of one or two cells repeats a neighbour
     ids[:, 1:][dup] = big
     ids.sort(axis=1)
-    width = int((ids < big).sum(axis=1).max()) if total else 0
-    table = np.where(ids < big, ids, -1)
-    return nc, np.ascontiguousarray(table[:, :max(width, 1)])
+    valid = ids < big
+    prev_next = np.zeros_like(valid)
+    prev_next[:, 1:] = valid[:, 1:] & (ids[:, 1:] == ids[:, :-1] + 1)
+    starts = valid & ~prev_next
+    ends = valid.copy()
+    ends[:, :-1] &= ~prev_next[:, 1:]
+    which = np.cumsum(starts, axis=1) - 1
+    width = int(starts.sum(axis=1).max()) if total else 1
+    runs = np.full((total, max(width, 1), 2), -1, dtype=np.int64)
+    r, c = np.nonzero(starts)
+    runs[r, which[r, c], 0] = ids[r, c]
+    r, c = np.nonzero(ends)
+    runs[r, which[r, c], 1] = ids[r, c] + 1
+    return nc, runs
 
 
 @njit(cache=True)
@@ -149,67 +165,75 @@ def _bin(pos, n, box, nc, cell_of, start, order):
 
 
 @njit(cache=True)
-def _pairs(pos, kind, radius, reach, n, box, periodic, nc, table, stiffness, force, watched, uid, keys, want_keys,
+def _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, stiffness, force, watched, uid, keys, want_keys,
            ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f):
     """Repulsion forces into ``force`` (rows 0..n-1) and, if ``want_keys``, the watched contacts' keys.
 
-    Returns (contacts found, deepest overlap). A contact is a pair whose kinds some rule watches,
-    closer than one's reach plus the other's radius (the reach is the radius, or a type's
-    ``sensor``); its key is min(uid) * 2^32 + max(uid). Bodies repel closer than σ, the sum of radii.
+    Returns (contacts found, deepest overlap). Bodies repel closer than σ (``sig2`` = σ² per pair
+    of kinds, the sum of radii squared). A contact is a pair whose kinds some rule watches, closer
+    than one's reach plus the other's radius (``touch2``; the reach is the radius, or a type's
+    ``sensor``); its key is min(uid) * 2^32 + max(uid). The sorted copies hold three coordinates
+    (z = 0 in 2D), so one loop serves both.
     """
     d = pos.shape[1]
     _bin(pos, n, box, nc, ws_cell, ws_start, ws_order)
     for s in range(n):  # copy into cell order: neighbours are near in memory
         i = ws_order[s]
-        for a in range(d):
-            ws_pos[s, a] = pos[i, a]
-            ws_f[s, a] = 0.0
+        ws_pos[s, 0] = pos[i, 0]
+        ws_pos[s, 1] = pos[i, 1]
+        ws_pos[s, 2] = pos[i, 2] if d == 3 else 0.0
+        ws_f[s, 0] = 0.0
+        ws_f[s, 1] = 0.0
+        ws_f[s, 2] = 0.0
         ws_kind[s] = kind[i]
+    bx, by = box[0], box[1]
+    bz = box[2] if d == 3 else 1.0
     ncells = ws_start.size - 1
-    width = table.shape[1]
+    width = runs.shape[1]
     found = 0
     deepest = 0.0
     cap = keys.size
-    dx = np.empty(d)
     for c in range(ncells):
         a0, a1 = ws_start[c], ws_start[c + 1]
         if a0 == a1:
             continue
-        for w in range(-1, width):
-            if w == -1:
-                cn = c
-            else:
-                cn = table[c, w]
-                if cn < 0:
-                    break
-            b0, b1 = ws_start[cn], ws_start[cn + 1]
+        for w in range(width):
+            lo = runs[c, w, 0]
+            if lo < 0:
+                break
+            b1 = ws_start[runs[c, w, 1]]
+            b0 = ws_start[lo]
             for s in range(a0, a1):
                 ks = ws_kind[s]
-                rs = radius[ks]
-                t0 = s + 1 if cn == c else b0
+                xs, ys, zs = ws_pos[s, 0], ws_pos[s, 1], ws_pos[s, 2]
+                fx = fy = fz = 0.0
+                t0 = s + 1 if lo == c else b0
                 for t in range(t0, b1):
                     kt = ws_kind[t]
-                    sigma = rs + radius[kt]
-                    touch = max(reach[ks] + radius[kt], rs + reach[kt])
-                    r2 = 0.0
-                    for a in range(d):
-                        x = ws_pos[s, a] - ws_pos[t, a]
-                        if periodic:
-                            x -= box[a] * np.rint(x / box[a])
-                        dx[a] = x
-                        r2 += x * x
-                    if r2 >= touch * touch:
+                    dx = xs - ws_pos[t, 0]
+                    dy = ys - ws_pos[t, 1]
+                    dz = zs - ws_pos[t, 2]
+                    if periodic:
+                        dx -= bx * np.rint(dx / bx)
+                        dy -= by * np.rint(dy / by)
+                        dz -= bz * np.rint(dz / bz)
+                    r2 = dx * dx + dy * dy + dz * dz
+                    if r2 >= touch2[ks, kt]:
                         continue
-                    if r2 < sigma * sigma:
+                    s2 = sig2[ks, kt]
+                    if r2 < s2:
                         r = np.sqrt(r2)
-                        over = sigma - r
+                        over = np.sqrt(s2) - r
                         if over > deepest:
                             deepest = over
                         if r > 0.0:
                             f = stiffness * over / r
-                            for a in range(d):
-                                ws_f[s, a] += f * dx[a]
-                                ws_f[t, a] -= f * dx[a]
+                            fx += f * dx
+                            fy += f * dy
+                            fz += f * dz
+                            ws_f[t, 0] -= f * dx
+                            ws_f[t, 1] -= f * dy
+                            ws_f[t, 2] -= f * dz
                     if want_keys and watched[ks, kt]:
                         if found < cap:
                             u, v = uid[ws_order[s]], uid[ws_order[t]]
@@ -217,11 +241,37 @@ def _pairs(pos, kind, radius, reach, n, box, periodic, nc, table, stiffness, for
                                 u, v = v, u
                             keys[found] = (u << 32) + v
                         found += 1
+                ws_f[s, 0] += fx
+                ws_f[s, 1] += fy
+                ws_f[s, 2] += fz
     for s in range(n):
         i = ws_order[s]
         for a in range(d):
             force[i, a] = ws_f[s, a]
     return found, deepest
+
+
+@njit(cache=True)
+def sort_by_cell(pos, vel, force, image, kind, uid, n, box, nc, ws_cell, ws_start, ws_order):
+    """Reorder rows 0..n-1 of every body array by cell, in place; returns the old row of each new row.
+
+    Done every few dozen steps, it keeps the bodies that are near in space near in memory, so the
+    per-sub-step copy into cell order reads almost sequentially.
+    """
+    _bin(pos, n, box, nc, ws_cell, ws_start, ws_order)
+    order = ws_order[:n].copy()
+    for arr in (pos, vel, force):
+        tmp = arr[:n].copy()
+        for r in range(n):
+            arr[r] = tmp[order[r]]
+    tmp_i = image[:n].copy()
+    for r in range(n):
+        image[r] = tmp_i[order[r]]
+    for arr in (kind, uid):
+        tmp1 = arr[:n].copy()
+        for r in range(n):
+            arr[r] = tmp1[order[r]]
+    return order
 
 
 @njit(cache=True)
@@ -259,8 +309,8 @@ def _confine(pos, vel, image, kind, radius, n, box, periodic, langevin):
 
 
 @njit(cache=True)
-def advance(pos, vel, force, image, kind, uid, n, radius, reach, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
-            langevin, nsub, dt_sub, stiffness, nc, table, watched, keys, fresh, state,
+def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
+            langevin, nsub, dt_sub, stiffness, nc, runs, watched, keys, fresh, state,
             ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, noise):
     """One step of ``nsub`` sub-steps for rows 0..n-1; returns (watched contacts at its end, deepest overlap).
 
@@ -272,7 +322,7 @@ def advance(pos, vel, force, image, kind, uid, n, radius, reach, mobility, noise
     want = watched.shape[0] > 0
     found, deepest = 0, 0.0
     if fresh:
-        _pairs(pos, kind, radius, reach, n, box, periodic, nc, table, stiffness, force, watched, uid, keys, False,
+        _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, stiffness, force, watched, uid, keys, False,
                ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f)
     buf = noise[:n * d]
     for step in range(nsub):
@@ -293,7 +343,7 @@ def advance(pos, vel, force, image, kind, uid, n, radius, reach, mobility, noise
                     pos[i, a] += mobility[k] * force[i, a] * dt_sub + noise_amp[k] * buf[i * d + a]
         _confine(pos, vel, image, kind, radius, n, box, periodic, langevin)
         last = step == nsub - 1
-        found, deepest = _pairs(pos, kind, radius, reach, n, box, periodic, nc, table, stiffness, force, watched, uid, keys,
+        found, deepest = _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, stiffness, force, watched, uid, keys,
                                 want and last, ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f)
         if langevin:
             for i in range(n):
@@ -304,10 +354,10 @@ def advance(pos, vel, force, image, kind, uid, n, radius, reach, mobility, noise
 
 
 @njit(cache=True)
-def contacts_now(pos, kind, uid, n, radius, reach, box, periodic, nc, table, watched, keys, force,
+def contacts_now(pos, kind, uid, n, sig2, touch2, box, periodic, nc, runs, watched, keys, force,
                  ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f):
     """The watched contacts and the deepest overlap at the positions as they are (no motion)."""
-    return _pairs(pos, kind, radius, reach, n, box, periodic, nc, table, 0.0, force, watched, uid, keys,
+    return _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, 0.0, force, watched, uid, keys,
                   watched.shape[0] > 0, ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f)
 
 

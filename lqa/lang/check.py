@@ -142,6 +142,8 @@ def _check_limits(model: Model) -> list[LqaError]:
                 value = getattr(t, k.name)
                 if value is not None:  # a type's own brownian is None until it sets one
                     need(k.limit, value, ts(k.name), f"{k.name} of type {t.name}")
+        if t.angle is not None and t.angle.stiffness > 0:  # 0 or less has its own message
+            need("angle_stiffness", t.angle.stiffness, ts("angle"), f"the angle stiffness of type {t.name}")
         b = t.bond
         if b.kind == "spring":
             need("bond_frequency", b.frequency, ts("bond"), f"the bond frequency of type {t.name}")
@@ -173,6 +175,14 @@ def _check_limits(model: Model) -> list[LqaError]:
         for g in r.guards:
             if g.name in ("ring", "angle"):
                 need(g.name, g.value, g.span, f"the {g.name} guard's value")
+        # A neighbourhood of radius R is (2R + 1)^2 cells, looked at for every cell: bounded before any
+        # engine lays out its offsets. Rebonding matches pairs exactly, exponential in the cells it sees.
+        hoods = [("radius", n, "the radius of a neighbourhood") for n in (r.near, *r.put) if n is not None]
+        hoods += [("rebond_radius", n, "the radius of 'rebond'") for n in (r.rebond,) if n is not None]
+        hoods += [("radius", n, "the radius of rebond's pairs") for n in (r.rebond_pairs,) if n is not None]
+        for key, n, what in hoods:
+            if n.kind != "anywhere" and n.radius >= 1:  # below 1 has its own message
+                need(key, n.radius, n.span, what)
     return errs
 
 

@@ -33,6 +33,15 @@ INT_MAX = 2**63 - 1  # any whole number (seeds reach up to here)
 MAX_BODIES = 1_000_000  # bodies placed, and bodies alive at once during a run (about 1 KiB each in pymunk)
 MAX_RULE_COUNT = 1000  # a count in a rule (2S) and a coefficient in a chain exponent
 MAX_LATTICE_CELLS = 20_000_000  # cells placement may lay over a region (160 MiB of positions)
+MAX_GRID_CELLS = 4_000_000  # cells of a lattice world (W x H): the engine keeps a neighbour table of 8 bytes a
+#                             cell for each offset a rule looks at (a moore rule's 8 tables: 256 MiB here)
+MAX_NEIGHBOUR_TABLE = 50_000_000  # a lattice rule's neighbour table, cells x offsets of 'in moore R' (400 MiB)
+MAX_EVENTS = 10_000  # 'at T: ...' statements of one model: each is checked, and planned, before a run
+MAX_EVENT_FIRINGS = 1_000_000  # firings of all events in one run (planned before it starts, a row of events.csv each)
+# Bodies alive at once per unit of arena area: the bodies' total area may reach this multiple of the arena's
+# (discs pack to 0.91 of it at most). Beyond, the bodies overlap deeply, pymunk's cost per step grows with
+# the overlaps and the run would never end: it stops 'unstable' at the step where it happens.
+MAX_CROWDING = 1.5
 MAX_STEPS = 10**9  # steps of one run: --time / dt
 MAX_TIME = 1e9  # simulated seconds of one run (--time, an experiment's time): 30 years of simulated time
 
@@ -77,6 +86,8 @@ class Range:
 
     def describe(self) -> str:
         unit = f" {self.unit}" if self.unit else ""
+        if self.lo == self.hi:
+            return f"{_show(self.lo)}{unit}"
         if self.whole:
             return f"a whole number from {_show(self.lo)} to {_show(self.hi)}{unit}"
         if self.lo_open:
@@ -119,4 +130,8 @@ LIMITS: dict[str, Range] = {
     "rate": Range(0, 1e6, lo_open=True, unit="per second"),
     "ring": Range(0, MAX_BODIES, whole=True),
     "angle": Range(0, 180, unit="degrees"),
+    "angle_stiffness": Range(0, 1e6, lo_open=True),
+    "radius": Range(1, 10, whole=True, unit="cells"),
+    "rebond_radius": Range(1, 1, whole=True, unit="cell"),
+    "every": Range(1e-5, MAX_TIME, unit="s"),
 }

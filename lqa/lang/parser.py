@@ -773,6 +773,41 @@ def _blank_outside(text: str, a: int, b: int) -> str:
     return keep(text[:a]) + text[a:b] + keep(text[b:])
 
 
+def _without_broken_items(text: str, a: int, b: int, err: UnexpectedInput, tries: int = 20) -> tuple:
+    """The statement text[a:b] parsed with the block items that hold syntax errors blanked, and the errors
+    of the items after the first; (None, []) if an error lies outside its ``{ ... }`` block.
+
+    So a type whose block has a mistake is still declared, with the items that parse, and the rest
+    of the check does not report every use of it as an unknown type.
+    """
+    brace = text.find("{", a, b)
+    if brace < 0:
+        return None, []
+    more: list[LqaError] = []
+    current = text
+    for attempt in range(tries):
+        pos = getattr(err, "pos_in_stream", None)
+        tok = getattr(err, "token", None)
+        if tok is not None and getattr(tok, "start_pos", None) is not None and tok.type != "$END":
+            pos = tok.start_pos
+        if pos is None or not brace < pos < b or isinstance(err, UnexpectedEOF):
+            return None, []
+        start = max(current.rfind(c, brace, pos) for c in ";\n{") + 1
+        ends = [i for i in (current.find(c, pos, b) for c in ";\n}") if i >= 0]
+        end = min(ends) if ends else b
+        if end < b and current[end] == ";":
+            end += 1  # the item's own separator goes with it: '{ mass 2; mass ; valence 2 }' stays well formed
+        if not current[start:end].strip(" \t;"):
+            return None, []  # nothing left to take out
+        current = current[:start] + "".join(" " if c != "\n" else c for c in current[start:end]) + current[end:]
+        try:
+            return _parser().parse(_blank_outside(current, a, b)), more
+        except UnexpectedInput as again:
+            err = again
+            more.append(_syntax_error(again, text))
+    return None, []
+
+
 def parse(source: Source, params: dict[str, float] | None = None) -> Model:
     """Parse a model; raise :class:`ModelErrors` with every syntax error found."""
     model, errors = parse_partial(source, params)
@@ -799,6 +834,10 @@ def parse_partial(source: Source, params: dict[str, float] | None = None) -> tup
                 trees.append(_parser().parse(_blank_outside(text, a, b)))
             except UnexpectedInput as err:
                 errors.append(_syntax_error(err, text))
+                tree, more = _without_broken_items(text, a, b, err)
+                if tree is not None:  # 'type A { mass ; }' still declares A: one mistake, one error
+                    trees.append(tree)
+                    errors += more
     # Parameters first: a value is known wherever it is used, before or after its 'param' line.
     values = _param_values(trees, params or {}, errors)
     statements: list = []

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from lqa.lang.model import Event, Model
-from lqa.lang.source import LqaError
+from lqa.lang.source import LqaError, Span
 from lqa.lang.suggest import unknown_type
 
 EVENTS_CSV = "events.csv"
@@ -56,35 +56,105 @@ def fixed_during_run(model: Model, name: str) -> str | None:
 
 
 # ---- lqa check of the events: called by the loader after lqa.lang.check.check -------------------
-def _event_value_problems(model: Model, ev) -> list[LqaError]:
-    """``NAME = V`` must leave a valid model (mass conserved, damping in range, ...), checked like --set."""
+def _blank_spans(text: str, spans) -> str:
+    """``text`` with each span's characters turned to spaces (newlines kept), so positions stay right.
+
+    >>> from lqa.lang.source import Span
+    >>> _blank_spans("ab\\ncd\\nef\\n", [Span(2, 1, 2, 2), Span(3, 1, 3, 3)])
+    'ab\\n d\\n\\n'
+    """
+    starts = [0]
+    for i, c in enumerate(text):
+        if c == "\n":
+            starts.append(i + 1)
+    chars = list(text)
+    for sp in spans:
+        if not sp or not sp.line or sp.line > len(starts):
+            continue
+        a = starts[sp.line - 1] + sp.column - 1
+        end_line = sp.end_line or sp.line
+        b = (starts[end_line - 1] + sp.end_column - 1) if end_line <= len(starts) and sp.end_column else len(text)
+        for i in range(a, min(b, len(chars))):
+            if chars[i] != "\n":
+                chars[i] = " "
+    # A line left blank is emptied: the text of 5000 events read again is 5000 newlines, not 5000 lines of spaces.
+    return "\n".join(line if line.strip() else "" for line in "".join(chars).split("\n"))
+
+
+def events_view(model: Model, text: str | None = None) -> Model:
+    """The model that an event's ``NAME = V`` is checked against: without its events and placements.
+
+    Their statements are blanked in the text too (``text``, when given, is that blanked text, made
+    once), so a parameter's re-parse reads neither. A value an event sets cannot change how the bodies
+    were laid out (sizes, the arena and dt are fixed during a run), so the check of one event costs the
+    types and rules only: not a parse of every other event (``lqa check`` was quadratic in the events)
+    nor a new layout of the bodies.
+    """
     from dataclasses import replace as _replace
 
-    from lqa.lang.overrides import OverrideError, apply_overrides
+    if text is None:
+        text = _blank_spans(model.text, [ev.span for ev in model.events] + [p.span for p in model.placements])
+    return _replace(model, text=text, events=(), placements=())
+
+
+def set_value_problem(model: Model, name: str, value: float, view: Model | None = None) -> str | None:
+    """Why ``NAME = value`` cannot be set on ``model``, or None: the one check of an event's value and of
+    ``--set NAME=VALUE`` (the value's own type and range in :func:`lqa.lang.overrides.apply_overrides`,
+    then the checks of the model it makes). ``view`` is :func:`events_view` of the model, if made already.
+    """
+    from lqa.lang.limits import LIMITS
+    from lqa.lang.overrides import OverrideError, apply_overrides, resolve
     from lqa.lang.source import ModelErrors
 
     try:
-        apply_overrides(_replace(model, events=()), {ev.name: ev.value})
+        if resolve(model, name).kind == "place":  # a count of bodies, reached by adding or removing them
+            apply_overrides(model, {name: value}, check_result=False)  # a whole number, as --set wants
+            problem = LIMITS["count"].problem(value)
+            return f"{name} {problem}" if problem else None
+        apply_overrides(view if view is not None else events_view(model), {name: value})
     except OverrideError as err:
-        return [LqaError(str(err), ev.span)]
+        return str(err)
     except ModelErrors as err:
         first = err.errors[0]
         where = f" (line {first.span.line})" if first.span else ""
-        return [LqaError(f"after this event the model is not valid: {first.message}{where}", ev.span)]
-    return []
+        return f"after this event the model is not valid: {first.message}{where}"
+    return None
+
+
+def _every_span(model: Model, ev) -> Span:
+    """Where the period of ``at T every P:`` is written (the event's span if it cannot be found)."""
+    from lqa.lang.source import Source
+
+    line = Source(model.path, model.text).line(ev.span.line) if ev.span.line else ""
+    col = line.find("every", max(ev.span.column - 1, 0))
+    if col < 0:
+        return ev.span
+    rest = line[col + 5:]
+    start = col + 5 + (len(rest) - len(rest.lstrip()))
+    end = line.find(":", start)
+    return Span(ev.span.line, start + 1, ev.span.line, (end if end > start else len(line)) + 1)
 
 
 def check_events(model: Model) -> list[LqaError]:
     """``at T: ...`` statements: times, known types and names, amounts that make sense."""
+    from lqa.lang.limits import LIMITS, MAX_EVENTS
     from lqa.lang.overrides import OverrideError, resolve
 
     errs: list[LqaError] = []
     names = {t.name for t in model.types}
+    if len(model.events) > MAX_EVENTS:
+        errs.append(LqaError(f"a model holds at most {MAX_EVENTS} events, not {len(model.events)}",
+                             model.events[MAX_EVENTS].span, "use 'every' for an event that repeats"))
+    view: Model | None = None  # made once, for every NAME = V
+    seen: dict[tuple[str, float], str | None] = {}  # the same value set twice is checked once
     for ev in model.events:
         if ev.time < 0:
             errs.append(LqaError(f"an event time cannot be negative, not {ev.time:g}", ev.span))
         if ev.every is not None and ev.every <= 0:
             errs.append(LqaError(f"'every' needs a positive period in seconds, not {ev.every:g}", ev.span))
+        elif ev.every is not None and LIMITS["every"].problem(ev.every):
+            errs.append(LqaError(f"the period of 'every' {LIMITS['every'].problem(ev.every)}", _every_span(model, ev),
+                                 "an event fires at most once a step"))
         if ev.action in ("place", "remove"):
             if ev.type not in names:
                 errs.append(unknown_type(model, ev.type, ev.type_span))
@@ -113,8 +183,14 @@ def check_events(model: Model) -> list[LqaError]:
             why = fixed_during_run(model, ev.name)
             if why:
                 errs.append(LqaError(why, ev.name_span))
-            elif ev.action == "set" and not ev.name.startswith("place."):
-                errs += _event_value_problems(model, ev)
+            elif ev.action == "set":
+                if view is None:
+                    view = events_view(model)
+                key = (ev.name, ev.value)
+                if key not in seen:
+                    seen[key] = set_value_problem(model, ev.name, ev.value, view)
+                if seen[key]:
+                    errs.append(LqaError(seen[key], ev.span))
     return errs
 
 
@@ -128,8 +204,38 @@ class Occurrence:
     event: Event
 
 
+def firings(events: tuple[Event, ...], time: float) -> int:
+    """How many times the events fire in a run of ``time``: counted, not listed.
+
+    >>> from lqa.lang.model import Event
+    >>> firings((Event(1.0, "set", every=0.5), Event(3.0, "set")), 2.0)
+    3
+    """
+    n = 0
+    for ev in events:
+        if ev.time > time + 1e-9:
+            continue
+        n += 1 + (int(math.floor((time + 1e-9 - ev.time) / ev.every)) if ev.every else 0)
+    return n
+
+
+def firings_problem(model: Model, time: float) -> str | None:
+    """Why a run of ``time`` cannot plan the model's events (more firings than a run takes), or None."""
+    from lqa.lang.limits import MAX_EVENT_FIRINGS
+
+    n = firings(model.events, time)
+    if n <= MAX_EVENT_FIRINGS:
+        return None
+    busiest = max(model.events, key=lambda ev: firings((ev,), time))
+    where = f"{model.path}:{busiest.span.line}: " if busiest.span.line else ""
+    return (f"{where}the events fire {n} times in a run of {time:g}, more than the {MAX_EVENT_FIRINGS} a run "
+            f"takes ('{busiest.text}' fires {firings((busiest,), time)} times): give 'every' a longer period "
+            "or the run a shorter --time")
+
+
 def occurrences(events: tuple[Event, ...], dt: float, time: float) -> list[Occurrence]:
     """Every firing of the events up to ``time``, on the step grid, in order (ties: file order).
+
 
     >>> from lqa.lang.model import Event
     >>> [o.t for o in occurrences((Event(1.0, "set", every=0.5),), 0.25, 2.0)]
@@ -157,6 +263,9 @@ class EventRunner:
         self.model = model  # what the values are now: changed by each NAME = V event
         self.engine = engine
         self.horizon = time
+        problem = firings_problem(model, time)  # a run's plan is listed whole: bounded before it is made
+        if problem:
+            raise EventError(problem)
         self.queue = occurrences(model.events, engine.dt, time)
         self._next = 0
         self._last: tuple[int, int] = (-1, -1)  # (step, order) of the last applied occurrence
@@ -164,6 +273,10 @@ class EventRunner:
         # Values events set by name (decay.rate = 1e-12): a parameter event re-reads the model's text,
         # which knows nothing of them, so they are laid on again unless the parameter now sets them.
         self._named: dict[str, float] = {}
+        # What a NAME = V makes from the values set so far, checked once: 'at 0 every 0.01: k = 2' checks
+        # its model at the first firing only. The checks read the model without events and placements.
+        self._view_text = events_view(model).text
+        self._made: dict[tuple, tuple[Model, list, dict]] = {}
 
     def extend(self, time: float) -> None:
         """Plan the occurrences up to ``time`` too (a simulation stepped from Python has no end)."""
@@ -222,6 +335,42 @@ class EventRunner:
         n = min(count, self.engine.counts()[type_name])
         return float(self.engine.remove_bodies(type_name, n, nearest=nearest)) if n > 0 else 0.0
 
+    def _view(self, model: Model) -> Model:
+        return events_view(model, self._view_text)
+
+    def _make(self, target, name: str, value: float) -> tuple[Model, list, dict]:
+        """The model after ``name = value``, checked as --set checks it, the values to tell the engine, and
+        the values set by name after it. Raises OverrideError or ModelErrors."""
+        from dataclasses import replace as _replace
+
+        from lqa.lang.check import check
+        from lqa.lang.overrides import apply_overrides, get_value
+        from lqa.lang.source import ModelErrors, Source
+
+        named = dict(self._named)
+        view = self._view(self.model)
+        if target.kind == "param":
+            # What the parameter sets: the values that differ between the text read with its old
+            # value and with its new one. The values set by name before keep theirs otherwise.
+            before = apply_overrides(view, {name: get_value(self.model, name)}, check_result=False)
+            after = apply_overrides(view, {name: value}, check_result=False)
+            changes = _changed_values(before, after)
+            for n, _ in changes:
+                named.pop(n, None)
+            new = after
+        else:
+            new = apply_overrides(view, {name: value}, check_result=False)
+            changes = [(name, value)]
+            named[name] = value
+        if named:
+            new = apply_overrides(new, named, check_result=False)
+        errors = check(new)  # types and rules: the bodies are laid out already
+        if errors:
+            raise ModelErrors(Source(self.model.path, self.model.text), errors)
+        # The text, events and placements the run started with: the next parameter event reads them.
+        new = _replace(new, text=self.model.text, events=self.model.events, placements=self.model.placements)
+        return new, changes, named
+
     def _set(self, ev: Event) -> tuple[float, float]:
         """``NAME = V`` / ``NAME += V``: resolve the name, check the changed model, tell the engine."""
         from lqa.lang.overrides import OverrideError, apply_overrides, get_value, resolve
@@ -239,21 +388,12 @@ class EventRunner:
                     return self._add(target.owner, diff, None, (0.0, 0.0)), 0.0
                 return 0.0, self._remove(target.owner, -diff, None)
             value = get_value(self.model, ev.name) + ev.value if ev.action == "step" else ev.value
-            if target.kind == "param":
-                # What the parameter sets: the values that differ between the text read with its old
-                # value and with its new one. The values set by name before keep theirs otherwise.
-                before = apply_overrides(self.model, {ev.name: get_value(self.model, ev.name)}, check_result=False)
-                after = apply_overrides(self.model, {ev.name: value}, check_result=False)
-                changes = _changed_values(before, after)
-                for name, _ in changes:
-                    self._named.pop(name, None)
-                new = apply_overrides(self.model, {ev.name: value})  # checked, as --set checks it
-                if self._named:
-                    new = apply_overrides(new, dict(self._named))
-            else:
-                new = apply_overrides(self.model, {ev.name: value})
-                changes = [(ev.name, value)]
-                self._named[ev.name] = value
+            state = (tuple((p.name, p.value) for p in self.model.params), tuple(sorted(self._named.items())),
+                     ev.name, value)
+            if state not in self._made:
+                self._made[state] = self._make(target, ev.name, value)
+            new, changes, self._named = self._made[state]
+            self._named = dict(self._named)
         except OverrideError as err:
             raise EventError(str(err)) from None
         except ModelErrors as err:

@@ -15,6 +15,7 @@ import signal
 import sys
 import threading
 import time as clock
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -224,6 +225,22 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
         return None
 
     operations = [Operation(Periodic(steps_per_sample), sample)]
+    crowding = runaway_guard(model, type(sim))
+    if crowding is not None:  # every step, not only at samples: a crowded arena may never reach the next one
+
+        def guard(loop: Simulation) -> str | None:
+            nonlocal error
+            why = crowding(sim.counts())
+            if why is None:
+                return None
+            inv = sim.invariants
+            if inv.first_failure is None:
+                inv.first_failure, inv.first_failure_t, inv.first_failure_detail = "crowding", sim.t, why
+            unit = " s" if sim.time_unit == "s" else f" {sim.time_unit}"
+            error = f"invariant 'crowding' failed at t = {sim.t:g}{unit}: {why}"
+            return "unstable"
+
+        operations.append(Operation(Periodic(1), guard))
     if movie is not None:
         operations.append(Operation(Periodic(frame_steps), lambda loop: movie.add(sim.frame())))
     try:
@@ -277,6 +294,53 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
     }
     rec.close(**summary)
     return summary
+
+
+def runaway_guard(model: Model, engine) -> Callable[[dict], str | None] | None:
+    """A check of the counts, cheap enough for every step, that the bodies still fit: None if it passes.
+
+    Only for a model whose rules or events can make bodies. Bodies alive are at most
+    :data:`~lqa.lang.limits.MAX_BODIES`; in an engine whose bodies have shapes (it takes the type key
+    ``shape``) their total area (volume in 3D) is at most :data:`~lqa.lang.limits.MAX_CROWDING` times
+    the arena's. Returns None when nothing can grow.
+
+    >>> from lqa import load_text
+    >>> from lqa.engines import engine_class
+    >>> m = load_text("world { size 10 x 10 }\\ntype A\\nplace 10 A random\\nA + A -> A + A + A open\\n")
+    >>> check = runaway_guard(m, engine_class(m))
+    >>> check({"A": 150, "bonds": 0}) is None, check({"A": 200, "bonds": 0})[:40]
+    (True, '200 bodies (200 A) cover 157% of the are')
+    """
+    from lqa.lang.limits import MAX_BODIES, MAX_CROWDING
+
+    grows = any(sum(t.count for t in r.products) > r.n_reactant_bodies for r in model.rules)
+    grows = grows or any(ev.action != "remove" for ev in model.events)
+    if not grows:
+        return None
+    w = model.world
+    dims, depth = getattr(w, "dims", 2), getattr(w, "depth", 0) or 0
+    sized = "shape" in engine.type_keys
+    room = w.size[0] * w.size[1] * (depth if dims == 3 else 1)
+    # A sphere's area is its cross-section; in 3D the volume is what fills the box.
+    each = {t.name: (4 / 3 * t.shape.radius * t.shape.area if dims == 3 else t.shape.area) for t in model.types}
+
+    def check(counts: dict) -> str | None:
+        n = sum(v for k, v in counts.items() if k in each)
+        if n <= 0:
+            return None
+        shown = ", ".join(f"{v} {k}" for k, v in counts.items() if k in each and v)
+        if n > MAX_BODIES:
+            return (f"{n} bodies ({shown}) are alive, more than the {MAX_BODIES} a run holds: the rules make "
+                    "bodies faster than they go; slow the sources or births, or add sinks")
+        if sized and room > 0:
+            filled = sum(each[k] * v for k, v in counts.items() if k in each) / room
+            if filled > MAX_CROWDING:
+                return (f"{n} bodies ({shown}) cover {filled:.0%} of the arena, more than the "
+                        f"{MAX_CROWDING:.0%} that bodies may fill: the rules or events make more bodies than the arena "
+                        "holds; make the arena larger, the bodies smaller, or the rules that make bodies slower")
+        return None
+
+    return check
 
 
 def _engine_options(model: Model, opts: RunOptions) -> dict:

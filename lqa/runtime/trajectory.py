@@ -108,7 +108,8 @@ class TrajectoryWriter:
         if n:
             pos[:, :d] = np.asarray(frame.positions).reshape(n, d)
         g.particles.N = n
-        g.particles.types = list(self.type_names)
+        if self.type_names:  # gsd cannot store an empty list of names: a model without types keeps its default
+            g.particles.types = list(self.type_names)
         g.particles.typeid = np.asarray(frame.kinds, dtype=np.uint32)
         g.particles.position = pos
         q = frame.orientations if frame.orientations is not None else quaternions(frame.angles)
@@ -116,7 +117,8 @@ class TrajectoryWriter:
         bonds = np.asarray(frame.bonds, dtype=np.int64).reshape(-1, 2)
         typeids = self._bond_typeids(frame.kinds, bonds)
         g.bonds.N = len(bonds)
-        g.bonds.types = list(self.bond_names)
+        if self.bond_names:
+            g.bonds.types = list(self.bond_names)
         g.bonds.group = bonds.astype(np.uint32)
         g.bonds.typeid = typeids
         ids = getattr(frame, "ids", None)
