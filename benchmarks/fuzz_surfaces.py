@@ -585,6 +585,20 @@ class Result:
     stderr: str
     seconds: float
     leftovers: int = 0  # processes of this input still alive after it ended
+    pre_lqa: bool = False  # the signal came before lqa.cli had its handlers (Python's own start-up)
+
+
+def _catches(pid: int, signum: int) -> bool:
+    """Does process ``pid`` have a handler for ``signum`` now (``SigCgt`` in /proc/PID/status)?
+
+    lqa.cli's first lines hold SIGINT, SIGTERM and SIGHUP; before them (Python starting, ``site``, the
+    ``lqa`` package's ``__init__``) SIGHUP has no handler: a signal then meets Python's defaults."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            mask = next(int(line.split()[1], 16) for line in f if line.startswith("SigCgt:"))
+    except (OSError, StopIteration, ValueError):
+        return True  # cannot tell: judge it as lqa's
+    return bool(mask >> (signum - 1) & 1)
 
 
 def _limit_child() -> None:
@@ -645,6 +659,7 @@ def execute(argv: list[str], cwd: Path, timeout: float, spawn: bool = False, tag
     an exception that escapes it is printed as Python would and exits 70. Spawned: ``python -m lqa``.
     """
     out_path, err_path = cwd / ".stdout", cwd / ".stderr"
+    pre_lqa = False
     env_tag = tag or hashlib.sha1(os.urandom(8)).hexdigest()[:12]
     t0 = time.monotonic()
     if spawn or sig is not None:
@@ -658,6 +673,7 @@ def execute(argv: list[str], cwd: Path, timeout: float, spawn: bool = False, tag
             pid = p.pid
             if sig is not None:
                 time.sleep(delay)
+                pre_lqa = not _catches(pid, signal.SIGHUP)
                 try:
                     os.kill(pid, sig)
                 except OSError:
@@ -713,7 +729,7 @@ def execute(argv: list[str], cwd: Path, timeout: float, spawn: bool = False, tag
     else:
         _kill_tagged(env_tag)
     read = lambda p: p.read_bytes().decode("utf-8", "replace") if p.exists() else ""  # noqa: E731
-    return Result(code, read(out_path), read(err_path), seconds, left)
+    return Result(code, read(out_path), read(err_path), seconds, left, pre_lqa)
 
 
 class _Hang(BaseException):
@@ -812,6 +828,9 @@ def judge(case: Case, res: Result, cwd: Path) -> tuple[str, str, str]:
     head = f"{case.surface}: lqa {cmd}"
     if res.code is None:
         return "finding", f"{head}: hang", f"no end within the time limit ({res.seconds:.0f} s)"
+    if case.signal is not None and res.pre_lqa and not res.leftovers and (
+            res.code == -case.signal or ("Traceback" in res.stderr and "/lqa/" not in res.stderr)):
+        return "pre-start", "", f"signal at {case.delay:.2f} s, before lqa.cli held signals (Python's own start-up)"
     if "Traceback (most recent call last)" in res.stderr:
         return "finding", f"{head}: {_last_frame(res.stderr)}", res.stderr[-3000:]
     if res.leftovers:
@@ -872,29 +891,12 @@ def _judge_signal(case: Case, res: Result, cwd: Path) -> tuple[str, str, str]:
     if res.code == 0:
         return "ok", "", "ended before the signal"
     if res.code != expected:
-        if res.code == -case.signal and case.delay < PRE_PYTHON:
-            return "pre-start", "", f"signal at {case.delay:.2f} s, inside Python's own start-up"
         return "finding", f"{head}: exit {res.code}, not {expected}", f"at {case.delay:.2f} s: {res.stderr[-800:]}"
     if case.argv[0] == "run":
         info = _run_json(cwd / "r" / "run.json")
         if (cwd / "r" / "run.json").exists() and (info is None or info.get("status") not in ("interrupted", "completed")):
             return "finding", f"{head}: run.json not interrupted", str(info)[:300]
     return "interrupted", "", f"exit {res.code} at {case.delay:.2f} s"
-
-
-PRE_PYTHON = 0.0  # set by measure_python_start(): signals before this are Python's, not lqa's
-
-
-def measure_python_start() -> float:
-    """Seconds a bare ``python -c pass`` takes here now (a signal before that reaches Python's own start)."""
-    import subprocess
-
-    t = []
-    for _ in range(3):
-        t0 = time.monotonic()
-        subprocess.run([sys.executable, "-S", "-c", "pass"], check=False)
-        t.append(time.monotonic() - t0)
-    return sorted(t)[1]
 
 
 # ---- templates and the loop ------------------------------------------------------------------------------
@@ -985,7 +987,6 @@ OUTCOMES = ("ok", "located", "limit", "unstable", "interrupted", "pre-start", "f
 def fuzz(surfaces: list[str], minutes: float | None, seed: int, out: Path, timeout: float, spawn: bool = False,
          count: int | None = None, quiet: bool = False) -> dict:
     """Fuzz the surfaces in turn for ``minutes`` (or ``count`` inputs); the summary (also in out/summary.json)."""
-    global PRE_PYTHON
     out.mkdir(parents=True, exist_ok=True)
     rnd = random.Random(seed)
     ctx = {"keywords": grammar_keywords(), "actions": cli_actions()}
@@ -997,8 +998,6 @@ def fuzz(surfaces: list[str], minutes: float | None, seed: int, out: Path, timeo
         import lqa.lang.loader  # noqa: F401
         import lqa.runtime.runner  # noqa: F401
     ctx["templates"] = make_templates(out / "templates", spawn)
-    if "signals" in surfaces:
-        PRE_PYTHON = measure_python_start()
     stats = {s: {o: 0 for o in OUTCOMES} | {"inputs": 0} for s in surfaces}
     findings: dict[str, dict] = {}
     t_end = time.monotonic() + 60 * minutes if minutes else float("inf")
@@ -1034,11 +1033,11 @@ def fuzz(surfaces: list[str], minutes: float | None, seed: int, out: Path, timeo
 
 def table(summary: dict) -> str:
     """The summary as docs/reliability.md shows it: a row per surface."""
-    rows = ["| Surface | inputs | exit 0 | located error | limit | unstable | interrupted (signals) | findings (distinct) |",
-            "|---|---|---|---|---|---|---|---|"]
+    rows = ["| Surface | inputs | exit 0 | located error | limit | unstable | signal's exit code | before lqa.cli | "
+            "findings (distinct) |", "|---|---|---|---|---|---|---|---|---|"]
     for s, c in summary["surfaces"].items():
         rows.append(f"| {s} | {c['inputs']} | {c['ok']} | {c['located']} | {c['limit']} | {c['unstable']} "
-                    f"| {c['interrupted'] + c['pre-start']} | {c['finding']} ({c['findings']}) |")
+                    f"| {c['interrupted']} | {c['pre-start']} | {c['finding']} ({c['findings']}) |")
     return "\n".join(rows)
 
 

@@ -89,3 +89,21 @@ def test_ctrl_c_early_in_a_sweep_exits_130(here):
         assert "Traceback" not in err, err
         codes.append(p.returncode)
     assert codes == [130] * 5, codes
+
+
+@pytest.mark.parametrize("option,line", [("dt: '1/2'", "dt"), ("iterations: 5", "iterations")])
+def test_a_sweep_refuses_a_setting_its_engine_does_not_take_before_any_run(here, capsys, option, line):
+    # before: 'dt:' on a lattice model ran every point into "failed: ValueError: a lattice advances in whole
+    # steps", and 'iterations:' was silently ignored; lqa run refuses --dt and --iterations on a lattice
+    (here / "lat.lqa").write_text("world lattice { size 10 x 10 }\ntype A\ntype B\nplace 20 A random\nA -> B @ 0.5\n")
+    (here / "exp.yaml").write_text(f"model: lat.lqa\ntime: 2\n{option}\nout: sw\n")
+    assert main(["sweep", "exp.yaml", "--workers", "1", "--quiet"]) == 1
+    err = _err(capsys)
+    assert err.startswith("exp.yaml:3:") and f"takes no '{line}'" in err, err
+    assert not (here / "sw").exists() or not list((here / "sw").glob("seed-*"))
+
+
+def test_a_sweep_of_a_lattice_model_takes_max_move_auto_as_lqa_run_does(here, capsys):
+    (here / "lat.lqa").write_text("world lattice { size 10 x 10 }\ntype A\ntype B\nplace 20 A random\nA -> B @ 0.5\n")
+    (here / "exp.yaml").write_text("model: lat.lqa\ntime: 2\nmax_move: auto\nout: sw\n")
+    assert main(["sweep", "exp.yaml", "--workers", "1", "--quiet"]) == 0, capsys.readouterr().err

@@ -55,7 +55,7 @@ def test_a_seeded_slice_of_each_surface_ends_cleanly(surface, n, templates, tmp_
     assert "located" in outcomes and ({"ok", "unstable", "limit"} & set(outcomes)), outcomes
 
 
-@pytest.mark.parametrize("command,sig,delay", [("run", signal.SIGINT, 1.5), ("run", signal.SIGTERM, 0.3),
+@pytest.mark.parametrize("command,sig,delay", [("run", signal.SIGINT, 1.5), ("run", signal.SIGTERM, 1.0),
                                                ("sweep", signal.SIGHUP, 2.5), ("sweep", signal.SIGKILL, 2.5)])
 def test_a_signal_ends_lqa_with_its_code_and_nothing_left_behind(command, sig, delay, templates, tmp_path):
     rnd = random.Random(SEED)

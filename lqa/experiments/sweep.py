@@ -206,6 +206,13 @@ def _check_settings(exp: Experiment, model, point: dict) -> None:
     from lqa.lang.limits import MAX_STEPS
 
     engine = engine_class(model)
+    for option, given in exp.options.items():  # as lqa run refuses --dt on a lattice: not used, or a failed run
+        if given != {"max_move": "auto"}.get(option) and option not in engine.run_options:
+            from lqa.engines import engines_that
+
+            takers = engines_that(lambda e: option in e.run_options)
+            raise exp.error(f"the {engine.kind} engine takes no '{option}'; the engines that do: {', '.join(takers)}",
+                            (option,), f"remove '{option}', or sweep a model of one of those engines")
     dt = engine.time_step(model, exp.options.get("dt"))  # the lattice's step is 1 whatever the dt
     where = ("time",) if ("time",) in exp.marks else ("dt",) if "dt" in exp.options else ()
     at = f" at the point {point_folder(point)}" if point else ""
