@@ -459,3 +459,34 @@ def test_the_shipped_sir_sweep_plans_its_summaries_on_a_log_spaced_grid(monkeypa
     runs, base = plan(e)
     assert [s.text for s in e.summary] == ["peak(I)", "peak_time(I)", "final(R)", "time_to(I>=50)"]
     assert len(runs) == 20 and geometric(e.grid["infection.rate"]) and base.title == "SIR epidemic among moving agents"
+
+
+def test_points_csv_holds_each_point_s_mean_sd_and_seeds(tmp_path, monkeypatch):
+    import csv
+
+    from lqa.experiments.summary import read_sweep
+
+    monkeypatch.chdir(tmp_path)
+    p = _write(tmp_path, "e.yaml", f"""\
+        model: {ROOT / 'models' / 'sir.lqa'}
+        time: 10
+        seeds: 2
+        grid:
+          infection.rate: [0.4, 1.6]
+        summary: [peak(I), time_to(I >= 1000)]
+        out: out
+        workers: 1
+        """)
+    from lqa.cli import main
+
+    assert main(["sweep", str(p), "--quiet"]) == 0
+    _, runs = read_sweep(tmp_path / "out")
+    with open(tmp_path / "out" / "points.csv", newline="") as f:
+        points = list(csv.DictReader(f))
+    assert [float(x["infection.rate"]) for x in points] == [0.4, 1.6]
+    for point in points:
+        peaks = [r["peak(I)"] for r in runs if r["infection.rate"] == float(point["infection.rate"])]
+        assert float(point["peak(I)_mean"]) == pytest.approx(np.mean(peaks))
+        assert float(point["peak(I)_sd"]) == pytest.approx(np.std(peaks, ddof=1))
+        assert point["seeds"] == "2" and point["peak(I)_n"] == "2"
+        assert point["time_to(I>=1000)_mean"] == "" and point["time_to(I>=1000)_n"] == "0"  # 400 agents: never

@@ -81,6 +81,19 @@ def _set_x_scale(ax, scale: str, values: list[float]) -> None:
         ax.xaxis.set_minor_formatter(NullFormatter())
 
 
+def file_part(q: str) -> str:
+    """A quantity as part of a file name, without a shell's special characters.
+
+    >>> file_part("enclosed_fraction"), file_part("peak(I)"), file_part("time_to(I>=50)")
+    ('enclosed_fraction', 'peak_I', 'time_to_I_ge_50')
+    """
+    import re
+
+    for op, word in ((">=", "_ge_"), ("<=", "_le_"), (">", "_gt_"), ("<", "_lt_")):
+        q = q.replace(op, word)
+    return re.sub(r"[^\w.-]+", "_", q).strip("_").replace("__", "_")
+
+
 def wrap(text: str, width: int) -> str:
     """A title or label in lines of at most ``width`` characters, so none is cut at the figure's edge."""
     import textwrap
@@ -160,10 +173,11 @@ def plot_sweep(folder: Path | str, fmt: str = "png") -> list[Path]:
             ax.set_ylabel(wrap(_label(q, unit).replace("$", r"\$"), 30))
             ax.grid(alpha=0.3)
             _set_x_scale(ax, x_scale(s, name), sorted({p["values"][name] for p in s["points"]}))
-            if k == 0 and len(groups) > 1:
+            if len(groups) > 1:  # in every panel: each is drawn in shades of its own type's colour
                 ax.legend(fontsize=7, framealpha=0.8)
         n_seeds = max((p["seeds"] for p in s["points"]), default=0)
-        fig.suptitle(wrap(f"{s.get('title') or d.name}: against {name} (mean ± sd over {n_seeds} seeds, window "
+        fig.suptitle(wrap(f"{s.get('title') or d.name}: against {name} (mean ± sd over {n_seeds} "
+                          f"seed{'s' if n_seeds != 1 else ''}, window "
                           f"{s['window'][0]:g}-{s['window'][1]:g} {unit})", int(30 * cols)).replace("$", r"\$"))
         path = d / f"sweep-{name}.{fmt}"
         fig.savefig(path, format=fmt, dpi=110)
@@ -208,7 +222,7 @@ def _heat_maps(d: Path, s: dict, quantities: list[str], fmt: str) -> list[Path]:
         fig.colorbar(im, ax=ax, label=wrap(_label(q, s.get("time_unit", "s")), 30))
         ax.set_title(wrap(f"{s.get('title') or d.name}: {_label(q, s.get('time_unit', 's'))} (mean over seeds)",
                           int(12 * (1.2 * len(xs) + 2.6))).replace("$", r"\$"), fontsize=10)
-        path = d / f"heatmap-{q}.{fmt}"
+        path = d / f"heatmap-{file_part(q)}.{fmt}"
         fig.savefig(path, format=fmt, dpi=110)
         out.append(path)
     return out
@@ -258,7 +272,7 @@ def _timeseries(d: Path, s: dict, fmt: str) -> list[Path]:
         ax.set_xlabel(f"time ({unit})")
         ax.set_ylabel("enclosed catalysts" if name == "enclosed" else f"{name} (count)")
         ax.grid(alpha=0.3)
-        if k == 0:
+        if k == 0 or (len(data) > 1 and colors.get(name)):  # shades of each panel's own colour: its own key
             ax.legend(fontsize=7, framealpha=0.8)
     first = _runs_of(d, data[0][0])
     if first:

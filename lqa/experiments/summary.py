@@ -389,6 +389,40 @@ def point_stats(folder: Path | str, include_failed: bool = False) -> dict:
                     "scale": meta.get("scale", {})})
 
 
+POINTS_CSV = "points.csv"  # per point: mean, sd and number of seeds of every quantity
+
+
+def point_columns(s: dict) -> list[str]:
+    """points.csv's header: the swept values, the seeds counted, then ``Q_mean, Q_sd, Q_n`` for each window
+    mean, each summary and each closure quantity a run has."""
+    quantities = [f"{n}_mean" for n in observables(s["types"])] + list(s.get("summary", []))
+    quantities += [q for q in CLOSURE_QUANTITIES if any(p["stats"][q]["mean"] is not None for p in s["points"])]
+    cols = [*s["swept"], "seeds", "failed", "pending"]
+    for q in quantities:
+        name = q[:-5] if q.endswith("_mean") else q  # S_mean's mean over seeds is S_mean, not S_mean_mean
+        cols += [f"{name}_mean", f"{name}_sd", f"{name}_n"]
+    return cols
+
+
+def write_points(folder: Path | str) -> Path:
+    """points.csv beside summary.csv: a row per point with the mean ± sd over its completed seeds of every
+    quantity (the table ``lqa stats SWEEP_DIR`` prints), for a spreadsheet or pandas."""
+    folder = Path(folder)
+    s = point_stats(folder)
+    cols = point_columns(s)
+    rows = []
+    for p in s["points"]:
+        row = {**p["values"], "seeds": p["seeds"], "failed": p["failed"], "pending": p["pending"]}
+        for q, st in p["stats"].items():
+            name = q[:-5] if q.endswith("_mean") else q
+            # one value has no spread: its sd is left empty, not written as 0
+            row.update({f"{name}_mean": st["mean"], f"{name}_sd": st["sd"] if st["n"] > 1 else None,
+                        f"{name}_n": st["n"]})
+        rows.append(row)
+    write_summary(folder / POINTS_CSV, cols, rows, exact=tuple(s["swept"]))
+    return folder / POINTS_CSV
+
+
 def _no_nan(x):
     """NaN (a value no run has) as None, so ``lqa stats --json`` prints valid JSON."""
     if isinstance(x, float) and math.isnan(x):
@@ -428,7 +462,7 @@ def format_point_stats(s: dict) -> str:
         cells = [_num(p["values"][n]) for n in swept] + [str(p["seeds"]) + (f" ({', '.join(notes)})" if notes else "")]
         for q in [f"{n}_mean" for n in obs] + summaries + closure:
             st = p["stats"][q]
-            text = "-" if st["mean"] is None else _num(st["mean"]) if st["n"] == 1 and p["seeds"] > 1 else \
+            text = "-" if st["mean"] is None else _num(st["mean"]) if st["n"] == 1 else \
                 f"{_num(st['mean'])} ± {_num(st['sd'], 2)}"  # one value has no spread to show
             if st["mean"] is not None and st["n"] < p["seeds"]:  # time_to a level some seeds never reach
                 text += f" (n={st['n']})"
