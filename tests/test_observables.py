@@ -328,3 +328,22 @@ def test_a_model_without_a_catalyst_writes_no_closure_output(tmp_path, capsys):
     assert run_columns(dimers, ENGINES["liquid"]) == ("ke",)  # valence 1 closes no ring
     varela = load_text(open(_shipped("varela.lqa"), encoding="utf-8").read())
     assert encloses(varela) and run_columns(varela, ENGINES["liquid"]) == ("ke", "rings", "enclosed")
+
+
+# ---- figures of the observables ------------------------------------------------------------------------
+def test_lqa_plot_draws_each_observed_table_and_a_movie_of_the_density(tmp_path):
+    from PIL import Image
+
+    from lqa.analysis.plot import plot_run
+
+    model = load_text(HT + "place 30 H random\nplace 30 T random\n"
+                      "observe { clusters; msd(H); rdf(H,T); density(H); density(T) }\n")
+    run(model, RunOptions(time=6, out=tmp_path, quiet=True))
+    names = [p.name for p in plot_run(tmp_path)]
+    assert names[-5:] == ["clusters.png", "density.png", "density.gif", "rdf.png", "msd.png"]
+    with Image.open(tmp_path / "density.gif") as gif:
+        assert gif.n_frames == 7  # a frame per sample, t = 0 to 6
+        assert gif.size[0] >= 2 * gif.size[1]  # H and T side by side
+    for name in ("clusters.png", "density.png", "rdf.png", "msd.png"):
+        with Image.open(tmp_path / name) as im:
+            assert np.asarray(im.convert("L")).std() > 5  # drawn, not blank

@@ -447,4 +447,6 @@ def plot_run(dir: Path | str, window: float | None = None, fmt: str = "png", typ
                      "implies no single substrate (name one: --roles TYPE=substrate)")
     if "enclosed" in run.columns and (bonded or link):  # closure: rings that can hold a catalyst
         out.append(plot_closure(run, d / f"closure.{ext}"))
-    return out
+    from lqa.analysis.observed import plot_observed  # the observe block's tables: clusters, density, g(r), MSD
+
+    return out + plot_observed(d, ext)

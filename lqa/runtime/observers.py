@@ -30,7 +30,20 @@ from lqa.runtime.observables import OBSERVABLES, asked_items, item_columns
 from lqa.runtime.spatial import MSD, RDF, DensityMap
 
 RDF_BINS = 100
-DENSITY_CELLS = 32  # along the arena's longer side
+DENSITY_CELLS = (4, 32)  # the fewest and most cells along the arena's longer side
+
+
+def density_cells(model: Model) -> int:
+    """Cells along the longer side of a density map: about four bodies placed per cell, 4 to 32.
+
+    Coarse on purpose: a map of mostly empty cells shows where bodies are, not how dense they are.
+
+    >>> from lqa import load_text
+    >>> density_cells(load_text("type A\\nplace 700 A random\\n")), density_cells(load_text("type A\\n"))
+    (13, 4)
+    """
+    placed = sum(p.count for p in model.placements)
+    return int(np.clip(round(math.sqrt(placed / 4)), *DENSITY_CELLS))
 
 
 def arena_measure(model: Model, dims: int = 2) -> float:
@@ -104,7 +117,7 @@ class Observers:
         dens = [i for i in self.items if i.name == "density"]
         if dens:
             wanted = [n for n in self.names if any(not i.args or n in i.args for i in dens)]
-            self._density = DensityMap([self._index[n] for n in wanted], size[:2], DENSITY_CELLS)
+            self._density = DensityMap([self._index[n] for n in wanted], size[:2], density_cells(model))
             self._density_types = wanted
         if self.out is not None and any(i.name == "clusters" for i in self.items):
             self.out.mkdir(parents=True, exist_ok=True)
