@@ -155,11 +155,45 @@ def test_chains_respect_valence_and_ring_guard(valence, bond, ring):
     assert sim.n_bonds > 20
 
 
-def test_triangles_form_without_ring_guard_only_when_allowed():
-    text = POLYMER.replace(" where ring >= {ring}", "").format(valence=2, bond="pin", ring=0)
-    sim = sim_of(text, seed=5)
-    sim.run_until(10.0)
+TRIANGLE = """world {{ size 10 x 10; brownian 0; damping 1 }}
+type M {{ shape circle 0.6; mass 2; valence 2; bond pin }}
+place 1 M at (0, 0)
+place 1 M at (1.15, 0)
+place 1 M at (0.575, 0.996)
+M^n + M -> M^(n+1){guard}
+"""
+
+
+@pytest.mark.parametrize("guard, bonds, rings", [("", 3, [3]), (" where ring >= 4", 2, []), (" where ring >= 3", 3, [3])])
+def test_three_touching_bodies_close_a_triangle_only_when_the_guard_allows(guard, bonds, rings):
+    # Three bodies placed touching each other, nothing moving: the bonding rule joins every touching
+    # pair it may. Without a guard (or 'ring >= 3') the third bond closes a ring of 3; 'ring >= 4' refuses it.
+    from lqa.chem.observe import ring_cycles
+
+    sim = sim_of(TRIANGLE.format(guard=guard), seed=1)
+    sim.run_until(1.0)
+    _, edges = sim._bonded_graph()
+    assert sim.n_bonds == bonds
+    assert sorted(len(c) for c in ring_cycles(edges)) == rings
+    assert sim.observe()["rings"] == len(rings)
     _graph_checks(sim, 2, 3)
+
+
+def test_ring_cycles_of_a_hand_built_bond_graph():
+    # A triangle 0-1-2, a square 3-4-5-6 sharing body 2 through a tail 2-3, a pentagon sharing an edge
+    # with the square (6-7-8-9-5), a duplicate bond and a loose chain: cycle rank E - V + C = 3.
+    from lqa.chem.observe import ring_cycles
+
+    edges = np.array([[0, 1], [1, 2], [2, 0], [2, 3], [3, 4], [4, 5], [5, 6], [6, 3], [6, 7], [7, 8], [8, 9],
+                      [9, 5], [1, 0], [10, 11], [11, 12]])
+    cycles = ring_cycles(edges)
+    assert len(cycles) == 3
+    unique = {frozenset(map(frozenset, zip(c, c[1:] + c[:1]))) for c in cycles}
+    bonds = {frozenset(e) for e in edges.tolist()}
+    for c in cycles:  # each is a closed walk over real bonds, visiting a body once
+        assert len(set(c)) == len(c) and all(frozenset(p) in bonds for p in zip(c, c[1:] + c[:1]))
+    assert len(unique) == 3 and sorted(len(c) for c in cycles)[0] == 3
+    assert {0, 1, 2} in [set(c) for c in cycles]
 
 
 def test_sensor_widens_the_neighbourhood_without_colliding():
