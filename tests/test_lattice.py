@@ -345,6 +345,7 @@ def test_varela_invariants_hold_every_step():
         sim.observe()
     inv = sim.invariants
     assert inv.first_failure is None and inv.holes_equal == ["L"] and inv.mass_drift_max == 0
+    assert inv.check_mass(sim.total_mass(), sim.t)  # the books lqa run checks, not only the engine's own
     assert sim.events[0] > 5 and sim.events[2] > 0
 
 
@@ -461,7 +462,7 @@ def test_snapshot_draws_the_lattice_as_figure_2(tmp_path):
     assert pic[px[s][1], px[s][0]].min() > 200  # a substrate is an open circle: its centre is paper
 
 
-def test_sources_sinks_and_regions_on_a_lattice():
+def test_sources_sinks_and_regions_on_a_lattice(tmp_path):
     m = load_text("""
         world lattice { size 20 x 20; seed 3 }
         type A { mass 1; moves fixed }
@@ -478,6 +479,17 @@ def test_sources_sinks_and_regions_on_a_lattice():
     assert len(b) > 10 and (((b[:, 0] - 5) ** 2 + b[:, 1] ** 2) <= 16).all()  # made inside the disc only
     assert sim.counts()["A"] < 40 and sim.events[0] == len(b)
     sim.observe()
-    assert sim.invariants.first_failure is None  # the books follow the open rules
+    assert sim.invariants.first_failure is None  # the engine's own checks
+    # and the books lqa run keeps for every engine: mass = start + in - out (+ added - removed)
+    inv = sim.invariants
+    assert inv.mass_in > 0 and inv.mass_out > 0 and inv.check_mass(sim.total_mass(), sim.t)
+    from lqa.runtime.runner import RunOptions, run
+
+    summary = run(m, RunOptions(time=40, out=tmp_path / "run", quiet=True))
+    recorded = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert summary["status"] == recorded["status"] == "completed", recorded["error"]
+    books = recorded["invariants"]
+    assert books["first_failure"] is None and books["mass_out"] > 0
+    assert books["mass_end"] == pytest.approx(books["mass_expected"], abs=1e-9)
     with pytest.raises(ModelErrors):
         load_text("world lattice { size 5 x 5 }\nobstacle circle 1 at (0, 0)\n")
