@@ -347,3 +347,14 @@ def test_lqa_plot_draws_each_observed_table_and_a_movie_of_the_density(tmp_path)
     for name in ("clusters.png", "density.png", "rdf.png", "msd.png"):
         with Image.open(tmp_path / name) as im:
             assert np.asarray(im.convert("L")).std() > 5  # drawn, not blank
+
+
+def test_the_api_takes_observables_by_name():
+    import lqa
+
+    r = lqa.run("world well-mixed { seed 1 }\ntype A\ntype B\nplace 50 A random\nab: A -> B @ 0.5\n",
+                time=4, observe="rate(ab)")
+    assert "rate(ab)" in r.counts.columns
+    assert abs(r.info["observables"]["rate(ab)"]["k"] - 0.5) < 3 * r.info["observables"]["rate(ab)"]["k_se"]
+    with pytest.raises(ModelErrors, match="unknown rule 'ba'"):
+        lqa.run("type A\nab: A -> A @ 1\n", time=1, observe=["rate(ba)"])

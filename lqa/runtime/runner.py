@@ -66,7 +66,7 @@ def run_key(model: Model, opts: RunOptions) -> str:
             "dt": opts.dt, "max_move": opts.max_move, "iterations": opts.iterations, "threads": opts.threads,
             "strict": opts.strict}
     if opts.observe:  # more columns in counts.csv: another record (a key without it stays as it was)
-        what["observe"] = [i.column for i in opts.observe]
+        what["observe"] = [getattr(i, "column", i) for i in opts.observe]
     return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:32]
 
 
@@ -176,9 +176,10 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
     from lqa.runtime.observables import OBSERVABLES, run_columns
     from lqa.runtime.observers import Observers
 
-    observers = Observers(model, tuple(opts.observe), Path(opts.out), opts.time, sim.time_unit,
+    asked = observe_items(model, opts.observe)
+    observers = Observers(model, asked, Path(opts.out), opts.time, sim.time_unit,
                           getattr(model.world, "dims", 2))
-    columns = run_columns(model, type(sim), tuple(opts.observe))
+    columns = run_columns(model, type(sim), asked)
     own = tuple(c for c in columns if c in OBSERVABLES and not OBSERVABLES[c].asked)  # what the engine computes
     if observers.items:
         meta["observe"] = [i.column for i in observers.items]
@@ -341,6 +342,19 @@ def runaway_guard(model: Model, engine) -> Callable[[dict], str | None] | None:
         return None
 
     return check
+
+
+def observe_items(model: Model, observe) -> tuple:
+    """``RunOptions.observe`` as checked ObserveItems: items as they are, texts ('msd(A)', 'clusters,free(H)',
+    as the API takes them) read as ``--observe`` reads them; ModelErrors if one is wrong."""
+    observe = (observe,) if isinstance(observe, str) else tuple(observe)
+    texts = [i for i in observe if isinstance(i, str)]
+    items = tuple(i for i in observe if not isinstance(i, str))
+    if texts:
+        from lqa.runtime.observables import parse_observe
+
+        items += parse_observe(texts, model)
+    return items
 
 
 def _engine_options(model: Model, opts: RunOptions) -> dict:
