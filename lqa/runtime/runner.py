@@ -46,7 +46,6 @@ class RunOptions:
     trajectory: str | None = None  # a GSD file: one frame per sample (lqa.runtime.trajectory)
     overrides: dict | None = None  # NAME -> value already applied to the model: recorded in run.json
     observe: tuple = ()  # ObserveItems from --observe, besides the model's observe block (lqa.runtime.observers)
-    observe: tuple = ()  # ObserveItems from --observe, besides the model's observe block (lqa.runtime.observers)
 
 
 def run_key(model: Model, opts: RunOptions) -> str:
@@ -289,7 +288,6 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
         "substeps_taken": getattr(sim, "substeps_taken", 0),
         "invariants": {**sim.invariants.as_dict(), "mass_expected": sim.invariants.expected_mass()},
         "closure": _closure(ts, enclosed) if "enclosed" in rec.observables else None,
-        **({"observables": observers.close()} if observers.items else {}),
         **({"observables": observers.close()} if observers.items else {}),
         **extra,
     }
