@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 
@@ -70,10 +69,9 @@ def test_plot_is_written_from_synthetic_results(tmp_path):
     assert (tmp_path / "pareto.png").stat().st_size > 5000
 
 
-def test_a_tiny_benchmark_runs_in_seconds():
-    t0 = time.perf_counter()
+def test_a_tiny_benchmark_gives_its_rows():
+    # How long it takes is measured by benchmarks/refusal_times.py, not asserted here.
     rows = bench.bench_temperature(Config.tiny())
-    assert time.perf_counter() - t0 < 5
     assert {r.metric for r in rows} == {"ke", "D"} and len(rows) == 4
     for r in rows:
         assert r.wall_per_sim_s > 0 and math.isfinite(r.error) and r.noise > 0
@@ -82,9 +80,7 @@ def test_a_tiny_benchmark_runs_in_seconds():
 
 def test_main_writes_csv_and_plot_and_rejects_unknown_names(tmp_path, capsys):
     assert bench.main(quick=True, out=tmp_path, only=["nonsense"]) == 2
-    t0 = time.perf_counter()
     assert bench.main(quick=True, out=tmp_path, only=["decay"], config=Config.tiny()) == 0
-    assert time.perf_counter() - t0 < 10
     out = capsys.readouterr().out
     assert "## decay" in out and "dt=1/60 it=10 mm=off" in out
     rows = bench.read_csv(tmp_path / "bench.csv")

@@ -74,7 +74,13 @@ def test_times_that_would_run_nothing_or_for_ever_are_refused(tmp_path, capsys, 
         assert code == 2 and message in err, err
 
 
-def test_output_paths_are_checked_before_the_run(tmp_path, capsys):
+def test_output_paths_are_checked_before_the_run(tmp_path, capsys, monkeypatch):
+    import lqa.runtime.runner as runner
+
+    def no_run(*args, **kwargs):  # refused at once: the run never starts (its time: benchmarks/refusal_times.py)
+        raise AssertionError("the run started")
+
+    monkeypatch.setattr(runner, "run", no_run)
     (tmp_path / "afile").write_text("x")
     cases = [
         (("--out", str(tmp_path / "afile")), "is a file, not a folder"),
@@ -88,12 +94,10 @@ def test_output_paths_are_checked_before_the_run(tmp_path, capsys):
         (("--movie", "/proc/lqa.gif"), "cannot write in /proc"),
     ]
     for args, message in cases:
-        t0 = time.perf_counter()
         code, err = cli("run", DECAY, "--time", "50", "--quiet", "--out", str(tmp_path / "r"), *args,
                         capsys=capsys) if args[0] != "--out" else cli("run", DECAY, "--time", "50", "--quiet",
                                                                           *args, capsys=capsys)
         assert code == 2 and message in err, (args, err)
-        assert time.perf_counter() - t0 < 5  # refused at once, not after the run
     assert not (tmp_path / "r").exists()
 
 

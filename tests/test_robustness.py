@@ -134,13 +134,29 @@ def test_a_single_triangle_that_fits_upright_is_placed():
         load_text("world { size 2 x 2 }\ntype A { shape triangle 1.5 }\nplace 1 A random\n")
 
 
-def test_tiny_bodies_in_a_big_arena_are_placed_without_laying_out_the_whole_arena():
-    import time
+def _cells_laid(monkeypatch) -> list[int]:
+    """The lattice cells placement lays out, one entry per call: the work it does, counted."""
+    import lqa.chem.placement as placement
 
-    t0 = time.perf_counter()
+    laid: list[int] = []
+    real = placement._lattice_cells
+
+    def counting(*args, **kwargs):
+        cells, s = real(*args, **kwargs)
+        laid.append(len(cells))
+        return cells, s
+
+    monkeypatch.setattr(placement, "_lattice_cells", counting)
+    return laid
+
+
+def test_tiny_bodies_in_a_big_arena_are_placed_without_laying_out_the_whole_arena(monkeypatch):
+    # The whole arena would be some 10^13 cells of this pitch; the window around (0, 0) and the disc
+    # of radius 0.1 hold a few thousand. (How long it takes: benchmarks/refusal_times.py.)
+    laid = _cells_laid(monkeypatch)
     m = load_text("world { size 10000 x 10000 }\ntype A { shape circle 0.001 }\nplace 500 A at (0, 0)\n"
                   "place 50 A random within 0.1 of (5, 5)\n")
-    assert time.perf_counter() - t0 < 5
+    assert laid and sum(laid) < 100_000, laid
     from lqa.chem.placement import place_all
 
     kinds, xy, _ = place_all(m, np.random.default_rng(1))
@@ -262,12 +278,12 @@ def test_numbers_inside_the_limits_stay_finite_through_the_physics():
     assert math.isfinite(sim.total_mass())
 
 
-def test_an_impossible_crowd_in_a_disc_is_refused_at_once():
+def test_an_impossible_crowd_in_a_disc_is_refused_at_once(monkeypatch):
     # Found by benchmarks/fuzz.py: 100 000 bodies in a disc that holds 390 took minutes to refuse.
-    import time
-
-    t0 = time.perf_counter()
+    # Refused from the disc's lattice alone (its cells counted here), not by trying 100 000 bodies
+    # one at a time. (How long it takes: benchmarks/refusal_times.py.)
+    laid = _cells_laid(monkeypatch)
     with pytest.raises(ModelErrors, match="cannot place 100000 M here: at most 3[0-9][0-9] fit"):
         load_text("world { size 20 x 14 }\ntype M { shape triangle 0.154 }\n"
                   "place 100000 M random within 3.4 of (0, 0)\n")
-    assert time.perf_counter() - t0 < 10
+    assert laid and max(laid) < 1000, laid
