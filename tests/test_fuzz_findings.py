@@ -107,3 +107,11 @@ def test_a_sweep_of_a_lattice_model_takes_max_move_auto_as_lqa_run_does(here, ca
     (here / "lat.lqa").write_text("world lattice { size 10 x 10 }\ntype A\ntype B\nplace 20 A random\nA -> B @ 0.5\n")
     (here / "exp.yaml").write_text("model: lat.lqa\ntime: 2\nmax_move: auto\nout: sw\n")
     assert main(["sweep", "exp.yaml", "--workers", "1", "--quiet"]) == 0, capsys.readouterr().err
+
+
+def test_a_sweep_point_whose_value_a_setting_cannot_take_is_located_in_the_file(here, capsys):
+    # before: "lqa sweep: place.A=0.25/seed-1: failed: place.A takes a whole number, not 0.25" (no file, no line)
+    (here / "exp.yaml").write_text("model: m.lqa\ntime: 1\nseeds: 1\nzip:\n  place.A: [0.25]\nout: sw\n")
+    assert main(["sweep", "exp.yaml", "--workers", "1", "--quiet"]) == 1
+    err = _err(capsys)
+    assert "failed: exp.yaml:5:3: place.A takes a whole number, not 0.25" in err, err

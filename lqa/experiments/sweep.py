@@ -186,8 +186,11 @@ def plan(exp: Experiment) -> tuple[list[Planned], Any]:
             error = None
         except ModelErrors as err:
             resolved, error = None, first_error(err)
-        except OverrideError as err:
-            resolved, error = None, str(err)
+        except OverrideError as err:  # a value the setting cannot take: said at the setting in the file
+            mark = next((exp.marks[(block, err.name, "key")] for block in ("grid", "zip", "set")
+                         if (block, err.name, "key") in exp.marks), None)
+            where = f"{exp.path}:{mark.line}:{mark.column}: " if mark else f"{exp.path}: "
+            resolved, error = None, where + str(err)
         if resolved is not None:
             _check_settings(exp, resolved, point)
         for seed in seeds:
