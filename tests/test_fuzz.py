@@ -154,6 +154,110 @@ def random_model(rnd: random.Random, max_bodies: int = 30) -> str:
     return "\n".join(lines) + "\n"
 
 
+def random_lattice_model(rnd: random.Random) -> str:
+    """A random lattice model, valid by construction: moving, fixed and bonding types, contact rules in
+    Moore and von Neumann neighbourhoods, decays that put their bodies nearby, sources, sinks, births.
+
+    One mass for every type except a pair type of twice it, so each closed rule conserves mass and the
+    books (start + in - out) are sums of whole numbers: exact.
+    """
+    w, h = rnd.randint(4, 16), rnd.randint(4, 16)
+    lines = [f"world lattice {{ size {w} x {h}; seed {rnd.randint(0, 10**6)} }}"]
+    names = rnd.sample(["A", "B", "S", "K", "x"], rnd.randint(1, 3))
+    m = rnd.choice((1, 2, 3))
+    for name in names:
+        moves = rnd.choice(("step", "holes", "fixed"))
+        extra = f"; displaces {rnd.choice(names)}" if moves == "step" and rnd.random() < 0.3 else ""
+        lines.append(f"type {name} {{ mass {m}; moves {moves}{extra} }}")
+    bond = rnd.random() < 0.5
+    if bond:  # a link of twice the mass, made from and falling back into two of names[0]
+        lines.append(f"type L {{ mass {2 * m}; valence 2; moves {rnd.choice(('step', 'holes'))} }}")
+    cells = w * h
+    budget = cells // 2
+    for name in names + (["L"] if bond else []):
+        n = rnd.randint(0, max(0, min(budget, cells // 4)))
+        budget -= n
+        if rnd.random() < 0.2 and w > 4 and h > 4:
+            lines.append(f"place {n // 4} {name} random in box {w // 2} x {h // 2} at (0, 0)")
+        else:
+            lines.append(f"place {n} {name} random")
+    hood = lambda: rnd.choice(("moore", "vonneumann", "moore 2", "vonneumann 2", "vonneumann 3"))  # noqa: E731
+    for _ in range(rnd.randint(0, 4)):
+        a, b, c = rnd.choice(names), rnd.choice(names), rnd.choice(names)
+        kind = rnd.random()
+        if kind < 0.25:
+            lines.append(f"{a} -> {b} @ {_num(rnd, 0.01, 0.5)}")
+        elif kind < 0.5:
+            rate = f" @ {_num(rnd, 0.05, 1)}" if rnd.random() < 0.5 else ""
+            lines.append(f"{a} + {b} -> {a} + {c}{rate} in {hood()}")
+        elif kind < 0.65:
+            lines.append(f"0 -> {a} @ {_num(rnd, 0.05, 2)}")
+        elif kind < 0.8:
+            lines.append(f"{a} -> 0 @ {_num(rnd, 0.01, 0.3)}")
+        else:
+            lines.append(f"{a} -> {a} + {a} @ {_num(rnd, 0.01, 0.3)} put in {hood()}, anywhere open")
+    if bond:
+        a = names[0]
+        guard = " where ring >= 4" if rnd.random() < 0.5 else ""
+        lines.append(f"{a} + {a} -> L @ {_num(rnd, 0.1, 1)} in {hood()}")
+        lines.append(f"L^n + L -> L^(n+1){guard} in {rnd.choice(('moore', 'vonneumann'))}")
+        rebond = " rebond moore" if rnd.random() < 0.5 else ""
+        lines.append(f"L -> 2{a} @ {_num(rnd, 0.01, 0.2)} put in {hood()}, anywhere{rebond}")
+    return "\n".join(lines) + "\n"
+
+
+def random_open_model(rnd: random.Random) -> str:
+    """A random open liquid model, valid by construction: sources (in a region or anywhere), sinks,
+    births and deaths marked open, and events that place, remove and change rates during the run."""
+    size = rnd.uniform(8, 20)
+    lines = [f"world {{ size {size:.3g} x {size:.3g}; brownian {_num(rnd, 0, 10)} }}"]
+    names = rnd.sample(["A", "B", "C", "S"], rnd.randint(1, 3))
+    m = rnd.choice((1, 2, 5))
+    for name in names:
+        lines.append(f"type {name} {{ shape {rnd.choice(SHAPES)} {rnd.uniform(0.2, 0.6):.3g}; mass {m} }}")
+    for name in names:
+        if rnd.random() < 0.7:
+            lines.append(f"place {rnd.randint(0, 12)} {name} random")
+    named = []
+    for i in range(rnd.randint(1, 4)):
+        a, b = rnd.choice(names), rnd.choice(names)
+        kind = rnd.random()
+        label = f"r{i}: " if rnd.random() < 0.5 else ""
+        if kind < 0.3:
+            region = f" in disc {rnd.uniform(1, 3):.2g} at (0, 0)" if rnd.random() < 0.4 else ""
+            lines.append(f"{label}0 -> {a} @ {_num(rnd, 0.5, 20)}{region}")
+        elif kind < 0.55:
+            lines.append(f"{label}{a} -> 0 @ {_num(rnd, 0.05, 2)}")
+        elif kind < 0.75:
+            lines.append(f"{label}{a} -> {a} + {a} @ {_num(rnd, 0.05, 2)} open")
+        elif kind < 0.9:
+            lines.append(f"{label}{a} + {b} -> {a} open")
+        else:
+            lines.append(f"{label}{a} -> {b} @ {_num(rnd, 0.1, 2)}")
+        if label:
+            named.append(f"r{i}")
+    for _ in range(rnd.randint(0, 3)):
+        t = f"{rnd.uniform(0, 0.9):.2g}"
+        every = f" every {rnd.uniform(0.1, 0.5):.2g}" if rnd.random() < 0.3 else ""
+        kind = rnd.random()
+        if kind < 0.4:
+            lines.append(f"at {t}{every}: place {rnd.randint(0, 8)} {rnd.choice(names)} random")
+        elif kind < 0.7:
+            lines.append(f"at {t}{every}: remove {rnd.randint(0, 100)}% {rnd.choice(names)}")
+        elif named:
+            lines.append(f"at {t}: {rnd.choice(named)}.rate = {_num(rnd, 0.05, 5)}")
+    return "\n".join(lines) + "\n"
+
+
+def run_steps(text: str, time: float) -> dict:
+    """Run an accepted model through the runner (lqa run's books and run.json); its summary."""
+    from lqa.runtime.runner import RunOptions, run
+
+    model = load_text(text, "m.lqa")
+    with tempfile.TemporaryDirectory() as d:
+        return run(model, RunOptions(time=time, every=time / 2, out=d, quiet=True))
+
+
 def mutate(rnd: random.Random, text: str, edits: int | None = None) -> str:
     """The text with a few random edits: extreme numbers, characters in and out, lines moved or cut."""
     for _ in range(edits if edits is not None else rnd.randint(1, 3)):
@@ -250,6 +354,49 @@ def test_an_accepted_model_runs_one_second_and_keeps_its_mass_exactly(rnd, mutat
     else:
         assert summary["t_end"] == 1.0 or math.isclose(summary["t_end"], 1.0)
     assert mass_change(summary["invariants"]) == 0.0  # whole masses: exact
+
+
+GENERATORS = {"lattice": (random_lattice_model, 10.0), "open": (random_open_model, 1.0)}
+
+
+@FAST
+@given(st.randoms(use_true_random=False), st.sampled_from(sorted(GENERATORS)))
+def test_generated_lattice_and_open_models_are_accepted_and_mutations_located(rnd, kind):
+    text = GENERATORS[kind][0](rnd)
+    try:
+        load_text(text)  # valid by construction: accepted, unless its bodies happen not to fit
+    except ModelErrors as err:
+        assert all(e.message.startswith("cannot place") for e in err.errors), err.render()
+    assert errors_are_located(mutate(rnd, text)) == []
+
+
+@settings(max_examples=16, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.randoms(use_true_random=False), st.sampled_from(sorted(GENERATORS)), st.booleans())
+def test_an_accepted_lattice_or_open_model_runs_and_its_books_close_exactly(rnd, kind, mutated):
+    make, time = GENERATORS[kind]
+    text = make(rnd)
+    if mutated:
+        text = mutate(rnd, text, edits=1)
+    try:
+        load_text(text)
+    except ModelErrors:
+        return  # refused, and located (the property above)
+    summary = run_steps(text, time)
+    assert summary["status"] in ("completed", "unstable"), summary["error"]
+    if summary["status"] == "completed":
+        assert math.isclose(summary["t_end"], time)
+    assert mass_change(summary["invariants"]) == 0.0  # whole masses: exact, sources and sinks included
+
+
+def test_the_lattice_and_open_generators_cover_their_forms():
+    rnd = random.Random(3)
+    lattice = "".join(random_lattice_model(rnd) for _ in range(100))
+    for piece in ("world lattice", "moves step", "moves holes", "moves fixed", "displaces", "in moore",
+                  "in vonneumann 2", "0 ->", "-> 0 @", "open", "L^n + L", "rebond moore", "in box"):
+        assert piece in lattice, piece
+    opened = "".join(random_open_model(rnd) for _ in range(100))
+    for piece in ("0 ->", "in disc", "-> 0 @", "open", "at ", "every", "place", "remove", ".rate ="):
+        assert piece in opened, piece
 
 
 def mass_change(inv: dict) -> float:
