@@ -312,7 +312,7 @@ def test_a_model_without_a_catalyst_writes_no_closure_output(tmp_path, capsys):
     from lqa.runtime.record import infer_roles
 
     text = ("world { size 15 x 15; seed 3 }\ntype L { valence 2 }\nplace 60 L random\n"
-            "join: L^n + L -> L^(n+1) where ring >= 4\nat 5: remove 5 L\n")
+            "join: L^n + L -> L^(n+1) where ring >= 4\nat 5: remove 5 L\nobserve clusters\n")
     model = load_text(text)
     assert forms_rings(model) and not encloses(model) and infer_roles(model) == {}
     run(model, RunOptions(time=10, out=tmp_path, quiet=True))
@@ -320,7 +320,8 @@ def test_a_model_without_a_catalyst_writes_no_closure_output(tmp_path, capsys):
     assert "enclosed" not in info["columns"] and "rings" in info["columns"]
     assert info["closure"] is None and "recovery" not in info
     assert [t["role"] for t in info["types"]] == ["other"]
-    assert "closure.png" not in [p.name for p in plot_run(tmp_path)]
+    figures = [p.name for p in plot_run(tmp_path)]
+    assert "closure.png" not in figures and figures[-1] == "clusters.png"  # the observed tables are drawn
     assert main(["stats", str(tmp_path)]) == 0
     assert "enclos" not in capsys.readouterr().out
     assert "enclosed_fraction" not in summary_columns(["x"], ["L"], closure=encloses(model))
@@ -334,13 +335,13 @@ def test_a_model_without_a_catalyst_writes_no_closure_output(tmp_path, capsys):
 def test_lqa_plot_draws_each_observed_table_and_a_movie_of_the_density(tmp_path):
     from PIL import Image
 
-    from lqa.analysis.plot import plot_run
+    from lqa.analysis.observed import plot_observed
 
     model = load_text(HT + "place 30 H random\nplace 30 T random\n"
                       "observe { clusters; msd(H); rdf(H,T); density(H); density(T) }\n")
     run(model, RunOptions(time=6, out=tmp_path, quiet=True))
-    names = [p.name for p in plot_run(tmp_path)]
-    assert names[-5:] == ["clusters.png", "density.png", "density.gif", "rdf.png", "msd.png"]
+    names = [p.name for p in plot_observed(tmp_path)]  # what lqa plot adds (the closure test runs lqa plot)
+    assert names == ["clusters.png", "density.png", "density.gif", "rdf.png", "msd.png"]
     with Image.open(tmp_path / "density.gif") as gif:
         assert gif.n_frames == 7  # a frame per sample, t = 0 to 6
         assert gif.size[0] >= 2 * gif.size[1]  # H and T side by side

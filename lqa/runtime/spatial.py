@@ -41,10 +41,11 @@ class MSD:
         self.msd: list[float] = []
         self.r2: list[np.ndarray] = []  # each followed body's squared displacement per sample (NaN once gone)
 
-    def add(self, t: float, positions: np.ndarray, kinds: np.ndarray, ids: np.ndarray) -> float:
+    def add(self, t: float, positions: np.ndarray, kinds: np.ndarray, ids: np.ndarray | None) -> float:
         """Take one sample; returns the MSD now (NaN when no body is followed)."""
         pos = np.asarray(positions, dtype=float).reshape(len(kinds), -1)[:, : self.dims]
-        ids = np.asarray(ids, dtype=np.int64)
+        # A frame without ids (an engine whose rows never renumber) is followed by row.
+        ids = np.arange(len(kinds), dtype=np.int64) if ids is None else np.asarray(ids, dtype=np.int64)
         if self.ids is None:
             mine = np.asarray(kinds) == self.type_index
             self.ids = ids[mine].copy()
