@@ -74,7 +74,7 @@ def test_langevin_msd_and_boltzmann_velocities():
             for _ in range(2):
                 for _ in range(30):
                     sim.step()
-                v2.append(sim._vel[:len(sim._rows)] ** 2)
+                v2.append(sim._vel[:sim._n] ** 2)
             now = _paths(sim)
             x.append(((now - before) ** 2).sum(axis=1))
             before = now
@@ -115,20 +115,24 @@ def _live_contacts(sim: SpheresEngine, kinds: set[int]) -> int:
     return n
 
 
-def test_a_contact_rule_fires_at_its_rate_per_contact_per_second():
+@pytest.mark.parametrize("compiled", [False, None])
+def test_a_contact_rule_fires_at_its_rate_per_contact_per_second(compiled):
     """'A + B -> C @ k' fires at k per second for each A-B contact: the firings are k times the
-    contact-seconds (A-B contacts at each step's end, times dt). 4 seeds give about 700 firings: a
-    Poisson standard error of 3.8 %; within 15 %, 4 of them."""
+    contact-seconds (A-B contacts at each step's end, times dt), in the rule layer (ContactChemistry)
+    and in the compiled chemistry. 4 seeds give about 700 firings: a Poisson standard error of 3.8 %;
+    within 15 %, 4 of them."""
     fired = exposure = 0.0
     for seed in range(1, 5):
         m = load_text(f"world spheres {{ size 40 x 40; boundary periodic; seed {seed} }}\n"
                       "type A { shape circle 0.5; diffusion 0.05 }\ntype B { shape circle 0.5; diffusion 0.05 }\n"
                       "type C { shape circle 0.5; mass 2; diffusion 0.05 }\n"
                       "place 300 A random\nplace 300 B random\nbind: A + B -> C @ 1\n")
-        with make_engine(m) as sim:
+        with SpheresEngine(m, compiled=compiled) as sim:
+            assert sim._fast is (compiled is None)
             for _ in range(1200):
                 sim.step()
-                exposure += _live_contacts(sim, {0, 1}) * sim.dt
+                # the rule layer: contacts that hold at the step's end; compiled: those it drew firings for
+                exposure += (_live_contacts(sim, {0, 1}) if compiled is False else sim.last_contacts) * sim.dt
             counts = sim.counts()
             assert counts["A"] == counts["B"] == 300 - sim.events[0] and counts["C"] == sim.events[0]
             fired += sim.events[0]

@@ -156,7 +156,10 @@ class SpheresEngine(ContactChemistry, Engine):
                     invariant, f"invariant '{invariant}' failed")
 
     # ---- the engine ----------------------------------------------------------------------------
-    def __init__(self, model: Model, seed: int | None = None, dt: float | None = None, **options):
+    def __init__(self, model: Model, seed: int | None = None, dt: float | None = None, compiled: bool | None = None,
+                 **options):
+        """``compiled``: None (the compiled chemistry wherever it takes every rule), or False (the rule
+        layer always: the reference it is tested against)."""
         from lqa.engines import spheres_kernels as K
 
         bad = {k: v for k, v in options.items() if v not in self._IGNORED.get(k, ())}
@@ -200,7 +203,8 @@ class SpheresEngine(ContactChemistry, Engine):
         self._image = np.zeros((cap, self.dims), dtype=np.int64)
         self._kind = np.zeros(cap, dtype=np.int64)
         self._uid = np.zeros(cap, dtype=np.int64)
-        self._rows: list[Body] = []
+        self._rows: list[Body] = []  # the rule layer's bodies, by row (empty with the compiled chemistry)
+        self._n = 0  # bodies (rows in use)
         self._by_uid: dict[int, Body] = {}
         self._next_uid = 0
         self._fresh = True  # forces must be computed before the next move
@@ -209,11 +213,77 @@ class SpheresEngine(ContactChemistry, Engine):
         self._deepest = 0.0
         self._grid()
         self._init_chemistry()
+        self._fast = compiled is not False and self._compiled_chemistry()
+        self.last_contacts = 0  # watched contacts at the end of the last step (before its firings)
         for k, x in zip(*self._initial_positions()):
             self._new_body(int(k), x)
         self._thermalize()
         self._workspace()
         self.invariants.mass_start = self.total_mass()
+
+    def _compiled_chemistry(self) -> bool:
+        """Tables for :func:`~lqa.engines.spheres_kernels.react`, if every rule is one it fires; else False.
+
+        It fires rated rules of one body (``A -> ...``) or of two touching bodies (``A + B -> ... @ k``)
+        that make at most two bodies, outside regions, and sources (in Python: a few a step). Rules
+        that fire on contact (no rate), of three or more bodies, or models with events, run in the
+        rule layer (ContactChemistry) instead.
+        """
+        plan, nk = self.plan, len(self.types)
+        if self.model.events or any(len(p.transform.slots) != 2 or p.rate is None for p in plan.contact):
+            return False
+        rules = [*plan.contact, *plan.spontaneous]
+        if any(len(p.transform.create) > 2 for p in rules) or any(p.rule.region is not None for p in plan.spontaneous):
+            return False
+        if plan.bonds or plan.graph:
+            return False
+        nr = len(rules)
+        self._r_index = np.array([p.index for p in rules], dtype=np.int64)
+        self._r_slots = np.full((max(nr, 1), 2), -1, dtype=np.int64)
+        self._r_after = np.full((max(nr, 1), 2), -1, dtype=np.int64)
+        self._r_create = np.full((max(nr, 1), 2), -1, dtype=np.int64)
+        self._r_dm = np.zeros(max(nr, 1))
+        for r, p in enumerate(rules):
+            tr = p.transform
+            for s, k in enumerate(tr.slots):
+                self._r_slots[r, s] = k
+            for s, k in tr.convert:
+                self._r_after[r, s] = k
+            for s in tr.destroy:
+                self._r_after[r, s] = -2
+            for q, k in enumerate(tr.create):
+                self._r_create[r, q] = k
+            if p.index in self._open_rules:
+                before = sum(self.types[k].mass for s, k in enumerate(tr.slots) if s not in tr.keep)
+                after = sum(self.types[k].mass for _, k in tr.convert) + sum(self.types[k].mass for k in tr.create)
+                self._r_dm[r] = after - before
+        width = max([1] + [sum(1 for p in plan.contact if {p.transform.slots[0], p.transform.slots[1]} == {a, b})
+                           for a in range(nk) for b in range(nk)])
+        self._pair_rules = np.full((nk, nk, width), -1, dtype=np.int64)
+        fill = np.zeros((nk, nk), dtype=np.int64)
+        for r, p in enumerate(rules[:len(plan.contact)]):
+            a, b = p.transform.slots
+            for x, y in {(a, b), (b, a)}:
+                self._pair_rules[x, y, fill[x, y]] = r
+                fill[x, y] += 1
+        sw = max([0] + [len(v) for v in plan.spontaneous_by_kind.values()])
+        self._spont_rules = np.full((nk, sw), -1, dtype=np.int64)
+        for r, p in enumerate(rules):
+            if r >= len(plan.contact):
+                row = self._spont_rules[p.kind]
+                row[int(np.count_nonzero(row >= 0))] = r
+        self._compiled_rates()
+        return True
+
+    def _compiled_rates(self) -> None:
+        """The rates of the compiled rules (again after a change of a rule's rate)."""
+        plan = self.plan
+        rules = [*plan.contact, *plan.spontaneous]
+        self._r_rate = np.array([float(p.rate) for p in rules] or [0.0])
+        nk = len(self.types)
+        self._spont_total = np.zeros(max(nk, 1))
+        for p in plan.spontaneous:
+            self._spont_total[p.kind] += float(p.rate)
 
     def _physics(self) -> None:
         """Per kind: D, mobility, noise, mass, Langevin coefficients; the sub-steps and the stiffness."""
@@ -256,7 +326,7 @@ class SpheresEngine(ContactChemistry, Engine):
     def _grid(self) -> None:
         """Cells at least a largest diameter wide, and their half-shell neighbour table."""
         self._cutoff = float(self._radius.max() + self._reach.max())
-        bodies = max(len(getattr(self, "_rows", ())), sum(p.count for p in self.model.placements))
+        bodies = max(getattr(self, "_n", 0), sum(p.count for p in self.model.placements))
         self._grid_bodies = bodies
         self._nc, self._table = self._K.cell_grid(self.box, self._cutoff, self.periodic, bodies)
 
@@ -288,8 +358,8 @@ class SpheresEngine(ContactChemistry, Engine):
         return kinds, out
 
     # ---- bodies --------------------------------------------------------------------------------
-    def _grow(self) -> None:
-        cap = 2 * self._pos.shape[0]
+    def _grow(self, at_least: int = 0) -> None:
+        cap = max(2 * self._pos.shape[0], at_least)
         for name in ("_pos", "_vel", "_force", "_image"):
             old = getattr(self, name)
             new = np.zeros((cap, self.dims), dtype=old.dtype)
@@ -302,27 +372,36 @@ class SpheresEngine(ContactChemistry, Engine):
             setattr(self, name, new)
         self._workspace()
 
-    def _new_body(self, kind: int, x, v=None) -> Body:
-        n = len(self._rows)
-        if n > 4 * max(self._grid_bodies, 16) and hasattr(self, "_ws"):  # grown well past the grid: finer cells
-            self._grid()
-            self._workspace()
+    def _append_row(self, kind: int, x, v=None) -> int:
+        """A new body's row in the arrays; returns its uid."""
+        n = self._n
         if n >= MAX_BODIES:
             raise ValueError(f"the rules made more than {MAX_BODIES} bodies, the most a run holds")
         if n >= self._pos.shape[0]:
             self._grow()
         self._next_uid += 1
-        b = Body(self._next_uid, kind, n)
         self._pos[n] = x
         self._vel[n] = 0.0 if v is None else v
         self._force[n] = 0.0
         self._image[n] = 0
         self._kind[n] = kind
-        self._uid[n] = b.uid
-        self._rows.append(b)
-        self._by_uid[b.uid] = b
+        self._uid[n] = self._next_uid
+        self._n = n + 1
         self.count_by_kind[kind] += 1
         self._fresh = True
+        return self._next_uid
+
+    def _new_body(self, kind: int, x, v=None):
+        if self._fast:
+            self._append_row(kind, x, v)
+            return None
+        n = self._n
+        if n > 4 * max(self._grid_bodies, 16) and hasattr(self, "_ws"):  # grown well past the grid: finer cells
+            self._grid()
+            self._workspace()
+        b = Body(self._append_row(kind, x, v), kind, n)
+        self._rows.append(b)
+        self._by_uid[b.uid] = b
         self._schedule_spontaneous(b)
         return b
 
@@ -330,7 +409,7 @@ class SpheresEngine(ContactChemistry, Engine):
         """Langevin: start every body at its type's temperature (velocities of variance kT/m per axis)."""
         if not self.langevin:
             return
-        n = len(self._rows)
+        n = self._n
         sd = np.sqrt(self._kT / self._mass)[self._kind[:n]]
         self._vel[:n] = self.rng.standard_normal((n, self.dims)) * sd[:, None]
 
@@ -352,6 +431,7 @@ class SpheresEngine(ContactChemistry, Engine):
             moved.row = row
             self._rows[row] = moved
         self._rows.pop()
+        self._n -= 1
         del self._by_uid[b.uid]
         self.count_by_kind[b.kind] -= 1
         self._fresh = True
@@ -463,8 +543,11 @@ class SpheresEngine(ContactChemistry, Engine):
 
     def step(self) -> None:
         """One dt: the compiled sub-steps, then the contacts that began and ended, then the reactions."""
+        if self._fast:
+            self._step_compiled()
+            return
         K = self._K
-        n = len(self._rows)
+        n = self._n
         while True:
             found, deepest = K.advance(self._pos, self._vel, self._force, self._image, self._kind, self._uid, n,
                                        self._radius, self._sig2, self._touch2, self._mobility, self._noise_amp, self._inv_mass, self._c1,
@@ -500,10 +583,54 @@ class SpheresEngine(ContactChemistry, Engine):
         if self.plan.sources:
             self._feed()
 
+    def _step_compiled(self) -> None:
+        """One dt with the compiled chemistry: motion and contacts, then every firing, in compiled code."""
+        K = self._K
+        n = self._n
+        if self._pos.shape[0] < 3 * n + 8:  # react() may make two bodies for each it has
+            self._grow(3 * n + 8)
+        args = (self._pos, self._vel, self._force, self._image, self._kind, self._uid, n, self._radius, self._sig2,
+                self._touch2, self._mobility, self._noise_amp, self._inv_mass, self._c1, self._c2, self.box,
+                self.periodic, self.langevin, self.nsub, self.dt_sub, self.stiffness, self._nc, self._table,
+                self._watched, self._keys, self._fresh, self._state, *self._kernel_args(), True)
+        found, deepest = K.advance(*args)
+        self._fresh = False
+        if found > self._keys.size:  # more contacts than the buffer holds: counted again into a larger one
+            self._keys = np.zeros(2 * found, dtype=np.int64)
+            found, _ = K.contacts_now(self._pos, self._kind, self._uid, n, self._sig2, self._touch2, self.box,
+                                      self.periodic, self._nc, self._table, self._watched, self._keys, self._force,
+                                      *self._ws, True)
+            self._fresh = True
+        self._deepest = max(self._deepest, float(deepest))
+        self.last_contacts = int(found)
+        fired = np.zeros(self._r_rate.size, dtype=np.int64)
+        if found or self._spont_rules.shape[1]:
+            vth = np.sqrt(self._kT / self._mass)
+            self._n, self._next_uid = K.react(
+                self._pos, self._vel, self._force, self._image, self._kind, self._uid, n, self._next_uid, self._keys,
+                found, self.dt, self._radius, self._mass, vth, self.box, self.periodic, self.langevin,
+                self._pair_rules, self._spont_rules, self._spont_total, self._r_slots, self._r_after,
+                self._r_create, self._r_rate, fired, self._state)
+            if fired.any():
+                np.add.at(self.events, self._r_index, fired[:self._r_index.size])
+                dm = float(fired[:self._r_index.size] @ self._r_dm[:self._r_index.size])
+                if dm:
+                    self.invariants.account(dm)
+                self.count_by_kind = np.bincount(self._kind[:self._n], minlength=len(self.types)).astype(np.int64)
+                self._fresh = True
+        self.steps += 1
+        self.t = self.steps * self.dt
+        if self._n >= RESORT_FROM and self.steps % RESORT_EVERY == 0:
+            self._sort_rows(self._n)
+        if self.plan.sources:
+            self._feed()
+
     def _sort_rows(self, n: int) -> None:
         """Bodies reordered by cell in memory (the kernels' copy into cell order then reads in sequence)."""
         order = self._K.sort_by_cell(self._pos, self._vel, self._force, self._image, self._kind, self._uid, n,
                                      self.box, self._nc, self._ws[0], self._ws[1], self._ws[2])
+        if self._fast:
+            return
         rows = self._rows
         self._rows = rows = [rows[i] for i in order.tolist()]
         for r, b in enumerate(rows):
@@ -539,7 +666,7 @@ class SpheresEngine(ContactChemistry, Engine):
 
     def observe(self, names=None) -> dict[str, float]:
         """No columns of its own yet; the invariants: finite positions, every body inside, the deepest overlap."""
-        n = len(self._rows)
+        n = self._n
         pos = self._pos[:n]
         inv = self.invariants
         nonfinite = int(n - np.count_nonzero(np.isfinite(pos).all(axis=1)))
@@ -557,7 +684,7 @@ class SpheresEngine(ContactChemistry, Engine):
 
     def deepest_overlap(self) -> float:
         """The deepest overlap of two bodies now (σ − r at its largest), by the compiled pair search."""
-        n = len(self._rows)
+        n = self._n
         _, deepest = self._K.contacts_now(self._pos, self._kind, self._uid, n, self._sig2, self._touch2, self.box, self.periodic,
                                           self._nc, self._table, np.zeros((0, 0), dtype=np.bool_), self._keys,
                                           self._force, *self._ws)
@@ -565,13 +692,13 @@ class SpheresEngine(ContactChemistry, Engine):
         return float(deepest)
 
     def frame(self) -> Frame:
-        n = len(self._rows)
+        n = self._n
         return Frame(self.t, self._pos[:n].copy(), np.zeros(n), self._kind[:n].copy(),
                      np.zeros((0, 2), dtype=np.int64), self._uid[:n].copy(), box=tuple(self.box.tolist()))
 
     def unwrapped(self) -> tuple[np.ndarray, np.ndarray]:
         """Body uids and positions with the periodic images added back: paths as if the box had no sides."""
-        n = len(self._rows)
+        n = self._n
         return self._uid[:n].copy(), self._pos[:n] + self._image[:n] * self.box
 
     def total_mass(self) -> float:
@@ -596,6 +723,8 @@ class SpheresEngine(ContactChemistry, Engine):
     def remove_bodies(self, type_name: str, count: int, nearest: str | None = None) -> float:
         """``count`` bodies of a type, at random or those nearest a type's bodies (minimum image)."""
         kind = self.model.type_index(type_name)
+        if self._fast:
+            return self._remove_rows(kind, int(count), nearest)
         pool = [b for b in self._rows if b.kind == kind]
         pool.sort(key=lambda b: b.uid)  # rows move when bodies go: choose by age, not row
         count = min(int(count), len(pool))
@@ -618,6 +747,35 @@ class SpheresEngine(ContactChemistry, Engine):
             self._destroy(b)
         return count * self.types[kind].mass
 
+    def _remove_rows(self, kind: int, count: int, nearest: str | None) -> float:
+        """remove_bodies with the compiled chemistry: rows chosen as the rule layer chooses bodies (by age)."""
+        n = self._n
+        rows = np.flatnonzero(self._kind[:n] == kind)
+        rows = rows[np.argsort(self._uid[rows], kind="stable")]
+        count = min(count, rows.size)
+        if count <= 0:
+            return 0.0
+        if nearest is None:
+            chosen = rows[np.sort(self.rng.choice(rows.size, size=count, replace=False))]
+        else:
+            targets = self._pos[:n][self._kind[:n] == self.model.type_index(nearest)]
+            if targets.size == 0:
+                return 0.0
+            diff = self._pos[rows][:, None, :] - targets[None, :, :]
+            if self.periodic:
+                diff -= self.box * np.rint(diff / self.box)
+            chosen = rows[np.argsort(np.sqrt((diff ** 2).sum(axis=2)).min(axis=1), kind="stable")[:count]]
+        keep = np.ones(n, dtype=bool)
+        keep[chosen] = False
+        m = int(keep.sum())
+        for name in ("_pos", "_vel", "_force", "_image", "_kind", "_uid"):
+            arr = getattr(self, name)
+            arr[:m] = arr[:n][keep]
+        self._n = m
+        self.count_by_kind[kind] -= count
+        self._fresh = True
+        return count * self.types[kind].mass
+
     def set_value(self, name: str, value: float) -> None:
         """A rule's rate (every waiting time redrawn), or a world or type key of the motion, from now on."""
         from lqa.lang.overrides import apply_overrides, resolve
@@ -637,6 +795,9 @@ class SpheresEngine(ContactChemistry, Engine):
     def _replan(self, rates: dict[int, float]) -> None:
         self.plan = self.plan.with_rates(rates)
         self._index_plan()
+        if self._fast:
+            self._compiled_rates()
+            return
         self._rate_armed.clear()
         self._armed_by_uid.clear()
         for b in self._rows:

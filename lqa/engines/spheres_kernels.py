@@ -166,7 +166,7 @@ def _bin(pos, n, box, nc, cell_of, start, order):
 
 @njit(cache=True)
 def _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, stiffness, force, watched, uid, keys, want_keys,
-           ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f):
+           ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, by_row=False):
     """Repulsion forces into ``force`` (rows 0..n-1) and, if ``want_keys``, the watched contacts' keys.
 
     Returns (contacts found, deepest overlap). Bodies repel closer than σ (``sig2`` = σ² per pair
@@ -236,7 +236,10 @@ def _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, stiffness, force
                             ws_f[t, 2] -= f * dz
                     if want_keys and watched[ks, kt]:
                         if found < cap:
-                            u, v = uid[ws_order[s]], uid[ws_order[t]]
+                            if by_row:  # the compiled chemistry wants rows (they hold until it runs)
+                                u, v = ws_order[s], ws_order[t]
+                            else:
+                                u, v = uid[ws_order[s]], uid[ws_order[t]]
                             if u > v:
                                 u, v = v, u
                             keys[found] = (u << 32) + v
@@ -311,7 +314,7 @@ def _confine(pos, vel, image, kind, radius, n, box, periodic, langevin):
 @njit(cache=True)
 def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
             langevin, nsub, dt_sub, stiffness, nc, runs, watched, keys, fresh, state,
-            ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, noise):
+            ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, noise, by_row=False):
     """One step of ``nsub`` sub-steps for rows 0..n-1; returns (watched contacts at its end, deepest overlap).
 
     ``fresh``: the forces in ``force`` are stale (bodies changed between steps): compute them first.
@@ -344,7 +347,7 @@ def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility
         _confine(pos, vel, image, kind, radius, n, box, periodic, langevin)
         last = step == nsub - 1
         found, deepest = _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, stiffness, force, watched, uid, keys,
-                                want and last, ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f)
+                                want and last, ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, by_row)
         if langevin:
             for i in range(n):
                 k = kind[i]
@@ -355,10 +358,10 @@ def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility
 
 @njit(cache=True)
 def contacts_now(pos, kind, uid, n, sig2, touch2, box, periodic, nc, runs, watched, keys, force,
-                 ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f):
+                 ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, by_row=False):
     """The watched contacts and the deepest overlap at the positions as they are (no motion)."""
     return _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, 0.0, force, watched, uid, keys,
-                  watched.shape[0] > 0, ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f)
+                  watched.shape[0] > 0, ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, by_row)
 
 
 @njit(cache=True)
@@ -449,3 +452,189 @@ def random_addition(box, radius_of, kinds, tries, state, out, nc):
         nxt[i] = head[c]
         head[c] = i
     return n
+
+
+# ---- the compiled chemistry: rated rules of one or two bodies, without a Python call per firing ----
+@njit(cache=True)
+def _place_near(pos, row, site, dist, r, box, periodic, state):
+    """Body ``row`` at ``dist`` from ``site`` in a uniform random direction, inside the box."""
+    d = pos.shape[1]
+    u = np.empty(d)
+    norm = 0.0
+    while norm < 1e-12:
+        norm = 0.0
+        for a in range(d):
+            u[a] = 2.0 * uniform(state) - 1.0
+            norm += u[a] * u[a]
+        if norm > 1.0:
+            norm = 0.0
+    norm = np.sqrt(norm)
+    for a in range(d):
+        x = site[a] + dist * u[a] / norm
+        half = 0.5 * box[a]
+        if periodic:
+            x -= box[a] * np.floor((x + half) / box[a])
+        else:
+            lim = max(half - r, 0.0)
+            x = min(max(x, -lim), lim)
+        pos[row, a] = x
+
+
+@njit(cache=True)
+def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radius, mass, vth, box, periodic,
+          langevin, pair_rules, spont_rules, spont_total, r_slots, r_after, r_create, r_rate, fired, state):
+    """Fire the rated rules due in one step of ``dt``; returns (bodies now, next uid).
+
+    Each watched contact (rows in ``keys[:found]``) fires its pair's rules with probability
+    1 − e^(−k dt), k the sum of their rates, and one of them in proportion to its rate; each body
+    then fires its kind's spontaneous rules the same way. A body reacts at most once a step.
+    ``r_after[r, s]``: the kind slot s becomes (−1 kept, −2 destroyed); ``r_create[r]``: kinds made
+    (−1 none), placed touching the site in a random direction. Destroyed rows are compacted away
+    at the end, keeping the others' order. The arrays must have room for 2 n more bodies.
+    """
+    d = pos.shape[1]
+    done = np.zeros(n + 2 * n + 2, dtype=np.bool_)
+    dead = np.zeros(n + 2 * n + 2, dtype=np.bool_)
+    m = n
+    rows = np.empty(2, dtype=np.int64)
+    site = np.empty(d)
+    mom = np.empty(d)
+    width = pair_rules.shape[2]
+    for c in range(found):
+        i = keys[c] >> 32
+        j = keys[c] & 0xFFFFFFFF
+        if done[i] or done[j]:
+            continue
+        ki, kj = kind[i], kind[j]
+        total = 0.0
+        for w in range(width):
+            r = pair_rules[ki, kj, w]
+            if r < 0:
+                break
+            total += r_rate[r]
+        if total <= 0.0 or uniform(state) >= -np.expm1(-total * dt):
+            continue
+        u = uniform(state) * total
+        r = pair_rules[ki, kj, 0]
+        for w in range(width):
+            r = pair_rules[ki, kj, w]
+            if r < 0:
+                break
+            u -= r_rate[r]
+            if u < 0.0:
+                break
+        if r_slots[r, 0] == ki:
+            rows[0], rows[1] = i, j
+        else:
+            rows[0], rows[1] = j, i
+        m = _apply(pos, vel, force, image, kind, uid, r, rows, 2, m, next_uid, radius, mass, vth, box, periodic,
+                   langevin, r_after, r_create, done, dead, site, mom, state)
+        next_uid += (r_create[r, 0] >= 0) + (r_create[r, 1] >= 0)
+        fired[r] += 1
+    if spont_rules.shape[1] > 0:
+        for i in range(n):
+            if done[i]:
+                continue
+            k = kind[i]
+            total = spont_total[k]
+            if total <= 0.0 or uniform(state) >= -np.expm1(-total * dt):
+                continue
+            u = uniform(state) * total
+            r = spont_rules[k, 0]
+            for w in range(spont_rules.shape[1]):
+                r = spont_rules[k, w]
+                if r < 0:
+                    break
+                u -= r_rate[r]
+                if u < 0.0:
+                    break
+            rows[0] = i
+            m = _apply(pos, vel, force, image, kind, uid, r, rows, 1, m, next_uid, radius, mass, vth, box, periodic,
+                       langevin, r_after, r_create, done, dead, site, mom, state)
+            next_uid += (r_create[r, 0] >= 0) + (r_create[r, 1] >= 0)
+            fired[r] += 1
+    # compact: the living rows in their order
+    w = 0
+    for i in range(m):
+        if dead[i]:
+            continue
+        if w != i:
+            for a in range(d):
+                pos[w, a] = pos[i, a]
+                vel[w, a] = vel[i, a]
+                force[w, a] = force[i, a]
+                image[w, a] = image[i, a]
+            kind[w] = kind[i]
+            uid[w] = uid[i]
+        w += 1
+    return w, next_uid
+
+
+@njit(cache=True)
+def _apply(pos, vel, force, image, kind, uid, r, rows, nslots, m, next_uid, radius, mass, vth, box, periodic,
+           langevin, r_after, r_create, done, dead, site, mom, state):
+    """One firing of rule r on the bodies in ``rows``; returns the rows in use after it."""
+    d = pos.shape[1]
+    anchor = rows[0]
+    total = 0.0
+    for a in range(d):
+        site[a] = 0.0
+        mom[a] = 0.0
+    for s in range(nslots):  # the changed bodies' centre of mass (minimum image) and momentum
+        b = rows[s]
+        done[b] = True
+        if r_after[r, s] == -1:
+            continue
+        mb = mass[kind[b]]
+        for a in range(d):
+            x = pos[b, a] - pos[anchor, a]
+            if periodic:
+                x -= box[a] * np.rint(x / box[a])
+            site[a] += mb * x
+            mom[a] += mb * vel[b, a]
+        total += mb
+    for a in range(d):
+        site[a] = pos[anchor, a] + (site[a] / total if total > 0.0 else 0.0)
+    new_mass = 0.0
+    for s in range(nslots):
+        if r_after[r, s] >= 0:
+            new_mass += mass[r_after[r, s]]
+    for q in range(2):
+        if r_create[r, q] >= 0:
+            new_mass += mass[r_create[r, q]]
+    near = 0.0
+    for s in range(nslots):
+        b = rows[s]
+        after = r_after[r, s]
+        if after == -2:
+            dead[b] = True
+        elif after >= 0:
+            kind[b] = after
+            if new_mass > 0.0:
+                for a in range(d):
+                    vel[b, a] = mom[a] / new_mass
+            force[b, 0] = force[b, 0]  # (forces are recomputed: the caller marks them stale)
+            near = max(near, radius[after])
+    for q in range(2):
+        k = r_create[r, q]
+        if k < 0:
+            continue
+        rad = radius[k]
+        _place_near(pos, m, site, (near + rad) if near > 0.0 else 0.0, rad, box, periodic, state)
+        for a in range(d):
+            if total > 0.0 and new_mass > 0.0:
+                vel[m, a] = mom[a] / new_mass
+            elif langevin:
+                u1 = 1.0 - uniform(state)
+                u2 = uniform(state)
+                vel[m, a] = vth[k] * np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+            else:
+                vel[m, a] = 0.0
+            force[m, a] = 0.0
+            image[m, a] = 0
+        kind[m] = k
+        uid[m] = next_uid + q + 1 if r_create[r, 0] >= 0 else next_uid + 1
+        done[m] = True
+        near = max(near, rad)
+        m += 1
+    return m
