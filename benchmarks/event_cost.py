@@ -12,7 +12,8 @@ in a walled square, brownian 15, damping 0.5, dt 1/60):
   ab      ``bind: A + B -> C`` on contact, ``split: C -> A + B @ 1``, started near its steady state
           (0.3 N A, 0.3 N B, 0.4 N C): a binding destroys a body, a split creates one beside its parent
   births  ``birth: 0 -> A`` (a source over the arena) matched by ``death: A -> 0 @ 0.5``: N stays level
-  deaths  ``death: C -> 0 @ 0.5`` alone: N falls by about a sixth over the run
+  deaths  ``death: C -> 0 @ 1.5`` alone, for 1 s at every N (60 steps: a death can happen once per
+          body, so a longer run would only add floor): N falls by about a quarter
   shape   ``grow: A -> T @ 0.5`` and ``shrink: T -> A @ 0.5``, T a disc of radius 0.7: shape changes
 
 The floor of ab, births and deaths is their common scene (the same model text, the same seeded
@@ -77,7 +78,7 @@ def scene(kind: str, n: int) -> str:
         "ab": "bind: A + B -> C\nsplit: C -> A + B @ 1\n",
         # births per unit area and second that replace the deaths of 0.3 N A at 0.5 each per second
         "births": f"birth: 0 -> A @ {0.5 * n_a / area:.6g}\ndeath: A -> 0 @ 0.5\n",
-        "deaths": "death: C -> 0 @ 0.5\n",
+        "deaths": "death: C -> 0 @ 1.5\n",
         "floor": "",
     }[kind]
     return head + body + rules
@@ -90,7 +91,8 @@ def floor_of(kind: str) -> str:
 def measure(cmd: list[str], env: dict) -> float:
     """Cpu seconds (user + system) of a whole process, from its start to its exit."""
     with tempfile.TemporaryFile() as err:
-        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err, env=env)
+        # (run from the tree whose lqa is measured: ``python -m`` puts the working folder first)
+        proc = subprocess.Popen(cmd, cwd=env.get("LQA_TREE", ROOT), stdout=subprocess.DEVNULL, stderr=err, env=env)
         _, status, usage = os.wait4(proc.pid, 0)
         if os.waitstatus_to_exitcode(status) != 0:
             err.seek(0)
@@ -129,8 +131,10 @@ def run_once(kind: str, n: int, time: float, folder: Path, env: dict) -> tuple[f
     return cpu, events_of(out), body_steps(out, time)
 
 
-def run_time(n: int) -> float:
+def run_time(n: int, kind: str = "ab") -> float:
     """Simulated seconds per size: long enough for thousands of events, short enough for 10^5 bodies."""
+    if kind == "deaths":
+        return 1.0
     return {1000: 20.0, 10000: 4.0}.get(n, 1.0 if n <= 100000 else 0.5)
 
 
@@ -145,26 +149,31 @@ def main(argv=None) -> int:
     env = dict(os.environ)
     if args.code:
         env["PYTHONPATH"] = str(Path(args.code).resolve()) + os.pathsep + env.get("PYTHONPATH", "")
+        env["LQA_TREE"] = str(Path(args.code).resolve())
     kinds = args.only.split(",")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for n in (int(s) for s in args.sizes.split(",")):
-            time = run_time(n)
-            floors = sorted({floor_of(k) for k in kinds})
+            # each scene against the floor of its bodies run for as long: (floor scene, seconds)
+            floors = sorted({(floor_of(k), run_time(n, k)) for k in kinds})
             per: dict[str, list[float]] = {k: [] for k in kinds}
             info: dict[str, tuple] = {}
             for r in range(args.rounds):
                 got = {}
-                for name in kinds + floors:
-                    got[name] = run_once(name, n, time, folder, env)
-                for f in floors:  # the floor's cpu per body-step: a run twice as long, less the first
-                    cpu2, _, steps2 = run_once(f, n, 2 * time, folder, env)
-                    cpu1, _, steps1 = got[f]
+                for name in kinds:
+                    got[name] = run_once(name, n, run_time(n, name), folder, env)
+                for f, t in floors:
+                    got[f, t] = run_once(f, n, t, folder, env)
+                for f in sorted({f for f, _ in floors}):  # the floor's cpu per body-step: a run twice
+                    t = max(t for g, t in floors if g == f)  # as long, less the first
+                    cpu2, _, steps2 = run_once(f, n, 2 * t, folder, env)
+                    cpu1, _, steps1 = got[f, t]
                     got[f + "/body-step"] = (cpu2 - cpu1) / max(steps2 - steps1, 1.0)
                 for k in kinds:
+                    time = run_time(n, k)
                     cpu, ev, steps = got[k]
-                    fcpu, _, fsteps = got[floor_of(k)]
+                    fcpu, _, fsteps = got[floor_of(k), time]
                     floor = fcpu + (steps - fsteps) * got[floor_of(k) + "/body-step"]
                     per[k].append((cpu - floor) / max(ev, 1))
                     info.setdefault(k, []).append((cpu, floor, ev, steps / (time / DT)))
@@ -175,7 +184,7 @@ def main(argv=None) -> int:
                 floor = statistics.median(i[1] for i in info[k])
                 ev = statistics.median(i[2] for i in info[k])
                 bodies = statistics.median(i[3] for i in info[k])
-                rows.append((k, n, bodies, time, ev, cpu, floor, statistics.median(per[k]) * 1e6))
+                rows.append((k, n, bodies, run_time(n, k), ev, cpu, floor, statistics.median(per[k]) * 1e6))
     print()
     head = "| scene | N | mean bodies | s | events | cpu s | floor s | run / floor | µs per event |"
     print(head)

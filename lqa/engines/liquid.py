@@ -125,26 +125,6 @@ def mass_momentum_centre(body: pymunk.Body) -> tuple[float, float, float, float,
     return body.mass, vx, vy, x, y
 
 
-def nearest_outline(space: pymunk.Space):
-    """``near((x, y), r)``: None if no outline (parked bodies aside) lies within r of the point, else
-    whether the nearest one is a sensor's. Chipmunk's query without pymunk's result object (1.5 us
-    against 5.4 us for a hit)."""
-    if C_SETTERS:
-        from pymunk._chipmunk import ffi
-
-        raw, null, query, sensor = space._space, ffi.NULL, _cp.cpSpacePointQueryNearest, _cp.cpShapeGetSensor
-
-        def near(point, r):
-            shape = query(raw, point, r, PROBE, null)
-            return None if shape == null else bool(sensor(shape))
-        return near
-
-    def near_slow(point, r):
-        hit = space.point_query_nearest(point, r, PROBE)
-        return None if hit is None else hit.shape.sensor
-    return near_slow
-
-
 NOTHING = pymunk.ShapeFilter(categories=0, mask=0)  # a parked body's shapes: they meet and are found by nothing
 PROBE = pymunk.ShapeFilter(categories=ALL_CATEGORIES)  # a free-spot query: finds every outline but parked ones
 
@@ -419,7 +399,10 @@ class LiquidEngine(ContactChemistry, Engine):
         space.damping = w.damping
         space.gravity = w.gravity
         self.space = space
-        self._nearest = nearest_outline(space)
+        if C_SETTERS:
+            from pymunk._chipmunk import ffi
+
+            self._c_query = (space._space, ffi.NULL, _cp.cpSpacePointQueryNearest, _cp.cpShapeGetSensor)
         self.gamma = w.gamma
         self._substeps = max(1, int(w.substeps))
 
@@ -1117,15 +1100,29 @@ class LiquidEngine(ContactChemistry, Engine):
         """The first of ``points`` inside the arena where a body of this kind would overlap no outline."""
         r = self.types[kind].shape.radius
         w, h = self.model.world.size
-        query = self.space.point_query
-        nearest = self._nearest
+        hw, hh = w / 2 - r, h / 2 - r
+        arena = self._arena
+        disc = arena.kind == "disc"  # (a box arena is the world's box about the origin: hw, hh)
+        cx, cy = arena.center
+        inside = max(arena.radius - r, 0.0) ** 2
+        # The outlines within r of the point are those a disc of radius r there would overlap: a
+        # point query (no probe body to make, no contact sets built as a shape query does), and
+        # chipmunk's own nearest-point query where it can be called directly (1.5 us, not 5.4).
+        raw, null, nearest, sensor = self._c_query if C_SETTERS else (None, None, None, None)
         for x, y in points:
-            if abs(x) > w / 2 - r or abs(y) > h / 2 - r or not self._arena.contains(x, y, r):
+            if abs(x) > hw or abs(y) > hh or (disc and (x - cx) ** 2 + (y - cy) ** 2 > inside):
                 continue
-            # The outlines within r of the point are those a disc of radius r there would overlap
-            # (a point query: no probe body to make, no contact sets built as a shape query does).
-            hit = nearest((x, y), r)
-            if hit is None or (hit and not any(not q.shape.sensor for q in query((x, y), r, PROBE))):
+            if raw is not None:
+                shape = nearest(raw, (x, y), r, PROBE, null)
+                if shape == null:
+                    return (x, y)
+                hit_sensor = sensor(shape)
+            else:
+                hit = self.space.point_query_nearest((x, y), r, PROBE)
+                if hit is None:
+                    return (x, y)
+                hit_sensor = hit.shape.sensor
+            if hit_sensor and not any(not q.shape.sensor for q in self.space.point_query((x, y), r, PROBE)):
                 return (x, y)
         return None
 
