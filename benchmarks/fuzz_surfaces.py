@@ -88,14 +88,14 @@ def _limits():
     return LIMITS
 
 
-def number_for(rnd: random.Random, limit: str | None, p_wild: float = 0.15) -> str:
+def number_for(rnd: random.Random, limit: str | None, p_wild: float = 0.05) -> str:
     """A number for an item with range ``limit``: mostly inside, sometimes at an end, sometimes an extreme."""
     roll = rnd.random()
     if limit is None or roll < p_wild:
         return rnd.choice(EXTREMES)
     r = _limits()[limit]
     lo, hi = r.lo, min(r.hi, 1e6)
-    if roll < p_wild + 0.1:  # an end, or just beyond one
+    if roll < 2 * p_wild:  # an end, or just beyond one
         x = rnd.choice((r.lo, r.hi, r.hi * 1.001 + 1, r.lo - 1))
         return str(int(x)) if r.whole or float(x).is_integer() else f"{x:g}"
     if r.whole:
@@ -105,6 +105,46 @@ def number_for(rnd: random.Random, limit: str | None, p_wild: float = 0.15) -> s
     a, b = small.get(limit, (lo, min(hi, max(lo, 1) * 10)))
     x = rnd.uniform(a, b)
     return rnd.choice((f"{x:.3g}", f"{round(x * 4)}/4" if x > 0.25 else f"{x:.2e}"))
+
+
+def pick(rnd: random.Random, good: tuple, odd: tuple, p_odd: float = 0.05):
+    """One of ``good``, or now and then (``p_odd``) one of ``odd``."""
+    return rnd.choice(odd if odd and rnd.random() < p_odd else good)
+
+
+# Models at the edges the language's limits guard (issue 17's list and its neighbours): each a template
+# with one slot, filled with a number drawn from around and beyond the limit it tests.
+PROBES = (
+    ("world lattice {{ size {n} x {n} }}\ntype A\nplace 3 A random\n", ("100", "4472", "60000", "1e5", "1e12")),
+    ("world lattice {{ size 10 x 10 }}\ntype A\ntype B\nplace 5 A random\nA + B -> B + B in moore {n}\n",
+     ("1", "2", "50", "3000", "99999")),
+    ("world lattice {{ size 10 x 10 }}\ntype A {{ valence 2 }}\nplace 9 A random\nA^n + A -> A^(n+1) rebond moore {n}\n",
+     ("1", "3", "500", "100000")),
+    ("world lattice {{ size 10 x 10 }}\ntype A\ntype B\nplace 5 A random\nA -> A + B @ 1 put in moore {n}\n",
+     ("1", "4", "3000")),
+    ("world {{ size 10 x 10 }}\ntype A\nplace 5 A random\nat 0 every {n}: place 1 A random\n",
+     ("1", "0.01", "1e-5", "1e-12", "0")),
+    ("world {{ size 10 x 10 }}\ntype A\nplace 5 A random\nr: A -> A @ 1\nat 0 every {n}: r.rate = 2\n",
+     ("0.5", "1e-5", "1e-9")),
+    ("world {{ size 10 x 10 }}\ntype A\nplace 5 A random\nat 0.5: place.A = {n}\n", ("3", "3.5", "-1", "1e12")),
+    ("world {{ size 10 x 10 }}\ntype A {{ valence 2; angle stiffness {n} }}\nplace 6 A random\nA^n + A -> A^(n+1)\n",
+     ("1", "1e3", "1e6", "1e11")),
+    ("world {{ size 10 x 10 }}\ntype A\nplace 10 A random\nA + A -> A + A + A open @ {n}\n", ("1", "100", "1e6")),
+    ("world {{ size 10 x 10 }}\ntype A\n0 -> A @ {n}\n", ("0.1", "1e3", "1e6")),
+    ("world {{ size {n} x {n} }}\n", ("1", "10", "1e5")),
+    ("world {{ size 20 x 20 }}\ntype A\nplace {n} A random\n", ("10", "1000", "100000", "1000000")),
+    ("world {{ size 10 x 10 }}\ntype A {{ shape circle {n} }}\nplace 2 A random\n", ("0.001", "5", "1e4")),
+)
+
+
+def probe_model(rnd: random.Random) -> tuple[str, str]:
+    """A model from PROBES with its slot filled (a listed value, or an extreme); and what it probes."""
+    template, values = rnd.choice(PROBES)
+    n = rnd.choice(values) if rnd.random() < 0.8 else rnd.choice(EXTREMES)
+    text = template.format(n=n)
+    if rnd.random() < 0.1:  # many events: the check's cost in their number
+        text += "".join(f"at {i / 10:g}: place 1 A random\n" for i in range(rnd.choice((100, 500, 2000))))
+    return text, f"probe {template.splitlines()[-1][:40]!r} with {n}"
 
 
 ENGINE_HEADERS = {"liquid": "world", "lattice": "world lattice", "well-mixed": "world well-mixed"}
@@ -119,7 +159,7 @@ def gen_model(rnd: random.Random, engine: str | None = None) -> str:
     engine = engine or rnd.choice(("liquid", "liquid", "lattice", "well-mixed"))
     lines: list[str] = []
     if rnd.random() < 0.3:
-        lines.append(f'model "{rnd.choice(("fuzz", "", "é → x", "a" * 80))}"')
+        lines.append(f'model "{pick(rnd, ("fuzz", "é → x"), ("", "a" * 300))}"')
     params = []
     if rnd.random() < 0.3:
         for i in range(rnd.randint(1, 3)):
@@ -134,13 +174,13 @@ def gen_model(rnd: random.Random, engine: str | None = None) -> str:
                 w = f"{side:.3g}" if rnd.random() > 0.1 else number_for(rnd, "size", 1.0)
                 world.append(f"size {w} x {side:.3g}")
             elif key.name == "boundary":
-                world.append(f"boundary {rnd.choice(('walls', 'circle', 'none', 'torus'))}")
+                world.append(f"boundary {pick(rnd, ('walls', 'circle', 'none'), ('torus', 'x'))}")
             elif key.name == "brownian" and rnd.random() < 0.2:
                 world.append("brownian off")
             elif key.name == "gravity":
                 world.append(f"gravity {number_for(rnd, 'gravity')} {number_for(rnd, 'gravity')}")
             elif key.name == "kick":
-                world.append(f"kick {rnd.choice(('force', 'velocity', 'both'))}")
+                world.append(f"kick {pick(rnd, ('force', 'velocity'), ('both',))}")
             elif key.limit:
                 val = rnd.choice(params) if params and rnd.random() < 0.1 else number_for(rnd, key.limit)
                 world.append(f"{key.name} {val}")
@@ -171,11 +211,11 @@ def gen_model(rnd: random.Random, engine: str | None = None) -> str:
                 tail = rnd.choice(("", f" rest {number_for(rnd, 'angle')}", f" min {number_for(rnd, 'angle')}"))
                 items.append(f"angle stiffness {rnd.choice(('1', '10', number_for(rnd, None)))}{tail}")
             elif key.name == "color":
-                items.append(f'color "{rnd.choice(("#1f77b4", "red", "", "#zzzzzz"))}"')
+                items.append(f'color "{pick(rnd, ("#1f77b4", "#d62728"), ("red", "", "#zzzzzz"))}"')
             elif key.name in ("passes", "displaces"):
                 items.append(f"{key.name} {', '.join(rnd.sample(names, rnd.randint(1, len(names))))}")
             elif key.name == "moves":
-                items.append(f"moves {rnd.choice(('holes', 'step', 'fixed', 'fly'))}")
+                items.append(f"moves {pick(rnd, ('holes', 'step', 'fixed'), ('fly',))}")
             elif key.name == "brownian" and rnd.random() < 0.2:
                 items.append("brownian off")
             elif key.limit:
@@ -310,7 +350,12 @@ def _run_argv(model: str, engine: str, rnd: random.Random) -> list[str]:
 def model_case(rnd: random.Random, keywords: list[str]) -> Case:
     """Model text: generated from the grammar, or a shipped model mutated; checked, or run briefly."""
     shipped = sorted((ROOT / "models").rglob("*.lqa"))
-    if rnd.random() < 0.5:
+    roll = rnd.random()
+    if roll < 0.2:
+        text, note = probe_model(rnd)
+        data = text.encode()
+        engine = "lattice" if "world lattice" in text else "liquid"
+    elif roll < 0.6:
         engine = rnd.choice(("liquid", "liquid", "lattice", "well-mixed"))
         data = gen_model(rnd, engine).encode()
         if rnd.random() < 0.35:
@@ -326,7 +371,7 @@ def model_case(rnd: random.Random, keywords: list[str]) -> Case:
         argv = ["check", "m.lqa"]
     else:
         argv = _run_argv("m.lqa", engine, rnd)
-        if rnd.random() < 0.15:
+        if rnd.random() < 0.15 or (note.startswith("probe") and rnd.random() < 0.3):
             argv += rnd.choice((["--trajectory", "t.gsd"], ["--snapshot", "s.png", "--pixels", "100"],
                                 ["--set", "world.brownian=3"], ["--seed", "7"]))
     return Case("model", argv, {"m.lqa": data}, note=note)
@@ -343,7 +388,18 @@ def cli_actions() -> dict[str, list]:
             for name, p in sub.choices.items() if name != "view"}
 
 
-def _cli_value(rnd: random.Random) -> str:
+# Values each option takes in a working command (by its dest in lqa.cli's parser); the rest are odd.
+CLI_GOOD = {"time": ("0.5", "1", "2"), "seed": ("1", "7", "0"), "dt": ("0.01", "1/60", "0.05"), "every": ("0.5", "0.25"),
+            "frame_every": ("0.5",), "pixels": ("100", "150"), "max_move": ("0", "1", "auto"), "iterations": ("5",),
+            "threads": ("1", "2"), "overrides": ("world.brownian=2", "ab.rate=0.1", "place.A=5", "A.mass=1"),
+            "window": ("0.5", "1"), "format": ("png", "svg"), "types": ("A", "A,B"), "roles": ("A=substrate",),
+            "workers": ("1", "2"), "out": ("o", "sub/o", "r2"), "snapshot": ("s.png",), "movie": ("m.gif",),
+            "trajectory": ("t.gsd",), "observe": ("clusters", "free(A)")}
+
+
+def _cli_value(rnd: random.Random, dest: str = "", p_odd: float = 0.35) -> str:
+    if dest in CLI_GOOD and rnd.random() > p_odd:
+        return rnd.choice(CLI_GOOD[dest])
     return rnd.choice((rnd.choice(EXTREMES), rnd.choice(ODD_STRINGS), rnd.choice(ODD_STRINGS),
                        f"{rnd.choice(('A', 'world', 'x', 'place'))}.{rnd.choice(('mass', 'brownian', 'rate', 'A', 'dt'))}"
                        f"={rnd.choice(EXTREMES)}", "1/60", "2", "0.5"))
@@ -371,11 +427,11 @@ def cli_case(rnd: random.Random, actions: dict[str, list]) -> Case:
         if a.nargs == 0:
             argv.append(flag)
         else:
-            argv += [flag, rnd.choice(a.choices) if a.choices and rnd.random() < 0.5 else _cli_value(rnd)]
+            argv += [flag, rnd.choice(a.choices) if a.choices and rnd.random() < 0.5 else _cli_value(rnd, a.dest)]
     if rnd.random() < 0.1:
         argv.insert(rnd.randint(1, len(argv)), rnd.choice(("--", "-x", "--nope", "-", "--time=")))
     # keep valid runs short: a run or sweep whose time is not being fuzzed gets a short one
-    if cmd == "run" and "--time" not in argv:
+    if cmd == "run" and "--time" not in argv and not any(a.startswith("--time=") for a in argv):
         argv += ["--time", "1" if files["m.lqa"] != SMALL_LATTICE else "5"]
     if cmd == "run":
         argv += ["--quiet"] if "--out" in argv else ["--out", "r", "--quiet"]
@@ -870,7 +926,8 @@ def judge(case: Case, res: Result, cwd: Path) -> tuple[str, str, str]:
         if case.surface in ("model", "yaml") and res.code == 1 and not LOCATED.search(text) \
                 and not text.startswith(("lqa run: invariant", "lqa sweep:")):
             return "finding", f"{head}: file error without FILE:LINE:COL: {_blank(text.splitlines()[0])}", text[-1500:]
-        return "located", "", text.splitlines()[0][:200]
+        said = next((line for line in text.splitlines() if ": error: " in line), text.splitlines()[0])
+        return "located", "", said[:200]
     return "finding", f"{head}: exit {res.code}", res.stderr[-1500:]
 
 
@@ -1000,6 +1057,7 @@ def fuzz(surfaces: list[str], minutes: float | None, seed: int, out: Path, timeo
     ctx["templates"] = make_templates(out / "templates", spawn)
     stats = {s: {o: 0 for o in OUTCOMES} | {"inputs": 0} for s in surfaces}
     findings: dict[str, dict] = {}
+    messages: dict[str, dict[str, int]] = {s: {} for s in surfaces}
     t_end = time.monotonic() + 60 * minutes if minutes else float("inf")
     cpu0 = os.times()
     i = 0
@@ -1010,6 +1068,10 @@ def fuzz(surfaces: list[str], minutes: float | None, seed: int, out: Path, timeo
         outcome, sig, detail, res, cwd = try_case(case, ctx["templates"], timeout, spawn)
         stats[surface]["inputs"] += 1
         stats[surface][outcome] += 1
+        if outcome in ("located", "unstable", "limit"):  # what the refusals say, for the report
+            said = re.sub(r"^[^:]*:(\d+:\d+: )?", "", detail)  # without the file and its location
+            key = f"{outcome}: {_blank(said)[:90]}"
+            messages[surface][key] = messages[surface].get(key, 0) + 1
         if outcome == "finding":
             if sig not in findings:
                 findings[sig] = {"signature": sig, "surface": surface, "count": 0,
@@ -1025,6 +1087,7 @@ def fuzz(surfaces: list[str], minutes: float | None, seed: int, out: Path, timeo
     t = os.times()
     summary = {"seed": seed, "minutes": minutes, "timeout": timeout, "spawn": spawn, "inputs": i,
                "surfaces": stats, "findings": list(findings.values()),
+               "top_messages": {s: dict(sorted(m.items(), key=lambda kv: -kv[1])[:12]) for s, m in messages.items()},
                "cpu_seconds": round((t.children_user + t.children_system + t.user + t.system)
                                     - (cpu0.children_user + cpu0.children_system + cpu0.user + cpu0.system), 1)}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
