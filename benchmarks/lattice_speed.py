@@ -39,8 +39,18 @@ WORKER = r"""
 import hashlib, json, sys, time
 from lqa import load_text
 from lqa.engines import make_engine
-path, steps, mode = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+path, steps, mode, variant = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
 sim = make_engine(load_text(open(path).read(), path), seed=1)
+if variant == "numpy batches":  # every batch through the numpy code, as before the Python paths
+    sim.small_batch = 0
+elif variant == "numpy integers":  # directions from rng.integers, not from the raw words
+    sim._buffer = None
+elif variant == "no caches":  # rings, enclosure and the census worked out afresh at every call
+    for name in ("counts", "observe", "total_mass"):
+        def fresh(*a, _f=getattr(sim, name)):
+            sim._ring_cache = sim._rings_seen = sim._census_seen = None
+            return _f(*a)
+        setattr(sim, name, fresh)
 for _ in range(50):  # past the start, where nothing is bonded yet
     sim.step()
 t0 = time.process_time()
@@ -74,10 +84,14 @@ def scaled(blocks: int) -> str:
     return text.replace("place 99 S random", f"place {side * side - blocks * blocks} S random")
 
 
-def measure(code: Path, model: Path, steps: int, mode: str) -> dict:
+# --ablate: this checkout with one of issue 18's speed-ups taken out at a time
+VARIANTS = ("all", "numpy batches", "numpy integers", "no caches")
+
+
+def measure(code: Path, model: Path, steps: int, mode: str, variant: str = "all") -> dict:
     """One timed run in a fresh process that imports lqa from ``code``."""
     env = dict(os.environ, PYTHONPATH=str(code))
-    out = subprocess.run([sys.executable, "-c", WORKER, str(model), str(steps), mode], env=env, cwd=code,
+    out = subprocess.run([sys.executable, "-c", WORKER, str(model), str(steps), mode, variant], env=env, cwd=code,
                          check=True, capture_output=True, text=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -114,13 +128,49 @@ def phases(model_text: str, steps: int) -> dict[str, float]:
     return {k: round(v / total, 3) for k, v in spent.items()} | {"ms_per_step": round(1000 * total / steps, 3)}
 
 
+def ablate(worlds: list[str], rounds: int) -> None:
+    """Steps per cpu-second of this checkout with each speed-up taken out in turn, interleaved."""
+    got: dict = {}
+    with tempfile.TemporaryDirectory(prefix="lqa-lattice-ablate-") as tmp:
+        for _ in range(rounds):
+            for w in worlds:
+                f = Path(tmp) / f"varela-ca-{w.split()[0]}.lqa"
+                f.write_text(scaled(WORLDS[w][0]))
+                _, n_step, n_row = WORLDS[w]
+                for mode, n in (("step", n_step), ("row", n_row)):
+                    for v in VARIANTS:
+                        if v == "no caches" and mode == "step":
+                            continue  # the caches serve the rows only
+                        got.setdefault((w, mode, v), []).append(measure(ROOT, f, n, mode, v)["steps_per_s"])
+    print(f"steps per cpu-second of this checkout, median of {rounds} interleaved rounds; "
+          "in brackets what a step (and row) costs more without the change, in cpu µs")
+    print("| world | loop | " + " | ".join(VARIANTS) + " |")
+    print("|---|---|" + "---:|" * len(VARIANTS))
+    for w in worlds:
+        for mode, label in (("step", "step"), ("row", "step + row")):
+            full = statistics.median(got[(w, mode, "all")])
+            cells = []
+            for v in VARIANTS:
+                if (w, mode, v) not in got:
+                    cells.append("-")
+                    continue
+                x = statistics.median(got[(w, mode, v)])
+                cells.append(f"{x:.0f}" if v == "all" else f"{x:.0f} ({1e6 / x - 1e6 / full:+.0f} µs)")
+            print(f"| {w} | {label} | " + " | ".join(cells) + " |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--against", type=Path, help="another checkout (e.g. a git worktree of an earlier commit)")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=list(WORLDS))
     ap.add_argument("--phases", action="store_true", help="also the share of a step each phase takes here")
+    ap.add_argument("--ablate", action="store_true",
+                    help="instead: this checkout with each speed-up taken out in turn (what each one saves)")
     a = ap.parse_args()
+    if a.ablate:
+        ablate(a.worlds, a.rounds)
+        return
     codes = {"this": ROOT} | ({"against": a.against.resolve()} if a.against else {})
     got: dict = {(w, m, c): [] for w in a.worlds for m in ("step", "row") for c in codes}
     states: dict = {}

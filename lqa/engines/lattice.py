@@ -54,6 +54,13 @@ most once a phase. Phases 3 and 4 run actor by actor in row order as the
 reference does, over actor lists found with numpy. docs/lattice.md shows the
 statistics agree with the reference's.
 
+**Speed.** On a small grid a step's cost is Python's per call, not the cells'
+(issue 18): the state is two flat buffers that Python reads at list speed and
+numpy sees as ``kind`` and ``bmask``; batches of up to :attr:`LatticeEngine.small_batch`
+actors go through Python twins of the numpy code, which draw the same random
+numbers in the same calls and make the same choices, so a seed gives the same
+run either way (tests/test_lattice_speedpath.py); docs/lattice.md, "Speed".
+
 >>> from lqa import load_text
 >>> m = load_text('''world lattice { size 4 x 4; seed 3 }
 ... type A { mass 1 }
