@@ -115,30 +115,40 @@ def test_geometric_grids_get_log_axes():
     assert x_scale({"points": pts}, "k") == "linear" and x_scale({"points": pts, "scale": {"k": "log"}}, "k") == "log"
 
 
-def _sir_sweep(tmp_path: Path, monkeypatch) -> Path:
-    """The shipped SIR sweep, cut to two points, one seed and 20 s: its folder."""
+@pytest.fixture(scope="module")
+def sir_sweep(tmp_path_factory) -> Path:
+    """The shipped SIR sweep, cut to two points, two seeds and 20 s, made once for this file: its folder
+    (a test that changes it works on a copy)."""
     from lqa.cli import main
 
-    monkeypatch.chdir(tmp_path)
-    p = _write(tmp_path, "e.yaml", f"""\
+    tmp = tmp_path_factory.mktemp("sir-sweep")
+    p = _write(tmp, "e.yaml", f"""\
         model: {ROOT / 'models' / 'sir.lqa'}
         time: 20
-        seeds: 1
+        seeds: 2
         grid:
           infection.rate: [0.4, 1.6]
-        summary: [peak(I), peak_time(I), final(R), time_to(I >= 50)]
-        out: out
+        summary: [peak(I), peak_time(I), final(R), time_to(I >= 50), time_to(I >= 1000)]
+        out: {tmp / 'out'}
         workers: 1
         """)
     assert main(["sweep", str(p), "--quiet"]) == 0
-    return tmp_path / "out"
+    return tmp / "out"
 
 
-def test_a_sweep_summarises_time_courses_with_the_model_s_title_and_colours(tmp_path, monkeypatch, capsys):
+def _copy(folder: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    return Path(shutil.copytree(folder, tmp_path / folder.name))
+
+
+def test_a_sweep_summarises_time_courses_with_the_model_s_title_and_colours(sir_sweep, tmp_path, monkeypatch,
+                                                                              capsys):
     from lqa.cli import main
     from lqa.experiments import figures
 
-    out = _sir_sweep(tmp_path, monkeypatch)
+    monkeypatch.chdir(tmp_path)
+    out = _copy(sir_sweep, tmp_path)
     header = (out / "summary.csv").read_text().splitlines()[0].split(",")
     assert {"peak(I)", "peak_time(I)", "final(R)", "time_to(I>=50)"} <= set(header)
     capsys.readouterr()
@@ -251,6 +261,7 @@ LONG_TITLE = ("An SIR epidemic among moving agents in a crowded square, with imp
               "a vaccination drive and a second wave")
 
 
+@pytest.mark.filterwarnings("error::UserWarning")  # a layout that collapsed is a failure too
 @pytest.mark.parametrize("size", [(4.0, 3.0), (8.0, 4.5), (14.0, 6.0)])
 def test_no_title_label_or_event_is_cut_at_any_figure_size(tmp_path, monkeypatch, size):
     from lqa.analysis import plot
@@ -266,6 +277,28 @@ def test_no_title_label_or_event_is_cut_at_any_figure_size(tmp_path, monkeypatch
     monkeypatch.setattr(plot, "_figure", lambda w=8.0, h=4.5: made.append(real(*size)) or made[-1])
     plot.plot_run(d, window=2.0)
     assert len(made) >= 2
+    for fig in made:
+        _fits(fig)
+
+
+@pytest.mark.filterwarnings("error::UserWarning")  # a layout that collapsed is a failure too
+@pytest.mark.parametrize("size", [(4.0, 3.0), (12.0, 5.0)])
+def test_the_paper_s_figures_fit_too(tmp_path, monkeypatch, size):
+    """A Varela-like run (substrate, link, catalyst, bonds, closure, long rule names): counts, rates with
+    the -2 dL/dt overlay and its note, reactions, phase and closure, at a small and a wide size."""
+    from lqa.analysis import plot
+
+    rows = "".join(f"{t},{700 - 2 * (t // 2)},{t // 2},1,{max(0, t // 2 - 1)},0.5,{int(t > 20)},{int(t > 25)}\n"
+                   for t in range(40))
+    d = _run_folder(tmp_path / "v", "t,S,L,K,bonds,ke,rings,enclosed\n" + rows, title=LONG_TITLE, seed=2)
+    (d / "reactions.csv").write_text("t,composition of a link from two substrates,concatenation of links into "
+                                     "chains,disintegration\n" + "".join(f"{t},{t},{t // 2},{t // 5}\n"
+                                                                          for t in range(40)))
+    real = plot._figure
+    made = []
+    monkeypatch.setattr(plot, "_figure", lambda w=8.0, h=4.5: made.append(real(*size)) or made[-1])
+    names = [f.name for f in plot.plot_run(d)]
+    assert names == ["counts.png", "rates.png", "reactions.png", "phase.png", "closure.png"]
     for fig in made:
         _fits(fig)
 
@@ -392,24 +425,36 @@ def test_stopped_runs_are_named_with_their_reason_and_left_out_unless_asked(tmp_
     assert got["aggregate"]["columns.A.mean"]["n"] == 4 and got["left_out"] == []
 
 
-def test_a_sweep_names_its_stopped_runs_and_can_include_them(tmp_path, monkeypatch, capsys):
+def test_a_sweep_names_its_stopped_runs_and_can_include_them(sir_sweep, tmp_path, capsys):
     from lqa.cli import main
 
-    out = _sir_sweep(tmp_path, monkeypatch)
+    out = _copy(sir_sweep, tmp_path)
     run = next(out.glob("infection.rate=0.4/seed-1"))
     meta = json.loads((run / "run.json").read_text())
     meta.update(status="unstable", error="a body escaped the arena at t = 3 s")
     (run / "run.json").write_text(json.dumps(meta))
-    rows = (out / "summary.csv").read_text().splitlines()
-    head = rows[0].split(",")
-    i = head.index("status")
-    fixed = [rows[0]] + [",".join(c if j != i or "0.4" not in r.split(",")[0] else "unstable"
-                                   for j, c in enumerate(r.split(","))) for r in rows[1:]]
-    (out / "summary.csv").write_text("\n".join(fixed) + "\n")
+    import csv
+
+    with open(out / "summary.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:  # as the sweep writes the row of a run that stopped
+        if r["run"] == "infection.rate=0.4/seed-1":
+            r.update(status="unstable", error="a body escaped the arena at t = 3 s")
+    with open(out / "summary.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
     capsys.readouterr()
     assert main(["stats", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "run infection.rate=0.4/seed-1 stopped unstable" in text and "left out of the means" in text
+    assert ("run infection.rate=0.4/seed-1 stopped unstable: a body escaped the arena at t = 3 s (left out of "
+            "the means") in text
+    assert main(["stats", str(out), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["points"][0]["seeds"] == 1 and got["points"][0]["failed"] == 1 and got["completed"] == 3
+    assert main(["stats", str(out), "--json", "--include-failed"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["points"][0]["seeds"] == 2 and got["stopped"][0]["included"] is True
     assert main(["stats", str(out), "--include-failed"]) == 0
     assert "(stopped runs included)" in capsys.readouterr().out
 
@@ -461,27 +506,13 @@ def test_the_shipped_sir_sweep_plans_its_summaries_on_a_log_spaced_grid(monkeypa
     assert len(runs) == 20 and geometric(e.grid["infection.rate"]) and base.title == "SIR epidemic among moving agents"
 
 
-def test_points_csv_holds_each_point_s_mean_sd_and_seeds(tmp_path, monkeypatch):
+def test_points_csv_holds_each_point_s_mean_sd_and_seeds(sir_sweep):
     import csv
 
     from lqa.experiments.summary import read_sweep
 
-    monkeypatch.chdir(tmp_path)
-    p = _write(tmp_path, "e.yaml", f"""\
-        model: {ROOT / 'models' / 'sir.lqa'}
-        time: 10
-        seeds: 2
-        grid:
-          infection.rate: [0.4, 1.6]
-        summary: [peak(I), time_to(I >= 1000)]
-        out: out
-        workers: 1
-        """)
-    from lqa.cli import main
-
-    assert main(["sweep", str(p), "--quiet"]) == 0
-    _, runs = read_sweep(tmp_path / "out")
-    with open(tmp_path / "out" / "points.csv", newline="") as f:
+    _, runs = read_sweep(sir_sweep)
+    with open(sir_sweep / "points.csv", newline="") as f:
         points = list(csv.DictReader(f))
     assert [float(x["infection.rate"]) for x in points] == [0.4, 1.6]
     for point in points:

@@ -106,9 +106,82 @@ def mark_events(fig: Any, folder: Path, unit: str = "s") -> None:
                title="events", title_fontsize=8, alignment="left")
 
 
+def legend_below(ax: Any, **kw: Any) -> Any:
+    """A legend under the axes, below its tick labels and x label (:func:`_place_below` keeps it there
+    whatever the figure's size and fonts: a fixed offset would run into the label of a short axes)."""
+    legend = ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), frameon=False, **kw)
+    legend._lqa_below = True
+    return legend
+
+
+def _place_below(fig: Any) -> None:
+    """Anchor each :func:`legend_below` legend just under its axes' x axis as now laid out."""
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        legend = ax.get_legend()
+        if legend is None or not getattr(legend, "_lqa_below", False) or ax.bbox.height <= 0:
+            continue
+        bottom = ax.xaxis.get_tightbbox(renderer)
+        y = (bottom.y0 - ax.bbox.y0) / ax.bbox.height if bottom is not None else -0.13
+        legend.set_bbox_to_anchor((0.5, y - 0.01), transform=ax.transAxes)
+
+
+def _draw(fig: Any) -> bool:
+    """Draw the figure (the constrained layout is made at drawing time); False if the layout could not be
+    made because the text leaves the axes no room (matplotlib's "axes sizes collapsed" warning, which
+    fit_text mends by shrinking the text, so it is not passed on)."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fig.canvas.draw()
+    collapsed = False
+    for w in caught:
+        if "constrained_layout not applied" in str(w.message):
+            collapsed = True
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return not collapsed
+
+
+def overflow(fig: Any) -> list[str]:
+    """What the figure draws outside itself (each axes' tight box: its labels, ticks, title and legend;
+    the suptitle and the figure's legends), as short descriptions; empty when everything fits. Legends
+    under an axes are first moved under its x axis as laid out."""
+    _draw(fig)
+    _place_below(fig)
+    if not _draw(fig):
+        return ["the layout (no room left for the axes)"]
+    renderer = fig.canvas.get_renderer()
+    box = fig.bbox
+    parts = [(f"axes {ax.get_title()[:30]!r}", ax.get_tightbbox(renderer)) for ax in fig.axes]
+    parts += [("suptitle", fig._suptitle.get_window_extent(renderer))] if fig._suptitle is not None else []
+    parts += [("legend", lg.get_window_extent(renderer)) for lg in fig.legends]
+    return [what for what, e in parts if e is not None and (e.x0 < box.x0 - 1 or e.x1 > box.x1 + 1
+                                                            or e.y0 < box.y0 - 1 or e.y1 > box.y1 + 1)]
+
+
+def fit_text(fig: Any, smallest: float = 0.45) -> None:
+    """Shrink every text of a figure, a step at a time, until nothing it draws leaves it: titles and
+    labels are wrapped to its width already, but a small figure can still be too short for them."""
+    from matplotlib.text import Text
+
+    scale = 1.0
+    while overflow(fig) and scale * 0.85 >= smallest:
+        scale *= 0.85
+        for t in fig.findobj(Text):
+            t.set_fontsize(t.get_fontsize() * 0.85)
+        for ax in fig.axes:  # tick labels are made anew at each drawing, from the axis' own size
+            for axis in (ax.xaxis, ax.yaxis):
+                size = axis.get_majorticklabels()[0].get_fontsize() if axis.get_majorticklabels() else None
+                if size:
+                    axis.set_tick_params(which="both", labelsize=size)
+
+
 def _save(fig: Any, path: Path, unit: str = "s") -> Path:
     fmt = path.suffix.lstrip(".")
     mark_events(fig, Path(path).parent, unit)
+    fit_text(fig)
     fig.savefig(path, format=fmt, dpi=120)
     return path
 
@@ -223,8 +296,7 @@ def plot_counts(run: Run, path: Path, types: list[str] | None = None) -> Path:
         _no_data(ax, "no samples")
     if handles:
         # Below the axes: inside, it would sit on the plateau of some curve.
-        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13),
-                  ncol=_ncol(fig, [h.get_label() for h in handles], 10, 5), frameon=False)
+        legend_below(ax, handles=handles, ncol=_ncol(fig, [h.get_label() for h in handles], 10, 5))
     ax.grid(alpha=0.3)
     return _save(fig, path, run.time_unit)
 
@@ -270,7 +342,7 @@ def plot_rates(run: Run, path: Path, window: float | None = None, types: list[st
         _no_data(ax, "too few samples for rates")
     else:
         shown = [ln.get_label() for ln in ax.get_lines() if not ln.get_label().startswith("_")]
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=_ncol(fig, shown, 9, 3), frameon=False,
+        legend_below(ax, ncol=_ncol(fig, shown, 9, 3),
                   fontsize=9, title=wrap(note, _chars(fig, 9, 0.9)) if note else None, title_fontsize=9)
     ax.set_xlabel(_time_label(run))
     unit = _unit(run)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lqa.analysis.plot import fit_text, legend_below
 from lqa.experiments.summary import SweepFolderError, observables, parse_summary, point_stats, read_json_object
 
 MAX_TIMESERIES_POINTS = 8  # beyond this many points a time-series figure is a tangle: the swept figures say more
@@ -180,6 +181,7 @@ def plot_sweep(folder: Path | str, fmt: str = "png") -> list[Path]:
                           f"seed{'s' if n_seeds != 1 else ''}, window "
                           f"{s['window'][0]:g}-{s['window'][1]:g} {unit})", int(30 * cols)).replace("$", r"\$"))
         path = d / f"sweep-{name}.{fmt}"
+        fit_text(fig)
         fig.savefig(path, format=fmt, dpi=110)
         out.append(path)
     if len(swept) == 2:
@@ -223,6 +225,7 @@ def _heat_maps(d: Path, s: dict, quantities: list[str], fmt: str) -> list[Path]:
         ax.set_title(wrap(f"{s.get('title') or d.name}: {_label(q, s.get('time_unit', 's'))} (mean over seeds)",
                           int(12 * (1.2 * len(xs) + 2.6))).replace("$", r"\$"), fontsize=10)
         path = d / f"heatmap-{file_part(q)}.{fmt}"
+        fit_text(fig)
         fig.savefig(path, format=fmt, dpi=110)
         out.append(path)
     return out
@@ -281,6 +284,7 @@ def _timeseries(d: Path, s: dict, fmt: str) -> list[Path]:
     fig.suptitle(wrap(f"{s.get('title') or d.name}: mean over up to {n_seeds} seeds, shaded ± sd",
                       int(60 * cols)).replace("$", r"\$"))
     path = d / f"timeseries.{fmt}"
+    fit_text(fig)
     fig.savefig(path, format=fmt, dpi=110)
     return [path]
 
@@ -331,12 +335,13 @@ def _recovery(d: Path, s: dict, fmt: str) -> list[Path]:
     ax.set_ylim(-2, top * 1.08)
     ax.grid(alpha=0.3)
     if broke or never or held:
-        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False)
+        legend_below(ax, fontsize=8, ncol=3)
     else:
         ax.text(0.5, 0.5, "the catalyst was not enclosed at any damage event", transform=ax.transAxes,
                 ha="center", va="center", color="0.4")
     ax.set_title(wrap(f"{s.get('title') or d.name}: recovery after damage ({len(points)} events, {open_before} when "
                       f"the catalyst was not enclosed)", 90).replace("$", r"\$"), fontsize=10)
     path = d / f"recovery.{fmt}"
+    fit_text(fig)
     fig.savefig(path, format=fmt, dpi=110)
     return [path]
