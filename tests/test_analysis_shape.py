@@ -425,6 +425,19 @@ def test_stopped_runs_are_named_with_their_reason_and_left_out_unless_asked(tmp_
     assert got["aggregate"]["columns.A.mean"]["n"] == 4 and got["left_out"] == []
 
 
+def test_plot_of_a_stopped_run_says_so(tmp_path, monkeypatch, capsys):
+    from lqa.cli import main
+
+    d = _run_folder(tmp_path / "r")
+    meta = json.loads((d / "run.json").read_text())
+    meta.update(status="unstable", error="a body escaped the arena at t = 5 s")
+    (d / "run.json").write_text(json.dumps(meta))
+    made = _figures(monkeypatch)
+    assert main(["plot", str(d)]) == 0
+    assert "this run stopped before its end: unstable: a body escaped the arena at t = 5 s" in capsys.readouterr().err
+    assert "(stopped: unstable at t = 5 s)" in made[0].axes[0].get_title().replace("\n", " ")
+
+
 def test_a_sweep_names_its_stopped_runs_and_can_include_them(sir_sweep, tmp_path, capsys):
     from lqa.cli import main
 

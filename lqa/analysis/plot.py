@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from lqa.analysis.stats import Run, conservation, default_window, load_run, moving_rate
+from lqa.analysis.stats import STOPPED, Run, conservation, default_window, load_run, moving_rate, stop_reason
 
 __all__ = ["plot_run", "plot_counts", "plot_rates", "plot_phase", "plot_closure", "plot_reactions", "phase_field"]
 
@@ -201,6 +201,9 @@ def _label(run: Run, name: str) -> str:
 def _title(run: Run, what: str) -> str:
     seed = run.meta.get("seed")
     tail = f"{run.title}, seed {seed}" if isinstance(seed, int) else run.title
+    status = run.meta.get("status")
+    if status in STOPPED:  # a run cut short says so on its figures, not only in run.json
+        tail += f" (stopped: {status} at t = {run.t[-1]:g} {run.time_unit})" if len(run.t) else f" (stopped: {status})"
     return f"{what} - {tail}".replace("$", r"\$")
 
 
@@ -506,6 +509,8 @@ def plot_run(dir: Path | str, window: float | None = None, fmt: str = "png", typ
     ext = fmt.lower().lstrip(".")
     run = load_run(d, roles=roles)
     notes = notes if notes is not None else []
+    if stop_reason(run.meta):
+        notes.append(f"this run stopped before its end: {stop_reason(run.meta)}")
     out = [plot_counts(run, d / f"counts.{ext}", types), plot_rates(run, d / f"rates.{ext}", window, types)]
     if run.rule_names:
         out.append(plot_reactions(run, d / f"reactions.{ext}"))
