@@ -334,6 +334,7 @@ class Case:
     note: str = ""
     signal: int | None = None  # signals surface: send this ...
     delay: float = 0.0  # ... this many seconds after start
+    entry: list[str] | None = None  # how lqa is started when it is a process of its own (signals)
 
 
 SMALL = b"world { size 10 x 10; seed 1 }\ntype A\ntype B\nplace 20 A random\nab: A -> B @ 0.5\nba: B -> A @ 0.2\n"
@@ -629,7 +630,7 @@ def signal_case(rnd: random.Random) -> Case:
     slow = SMALL.replace(b"size 10 x 10", b"size 20 x 20").replace(b"place 20", b"place 150")
     exp = b"model: m.lqa\ntime: 5000\nseeds: 3\ngrid:\n  world.brownian: [1, 2]\nout: sw\n"
     return Case("signals", argv, {"m.lqa": slow, "exp.yaml": exp}, signal=int(sig),
-                delay=rnd.choice((rnd.uniform(0, 0.6), rnd.uniform(0.6, 4))))
+                delay=rnd.choice((rnd.uniform(0, 0.6), rnd.uniform(0.6, 4))), entry=rnd.choice(entry_points()))
 
 
 # ---- running one input -----------------------------------------------------------------------------------
@@ -707,8 +708,14 @@ def _wait(pid: int, timeout: float) -> int | None:
         time.sleep(0.02)
 
 
+def entry_points() -> list[list[str]]:
+    """The ways to start lqa as a program: ``python -m lqa``, and the ``lqa`` script beside this Python."""
+    script = Path(sys.executable).parent / "lqa"
+    return [[sys.executable, "-m", "lqa"]] + ([[str(script)]] if script.exists() else [])
+
+
 def execute(argv: list[str], cwd: Path, timeout: float, spawn: bool = False, tag: str = "",
-            sig: int | None = None, delay: float = 0.0) -> Result:
+            sig: int | None = None, delay: float = 0.0, entry: list[str] | None = None) -> Result:
     """Run ``lqa ARGV`` in ``cwd`` as a process of its own; kill it (and its group) after ``timeout`` s.
 
     Forked (default): the child of this process, lqa already imported, calls ``lqa.cli.main(argv)``;
@@ -721,10 +728,11 @@ def execute(argv: list[str], cwd: Path, timeout: float, spawn: bool = False, tag
     if spawn or sig is not None:
         import subprocess
 
+        entry = entry or entry_points()[0]
         env = {**os.environ, TAG_VAR: env_tag, "OPENBLAS_NUM_THREADS": "1", "MPLBACKEND": "Agg",
                "PYTHONPATH": str(ROOT)}
         with open(out_path, "wb") as fo, open(err_path, "wb") as fe:
-            p = subprocess.Popen([sys.executable, "-m", "lqa", *argv], cwd=cwd, stdout=fo, stderr=fe,
+            p = subprocess.Popen([*entry, *argv], cwd=cwd, stdout=fo, stderr=fe,
                                  stdin=subprocess.DEVNULL, env=env, preexec_fn=_limit_child)
             pid = p.pid
             if sig is not None:
@@ -1003,12 +1011,12 @@ def try_case(case: Case, templates: dict[str, Path], timeout: float, spawn: bool
     """Run one case in a fresh folder and judge it; a hang is retried once with three times the time."""
     cwd = Path(tempfile.mkdtemp(prefix="lqa-fuzz-"))
     materialise(case, cwd, templates)
-    res = execute(case.argv, cwd, timeout, spawn, sig=case.signal, delay=case.delay)
+    res = execute(case.argv, cwd, timeout, spawn, sig=case.signal, delay=case.delay, entry=case.entry)
     if res.code is None:  # under load a slow input is not a hang yet: once more, with more time
         shutil.rmtree(cwd, ignore_errors=True)
         cwd.mkdir()
         materialise(case, cwd, templates)
-        res = execute(case.argv, cwd, 3 * timeout, spawn, sig=case.signal, delay=case.delay)
+        res = execute(case.argv, cwd, 3 * timeout, spawn, sig=case.signal, delay=case.delay, entry=case.entry)
     outcome, sig, detail = judge(case, res, cwd)
     return outcome, sig, detail, res, cwd
 
@@ -1025,7 +1033,8 @@ def write_finding(out: Path, n: int, case: Case, sig: str, detail: str, res: Res
     for name, kind in case.folders.items():
         note = f"# {name}/ is a copy of a good {kind} folder (lqa run / lqa sweep of m.lqa, exp.yaml), damaged by the files above\n"
         (d / "input" / "FOLDERS.txt").write_text(note)
-    cmd = "lqa " + " ".join(shlex.quote(a) for a in case.argv)
+    start = "python -m lqa" if not case.entry or case.entry[-1] == "lqa" and len(case.entry) > 1 else "lqa"
+    cmd = start + " " + " ".join(shlex.quote(a) for a in case.argv)
     if case.signal is not None:
         cmd = (f"{cmd} & sleep {case.delay:.2f}; kill -{signal.Signals(case.signal).name[3:]} $!; wait $!; "
                f"echo exit $?")
