@@ -171,7 +171,7 @@ def test_counts_are_byte_identical_for_a_seed(tmp_path):
 
 @pytest.mark.parametrize("text,where,says", [
     ("world spheres { }\ntype A { shape square 1 }\n", ":2:10:", "belongs to the liquid engine"),
-    ("world spheres { }\ntype A { shape circle 1; valence 2 }\nA + A -> A.A\n", ":3:1:", "engines that fire them: liquid"),
+    ("world spheres { }\ntype A { shape circle 1; valence 2; bond pin }\n", ":2:37:", "'bond spring HZ RATIO'"),
     ("world spheres { }\ntype A { tether 2 }\n", ":2:10:", "belongs to the liquid engine"),
     ("world spheres { dims 3; size 9 x 9 x 9 }\ntype A { shape circle 1 }\n", ":2:10:", "write 'shape sphere 1'"),
     ("world spheres { dims 3; size 9 x 9 x 9 }\ntype A { shape sphere 0.5 }\nplace 3 A at (1, 1)\n", ":3:1:", "random"),
@@ -196,7 +196,7 @@ def _disc_only(path) -> bool:
     if m.world.kind != "liquid" or m.obstacles or getattr(m, "observe", ()):  # observables: issue 15's, not here yet
         return False
     e = ENGINES["spheres"]
-    return (all(t.shape.kind == "circle" and set(t.spans) <= e.type_keys for t in m.types)
+    return (all(t.shape.kind == "circle" and set(t.spans) <= e.type_keys and t.bond.kind == "spring" for t in m.types)
             and all(kind_of(r).name in e.rule_kinds for r in m.rules)
             and all(key in e.world_keys for key in m.world.spans))
 
@@ -218,3 +218,56 @@ def test_shipped_disc_only_models_run_on_spheres_by_their_world_line(tmp_path, p
     assert main(["run", str(p), "--time", "2", "--out", str(tmp_path / "run")]) == 0
     rows = (tmp_path / "run" / "counts.csv").read_text().splitlines()
     assert rows[0].startswith("t,") and len(rows) == 4
+
+
+def test_bonds_are_springs_with_valence_and_the_ring_guard():
+    """Links bond on contact into chains (valence 2, no ring below 4 bodies); the bonds hold near their
+    rest length (the two radii) and the frame and the counts agree on them."""
+    m = load_text("world spheres { size 10 x 10; boundary walls; seed 2 }\n"
+                  "type L { shape circle 0.5; valence 2; diffusion 0.2; bond spring 4 0.5 }\nplace 30 L random\n"
+                  "join: L^n + L -> L^(n+1) where ring >= 4\n")
+    with make_engine(m) as sim:
+        assert not sim._fast  # bonds run in the rule layer
+        for _ in range(10):
+            sim.run_until(sim.t + 1.0)
+            sim.observe()
+        frame = sim.frame()
+        assert sim.counts()["bonds"] == len(frame.bonds) > 10
+        degree = np.bincount(frame.bonds.ravel(), minlength=frame.n)
+        assert degree.max() <= 2
+        assert sim.invariants.max_bond_stretch < 0.5
+        ring_sizes = [len(c) for c in __import__("lqa.chem.observe", fromlist=["x"]).ring_cycles(frame.bonds)]
+        assert all(n >= 4 for n in ring_sizes)
+
+
+def test_bonded_pairs_break_at_their_rate():
+    """'A + B -> A.B' on contact and 'A.B -> A + B @ 1': bonds form and break, bodies and mass conserved."""
+    m = load_text("world spheres { size 12 x 12; boundary periodic; seed 3 }\n"
+                  "type A { shape circle 0.5; valence 1; diffusion 0.1 }\ntype B { shape circle 0.5; valence 1; diffusion 0.1 }\n"
+                  "place 40 A random\nplace 40 B random\nbind: A + B -> A.B\nsplit: A.B -> A + B @ 1\n")
+    with make_engine(m) as sim:
+        sim.run_until(10.0)
+        c = sim.counts()
+        assert c["A"] == c["B"] == 40 and 0 < c["bonds"] <= 40
+        assert sim.events[0] > 20 and sim.events[1] > 10
+        assert sim.events[0] - sim.events[1] == c["bonds"]
+
+
+def test_bonds_in_3d_are_refused_at_the_rule(tmp_path, capsys):
+    p = tmp_path / "m.lqa"
+    p.write_text("world spheres { dims 3; size 9 x 9 x 9 }\ntype L { shape sphere 0.5; valence 2 }\nL + L -> L.L\n")
+    assert main(["check", str(p)]) == 1
+    err = capsys.readouterr().err
+    assert ":3:1:" in err and "2D only" in err
+
+
+@pytest.mark.slow
+def test_varela_with_disc_links_makes_links_and_bonds():
+    """models/varela-spheres.lqa for 10 s: the catalyst makes links and the links bond (63 sub-steps a step)."""
+    m = load_text((MODELS / "varela-spheres.lqa").read_text())
+    with make_engine(m) as sim:
+        sim.run_until(10.0)
+        sim.observe()
+        c = sim.counts()
+        assert c["L"] > 0 and c["bonds"] > 0 and sim.invariants.escaped == 0
+        assert sim.total_mass() == sim.invariants.expected_mass()

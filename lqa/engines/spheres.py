@@ -25,9 +25,11 @@ from typing import ClassVar
 
 import numpy as np
 
+from lqa.chem import bonds as bondgraph
 from lqa.chem.compile import BondPlan, Program, Transform, compile_rules
 from lqa.engines.base import Engine, Invariants
 from lqa.engines.contact import ContactChemistry
+from lqa.chem.rulekinds import kind_of
 from lqa.lang.limits import MAX_BODIES
 from lqa.lang.model import Model, ParticleType, Region, diffusion_table
 from lqa.lang.source import LqaError
@@ -56,7 +58,7 @@ class Body:
         self.uid, self.kind, self.row = uid, kind, row
         self.alive, self.version = True, 0
         self.touching: set[Body] = set()
-        self.bonds: dict = {}  # world spheres makes no bonds (bonding rules are refused by lqa check)
+        self.bonds: dict = {}  # partner -> (rest length, stiffness): harmonic springs (2D)
 
     def __repr__(self) -> str:
         return f"Body({self.uid}, kind={self.kind})"
@@ -73,15 +75,15 @@ class SpheresEngine(ContactChemistry, Engine):
     summary = "discs (2D) or spheres (3D), compiled: Brownian or Langevin dynamics, soft repulsion"
     time_unit = "s"
     default_time = 100.0
-    rule_kinds = frozenset({"contact", "spontaneous", "source"})
+    rule_kinds = frozenset({"contact", "spontaneous", "source", "bonding", "graph"})
     features = frozenset({"sources", "sinks", "open rules", "regions"})
     world_keys = frozenset({"size", "boundary", "brownian", "damping", "dt", "seed", "dims", "dynamics",
                             "repulsion", "substeps"})
-    type_keys = frozenset({"shape", "mass", "brownian", "diffusion", "sensor", "color"})
+    type_keys = frozenset({"shape", "mass", "brownian", "diffusion", "sensor", "color", "valence", "bond"})
     shapes = frozenset({"circle", "sphere"})
     rule_options = frozenset()
     run_options = frozenset({"dt"})
-    observables = frozenset()
+    observables = frozenset({"rings", "enclosed"})  # of the bond graph, in 2D (bonds are refused in 3D)
     _IGNORED: ClassVar[dict] = {"iterations": (None,), "max_move": (None, "auto"), "threads": (1, None),
                                 "kick": (None,)}
 
@@ -117,7 +119,15 @@ class SpheresEngine(ContactChemistry, Engine):
             if t.shape.kind in cls.shapes and t.shape.kind != want:
                 errs.append(LqaError(f"type {t.name} is a {t.shape.kind} in a {w.dims}D world", t.spans.get("shape", t.span),
                                      f"write 'shape {want} {t.shape.size:g}'"))
+        for t in model.types:
+            if "bond" in t.spans and t.bond.kind != "spring":
+                errs.append(LqaError(f"world spheres makes bonds as springs; 'bond {t.bond.kind}' is the liquid "
+                                     f"engine's ('{_liquid_header()}')", t.spans["bond"], "write 'bond spring HZ RATIO'"))
         if w.dims == 3:
+            for r in model.rules:
+                if kind_of(r).name in ("bonding", "graph"):
+                    errs.append(LqaError(f"{r.label} makes or names bonds: world spheres has bonds in 2D only, so far",
+                                         r.span, f"use 'dims 2', or the liquid engine ('{_liquid_header()}')"))
             flat = "is a 2D form; world spheres in 3D places bodies 'random' in the whole box"
             for p in model.placements:
                 if p.at is not None or p.within is not None or p.region is not None:
@@ -211,6 +221,13 @@ class SpheresEngine(ContactChemistry, Engine):
         self._keys = np.zeros(1024, dtype=np.int64)
         self._contacts = np.zeros(0, dtype=np.int64)  # sorted keys of the watched contacts at the last step
         self._deepest = 0.0
+        self.n_bonds = 0
+        self._bonds_dirty = True  # the kernel's bond rows must be rebuilt (bonds or rows changed)
+        self._bond_arrays = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
+        self._guard_blocked: dict[tuple[int, int], tuple] = {}
+        self._angle_blocked: dict[tuple[int, int], tuple] = {}
+        self._graph_version = 0
+        self._closure_cache: tuple | None = None
         self._grid()
         self._init_chemistry()
         self._fast = compiled is not False and self._compiled_chemistry()
@@ -311,6 +328,13 @@ class SpheresEngine(ContactChemistry, Engine):
             dt_sub = self.dt / nsub
             stiffness = w.repulsion or RELAX / (mu * dt_sub)
             nsub = max(nsub, math.ceil(stiffness * mu * self.dt / RELAX))
+        for k, t in enumerate(self.types):  # bonds: a spring of two bodies of this type must be stable too
+            if t.valence > 0 and t.bond.kind == "spring":
+                spring = t.mass / 2 * (2 * math.pi * t.bond.frequency) ** 2  # the pair's reduced mass
+                if self.langevin:
+                    nsub = max(nsub, math.ceil(math.sqrt(2 * spring / (t.mass / 2)) * self.dt / LANGEVIN_OMEGA_DT))
+                else:
+                    nsub = max(nsub, math.ceil(2 * self._mobility[k] * spring * self.dt / (2 * RELAX)))
         if nsub > MAX_SUBSTEPS:
             raise ValueError(f"world spheres would need {nsub} sub-steps per step of {self.dt:g} s "
                              f"(at most {MAX_SUBSTEPS}): use a smaller dt, smaller D or a softer repulsion")
@@ -414,7 +438,11 @@ class SpheresEngine(ContactChemistry, Engine):
         self._vel[:n] = self.rng.standard_normal((n, self.dims)) * sd[:, None]
 
     def _destroy(self, b: Body) -> None:
-        """Remove a body: its contacts end, the last row moves into its place."""
+        """Remove a body: its bonds and contacts end, the last row moves into its place."""
+        for q in list(b.bonds):
+            self._unbond(b, q)
+        if self.n_bonds:
+            self._bonds_dirty = True  # a row moves
         for q in list(b.touching):
             q.touching.discard(b)
             if self._rate_armed:
@@ -436,8 +464,13 @@ class SpheresEngine(ContactChemistry, Engine):
         self.count_by_kind[b.kind] -= 1
         self._fresh = True
 
-    def _convert(self, b: Body, kind: int) -> None:
-        """A body changes type in place: its radius and motion are its new type's from the next step."""
+    def _convert(self, b: Body, kind: int, keep_bonds: bool = False) -> None:
+        """A body changes type in place: its radius and motion are its new type's from the next step.
+        It loses its bonds, except in rules that write bonds (``keep_bonds``), as in the liquid."""
+        if not keep_bonds:
+            for q in list(b.bonds):
+                self._unbond(b, q)
+        self._graph_version += 1
         self.count_by_kind[b.kind] -= 1
         self.count_by_kind[kind] += 1
         b.kind = kind
@@ -445,6 +478,9 @@ class SpheresEngine(ContactChemistry, Engine):
         self._kind[b.row] = kind
         self._fresh = True
         self._schedule_spontaneous(b)
+        if b.bonds and self.plan.pair_rules:
+            for q in b.bonds:  # the old kinds' pair events are stale (version); the new kinds' start now
+                self._schedule_pair(b, q)
 
     def _position(self, p: Body) -> tuple[float, ...]:
         return tuple(self._pos[p.row].tolist())
@@ -478,7 +514,7 @@ class SpheresEngine(ContactChemistry, Engine):
         near = 0.0
         for s, k in tr.convert:
             p = bodies[s]
-            self._convert(p, k)
+            self._convert(p, k, keep_bonds=keep_bonds)
             self._vel[p.row] = v
             near = max(near, float(self._radius[k]))
         created = []
@@ -506,14 +542,79 @@ class SpheresEngine(ContactChemistry, Engine):
             return np.zeros(self.dims)
         return self.rng.standard_normal(self.dims) * math.sqrt(self._kT[kind] / self._mass[kind])
 
-    def _try_bond(self, plan: BondPlan, a, b) -> bool:  # lqa check refuses bonding rules on this engine
-        raise NotImplementedError("world spheres makes no bonds")
+    def _try_bond(self, plan: BondPlan, a: Body, b: Body) -> bool:
+        """A bonding rule's bond, if valence, the ring guard and the angle guard allow it (as in the liquid)."""
+        valence = self.types[plan.kind].valence
+        if b in a.bonds or len(a.bonds) >= valence or len(b.bonds) >= valence:
+            return False
+        if bondgraph.closes_small_ring(a, b, plan.min_ring):
+            self._guard_blocked[(min(a.uid, b.uid), max(a.uid, b.uid))] = (a, b)
+            return False
+        if plan.min_angle and not (self._angles_ok(a, b, plan.min_angle) and self._angles_ok(b, a, plan.min_angle)):
+            self._angle_blocked[(min(a.uid, b.uid), max(a.uid, b.uid))] = (a, b)
+            return False
+        self._bond(a, b)
+        self.events[plan.index] += 1
+        return True
 
-    def _bond(self, a, b, spec_kind=None) -> None:
-        raise NotImplementedError("world spheres makes no bonds")
+    def _angles_ok(self, a: Body, b: Body, min_angle: float) -> bool:
+        if not a.bonds:
+            return True
+        return bondgraph.angle_ok(self._near_image(a, a), self._near_image(b, a),
+                                  (self._near_image(q, a) for q in a.bonds), min_angle)
 
-    def _unbond(self, a, b) -> None:
-        raise NotImplementedError("world spheres makes no bonds")
+    def _near_image(self, p: Body, ref: Body) -> tuple[float, ...]:
+        """p's position as seen from ref (the minimum image on periodic sides)."""
+        x = self._pos[p.row]
+        if self.periodic:
+            r = self._pos[ref.row]
+            x = r + (x - r - self.box * np.rint((x - r) / self.box))
+        return tuple(x.tolist())
+
+    def _bond(self, a: Body, b: Body, spec_kind: int | None = None) -> None:
+        """A harmonic spring a-b: rest length the sum of the radii (the distance at which they touch),
+        stiffness m_red (2π HZ)² from the bond spec of ``spec_kind``'s type (a's unless the rule says)."""
+        spec = self.types[a.kind if spec_kind is None else spec_kind].bond
+        ma, mb = self._mass[a.kind], self._mass[b.kind]
+        k = ma * mb / (ma + mb) * (2 * math.pi * spec.frequency) ** 2
+        rest = float(self._radius[a.kind] + self._radius[b.kind])
+        if b not in a.touching:  # bonded without touching (a product, a rule over a bond): the distance it has
+            rest = max(rest, float(np.linalg.norm(np.array(self._near_image(b, a)) - self._pos[a.row])))
+        bond = (rest, k)
+        a.bonds[b] = bond
+        b.bonds[a] = bond
+        self.n_bonds += 1
+        self._bonds_dirty = True
+        self._graph_version += 1
+        if self.plan.pair_rules:
+            self._schedule_pair(a, b)
+
+    def _unbond(self, a: Body, b: Body) -> None:
+        a.bonds.pop(b)
+        del b.bonds[a]
+        self.n_bonds -= 1
+        self._bonds_dirty = True
+        self._graph_version += 1
+        for p in (a, b):  # freed valence can let touching pairs bond, and blocked guards may pass now
+            for q in p.touching:
+                self._candidates.append((p, q))
+        if self._guard_blocked:
+            self._candidates.extend(self._guard_blocked.values())
+            self._guard_blocked.clear()
+
+    def _bond_rows(self) -> None:
+        """The kernel's bond arrays (rows, rest lengths, stiffnesses) from the bodies' bonds."""
+        bi, bj, rest, kb = [], [], [], []
+        for p in self._rows:
+            for q, (r0, k) in p.bonds.items():
+                if p.uid < q.uid:
+                    bi.append(p.row)
+                    bj.append(q.row)
+                    rest.append(r0)
+                    kb.append(k)
+        self._bond_arrays = (np.array(bi, dtype=np.int64), np.array(bj, dtype=np.int64), np.array(rest, dtype=float),
+                             np.array(kb, dtype=float))
+        self._bonds_dirty = False
 
     # ---- sources -------------------------------------------------------------------------------
     def _random_spot(self, region: Region | None, r: float) -> np.ndarray:
@@ -538,8 +639,9 @@ class SpheresEngine(ContactChemistry, Engine):
 
     # ---- stepping ------------------------------------------------------------------------------
     def _kernel_args(self):
-        ws = self._ws
-        return (*ws, self._noise)
+        if self._bonds_dirty:
+            self._bond_rows()
+        return (*self._ws, self._noise, *self._bond_arrays)
 
     def step(self) -> None:
         """One dt: the compiled sub-steps, then the contacts that began and ended, then the reactions."""
@@ -578,6 +680,9 @@ class SpheresEngine(ContactChemistry, Engine):
         if self._retry:
             self._candidates.extend(self._retry)
             self._retry = []
+        if self._angle_blocked and self.steps % 15 == 0:  # geometry changes without a contact event
+            self._candidates.extend(self._angle_blocked.values())
+            self._angle_blocked.clear()
         if self._candidates:
             self._react_contacts()
         if self.plan.sources:
@@ -635,6 +740,7 @@ class SpheresEngine(ContactChemistry, Engine):
         self._rows = rows = [rows[i] for i in order.tolist()]
         for r, b in enumerate(rows):
             b.row = r
+        self._bonds_dirty = True
 
     def _contacts_changed(self, now: np.ndarray) -> None:
         """The contacts that began (candidates for rules) and ended (rated rules redrawn) since the last step."""
@@ -661,7 +767,7 @@ class SpheresEngine(ContactChemistry, Engine):
     # ---- what a run reads ----------------------------------------------------------------------
     def counts(self) -> dict[str, int]:
         out = {t.name: int(c) for t, c in zip(self.types, self.count_by_kind)}
-        out["bonds"] = 0
+        out["bonds"] = self.n_bonds
         return out
 
     def observe(self, names=None) -> dict[str, float]:
@@ -680,7 +786,38 @@ class SpheresEngine(ContactChemistry, Engine):
             inv.first_failure_t = self.t
         inv.max_overlap = max(inv.max_overlap or 0.0, self._deepest)
         self._deepest = 0.0
-        return {}
+        row: dict[str, float] = {}
+        want = self.observables if names is None else frozenset(names)
+        if want & {"rings", "enclosed"}:
+            rings, enclosed = self._closure()
+            row.update({k: v for k, v in (("rings", rings), ("enclosed", enclosed)) if k in want})
+        if self.n_bonds:
+            bi, bj, rest, _ = self._bond_arrays if not self._bonds_dirty else (self._bond_rows() or self._bond_arrays)
+            dx = self._pos[bi] - self._pos[bj]
+            if self.periodic:
+                dx -= self.box * np.rint(dx / self.box)
+            inv.max_bond_stretch = max(inv.max_bond_stretch,
+                                       float(np.abs(np.linalg.norm(dx, axis=1) / rest - 1).max()))
+        return row
+
+    def _closure(self) -> tuple[int, int]:
+        """Independent rings of bonds and the catalysts inside one (2D, as the liquid engine counts them)."""
+        if self.n_bonds < 3:
+            return 0, 0
+        from lqa.chem.observe import ring_cycles, rings_and_enclosed
+
+        cache = self._closure_cache
+        if cache is None or cache[0] != self._graph_version:
+            bonded, edges = bondgraph.edge_list(self._rows)
+            catalyst_kinds = {self.model.type_index(n) for n in self.model.catalysts}
+            cats = [p for p in self._rows if p.kind in catalyst_kinds and not p.bonds]
+            mask = np.zeros(len(bonded) + len(cats), dtype=bool)
+            mask[len(bonded):] = True
+            cache = self._closure_cache = (self._graph_version, bonded + cats, edges, mask,
+                                           ring_cycles(edges) if edges.size else [])
+        _, bodies, edges, mask, cycles = cache
+        pts = self._pos[[p.row for p in bodies]].reshape(-1, 2)
+        return rings_and_enclosed(pts, edges, mask, cycles)
 
     def deepest_overlap(self) -> float:
         """The deepest overlap of two bodies now (σ − r at its largest), by the compiled pair search."""
@@ -693,8 +830,13 @@ class SpheresEngine(ContactChemistry, Engine):
 
     def frame(self) -> Frame:
         n = self._n
-        return Frame(self.t, self._pos[:n].copy(), np.zeros(n), self._kind[:n].copy(),
-                     np.zeros((0, 2), dtype=np.int64), self._uid[:n].copy(), box=tuple(self.box.tolist()))
+        bonds = np.zeros((0, 2), dtype=np.int64)
+        if self.n_bonds:
+            if self._bonds_dirty:
+                self._bond_rows()
+            bonds = np.stack(self._bond_arrays[:2], axis=1)
+        return Frame(self.t, self._pos[:n].copy(), np.zeros(n), self._kind[:n].copy(), bonds,
+                     self._uid[:n].copy(), box=tuple(self.box.tolist()))
 
     def unwrapped(self) -> tuple[np.ndarray, np.ndarray]:
         """Body uids and positions with the periodic images added back: paths as if the box had no sides."""

@@ -312,9 +312,32 @@ def _confine(pos, vel, image, kind, radius, n, box, periodic, langevin):
 
 
 @njit(cache=True)
+def _bond_forces(pos, force, bi, bj, rest, kb, box, periodic):
+    """Harmonic springs along bonds (rows bi[m], bj[m]): F = −k (r − rest) r̂, by the minimum image."""
+    d = pos.shape[1]
+    for m in range(bi.size):
+        i, j = bi[m], bj[m]
+        r2 = 0.0
+        dx = np.empty(d)
+        for a in range(d):
+            x = pos[i, a] - pos[j, a]
+            if periodic:
+                x -= box[a] * np.rint(x / box[a])
+            dx[a] = x
+            r2 += x * x
+        r = np.sqrt(r2)
+        if r <= 0.0:
+            continue
+        f = -kb[m] * (r - rest[m]) / r
+        for a in range(d):
+            force[i, a] += f * dx[a]
+            force[j, a] -= f * dx[a]
+
+
+@njit(cache=True)
 def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
             langevin, nsub, dt_sub, stiffness, nc, runs, watched, keys, fresh, state,
-            ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, noise, by_row=False):
+            ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, noise, bi, bj, rest, kb, by_row=False):
     """One step of ``nsub`` sub-steps for rows 0..n-1; returns (watched contacts at its end, deepest overlap).
 
     ``fresh``: the forces in ``force`` are stale (bodies changed between steps): compute them first.
@@ -327,6 +350,7 @@ def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility
     if fresh:
         _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, stiffness, force, watched, uid, keys, False,
                ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f)
+        _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
     buf = noise[:n * d]
     for step in range(nsub):
         fill_normal(state, buf)
@@ -348,6 +372,7 @@ def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility
         last = step == nsub - 1
         found, deepest = _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, stiffness, force, watched, uid, keys,
                                 want and last, ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, by_row)
+        _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
         if langevin:
             for i in range(n):
                 k = kind[i]
