@@ -399,10 +399,13 @@ class LiquidEngine(ContactChemistry, Engine):
         space.damping = w.damping
         space.gravity = w.gravity
         self.space = space
+        self._by_ptr: dict = {}  # chipmunk's body pointer -> particle, for the contact callbacks
         if C_SETTERS:
             from pymunk._chipmunk import ffi
 
             self._c_query = (space._space, ffi.NULL, _cp.cpSpacePointQueryNearest, _cp.cpShapeGetSensor)
+            self._out_bodies = (ffi.new("cpBody *[1]"), ffi.new("cpBody *[1]"))  # out-parameters, reused
+            self._out_shapes = (ffi.new("cpShape *[1]"), ffi.new("cpShape *[1]"))
         self.gamma = w.gamma
         self._substeps = max(1, int(w.substeps))
 
@@ -579,9 +582,19 @@ class LiquidEngine(ContactChemistry, Engine):
                 self._handled.update(((ca, cb), (cb, ca)))
 
     # ---- contact bookkeeping (called from inside pymunk's step) -------------
-    def _begin(self, arbiter: pymunk.Arbiter, space, data) -> None:
+    def _pair(self, arbiter: pymunk.Arbiter) -> tuple[Particle | None, Particle | None]:
+        """The particles of an arbiter's two bodies (None for the walls and parked bodies). Read through
+        chipmunk where it can be (2 us, against 11 us for pymunk's ``shapes`` and their ``body``)."""
+        raw = getattr(arbiter, "_arbiter", None) if C_SETTERS else None
+        if raw is not None:
+            out_a, out_b = self._out_bodies
+            _cp.cpArbiterGetBodies(raw, out_a, out_b)
+            return self._by_ptr.get(out_a[0]), self._by_ptr.get(out_b[0])
         sa, sb = arbiter.shapes
-        pa, pb = self._by_body.get(sa.body), self._by_body.get(sb.body)
+        return self._by_body.get(sa.body), self._by_body.get(sb.body)
+
+    def _begin(self, arbiter: pymunk.Arbiter, space, data) -> None:
+        pa, pb = self._pair(arbiter)
         if pa is None or pb is None or pa is pb:
             return
         n = pa.touching.get(pb, 0)
@@ -591,8 +604,7 @@ class LiquidEngine(ContactChemistry, Engine):
             self._candidates.append((pa, pb))
 
     def _separate(self, arbiter: pymunk.Arbiter, space, data) -> None:
-        sa, sb = arbiter.shapes
-        pa, pb = self._by_body.get(sa.body), self._by_body.get(sb.body)
+        pa, pb = self._pair(arbiter)
         if pa is None or pb is None or pa is pb:
             return
         n = pa.touching.get(pb, 0) - 1
@@ -643,6 +655,8 @@ class LiquidEngine(ContactChemistry, Engine):
         p = Particle(self._uid, kind, body, bid)
         p.shapes = shapes
         self._by_body[body] = p
+        if C_SETTERS:
+            self._by_ptr[body._body] = p
         self._by_id[bid] = p
         self._kind_by_id[bid] = kind
         self._set_row(bid, kind)
@@ -740,6 +754,7 @@ class LiquidEngine(ContactChemistry, Engine):
         p.alive = False
         p.version += 1
         del self._by_body[p.body]
+        self._by_ptr.pop(p.body._body if C_SETTERS else None, None)
         del self._by_id[p.bid]
         del self._kind_by_id[p.bid]
         del self._particles[p.uid]
@@ -866,6 +881,9 @@ class LiquidEngine(ContactChemistry, Engine):
         del self._kind_by_id[old_bid]
         p.body, p.shapes, p.bid = body, shapes, bid
         self._by_body[body] = p
+        if C_SETTERS:
+            del self._by_ptr[old_body._body]
+            self._by_ptr[body._body] = p
         self._by_id[bid] = p
         self._set_kind(p, kind, body_ready=True)
         self._park(old_kind, old_body, old_shapes, old_bid)
@@ -907,17 +925,29 @@ class LiquidEngine(ContactChemistry, Engine):
         """
         handled = self._handled
         by_body = self._by_body
+        raw_shapes = self._out_shapes if C_SETTERS else None
         for p, version in self._retyped:
             if not p.alive or p.version != version:
                 continue
             found: dict[Particle, int] = {}
 
             def note(arb: pymunk.Arbiter) -> None:
-                sa, sb = arb.shapes
-                if (sa.collision_type, sb.collision_type) in handled:
+                raw = getattr(arb, "_arbiter", None) if raw_shapes is not None else None
+                if raw is not None:  # through chipmunk, as in _pair
+                    out_a, out_b = raw_shapes
+                    _cp.cpArbiterGetShapes(raw, out_a, out_b)
+                    sa, sb = out_a[0], out_b[0]
+                    if (_cp.cpShapeGetCollisionType(sa), _cp.cpShapeGetCollisionType(sb)) not in handled:
+                        return
+                    a, b = self._by_ptr.get(_cp.cpShapeGetBody(sa)), self._by_ptr.get(_cp.cpShapeGetBody(sb))
+                    q = b if a is p else a
+                else:
+                    sa, sb = arb.shapes
+                    if (sa.collision_type, sb.collision_type) not in handled:
+                        return
                     q = by_body.get(sb.body if sa.body is p.body else sa.body)
-                    if q is not None and q is not p:
-                        found[q] = found.get(q, 0) + 1
+                if q is not None and q is not p:
+                    found[q] = found.get(q, 0) + 1
 
             p.body.each_arbiter(note)
             for q in list(p.touching):
