@@ -906,6 +906,12 @@ def judge(case: Case, res: Result, cwd: Path) -> tuple[str, str, str]:
             info = _run_json(cwd / _out_of(case.argv) / "run.json")
             if info is None or info.get("status") != "completed":
                 return "finding", f"{head}: exit 0 without a completed run.json", str(info)[:500]
+            try:  # the rows: a header and at least the first sample
+                rows = (cwd / _out_of(case.argv) / "counts.csv").read_text(encoding="utf-8").splitlines()
+            except (OSError, UnicodeDecodeError):
+                rows = []
+            if len(rows) < 2:
+                return "finding", f"{head}: completed run without counts.csv rows", f"{len(rows)} lines"
         if cmd == "sweep":
             folder = _sweep_out(case, cwd)
             problem = folder and _sweep_folder_problem(folder)

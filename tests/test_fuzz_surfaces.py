@@ -99,3 +99,13 @@ def test_the_generator_writes_every_part_of_the_grammar_for_every_engine():
     for piece in ("world lattice", "moves ", "in moore", "put in", "rebond"):
         assert piece in texts["lattice"], piece
     assert "world well-mixed" in texts["well-mixed"]
+
+
+def test_the_oracle_calls_a_completed_run_without_rows_lost_data(tmp_path):
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r" / "run.json").write_text('{"status": "completed"}')
+    (tmp_path / "r" / "counts.csv").write_text("t,A\n")
+    case = fz.Case("model", ["run", "m.lqa", "--out", "r"])
+    assert fz.judge(case, fz.Result(0, "", "", 1), tmp_path)[1] == "model: lqa run: completed run without counts.csv rows"
+    (tmp_path / "r" / "counts.csv").write_text("t,A\n0,5\n")
+    assert fz.judge(case, fz.Result(0, "", "", 1), tmp_path)[0] == "ok"
