@@ -115,3 +115,22 @@ def test_a_sweep_point_whose_value_a_setting_cannot_take_is_located_in_the_file(
     assert main(["sweep", "exp.yaml", "--workers", "1", "--quiet"]) == 1
     err = _err(capsys)
     assert "failed: exp.yaml:5:3: place.A takes a whole number, not 0.25" in err, err
+
+
+def test_plot_of_a_run_with_garbled_cells_draws_it(here, capsys):
+    # before: a numpy "RuntimeWarning: invalid value encountered in accumulate" on stderr, then
+    # "d: cannot plot: cannot convert float NaN to integer" (a count cell of 1e400, reactions.csv cut mid-row)
+    (here / "m.lqa").write_text("world { size 10 x 10; seed 1 }\ntype A\ntype B\nplace 20 A random\n"
+                                "ab: A -> B @ 0.5\nba: B -> A @ 0.2\n")
+    assert main(["run", "m.lqa", "--time", "3", "--every", "0.5", "--quiet", "--out", "d"]) == 0
+    rows = (here / "d" / "counts.csv").read_text().splitlines()
+    cells = rows[4].split(",")
+    cells[2] = "1e400"
+    rows[4] = ",".join(cells)
+    (here / "d" / "counts.csv").write_text("\n".join(rows) + "\n")
+    (here / "d" / "reactions.csv").write_text("t,ab,ba\n0,0,0\n0.5,3,")  # cut short after a comma: ba unread
+    capsys.readouterr()
+    assert main(["plot", "d"]) == 0
+    err = _err(capsys)
+    assert "Warning" not in err and "cannot plot" not in err, err
+    assert (here / "d" / "reactions.png").is_file() and (here / "d" / "rates.png").is_file()

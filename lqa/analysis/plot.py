@@ -364,7 +364,8 @@ def plot_reactions(run: Run, path: Path) -> Path:
     cycle = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:gray"]
     for i, name in enumerate(run.rule_names):
         n = run.reactions[name]
-        total = int(n[-1]) if len(n) else 0
+        finite = n[np.isfinite(n)]  # a garbled cell is read as nan: the last count that was read
+        total = int(finite[-1]) if len(finite) else 0
         rate = total / (t[-1] - t[0]) if len(t) > 1 and t[-1] > t[0] else float("nan")
         per = "step" if run.time_unit == "steps" else run.time_unit
         label = f"{name}: {total} ({rate:.3g}/{per})" if np.isfinite(rate) else f"{name}: {total}"

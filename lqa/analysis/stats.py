@@ -404,8 +404,9 @@ def moving_rate(t: np.ndarray, x: np.ndarray, window: float = 20.0) -> tuple[np.
     if window <= 0:
         with np.errstate(divide="ignore", invalid="ignore"):
             return tm, dx / dt
-    cdx = np.concatenate([[0.0], np.cumsum(dx)])
-    cdt = np.concatenate([[0.0], np.cumsum(dt)])
+    with np.errstate(invalid="ignore"):  # a garbled cell (read as nan or inf) leaves a gap, not a warning
+        cdx = np.concatenate([[0.0], np.cumsum(dx)])
+        cdt = np.concatenate([[0.0], np.cumsum(dt)])
     lo = np.searchsorted(tm, tm - window / 2, side="left")
     hi = np.searchsorted(tm, tm + window / 2, side="right")
     with np.errstate(divide="ignore", invalid="ignore"):
