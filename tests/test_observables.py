@@ -207,6 +207,13 @@ def test_rate_of_a_bimolecular_rule_on_the_well_mixed_engine_is_its_k(tmp_path):
     assert info["k"] == pytest.approx(info["per_set"] * 900)
     per_sample = [float(r["rate(bind)"]) for r in rows(tmp_path / "counts.csv")[1:]]
     assert np.nanmean(per_sample) == pytest.approx(k * 900, rel=0.1)
+    from lqa.analysis.stats import format_stats, run_stats  # lqa stats says the fitted constant
+
+    text = format_stats(run_stats([tmp_path]))
+    import re
+
+    said = re.search(r"rate\(bind\): k = ([0-9.]+) ± ([0-9.]+) length\^2 / s", text)
+    assert said and float(said.group(1)) == pytest.approx(info["k"], rel=0.01), text
 
 
 def test_rate_units_and_constants_of_first_order_rules_and_sources(tmp_path):

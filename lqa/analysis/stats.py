@@ -584,6 +584,24 @@ def single_run_stats(run: Run, window: float | None = None, types: list[str] | N
         out["closure"] = closure_summary(t, cols["enclosed"], start=start)
     if "closure" in run.meta:
         out["closure_json"] = run.meta["closure"]
+    out["observables"] = fitted_observables(run.meta)
+    return out
+
+
+def fitted_observables(meta: dict) -> dict[str, dict]:
+    """The fitted values of the run's asked observables (run.json ``observables``): D(A) and msd(A) with
+    their standard errors, rate(RULE) with its, and their units; ``{}`` for a run that asked for none."""
+    out: dict[str, dict] = {}
+    table = meta.get("observables") if isinstance(meta.get("observables"), dict) else {}
+    for name, entry in table.items():
+        if not isinstance(entry, dict) or (name.startswith("msd(") and "D" + name[3:] in table):
+            continue  # msd(A) beside D(A) holds the same fit: said once
+        for value, error in (("D", "D_se"), ("k", "k_se")):
+            v = entry.get(value)
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                e = entry.get(error)
+                out[name] = {value: float(v), error: float(e) if isinstance(e, (int, float)) else math.nan,
+                             "units": str(entry.get("units", ""))}
     return out
 
 
@@ -648,7 +666,7 @@ def _aggregate(runs: list[dict]) -> dict[str, dict]:
     for r in runs:
         # correlations are pooled by Fisher's z (_pooled), never averaged, nor their p-values
         f = _flatten({k: r.get(k) for k in ("samples", "duration", "columns", "conservation", "events",
-                                             "closure", "closure_json")})
+                                             "closure", "closure_json", "observables")})
         flats.append(f)
         keys.extend(k for k in f if k not in keys)
     agg: dict[str, dict] = {}
@@ -797,6 +815,10 @@ def _format_run(r: dict) -> list[str]:
         cj = r["closure_json"]
         text = ", ".join(f"{k} {_num(v)}" for k, v in cj.items()) if isinstance(cj, dict) else str(cj)
         lines.append(f"  run.json closure: {text}")
+    for name, fit in (r.get("observables") or {}).items():  # D(A), rate(RULE): what the observe block fitted
+        value, error = ("D", "D_se") if "D" in fit else ("k", "k_se")
+        units = fit["units"].split(" (D)")[0].split(", ")[-1] if value == "D" else fit["units"]
+        lines.append(f"  {name}: {value} = {_num(fit[value])} ± {_num(fit[error])} {units}")
     return lines
 
 
