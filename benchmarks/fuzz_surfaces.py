@@ -509,8 +509,8 @@ def adversarial_yaml(rnd: random.Random) -> bytes:
         rows = [b'a0: &a0 ["x","x","x","x","x","x","x","x","x"]']
         rows += [f"a{i}: &a{i} [{','.join(['*a' + str(i - 1)] * 9)}]".encode() for i in range(1, 9)]
         return b"\n".join(rows) + b"\nmodel: m.lqa\ngrid: {A.mass: *a8}\n"
-    if k == 3:
-        n = rnd.choice((100, 1000))
+    if k == 3:  # a grid beyond the points' limit (101 x 101 > 10 000), or a small one; one at the limit runs
+        n = rnd.choice((12, 101, 1000))  # 100 real runs and takes about 90 s here: long, not hung
         vals = ", ".join(str(i) for i in range(1, n + 1)).encode()
         return b"model: m.lqa\ntime: 1\nout: sw\ngrid:\n  A.mass: [" + vals + b"]\n  world.brownian: [" + vals + b"]\n"
     if k == 4:
