@@ -366,3 +366,15 @@ def test_the_api_takes_observables_by_name():
     assert abs(r.info["observables"]["rate(ab)"]["k"] - 0.5) < 3 * r.info["observables"]["rate(ab)"]["k_se"]
     with pytest.raises(ModelErrors, match="unknown rule 'ba'"):
         lqa.run("type A\nab: A -> A @ 1\n", time=1, observe=["rate(ba)"])
+
+
+def test_rate_of_a_dimerisation_counts_unordered_pairs():
+    """2A -> B @ k well mixed: propensity k C(n_A, 2), so the constant per set of reactants is k."""
+    import lqa
+
+    k = 2e-4
+    r = lqa.run(f"world well-mixed {{ seed 3 }}\ntype A\ntype B {{ mass 2 }}\nplace 3000 A random\n"
+                f"dimer: 2A -> B @ {k}\n", time=10, every=0.1, observe="rate(dimer)")
+    info = r.info["observables"]["rate(dimer)"]
+    assert info["order"] == 2 and info["firings"] > 1000
+    assert abs(info["per_set"] - k) < 3 * info["k_se"] / info["area"]
