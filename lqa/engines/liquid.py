@@ -129,6 +129,34 @@ NOTHING = pymunk.ShapeFilter(categories=0, mask=0)  # a parked body's shapes: th
 PROBE = pymunk.ShapeFilter(categories=ALL_CATEGORIES)  # a free-spot query: finds every outline but parked ones
 
 
+MORTON_FROM = 10_000  # a start of this many bodies or more is made in Morton order (docs/performance.md)
+
+
+def morton_order(xy: np.ndarray, bits: int = 16) -> np.ndarray:
+    """Indices that sort points along the Z-order (Morton) curve of a 2^bits grid over their bounding box.
+
+    Bodies made in this order lie in memory roughly as they lie in space, so chipmunk's step, which
+    walks each body's neighbours, finds more of them in the cache: 12 % less cpu per body-step at
+    100 000 bodies (``benchmarks/floor_growth.py``).
+
+    >>> morton_order(np.array([[1.0, 1.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])).tolist()
+    [1, 2, 3, 0]
+    """
+    if len(xy) == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    cells = ((xy - lo) / np.maximum(hi - lo, 1e-12) * (2**bits - 1)).astype(np.uint64)
+
+    def spread(v: np.ndarray) -> np.ndarray:  # the bits of v with a zero between each two
+        v = v & np.uint64(0xFFFF)
+        for shift, mask in ((8, 0x00FF00FF), (4, 0x0F0F0F0F), (2, 0x33333333), (1, 0x55555555)):
+            v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+        return v
+
+    code = spread(cells[:, 0]) | (spread(cells[:, 1]) << np.uint64(1))
+    return np.argsort(code, kind="stable")
+
+
 class BodyLimit(RuntimeError):
     """A run would hold more bodies than fit in memory."""
 
@@ -480,6 +508,9 @@ class LiquidEngine(ContactChemistry, Engine):
         self._add_obstacles()
 
         kinds, xy, angles = place_seeded(model, self.seed, self.rng)  # once: lqa check placed them
+        if len(kinds) >= MORTON_FROM:  # neighbours in space made one after another: neighbours in memory
+            order = morton_order(np.asarray(xy, dtype=float).reshape(-1, 2))
+            kinds, xy, angles = kinds[order], xy[order], angles[order]
         with gc_paused():
             for k, (x, y), a in zip(kinds.tolist(), xy.tolist(), angles.tolist()):
                 self._new_particle(k, (x, y), a, (0.0, 0.0))
