@@ -7,12 +7,14 @@ import pty
 import subprocess
 import sys
 
+import pytest
 from PIL import Image
 
 from tests.conftest import MODELS
 from tests.test_cli import lqa
 
 
+@pytest.mark.slow  # 140 s under load; lqa plot and lqa stats have faster tests of their own
 def test_run_with_pictures_then_plot_and_stats(tmp_path):
     out = lqa("run", str(MODELS / "varela.lqa"), "--time", "100", "--out", "D", "--snapshot", "s.png",
               "--movie", "m.gif", "--quiet", cwd=tmp_path)

@@ -94,6 +94,7 @@ def test_same_seed_same_bytes_other_seed_other_counts(tmp_path):
     assert a != c
 
 
+@pytest.mark.slow  # a 100 s run: 26 s; test_same_seed_same_bytes_other_seed_other_counts runs varela through the CLI
 def test_varela_consumes_substrate_into_links_and_bonds(tmp_path):
     out = lqa("run", str(MODELS / "varela.lqa"), "--time", "100", "--out", "v", "--quiet", cwd=tmp_path)
     assert out.returncode == 0, out.stderr

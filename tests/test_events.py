@@ -156,6 +156,7 @@ def test_occurrences_lie_on_the_step_grid():
     assert [(o.step, o.order) for o in occ] == [(1, 0), (3, 1), (4, 0), (6, 0)]
 
 
+@pytest.mark.slow  # 25 s; tests/test_analysis_shape.py checks event markers
 def test_event_marks_on_plots(tmp_path):
     out = tmp_path / "r"
     assert main(["run", str(_file(tmp_path, BASE + ISSUE_FORMS)), "--time", "3", "--quiet", "--out", str(out)]) == 0

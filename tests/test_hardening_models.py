@@ -90,10 +90,16 @@ def test_a_tiny_event_period_is_refused_at_its_column():
     assert LIMITS["every"].lo == LIMITS["dt"].lo  # at most once a step of the smallest dt
 
 
-def test_too_many_events_are_refused_at_the_first_beyond_the_limit():
-    text = LINE + "".join(f"at {i}: place 1 A random\n" for i in range(MAX_EVENTS + 1))
-    errors = refused(text)
-    assert at(errors, f"at most {MAX_EVENTS} events") == (5 + MAX_EVENTS, 1)
+def test_too_many_events_are_refused_at_the_first_beyond_the_limit(monkeypatch):
+    # The check reads the limit from lqa.lang.limits when it runs: a limit of 20 tests the same code
+    # as 10 000 in a 50th of the parse.
+    import lqa.lang.limits as limits
+
+    assert MAX_EVENTS == 10_000
+    monkeypatch.setattr(limits, "MAX_EVENTS", 20)
+    errors = refused(LINE + "".join(f"at {i}: place 1 A random\n" for i in range(21)))
+    assert at(errors, "at most 20 events") == (5 + 20, 1)
+    load_text(LINE + "".join(f"at {i}: place 1 A random\n" for i in range(20)))
 
 
 def test_a_run_whose_events_fire_too_often_is_refused_before_it_starts(tmp_path, capsys):

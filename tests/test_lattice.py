@@ -417,6 +417,7 @@ def test_check_rejects_liquid_settings_on_a_lattice_and_lattice_forms_in_liquid(
 
 
 # ---- command line ---------------------------------------------------------------------------------
+@pytest.mark.slow  # 29 s; a lattice run through the runner, its books and run.json: test_sources_sinks_and_regions_on_a_lattice
 def test_cli_run_plot_stats_and_snapshot_on_a_lattice(tmp_path):
     def lqa(*args):
         return subprocess.run([sys.executable, "-m", "lqa", *args], cwd=tmp_path, capture_output=True, text=True,

@@ -4,6 +4,8 @@ from __future__ import annotations
 import json
 from concurrent.futures import ThreadPoolExecutor
 
+import pytest
+
 from tests.conftest import MODELS
 from tests.test_cli import lqa
 
@@ -13,6 +15,7 @@ def _run(tmp_path, model, name, *extra):
     return out, json.loads((tmp_path / name / "run.json").read_text())
 
 
+@pytest.mark.slow  # 4 runs of 300 s: 290 s; the paper's claim, by -m slow
 def test_membrane_closes_in_every_seed_and_is_maintained(tmp_path):
     # Seeds 1 to 4, 300 s each, two at a time on this machine's two cores.
     with ThreadPoolExecutor(max_workers=2) as pool:
@@ -28,6 +31,7 @@ def test_membrane_closes_in_every_seed_and_is_maintained(tmp_path):
     assert sum(fractions) / len(fractions) >= 0.25, fractions
 
 
+@pytest.mark.slow  # runs of 30 s: 20 to 28 s each; test_calm_scenes_are_not_substepped stays
 def test_hot_and_coarse_varela_keep_their_invariants(tmp_path):
     for name in ("varela-hot", "varela-coarse"):
         out, meta = _run(tmp_path, MODELS / "stress" / f"{name}.lqa", name, "--time", "30")
@@ -37,6 +41,7 @@ def test_hot_and_coarse_varela_keep_their_invariants(tmp_path):
         assert inv["escaped"] == 0 and inv["nonfinite"] == 0 and inv["mass_start"] == inv["mass_end"]
 
 
+@pytest.mark.slow  # runs of 30 s: 20 to 28 s each; test_calm_scenes_are_not_substepped stays
 def test_hot_coarse_needs_substeps_and_says_which_invariant_failed(tmp_path):
     model = MODELS / "stress" / "varela-hot-coarse.lqa"
     out, meta = _run(tmp_path, model, "bare", "--time", "30", "--max-move", "0")
@@ -53,10 +58,9 @@ def test_calm_scenes_are_not_substepped(tmp_path):
     assert out.returncode == 0 and meta["max_move"] is None and meta["substeps_taken"] == 0
 
 
-import pytest  # noqa: E402
 
-
-@pytest.mark.parametrize("name", ["mass-ratio", "sizes", "chains", "dense"])
+@pytest.mark.parametrize("name", ["mass-ratio", "sizes", "chains",
+                                  pytest.param("dense", marks=pytest.mark.slow)])  # dense: 26 s
 def test_stress_scenes_keep_their_invariants(tmp_path, name):
     out, meta = _run(tmp_path, MODELS / "stress" / f"{name}.lqa", name, "--time", "10")
     assert out.returncode == 0, out.stderr
