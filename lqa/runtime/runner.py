@@ -323,9 +323,16 @@ def runaway_guard(model: Model, engine) -> Callable[[dict], str | None] | None:
     # A sphere's area is its cross-section; in 3D the volume is what fills the box.
     each = {t.name: (4 / 3 * t.shape.radius * t.shape.area if dims == 3 else t.shape.area) for t in model.types}
 
+    items = tuple(each.items())
+    room_filled = MAX_CROWDING * room if sized and room > 0 else math.inf  # the area the bodies may cover
+
     def check(counts: dict) -> str | None:
-        n = sum(v for k, v in counts.items() if k in each)
-        if n <= 0:
+        n, covered = 0, 0.0
+        for name, size in items:  # a few types: microseconds, a small part of any step
+            v = counts.get(name, 0)
+            n += v
+            covered += size * v
+        if n <= MAX_BODIES and covered <= room_filled:
             return None
         shown = ", ".join(f"{v} {k}" for k, v in counts.items() if k in each and v)
         if n > MAX_BODIES:
