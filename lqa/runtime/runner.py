@@ -338,13 +338,9 @@ def runaway_guard(model: Model, engine) -> Callable[[dict], str | None] | None:
         if n > MAX_BODIES:
             return (f"{n} bodies ({shown}) are alive, more than the {MAX_BODIES} a run holds: the rules make "
                     "bodies faster than they go; slow the sources or births, or add sinks")
-        if sized and room > 0:
-            filled = sum(each[k] * v for k, v in counts.items() if k in each) / room
-            if filled > MAX_CROWDING:
-                return (f"{n} bodies ({shown}) cover {filled:.0%} of the arena, more than the "
-                        f"{MAX_CROWDING:.0%} that bodies may fill: the rules or events make more bodies than the arena "
-                        "holds; make the arena larger, the bodies smaller, or the rules that make bodies slower")
-        return None
+        return (f"{n} bodies ({shown}) cover {covered / room:.0%} of the arena, more than the "
+                f"{MAX_CROWDING:.0%} that bodies may fill: the rules or events make more bodies than the arena "
+                "holds; make the arena larger, the bodies smaller, or the rules that make bodies slower")
 
     return check
 
