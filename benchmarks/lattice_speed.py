@@ -48,7 +48,7 @@ elif variant == "numpy integers":  # directions from rng.integers, not from the 
 elif variant == "no caches":  # rings, enclosure and the census worked out afresh at every call
     for name in ("counts", "observe", "total_mass"):
         def fresh(*a, _f=getattr(sim, name)):
-            sim._ring_cache = sim._rings_seen = sim._census_seen = None
+            sim._basis = sim._rings_seen = sim._census_seen = None
             return _f(*a)
         setattr(sim, name, fresh)
 for _ in range(50):  # past the start, where nothing is bonded yet

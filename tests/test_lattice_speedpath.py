@@ -103,6 +103,23 @@ def test_cached_rings_and_enclosure_match_the_frame():
     assert (True, True) in seen and (False, False) in seen  # seeds 1 and 4 enclose their catalyst
 
 
+def test_rings_kept_per_bond_cluster_match_the_frame_on_a_larger_grid():
+    """50 x 50 with 25 catalysts: many bond clusters, each step changing some of them, and rings and
+    enclosures that come and go: the kept basis must give the frame's answer at every step."""
+    text = MODELS["varela-ca"].replace("size 10 x 10", "size 50 x 50").replace("place 99 S random", "place 2475 S random")
+    places = "\n".join(f"place 1 K at ({bx * 10 - 20.5:g}, {20.5 - by * 10:g})" for bx in range(5) for by in range(5))
+    text = text.replace("place 1 K at (-0.5, 0.5)", places + "\n#")
+    sim = LatticeEngine(load_text(text), seed=5)
+    assert sim.counts()["K"] == 25
+    most = 0
+    for _ in range(120):
+        sim.step()
+        got = sim.observe()
+        assert (got["rings"], got["enclosed"]) == _uncached(sim)
+        most = max(most, got["enclosed"])
+    assert most >= 2 and len(sim._basis[2]) > 10  # several catalysts enclosed at once, many clusters
+
+
 def test_cache_follows_hand_made_changes():
     """A state set by hand (cells, then bonds, then a kind changed under a bond) is seen at once."""
     sim = LatticeEngine(load_text(MODELS["varela-ca"]), seed=1)

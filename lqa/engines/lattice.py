@@ -89,7 +89,7 @@ from lqa.engines.base import Engine, Invariants
 from lqa.runtime.frame import Frame
 from lqa.lang.limits import LIMITS, MAX_GRID_CELLS, MAX_NEIGHBOUR_TABLE
 from lqa.lang.model import Model, Neighbourhood
-from lqa.chem.observe import ring_cycles, rings_and_enclosed
+from lqa.chem.observe import points_in_polygon, ring_cycles
 from lqa.lang.source import LqaError
 from lqa.lang.suggest import did_you_mean
 
@@ -100,6 +100,7 @@ ORTHOGONAL = MOORE[:4]
 DIRECTION = {d: j for j, d in enumerate(MOORE)}
 OPPOSITE = (2, 3, 0, 1, 6, 7, 4, 5)
 HALF = (2, 3, 4, 7)  # E, S, SW, SE: each bond is listed once, from the end that sees the other here
+HALF_SET = frozenset(HALF)
 POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.int8)
 POP = [bin(i).count("1") for i in range(256)]  # the same as plain ints: indexing a list is faster than numpy
 BITS = tuple(tuple(j for j in range(8) if m >> j & 1) for m in range(256))  # the set bits of each mask
@@ -338,7 +339,7 @@ class LatticeEngine(Engine):
         self._bond_around = {k: self._around_table(offs) for k, offs in self._bond_offsets.items()}
         self._contact_specs: dict[int, tuple] = {}  # rule index -> what a contact pass needs, worked out once
         self._buffer = (self.rng, _half_word(self.rng)) if _directions_ok() else None
-        self._ring_cache: tuple | None = None  # (bond mask bytes, cycles over the bonded cells, their cells)
+        self._basis: tuple | None = None  # (bond mask bytes, cell -> cluster, clusters, rings): _ring_basis
         self._rings_seen: tuple | None = None  # (bond mask bytes, catalyst cells, (rings, enclosed))
         self._census_seen: tuple | None = None  # (kind bytes, [holes, bodies of each type])
         for cell, k in place_cells(model, self.rng):
@@ -1187,41 +1188,118 @@ class LatticeEngine(Engine):
             inv.first_failure, inv.first_failure_t = "bonds", self.t
 
     def _rings_enclosed(self) -> tuple[int, int]:
-        """:func:`rings_and_enclosed` of :meth:`frame`, computed on the bonded cells and the catalysts only.
+        """``lqa.chem.observe.rings_and_enclosed`` of :meth:`frame`, without the frame, and worked out
+        again only where something changed.
 
-        Bonded bodies never move, so the bond graph and its cycle basis change only when a bond does: they
-        are kept until the bond masks change, and the whole answer until a catalyst moves as well. The
-        cells are listed in row order, as the frame lists them, so the basis is the frame's, relabelled.
+        Bonded bodies never move, so the cycle basis changes only where a bond does: it is kept per bond
+        cluster (:meth:`_ring_basis`). A catalyst is inside a ring only if it lies in the ring's bounding
+        box (the ray casting of :func:`points_in_polygon` counts no crossing, or an even number, for a
+        point outside it), so only those pairs are tested; the answer is kept until a bond or a
+        catalyst moves. tests/test_lattice_speedpath.py checks it against the frame every step.
         """
-        bonded = self.bmask != 0
-        key = self._b.tobytes() + self.kind[bonded].tobytes()  # the bonds, and what holds them
+        key = self._b.tobytes()
         cats = self._catalyst_cell[self.kind].nonzero()[0]
         ckey = cats.tobytes()
         seen = self._rings_seen
         if seen is not None and seen[0] == key and seen[1] == ckey:
             return seen[2]
-        got = self._ring_cache
-        if got is None or got[0] != key:
-            nodes = np.flatnonzero((self.kind >= 0) & bonded)
-            index = np.full(self.N, -1, dtype=np.int64)
-            index[nodes] = np.arange(nodes.size)
-            pairs = []
-            for j in HALF:
-                a = np.flatnonzero(self.bmask & np.uint8(1 << j))
-                if a.size:
-                    pairs.append(np.column_stack((index[a], index[self.table(MOORE[j])[a]])))
-            edges = np.vstack(pairs) if pairs else np.zeros((0, 2), dtype=np.int64)
-            got = self._ring_cache = (key, nodes, edges, ring_cycles(edges) if edges.size else [])
-        _, nodes, edges, cycles = got
-        if not cycles:
+        rings = self._ring_basis()
+        if not rings:
             result = (0, 0)
+        elif not cats.size:
+            result = (len(rings), 0)
         else:
-            cells = np.concatenate((nodes, cats[self.bmask[cats] == 0]))
-            r, c = np.divmod(cells, self.W)
-            pos = np.column_stack((c - self.W / 2 + 0.5, self.H / 2 - 0.5 - r)).astype(float)
-            result = rings_and_enclosed(pos, edges, self._catalyst_cell[self.kind[cells]], cycles=cycles)
+            r, c = np.divmod(cats, self.W)
+            px, py = c - self.W / 2 + 0.5, self.H / 2 - 0.5 - r
+            box = np.array([ring[1] for ring in rings])  # (rings, 4): xmin, xmax, ymin, ymax
+            near = ((px[:, None] >= box[None, :, 0]) & (px[:, None] <= box[None, :, 1])
+                    & (py[:, None] >= box[None, :, 2]) & (py[:, None] <= box[None, :, 3]))
+            inside = np.zeros(cats.size, dtype=bool)
+            points = np.column_stack((px, py))
+            for j in np.flatnonzero(near.any(axis=0)).tolist():
+                todo = np.flatnonzero(near[:, j] & ~inside)
+                if not todo.size:
+                    continue
+                cells, _, poly, members = rings[j]
+                hit = points_in_polygon(points[todo], poly)
+                for t, h in zip(todo.tolist(), hit.tolist()):
+                    if h and int(cats[t]) not in members:  # a catalyst that is a corner of the ring is not in it
+                        inside[t] = True
+            result = (len(rings), int(np.count_nonzero(inside)))
         self._rings_seen = (key, ckey, result)
         return result
+
+    def _ring_basis(self) -> list[tuple]:
+        """The cycle basis of the frame's bond graph (:func:`ring_cycles`), one entry per ring: its cells
+        in bond order, its bounding box, its polygon and its cells as a set.
+
+        The graph's edges are the frame's: a bond listed from the end that sees the other in a
+        direction of ``HALF``. ``ring_cycles`` builds its basis cluster by cluster (a breadth-first
+        tree from each cluster's lowest node, the non-tree bonds in sorted order), so each cluster's
+        rings depend on that cluster alone, and the frame's row-order numbering is the cells' order:
+        after a change only the clusters that hold a changed cell or touch one are worked out again.
+        """
+        B, moore = self._b, self._moore_l
+        key = B.tobytes()
+        st = self._basis
+        if st is not None and st[0] == key:
+            return st[3]
+        if st is None:
+            comp_of, comps = {}, {}
+            seeds = set(self.bmask.nonzero()[0].tolist())
+        else:
+            _, comp_of, comps, _ = st
+            changed = (np.frombuffer(st[0], dtype=np.uint8) != self.bmask).nonzero()[0].tolist()
+            seeds = set()
+            for c in changed:  # a bond that changed joins c to one of its 8 neighbours
+                for x in [c] + [m[c] for m in moore]:
+                    if x < 0:
+                        continue
+                    seeds.add(x)
+                    cid = comp_of.get(x)
+                    if cid is not None:
+                        cells = comps.pop(cid)[0]
+                        seeds.update(cells)
+                        for y in cells:
+                            del comp_of[y]
+
+        def linked(x: int) -> list[int]:  # the frame's edges at x, from either end
+            out = []
+            bx = B[x]
+            for j in HALF:
+                if bx >> j & 1 and moore[j][x] >= 0:
+                    out.append(moore[j][x])
+                y = moore[OPPOSITE[j]][x]
+                if y >= 0 and B[y] >> j & 1:
+                    out.append(y)
+            return out
+
+        next_id = max(comps, default=-1) + 1
+        for s in sorted(seeds):
+            if s in comp_of or not linked(s):
+                continue
+            cells, todo = [s], [s]
+            comp_of[s] = next_id
+            while todo:
+                x = todo.pop()
+                for y in linked(x):
+                    if y not in comp_of:
+                        comp_of[y] = next_id
+                        cells.append(y)
+                        todo.append(y)
+            edges = [(x, moore[j][x]) for x in cells for j in BITS[B[x]] if j in HALF_SET and moore[j][x] >= 0]
+            rings = []
+            if len(edges) >= len(cells):  # a tree (edges = cells - 1) has no ring
+                for cyc in ring_cycles(np.array(edges, dtype=np.int64)):
+                    r, c = np.divmod(np.array(cyc), self.W)
+                    poly = np.column_stack((c - self.W / 2 + 0.5, self.H / 2 - 0.5 - r)).astype(float)
+                    box = (poly[:, 0].min(), poly[:, 0].max(), poly[:, 1].min(), poly[:, 1].max())
+                    rings.append((cyc, box, poly, set(cyc)))
+            comps[next_id] = (cells, rings)
+            next_id += 1
+        every = [ring for _, rings in comps.values() for ring in rings]
+        self._basis = (key, comp_of, comps, every)
+        return every
 
     def _bonds_consistent(self) -> bool:
         """Every bond is held at both ends, joins two bodies of a bonding type, and no valence is exceeded."""
