@@ -38,7 +38,7 @@ MODELS = {
         L^n + L -> L^(n+1) @ 0.7 where ring >= 4, angle >= 90 in moore
         L -> S @ 0.02 rebond moore
     """,
-    # a three-partner rule (its own path), a single-partner rule with no rate, sources and sinks
+    # two partners at a rate, three partners (a path of its own), one partner at a rate, sources, sinks
     "open triples": """
         world lattice { size 16 x 16 }
         type A { mass 1; moves step }
@@ -46,8 +46,9 @@ MODELS = {
         type C { mass 3; moves fixed }
         place 50 A random
         place 50 B random
-        A + 2B -> C in moore
+        A + 2B -> C @ 0.8 in moore
         C -> A + 2B @ 0.1 put in vonneumann, moore, anywhere
+        C + 2A + B -> C + 3B @ 0.5 in moore
         B + A -> 2B @ 0.2 in vonneumann
         0 -> A @ 0.01 in disc 5 at (0, 0)
         B -> 0 @ 0.01 in box 8 x 8 at (-4, -4)
