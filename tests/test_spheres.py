@@ -271,3 +271,37 @@ def test_varela_with_disc_links_makes_links_and_bonds():
         c = sim.counts()
         assert c["L"] > 0 and c["bonds"] > 0 and sim.invariants.escaped == 0
         assert sim.total_mass() == sim.invariants.expected_mass()
+
+
+def test_events_place_remove_and_set_values_on_spheres(tmp_path):
+    """Events run in the rule layer: bodies placed and removed (nearest a type, by the minimum image), a
+    world value changed mid-run (D from brownian follows), and the mass books balance."""
+    m = load_text("world spheres { size 20 x 20; boundary periodic; seed 2 }\n"
+                  "type A { shape circle 0.5 }\ntype B { shape circle 0.5; diffusion 0.1 }\n"
+                  "place 50 A random\nplace 5 B random\nA -> B @ 0.05\n"
+                  "at 1: place 20 A random\nat 2: remove 10 A nearest B\nat 2.5: world.brownian += 1\n")
+    from lqa.runtime.simulation import Simulation
+
+    with make_engine(m) as sim:
+        assert not sim._fast
+        d_before = sim._D.copy()
+        run = Simulation(m, sim)
+        run.run(int(round(4 / sim.dt)))
+        c = sim.counts()
+        assert c["A"] + c["B"] == 65 and sim.total_mass() == sim.invariants.expected_mass()
+        assert sim._D[0] > d_before[0] and sim._D[1] == d_before[1] == 0.1  # A's D from brownian; B's own
+
+
+def test_a_3d_run_writes_a_3d_trajectory(tmp_path):
+    import gsd.hoomd
+
+    p = tmp_path / "m.lqa"
+    p.write_text("world spheres { dims 3; size 10 x 10 x 10; boundary periodic; seed 1 }\n"
+                 "type A { shape sphere 0.5; diffusion 0.05 }\nplace 100 A random\n")
+    assert main(["run", str(p), "--time", "2", "--out", str(tmp_path / "r"), "--trajectory",
+                 str(tmp_path / "r" / "t.gsd")]) == 0
+    with gsd.hoomd.open(str(tmp_path / "r" / "t.gsd")) as f:
+        frame = f[-1]
+        assert frame.configuration.dimensions == 3 and frame.particles.position.shape == (100, 3)
+        assert list(frame.configuration.box[:3]) == [10, 10, 10]
+        assert np.all(np.abs(frame.particles.position) <= 5)
