@@ -97,7 +97,7 @@ def test_cli_trajectory_and_a_wrong_suffix(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["run", str(MODELS / "decay.lqa"), "--time", "3", "--quiet", "--out", "d",
                  "--trajectory", "d.gsd"]) == 0
-    with gsd_hoomd.open("d.gsd") as traj:
+    with gsd_hoomd.open("d/d.gsd") as traj:  # a bare file name goes into the run folder
         assert len(traj) == 4
     assert main(["run", str(MODELS / "decay.lqa"), "--time", "1", "--trajectory", "d.xyz"]) == 2
     assert "expected a file ending in .gsd" in capsys.readouterr().err
