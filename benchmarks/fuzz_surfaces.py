@@ -348,6 +348,15 @@ def _run_argv(model: str, engine: str, rnd: random.Random) -> list[str]:
     return ["run", model, "--time", t, "--every", "0.5" if engine != "lattice" else "1", "--quiet", "--out", "r"]
 
 
+def long_but_valid(value: str, most: float = 10.0) -> bool:
+    """A run time that lqa takes and that would run for minutes (``1e5`` s of a model): not a hang to find."""
+    try:
+        x = float(__import__("fractions").Fraction(value.strip().strip("'\"")))
+    except (ValueError, ZeroDivisionError):
+        return False
+    return most < x <= 1e9
+
+
 def model_case(rnd: random.Random, keywords: list[str]) -> Case:
     """Model text: generated from the grammar, or a shipped model mutated; checked, or run briefly."""
     shipped = sorted((ROOT / "models").rglob("*.lqa"))
@@ -372,6 +381,8 @@ def model_case(rnd: random.Random, keywords: list[str]) -> Case:
         argv = ["check", "m.lqa"]
     else:
         argv = _run_argv("m.lqa", engine, rnd)
+        if note.startswith("probe"):  # long enough for a runaway to reach its stop
+            argv[argv.index("--time") + 1] = "5" if engine != "lattice" else "20"
         if rnd.random() < 0.15 or (note.startswith("probe") and rnd.random() < 0.3):
             argv += rnd.choice((["--trajectory", "t.gsd"], ["--snapshot", "s.png", "--pixels", "100"],
                                 ["--set", "world.brownian=3"], ["--seed", "7"]))
@@ -431,7 +442,11 @@ def cli_case(rnd: random.Random, actions: dict[str, list]) -> Case:
             argv += [flag, rnd.choice(a.choices) if a.choices and rnd.random() < 0.5 else _cli_value(rnd, a.dest)]
     if rnd.random() < 0.1:
         argv.insert(rnd.randint(1, len(argv)), rnd.choice(("--", "-x", "--nope", "-", "--time=")))
-    # keep valid runs short: a run or sweep whose time is not being fuzzed gets a short one
+    # keep valid runs short: a run or sweep whose time is not being fuzzed gets a short one, and a time
+    # that is valid but long (--time 1e5) is made short too: a fuzzer with a time limit cannot wait for it
+    for i, a in enumerate(argv[:-1]):
+        if a == "--time" and long_but_valid(argv[i + 1]):
+            argv[i + 1] = "2"
     if cmd == "run" and "--time" not in argv and not any(a.startswith("--time=") for a in argv):
         argv += ["--time", "1" if files["m.lqa"] != SMALL_LATTICE else "5"]
     if cmd == "run":
@@ -546,6 +561,8 @@ def yaml_case(rnd: random.Random, keywords: list[str]) -> Case:
         if "varela" in src.read_text():
             model = (ROOT / "models" / "varela.lqa").read_bytes()
             model = shrink_shipped(model.decode()).encode()
+    data = re.sub(rb"^time: *(.*)$", lambda m: b"time: 1" if long_but_valid(m.group(1).decode("latin-1"))
+                  else m.group(0), data, flags=re.M)  # valid but long: minutes of runs, not a hang
     return Case("yaml", ["sweep", "exp.yaml", "--workers", "1", "--quiet"],
                 {"exp.yaml": data, "m.lqa": model, "file.txt": b"x\n"}, note=note)
 

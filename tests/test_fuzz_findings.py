@@ -134,3 +134,12 @@ def test_plot_of_a_run_with_garbled_cells_draws_it(here, capsys):
     err = _err(capsys)
     assert "Warning" not in err and "cannot plot" not in err, err
     assert (here / "d" / "reactions.png").is_file() and (here / "d" / "rates.png").is_file()
+
+
+@pytest.mark.parametrize("argv,what", [(["run", " ", "--time", "1"], "model"), (["check", " x"], "model"),
+                                       (["sweep", " "], "experiment")])
+def test_a_file_name_with_blanks_at_its_ends_is_shown_quoted(here, capsys, argv, what):
+    # before: " : cannot read the model: No such file or directory" (the name ' ' was invisible)
+    assert main(argv) == 1
+    err = _err(capsys)
+    assert err.startswith(f"{argv[1]!r}: cannot read the {what}"), err

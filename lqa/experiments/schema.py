@@ -173,7 +173,8 @@ def read_experiment(path: str | Path) -> Experiment:
         errors[0].message = errors[0].message.replace("the model is", "the experiment file is")
         raise ExperimentErrors(src, errors) from None
     except OSError as err:
-        raise ExperimentErrors(Source(str(path), ""), [LqaError(
+        shown = str(path) if str(path) == str(path).strip() else repr(str(path))  # ' ' must show as a name
+        raise ExperimentErrors(Source(shown, ""), [LqaError(
             f"cannot read the experiment: {err.strerror if isinstance(err, OSError) else err}")]) from None
     src = Source(str(path), text)
     try:

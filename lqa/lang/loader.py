@@ -33,7 +33,8 @@ def load(path: str | Path) -> Model:
     try:
         data = p.read_bytes()
     except OSError as err:
-        raise ModelErrors(Source(str(path), ""), [LqaError(f"cannot read the model: {err.strerror}")]) from None
+        shown = str(path) if str(path) == str(path).strip() else repr(str(path))  # ' ' must show as a name
+        raise ModelErrors(Source(shown, ""), [LqaError(f"cannot read the model: {err.strerror}")]) from None
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:
