@@ -178,6 +178,8 @@ def test_counts_are_byte_identical_for_a_seed(tmp_path):
     ("world spheres { boundary circle }\ntype A\n", ":1:17:", "walls and periodic"),
     ("world { }\ntype A { shape sphere 1 }\n", ":2:10:", "world spheres"),
     ("world { dims 3 }\ntype A\n", ":1:9:", "spheres engine"),
+    ("world spheres { size 3 x 3 }\ntype A { diffusion 1000 }\n", ":2:10:", "sub-steps"),
+    ("world spheres { dims 3 }\ntype A { shape sphere 1 }\n", ":1:17:", "three lengths"),
 ])
 def test_what_it_cannot_do_is_refused_at_its_line(tmp_path, capsys, text, where, says):
     p = tmp_path / "m.lqa"

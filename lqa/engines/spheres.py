@@ -68,6 +68,49 @@ def _liquid_header() -> str:
     return "world { ... }"
 
 
+def substeps(model: Model, dt: float) -> tuple[int, float]:
+    """The sub-steps a step of ``dt`` needs and the repulsion's stiffness (docs/spheres.md, "Sub-steps").
+
+    Brownian: 2 D_max h ≤ (0.1 r_min)², and the repulsion and every bond spring relax at most a
+    quarter of a deviation per sub-step. Langevin: √(kT/m) h ≤ 0.1 r_min and √(2K/m) h ≤ 0.3.
+
+    >>> from lqa import load_text
+    >>> substeps(load_text("world spheres { }\\ntype A { diffusion 0.05 }\\n"), 1 / 60)[0]
+    1
+    """
+    w = model.world
+    gamma = float(w.gamma)
+    types = model.types
+    D = np.array([t.diffusion_coefficient(w) for t in types] or [0.0], dtype=float)
+    mass = np.array([t.mass for t in types] or [1.0], dtype=float)
+    mobility = 1.0 / (mass * gamma)
+    kT = mass * gamma * D
+    r_min = float(min((t.shape.size for t in types), default=0.5))
+    sigma_min = 2 * r_min
+    nsub = max(1, int(w.substeps))
+    if w.dynamics == "langevin":
+        speed = float(np.sqrt(kT / mass).max())  # thermal speed per axis
+        if speed > 0:
+            nsub = max(nsub, math.ceil(speed * dt / (STEP_FRACTION * r_min)))
+        stiffness = w.repulsion or STIFF_KT * max(float(kT.max()), 1e-12) / sigma_min**2
+        nsub = max(nsub, math.ceil(math.sqrt(2 * stiffness / float(mass.min())) * dt / LANGEVIN_OMEGA_DT))
+    else:
+        d_max = float(D.max())
+        if d_max > 0:
+            nsub = max(nsub, math.ceil(2 * d_max * dt / (STEP_FRACTION * r_min) ** 2))
+        mu = float(mobility.max())
+        stiffness = w.repulsion or RELAX / (mu * dt / nsub)
+        nsub = max(nsub, math.ceil(stiffness * mu * dt / RELAX))
+    for k, t in enumerate(types):  # bonds: a spring of two bodies of this type must be stable too
+        if t.valence > 0 and t.bond.kind == "spring":
+            spring = t.mass / 2 * (2 * math.pi * t.bond.frequency) ** 2  # the pair's reduced mass
+            if w.dynamics == "langevin":
+                nsub = max(nsub, math.ceil(math.sqrt(2 * spring / (t.mass / 2)) * dt / LANGEVIN_OMEGA_DT))
+            else:
+                nsub = max(nsub, math.ceil(2 * mobility[k] * spring * dt / (2 * RELAX)))
+    return nsub, float(stiffness)
+
+
 class SpheresEngine(ContactChemistry, Engine):
     """Discs or spheres in a box: compiled Brownian or Langevin dynamics, soft repulsion, contact rules."""
 
@@ -83,7 +126,9 @@ class SpheresEngine(ContactChemistry, Engine):
     shapes = frozenset({"circle", "sphere"})
     rule_options = frozenset()
     run_options = frozenset({"dt"})
-    observables = frozenset({"rings", "enclosed"})  # of the bond graph, in 2D (bonds are refused in 3D)
+    observables = frozenset({"rings", "enclosed",  # of the bond graph, in 2D (bonds are refused in 3D)
+                             # and those the run computes from its frames (ids, positions, box) and firings
+                             "clusters", "bonds", "bound", "free", "msd", "D", "rdf", "density", "rate"})
     _IGNORED: ClassVar[dict] = {"iterations": (None,), "max_move": (None, "auto"), "threads": (1, None),
                                 "kick": (None,)}
 
@@ -104,7 +149,19 @@ class SpheresEngine(ContactChemistry, Engine):
             errs.append(LqaError(f"the dynamics are {' or '.join(DYNAMICS)}, not '{w.dynamics}'", sp("dynamics"),
                                  did_you_mean(w.dynamics, DYNAMICS)))
         if w.size[0] <= 0 or w.size[1] <= 0 or (w.dims == 3 and w.depth <= 0):
-            errs.append(LqaError("the box must have a positive size", sp("size")))
+            errs.append(LqaError("the box must have a positive size" + ("" if "size" in w.spans else
+                                 ": a box in 3D has three lengths, 'size X x Y x Z'"),
+                                 sp("size") or sp("dims") or sp("kind")))
+        elif 0 < w.dt <= 1 and 0 < w.damping < 1 and w.dynamics in DYNAMICS and model.types:
+            n, _ = substeps(model, w.dt)
+            if n > MAX_SUBSTEPS:
+                fast = max(model.types, key=lambda t: t.diffusion_coefficient(w))
+                where = fast.spans.get("diffusion") or fast.spans.get("brownian") or w.spans.get("brownian")
+                errs.append(LqaError(f"a step of {w.dt:g} s would need {n} sub-steps (at most {MAX_SUBSTEPS}): "
+                                     f"type {fast.name} diffuses too fast for its size (D = "
+                                     f"{fast.diffusion_coefficient(w):.3g}), or a spring or the repulsion is too stiff",
+                                     where or sp("dt") or sp("kind"), "use a smaller dt, a smaller D, larger bodies "
+                                     "or a softer repulsion"))
         if w.dims == 3 and "size" in w.spans and not w.depth:
             errs.append(LqaError("a box in 3D has three lengths: 'size X x Y x Z'", sp("size")))
         if w.dims == 2 and w.depth:
@@ -310,31 +367,7 @@ class SpheresEngine(ContactChemistry, Engine):
         self._mass = np.array([t.mass for t in self.types] or [1.0], dtype=float)
         self._mobility = 1.0 / (self._mass * self.gamma)  # μ = D / kT with kT = m γ D: the liquid's temperature
         self._kT = self._mass * self.gamma * self._D
-        r_min = float(self._radius.min())
-        sigma_min = 2 * r_min
-        nsub = max(1, int(w.substeps))
-        if self.langevin:
-            speed = float(np.sqrt(self._kT / self._mass).max())  # thermal speed per axis
-            if speed > 0:
-                nsub = max(nsub, math.ceil(speed * self.dt / (STEP_FRACTION * r_min)))
-            stiffness = w.repulsion or STIFF_KT * max(float(self._kT.max()), 1e-12) / sigma_min**2
-            omega = math.sqrt(2 * stiffness / float(self._mass.min()))
-            nsub = max(nsub, math.ceil(omega * self.dt / LANGEVIN_OMEGA_DT))
-        else:
-            d_max = float(self._D.max())
-            if d_max > 0:
-                nsub = max(nsub, math.ceil(2 * d_max * self.dt / (STEP_FRACTION * r_min) ** 2))
-            mu = float(self._mobility.max())
-            dt_sub = self.dt / nsub
-            stiffness = w.repulsion or RELAX / (mu * dt_sub)
-            nsub = max(nsub, math.ceil(stiffness * mu * self.dt / RELAX))
-        for k, t in enumerate(self.types):  # bonds: a spring of two bodies of this type must be stable too
-            if t.valence > 0 and t.bond.kind == "spring":
-                spring = t.mass / 2 * (2 * math.pi * t.bond.frequency) ** 2  # the pair's reduced mass
-                if self.langevin:
-                    nsub = max(nsub, math.ceil(math.sqrt(2 * spring / (t.mass / 2)) * self.dt / LANGEVIN_OMEGA_DT))
-                else:
-                    nsub = max(nsub, math.ceil(2 * self._mobility[k] * spring * self.dt / (2 * RELAX)))
+        nsub, stiffness = substeps(self.model, self.dt)
         if nsub > MAX_SUBSTEPS:
             raise ValueError(f"world spheres would need {nsub} sub-steps per step of {self.dt:g} s "
                              f"(at most {MAX_SUBSTEPS}): use a smaller dt, smaller D or a softer repulsion")
