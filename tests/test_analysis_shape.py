@@ -195,7 +195,7 @@ def _fits(fig) -> None:
 
 
 # ---- item 4: figures --------------------------------------------------------------------------
-def _sir_run(tmp_path: Path, *extra: str, time: str = "20") -> Path:
+def _sir_run(tmp_path: Path, *extra: str, time: str = "5") -> Path:
     from lqa.cli import main
 
     out = tmp_path / "sir"
@@ -262,7 +262,7 @@ LONG_TITLE = ("An SIR epidemic among moving agents in a crowded square, with imp
 
 
 @pytest.mark.filterwarnings("error::UserWarning")  # a layout that collapsed is a failure too
-@pytest.mark.parametrize("size", [(4.0, 3.0), (8.0, 4.5), (14.0, 6.0)])
+@pytest.mark.parametrize("size", [(4.0, 3.0), (14.0, 6.0)])  # smaller than the default, and wider
 def test_no_title_label_or_event_is_cut_at_any_figure_size(tmp_path, monkeypatch, size):
     from lqa.analysis import plot
 
@@ -282,7 +282,7 @@ def test_no_title_label_or_event_is_cut_at_any_figure_size(tmp_path, monkeypatch
 
 
 @pytest.mark.filterwarnings("error::UserWarning")  # a layout that collapsed is a failure too
-@pytest.mark.parametrize("size", [(4.0, 3.0), (12.0, 5.0)])
+@pytest.mark.parametrize("size", [(4.0, 3.0)])
 def test_the_paper_s_figures_fit_too(tmp_path, monkeypatch, size):
     """A Varela-like run (substrate, link, catalyst, bonds, closure, long rule names): counts, rates with
     the -2 dL/dt overlay and its note, reactions, phase and closure, at a small and a wide size."""

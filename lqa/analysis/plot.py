@@ -114,16 +114,21 @@ def legend_below(ax: Any, **kw: Any) -> Any:
     return legend
 
 
-def _place_below(fig: Any) -> None:
-    """Anchor each :func:`legend_below` legend just under its axes' x axis as now laid out."""
+def _place_below(fig: Any) -> bool:
+    """Anchor each :func:`legend_below` legend just under its axes' x axis as now laid out; whether one moved."""
     renderer = fig.canvas.get_renderer()
+    moved = False
     for ax in fig.axes:
         legend = ax.get_legend()
         if legend is None or not getattr(legend, "_lqa_below", False) or ax.bbox.height <= 0:
             continue
         bottom = ax.xaxis.get_tightbbox(renderer)
-        y = (bottom.y0 - ax.bbox.y0) / ax.bbox.height if bottom is not None else -0.13
-        legend.set_bbox_to_anchor((0.5, y - 0.01), transform=ax.transAxes)
+        y = (bottom.y0 - ax.bbox.y0) / ax.bbox.height - 0.01 if bottom is not None else -0.13
+        old = legend.get_bbox_to_anchor().transformed(ax.transAxes.inverted()).y0
+        if abs(old - y) > 1e-3:
+            legend.set_bbox_to_anchor((0.5, y), transform=ax.transAxes)
+            moved = True
+    return moved
 
 
 def _draw(fig: Any) -> bool:
@@ -134,7 +139,7 @@ def _draw(fig: Any) -> bool:
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        fig.canvas.draw()
+        fig.draw_without_rendering()  # the layout and every text's extent, no pixels
     collapsed = False
     for w in caught:
         if "constrained_layout not applied" in str(w.message):
@@ -148,9 +153,10 @@ def overflow(fig: Any) -> list[str]:
     """What the figure draws outside itself (each axes' tight box: its labels, ticks, title and legend;
     the suptitle and the figure's legends), as short descriptions; empty when everything fits. Legends
     under an axes are first moved under its x axis as laid out."""
-    _draw(fig)
-    _place_below(fig)
-    if not _draw(fig):
+    laid_out = _draw(fig)
+    if _place_below(fig):  # a legend moved under its x axis: the layout makes room for it anew
+        laid_out = _draw(fig)
+    if not laid_out:
         return ["the layout (no room left for the axes)"]
     renderer = fig.canvas.get_renderer()
     box = fig.bbox
