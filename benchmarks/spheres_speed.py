@@ -11,6 +11,7 @@ timed only if they can be imported (they are not installed here: the script says
 
     python benchmarks/spheres_speed.py                  # N = 10^3, 10^4, 10^5
     python benchmarks/spheres_speed.py --n 1000 --rounds 2 --quick
+    python benchmarks/spheres_speed.py --memory 1000000   # 10^6 bodies: cost and peak memory per body
 """
 from __future__ import annotations
 
@@ -90,13 +91,44 @@ def compile_time() -> float:
     return first, again
 
 
+def memory(n: int) -> str:
+    """Start-up, cpu per particle-step and peak memory per body of an n-body 2D diffusion run on world
+    spheres, in a fresh process (so the peak is this run's)."""
+    import subprocess
+    import sys
+
+    code = f"""
+import resource, time
+from lqa import load_text
+from lqa.engines import make_engine
+r0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+t0 = time.process_time()
+sim = make_engine(load_text({scene('spheres', n, False)!r}))
+t1 = time.process_time()
+for _ in range(3):
+    sim.step()
+t2 = time.process_time()
+for _ in range(10):
+    sim.step()
+t3 = time.process_time()
+r1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(f"N={n}: start-up {{t1 - t0:.1f}} s, {{(t3 - t2) / 10 / {n} * 1e6:.3f}} us/particle-step, "
+      f"peak memory {{(r1 - r0) * 1024 / {n}:.0f}} bytes per body")
+"""
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, nargs="+", default=[1000, 10_000, 100_000])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="fewer steps per block (a smoke run)")
     ap.add_argument("--no-compile", action="store_true", help="skip the first-run compile measurement")
+    ap.add_argument("--memory", type=int, metavar="N", help="only: start-up, cost and peak memory of N bodies")
     args = ap.parse_args(argv)
+    if args.memory:
+        print(memory(args.memory))
+        return
     for name in ("readdy", "smoldyn"):
         if importlib.util.find_spec(name) is None:
             print(f"# {name}: not importable here, not measured")
