@@ -676,8 +676,11 @@ def _catches(pid: int, signum: int) -> bool:
 
 
 def _limit_child() -> None:
-    """In the input's process: its own process group, a memory cap, a low priority."""
+    """In the input's process: its own process group, a memory cap, a low priority, and the signals' usual
+    dispositions (a fuzzer started with nohup would hand its children SIGHUP ignored, which lqa keeps)."""
     os.setpgid(0, 0)
+    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(s, signal.SIG_DFL)
     try:
         resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
     except (ValueError, OSError):

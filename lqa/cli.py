@@ -22,7 +22,9 @@ def _hold_start_signals() -> bool:
             and getattr(main_spec, "name", None) != "lqa.__main__":
         return False  # imported by a program of its own (the tests, a user's script): its signals are its own
     for name in ("SIGINT", "SIGTERM", "SIGHUP"):
-        if hasattr(signal, name):
+        # A signal ignored from the start stays ignored: 'nohup lqa ...' must outlive the terminal (SIGHUP),
+        # a background job of a script ignores Ctrl-C. Every handler lqa sets below skips those too.
+        if hasattr(signal, name) and signal.getsignal(getattr(signal, name)) != signal.SIG_IGN:
             try:
                 signal.signal(getattr(signal, name), lambda signum, frame: _HELD_AT_START.append(signum))
             except ValueError:  # not the main thread
@@ -742,7 +744,8 @@ def _end_if_signalled_at_start() -> None:
     """Give Ctrl-C back its usual handler, and end the command now if a signal came during start-up."""
     global _HOLDING_AT_START
     if _HOLDING_AT_START:  # SIGTERM and SIGHUP have theirs already (_terminate_like_ctrl_c)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        if signal.getsignal(signal.SIGINT) != signal.SIG_IGN:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         _HOLDING_AT_START = False
     if _HELD_AT_START:
         raise _Terminated(_HELD_AT_START.pop(0))
@@ -775,7 +778,8 @@ def _import_deferring_signals(modules: tuple[str, ...]) -> None:
     import signal
 
     held: list[int] = []
-    names = [n for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)]
+    names = [n for n in ("SIGINT", "SIGTERM", "SIGHUP")
+             if hasattr(signal, n) and signal.getsignal(getattr(signal, n)) != signal.SIG_IGN]  # nohup: ignored
     try:
         old = {n: signal.signal(getattr(signal, n), lambda signum, frame: held.append(signum)) for n in names}
     except ValueError:  # not the main thread: signals are not ours to handle
@@ -807,7 +811,7 @@ def _terminate_like_ctrl_c() -> None:
         raise _Terminated(signum)
 
     for name in ("SIGTERM", "SIGHUP"):
-        if hasattr(signal, name):
+        if hasattr(signal, name) and signal.getsignal(getattr(signal, name)) != signal.SIG_IGN:  # nohup: ignored
             try:
                 signal.signal(getattr(signal, name), raise_it)
             except ValueError:  # not the main thread (lqa.cli.main called from a thread)

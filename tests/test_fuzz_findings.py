@@ -143,3 +143,57 @@ def test_a_file_name_with_blanks_at_its_ends_is_shown_quoted(here, capsys, argv,
     assert main(argv) == 1
     err = _err(capsys)
     assert err.startswith(f"{argv[1]!r}: cannot read the {what}"), err
+
+
+def test_signals_ignored_from_the_start_stay_ignored(monkeypatch):
+    # before: 'nohup lqa run ...' ended 'interrupted' (129) on SIGHUP: lqa set its own handler over nohup's
+    # SIG_IGN. Found when the fuzzer ran under nohup: a SIGHUP before lqa.cli's first lines was ignored (the
+    # sweep ran on: a "hang"), one after them interrupted it.
+    import signal
+
+    import lqa.cli as cli
+    from lqa.runtime.runner import StopOnSignal
+
+    old = {s: signal.getsignal(s) for s in (signal.SIGHUP, signal.SIGTERM)}
+    try:
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        cli._terminate_like_ctrl_c()
+        assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) not in (signal.SIG_IGN, signal.SIG_DFL)  # TERM is still lqa's
+        with StopOnSignal():
+            assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+        cli._import_deferring_signals(("json",))
+        assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def test_nohup_lqa_run_outlives_a_hangup_and_still_ends_on_sigterm(here):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import ROOT
+
+    def nohup():
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+
+    p = subprocess.Popen([sys.executable, "-m", "lqa", "run", "m.lqa", "--time", "100000", "--quiet", "--out", "r"],
+                         cwd=here, stderr=subprocess.PIPE, preexec_fn=nohup,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    try:
+        for _ in range(600):  # until the run is under way: its first rows are written
+            if (here / "r" / "counts.csv").is_file() and len((here / "r" / "counts.csv").read_text().splitlines()) > 2:
+                break
+            time.sleep(0.05)
+        p.send_signal(signal.SIGHUP)
+        time.sleep(1.0)
+        assert p.poll() is None, p.stderr.read().decode()  # nohup's SIGHUP is ignored
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(timeout=60) == 143
+    finally:
+        p.kill()

@@ -121,7 +121,8 @@ class StopOnSignal:
     def __enter__(self) -> "StopOnSignal":
         if threading.current_thread() is threading.main_thread():
             for s in self.SIGNALS:
-                self._old[s] = signal.signal(s, self._note)
+                if signal.getsignal(s) != signal.SIG_IGN:  # ignored from the start (nohup): stays ignored
+                    self._old[s] = signal.signal(s, self._note)
         return self
 
     def __exit__(self, *exc) -> None:
