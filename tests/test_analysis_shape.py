@@ -243,6 +243,21 @@ def test_plot_lines_take_the_types_colours_that_the_snapshot_draws(tmp_path, mon
     assert [to_hex(h.get_color()) for h in legend.legend_handles] == [drawn["S"], drawn["I"], drawn["R"]]
 
 
+def test_observables_of_a_type_are_drawn_in_its_colour_too(tmp_path, monkeypatch):
+    from matplotlib.colors import to_hex
+
+    from lqa.analysis import observed
+    from lqa.analysis.plot import plot_run
+
+    out = _sir_run(tmp_path, "--observe", "msd(S),msd(I)", time="3")
+    made = []
+    real = observed._figure
+    monkeypatch.setattr(observed, "_figure", lambda *a, **k: made.append(real(*a, **k)) or made[-1])
+    assert "msd.png" in [f.name for f in plot_run(out)]
+    lines = {ln.get_label(): to_hex(ln.get_color()) for ax in made[-1].axes for ln in ax.get_lines()}
+    assert lines["msd(S)"] == "#1f77b4" and lines["msd(I)"] == "#d62728"
+
+
 def test_a_run_recorded_without_colours_takes_them_from_its_unchanged_model(tmp_path):
     from lqa.analysis.stats import load_run
 

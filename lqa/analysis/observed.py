@@ -185,8 +185,10 @@ def plot_msd(cols: dict, path: Path, meta: dict) -> Path:
     fig = _figure(7, 4.2)
     ax = fig.subplots()
     t = cols["t"]
+    colors = {e.get("name"): e.get("color") for e in meta.get("types") or [] if isinstance(e, dict)}
     for name in [c for c in cols if c.startswith("msd(")]:
-        line, = ax.plot(t, cols[name], label=name)
+        # each type in the colour its snapshots draw it in (run.json's types, lqa.drawing.colors)
+        line, = ax.plot(t, cols[name], label=name, color=colors.get(name[4:-1]))
         fit = fits.get(name) or fits.get("D" + name[3:]) or {}
         d = fit.get("D")
         if isinstance(d, (int, float)):
