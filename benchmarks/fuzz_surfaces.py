@@ -329,7 +329,7 @@ class Case:
 
     surface: str
     argv: list[str]
-    files: dict[str, bytes] = field(default_factory=dict)
+    files: dict[str, bytes | None] = field(default_factory=dict)  # None: delete it (from a copied folder)
     folders: dict[str, str] = field(default_factory=dict)  # name in the work folder -> template to copy
     note: str = ""
     signal: int | None = None  # signals surface: send this ...
@@ -344,6 +344,7 @@ SMALL_YAML = b"model: m.lqa\ntime: 1\nseeds: 2\ngrid:\n  world.brownian: [1, 2]\
 
 
 def _run_argv(model: str, engine: str, rnd: random.Random) -> list[str]:
+    """A short ``lqa run`` of the model (steps on a lattice, seconds elsewhere)."""
     t = rnd.choice(("0.5", "1", "2")) if engine != "lattice" else rnd.choice(("3", "10"))
     return ["run", model, "--time", t, "--every", "0.5" if engine != "lattice" else "1", "--quiet", "--out", "r"]
 
@@ -410,6 +411,7 @@ CLI_GOOD = {"time": ("0.5", "1", "2"), "seed": ("1", "7", "0"), "dt": ("0.01", "
 
 
 def _cli_value(rnd: random.Random, dest: str = "", p_odd: float = 0.35) -> str:
+    """A value for the option ``dest``: one that works (CLI_GOOD), or with probability ``p_odd`` an odd one."""
     if dest in CLI_GOOD and rnd.random() > p_odd:
         return rnd.choice(CLI_GOOD[dest])
     return rnd.choice((rnd.choice(EXTREMES), rnd.choice(ODD_STRINGS), rnd.choice(ODD_STRINGS),
@@ -583,6 +585,7 @@ def _json_damage(rnd: random.Random, data: bytes) -> bytes:
 
 
 def _csv_damage(rnd: random.Random, data: bytes) -> bytes:
+    """A CSV file damaged: a cell made odd, the header alone or gone, rows doubled, bytes, cut short."""
     rows = data.split(b"\n")
     k = rnd.random()
     if k < 0.3 and len(rows) > 1:  # a cell made odd
@@ -654,6 +657,8 @@ def signal_case(rnd: random.Random) -> Case:
 
 @dataclass
 class Result:
+    """What one input did: its exit code, its output, how long it took, what it left behind."""
+
     code: int | None  # None: it did not end within the time limit
     stdout: str
     stderr: str
@@ -707,6 +712,7 @@ def _tagged(tag: str) -> list[int]:
 
 
 def _kill_tagged(tag: str) -> int:
+    """Kill every live process with this input's tag; how many there were."""
     pids = _tagged(tag)
     for pid in pids:
         try:
@@ -966,10 +972,13 @@ def judge(case: Case, res: Result, cwd: Path) -> tuple[str, str, str]:
 
 
 def _out_of(argv: list[str]) -> str:
-    return argv[argv.index("--out") + 1] if "--out" in argv[:-1] else "r"
+    """The run folder of an ``lqa run`` command line (the cases give ``--out``; else the fuzzer's 'r')."""
+    outs = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--out"]
+    return outs[-1] if outs else "r"  # as argparse does: the last --out given
 
 
 def _sweep_out(case: Case, cwd: Path) -> Path | None:
+    """The folder a sweep wrote its summary.csv to: ``--out``, or wherever one appeared."""
     if "--out" in case.argv[:-1]:
         return cwd / _out_of(case.argv)
     found = [p.parent for p in cwd.rglob("summary.csv")]
@@ -977,6 +986,7 @@ def _sweep_out(case: Case, cwd: Path) -> Path | None:
 
 
 def _judge_signal(case: Case, res: Result, cwd: Path) -> tuple[str, str, str]:
+    """A signalled run or sweep: 128 + the signal (SIGKILL: -9), and run.json not left 'running'."""
     head = f"signals: lqa {case.argv[0]} {signal.Signals(case.signal).name}"
     expected = -signal.SIGKILL if case.signal == signal.SIGKILL else 128 + case.signal
     if res.code == 0:

@@ -109,3 +109,10 @@ def test_the_oracle_calls_a_completed_run_without_rows_lost_data(tmp_path):
     assert fz.judge(case, fz.Result(0, "", "", 1), tmp_path)[1] == "model: lqa run: completed run without counts.csv rows"
     (tmp_path / "r" / "counts.csv").write_text("t,A\n0,5\n")
     assert fz.judge(case, fz.Result(0, "", "", 1), tmp_path)[0] == "ok"
+
+
+def test_the_oracle_reads_the_last_out_as_lqa_does(tmp_path):
+    # a harness finding of the first 20-minute run: 'sweep --out o --out sub/o' wrote sub/o, as argparse
+    # takes the last --out, and the oracle looked in o
+    assert fz._out_of(["sweep", "e.yaml", "--out", "o", "--out", "sub/o"]) == "sub/o"
+    assert fz._out_of(["run", "m.lqa"]) == "r"
