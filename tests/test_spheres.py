@@ -88,9 +88,9 @@ def test_langevin_msd_and_boltzmann_velocities():
 @pytest.mark.parametrize("dynamics", ["brownian", "langevin"])
 def test_no_body_leaves_the_walls_and_overlaps_stay_bounded(dynamics):
     """Area fraction 0.3 of discs in walls: every centre stays a radius inside, and no two discs ever
-    overlap by more than 0.4 of their contact distance σ. The chosen stiffness makes K σ²/kT about 200,
-    so an overlap x has a Boltzmann weight near exp(−200 x²/2): 1e−7 at x = 0.4 σ, against some 10^5
-    contacts seen over a run (the deepest seen is 0.24–0.31 σ)."""
+    overlap by more than 0.45 of their contact distance σ. The chosen stiffness is K σ²/kT = 200, so an
+    overlap x has a Boltzmann weight near exp(−200 x²/2): 2e−9 at x = 0.45 σ, against some 2·10^6
+    contacts seen over the run (sub-steps included); the deepest seen is 0.23 (Langevin) to 0.35 σ."""
     m = load_text(f"world spheres {{ size 30 x 30; boundary walls; dynamics {dynamics}; seed 3 }}\n"
                   "type A { shape circle 0.5; diffusion 0.5 }\nplace 344 A random\n")
     with make_engine(m) as sim:
@@ -103,7 +103,7 @@ def test_no_body_leaves_the_walls_and_overlaps_stay_bounded(dynamics):
             pos = sim.frame().positions
             assert np.all(np.abs(pos) <= 15 - 0.5 + 1e-12)
         assert sim.invariants.escaped == 0 and sim.invariants.nonfinite == 0
-        assert worst < 0.4 and sim.invariants.max_overlap < 0.4
+        assert worst < 0.45 and sim.invariants.max_overlap < 0.45
 
 
 def _live_contacts(sim: SpheresEngine, kinds: set[int]) -> int:

@@ -39,9 +39,9 @@ from lqa.runtime.frame import Frame
 BOUNDARIES = ("walls", "periodic")
 DYNAMICS = ("brownian", "langevin")
 STEP_FRACTION = 0.1  # the rms move of a body per sub-step, at most this many of the smallest radius
-RELAX = 0.25  # the chosen repulsion removes at most this fraction of an overlap per sub-step (and body)
+RELAX = 0.25  # the repulsion and bonds remove at most this fraction of a deviation per sub-step (and body)
 LANGEVIN_OMEGA_DT = 0.3  # Langevin: the repulsion's frequency times the sub-step, at most this
-STIFF_KT = 200.0  # Langevin's chosen repulsion: K σ² / kT for the smallest pair (overlaps of ~0.1 σ)
+STIFF_KT = 200.0  # the chosen repulsion: K σ² / kT for the smallest pair (overlaps of ~0.07 σ)
 MAX_SUBSTEPS = 4096
 RESORT_EVERY = 50  # steps between reorderings of the body arrays by cell (from RESORT_FROM bodies)
 RESORT_FROM = 2000
@@ -73,6 +73,7 @@ def substeps(model: Model, dt: float) -> tuple[int, float]:
 
     Brownian: 2 D_max h ≤ (0.1 r_min)², and the repulsion and every bond spring relax at most a
     quarter of a deviation per sub-step. Langevin: √(kT/m) h ≤ 0.1 r_min and √(2K/m) h ≤ 0.3.
+    The chosen repulsion is K = 200 kT_max/σ_min² in both (thermal overlaps near 0.07 σ).
 
     >>> from lqa import load_text
     >>> substeps(load_text("world spheres { }\\ntype A { diffusion 0.05 }\\n"), 1 / 60)[0]
@@ -99,7 +100,9 @@ def substeps(model: Model, dt: float) -> tuple[int, float]:
         if d_max > 0:
             nsub = max(nsub, math.ceil(2 * d_max * dt / (STEP_FRACTION * r_min) ** 2))
         mu = float(mobility.max())
-        stiffness = w.repulsion or RELAX / (mu * dt / nsub)
+        # The stiffness is physics (K σ²/kT), not numerics: a K that followed the sub-step would change how
+        # long bodies overlap, so how long they are in contact, with dt. The sub-steps follow K instead.
+        stiffness = w.repulsion or STIFF_KT * max(float(kT.max()), 1e-12) / sigma_min**2
         nsub = max(nsub, math.ceil(stiffness * mu * dt / RELAX))
     for k, t in enumerate(types):  # bonds: a spring of two bodies of this type must be stable too
         if t.valence > 0 and t.bond.kind == "spring":
