@@ -94,6 +94,7 @@ def events_view(model: Model, text: str | None = None) -> Model:
 
     if text is None:
         text = _blank_spans(model.text, [ev.span for ev in model.events] + [p.span for p in model.placements])
+        text = text.rstrip() + "\n"  # events at the end of a file leave nothing to read again
     return _replace(model, text=text, events=(), placements=())
 
 
