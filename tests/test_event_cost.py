@@ -264,3 +264,21 @@ death: A -> 0 @ 1
     assert sim.events[0] > 10
     assert all(math.isfinite(b.position.y) for b, _ in parked(sim))
     assert sim.invariants.first_failure is None and sim.invariants.escaped == 0
+
+
+def test_a_large_start_is_made_in_morton_order_and_stays_reproducible(monkeypatch):
+    import lqa.engines.liquid as liquid
+
+    m = load_text("world { size 20 x 20; brownian 5; damping 0.5; seed 2 }\ntype A\nplace 150 A random\n")
+    positions = lambda e: np.array([tuple(p.body.position) for p in e.particles])  # noqa: E731
+    plain = positions(LiquidEngine(m, seed=2))  # below MORTON_FROM: the placement's order
+    monkeypatch.setattr(liquid, "MORTON_FROM", 100)
+    one, two = LiquidEngine(m, seed=2), LiquidEngine(m, seed=2)
+    start = positions(one)
+    assert np.array_equal(start, plain[liquid.morton_order(plain)])  # the same bodies, sorted
+    gap = lambda p: np.linalg.norm(np.diff(p, axis=0), axis=1).mean()  # noqa: E731
+    assert gap(start) < gap(plain) / 2  # one after another in the list means near in space
+    for _ in range(30):
+        one.step()
+        two.step()
+    assert np.array_equal(positions(one), positions(two))
