@@ -758,7 +758,9 @@ class SpheresEngine(ContactChemistry, Engine):
                 if dm:
                     self.invariants.account(dm)
                 self.count_by_kind = np.bincount(self._kind[:self._n], minlength=len(self.types)).astype(np.int64)
-                self._fresh = True
+                # Forces are not computed again for the firings: react() moved every row's force with its
+                # body, new bodies start at 0, and the first sub-step of the next step computes them all
+                # (an O(h) lag for the bodies a firing changed, and a pass a step saved).
         self.steps += 1
         self.t = self.steps * self.dt
         if self._n >= RESORT_FROM and self.steps % RESORT_EVERY == 0:
