@@ -199,6 +199,25 @@ def test_a_runaway_birth_stops_unstable_with_its_reason(tmp_path):
     assert recorded["status"] == "unstable" and recorded["invariants"]["first_failure"] == "crowding"
 
 
+@pytest.mark.parametrize("world,module", [("world { size 1000 x 1000 }", "lqa.engines.liquid"),
+                                          ("world well-mixed { size 1000 x 1000 }", "lqa.engines.well_mixed"),
+                                          ("world spheres { size 1000 x 1000 }", "lqa.engines.spheres")])
+def test_an_engine_past_its_body_cap_stops_unstable_not_failed(tmp_path, monkeypatch, world, module):
+    # d4d8365 (and this first fix) ended such a run 'failed: BodyLimit', each engine with its own error.
+    import importlib
+
+    from lqa.runtime.runner import RunOptions, run
+
+    monkeypatch.setattr(importlib.import_module(module), "MAX_BODIES", 60)  # the engine's cap, not the guard's
+    m = load_text(f"{world}\ntype A\nplace 10 A random\n0 -> A @ 200\n")
+    summary = run(m, RunOptions(time=5, out=tmp_path, quiet=True, seed=1))
+    assert summary["status"] == "unstable", summary["error"]
+    assert "invariant 'bodies'" in summary["error"] and "60 bodies" in summary["error"]
+    recorded = json.loads((tmp_path / "run.json").read_text())
+    assert recorded["status"] == "unstable" and recorded["invariants"]["first_failure"] == "bodies"
+    assert recorded["counts"]["A"] <= 61  # what the run made up to the cap is kept
+
+
 def test_the_guard_is_off_for_models_that_cannot_grow_or_have_no_room():
     from lqa.engines import engine_class
     from lqa.runtime.runner import runaway_guard

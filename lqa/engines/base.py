@@ -24,6 +24,15 @@ from lqa.runtime.frame import Frame
 from lqa.lang.model import Model
 
 
+class RunawayLimit(RuntimeError):
+    """The chemistry outgrew what a run can hold (bodies, firings a step): the run stops ``unstable``.
+
+    Every engine raises this (or a subclass) rather than its own kind of
+    error, so the runner ends such a run the same way on all of them: status
+    ``unstable``, the invariant ``bodies`` and this message in run.json.
+    """
+
+
 @dataclass
 class Invariants:
     """Checks made during a run (run.json ``invariants``), the same for every engine."""

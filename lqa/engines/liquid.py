@@ -27,7 +27,7 @@ import pymunk.batch as batch
 
 from lqa.chem import bonds as bondgraph
 from lqa.chem.compile import BondPlan, Program, Transform, compile_rules
-from lqa.engines.base import Engine, Invariants
+from lqa.engines.base import Engine, Invariants, RunawayLimit
 from lqa.engines.contact import ContactChemistry
 from lqa.runtime.frame import Frame
 from lqa.lang.geometry import UNSUPPORTED_BOUNDARIES, clearance
@@ -157,7 +157,7 @@ def morton_order(xy: np.ndarray, bits: int = 16) -> np.ndarray:
     return np.argsort(code, kind="stable")
 
 
-class BodyLimit(RuntimeError):
+class BodyLimit(RunawayLimit):
     """A run would hold more bodies than fit in memory."""
 
 

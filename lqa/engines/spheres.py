@@ -27,7 +27,7 @@ import numpy as np
 
 from lqa.chem import bonds as bondgraph
 from lqa.chem.compile import BondPlan, Program, Transform, compile_rules
-from lqa.engines.base import Engine, Invariants
+from lqa.engines.base import Engine, Invariants, RunawayLimit
 from lqa.engines.contact import ContactChemistry
 from lqa.chem.rulekinds import kind_of
 from lqa.lang.limits import MAX_BODIES
@@ -436,7 +436,8 @@ class SpheresEngine(ContactChemistry, Engine):
         """A new body's row in the arrays; returns its uid."""
         n = self._n
         if n >= MAX_BODIES:
-            raise ValueError(f"the rules made more than {MAX_BODIES} bodies, the most a run holds")
+            raise RunawayLimit(f"the rules made more than {MAX_BODIES} bodies, the most a run holds "
+                               f"(lqa/lang/limits.py); the run stops here")
         if n >= self._pos.shape[0]:
             self._grow()
         self._next_uid += 1

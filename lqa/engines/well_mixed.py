@@ -56,7 +56,7 @@ from typing import ClassVar
 import numpy as np
 
 from lqa.chem.compile import Transform, compile_rules
-from lqa.engines.base import Engine, Invariants
+from lqa.engines.base import Engine, Invariants, RunawayLimit
 from lqa.runtime.frame import Frame
 from lqa.lang.limits import MAX_BODIES
 from lqa.lang.model import Model, arena_region
@@ -69,7 +69,7 @@ _BUFFER = 4096  # random numbers drawn at a time (the stream depends on the seed
 METHOD = "Gillespie's direct method (exact stochastic simulation of the chemical master equation)"
 
 
-class PopulationLimit(RuntimeError):
+class PopulationLimit(RunawayLimit):
     """More bodies than a run may hold (lqa.lang.limits.MAX_BODIES), or more firings in one step than a run can do."""
 
 

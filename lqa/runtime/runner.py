@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from lqa.engines import make_engine
+from lqa.engines.base import RunawayLimit
 from lqa.lang.model import Model
 from lqa.runtime.record import RunRecorder
 from lqa.runtime.simulation import Operation, Periodic, Simulation
@@ -248,6 +249,12 @@ def _run(model: Model, opts: RunOptions, stop: StopOnSignal, made: list) -> dict
         status = loop.run(total_steps, operations, stop=lambda: stop.signal is not None)
     except KeyboardInterrupt:
         status = "interrupted"
+    except RunawayLimit as err:  # the chemistry outgrew a run: stopped, as a crowded arena is, not failed
+        inv = sim.invariants
+        if inv.first_failure is None:
+            inv.first_failure, inv.first_failure_t, inv.first_failure_detail = "bodies", sim.t, str(err)
+        unit = " s" if sim.time_unit == "s" else f" {sim.time_unit}"
+        status, error = "unstable", f"invariant 'bodies' failed at t = {sim.t:g}{unit}: {err}"
     except Exception as err:  # keep what was written; say what went wrong
         status, error = "failed", f"{type(err).__name__}: {err}"
     finally:
