@@ -961,7 +961,8 @@ def judge(case: Case, res: Result, cwd: Path) -> tuple[str, str, str]:
                 return "finding", f"{head}: run failed: {_blank(failed[0])}", text[-1500:]
             if re.search(r"^lqa sweep: \S+: (unstable|limit):", text, re.M):
                 return "unstable", "", text[:200]
-        if PYTHON_ERROR.match(text) or not (LOCATED.search(text) or COMMAND_LINE.match(text)):
+        names_arg = any(text.startswith((f"{a}: ", f"{a!r}: ")) for a in case.argv[1:] if a)  # 'tcp://[::1: ...'
+        if PYTHON_ERROR.match(text) or not (LOCATED.search(text) or COMMAND_LINE.match(text) or names_arg):
             return "finding", f"{head}: unlocated: {_blank(text.splitlines()[0])}", text[-1500:]
         if case.surface in ("model", "yaml") and res.code == 1 and not LOCATED.search(text) \
                 and not text.startswith(("lqa run: invariant", "lqa sweep:")):

@@ -116,3 +116,9 @@ def test_the_oracle_reads_the_last_out_as_lqa_does(tmp_path):
     # takes the last --out, and the oracle looked in o
     assert fz._out_of(["sweep", "e.yaml", "--out", "o", "--out", "sub/o"]) == "sub/o"
     assert fz._out_of(["run", "m.lqa"]) == "r"
+
+
+def test_the_oracle_takes_a_message_that_names_an_argument_with_colons(tmp_path):
+    # a harness finding of the 20-minute run: 'lqa check tcp://[::1' answers 'tcp://[::1: cannot read the model'
+    case = fz.Case("cli", ["check", "tcp://[::1"])
+    assert fz.judge(case, fz.Result(1, "", "tcp://[::1: cannot read the model: No such file\n", 1), tmp_path)[0] == "located"
