@@ -68,7 +68,15 @@ def wrap(text: str, width: int) -> str:
     runs off a figure of any size."""
     import textwrap
 
-    return "\n".join(textwrap.wrap(text, max(width, 12), break_on_hyphens=False)) or text
+    width = max(width, 12)
+    lines = textwrap.wrap(text, width, break_on_hyphens=False)
+    # Balanced: the narrowest width that needs no more lines, so a title never ends in a lone word.
+    while len(lines) > 1 and width > 12:
+        narrower = textwrap.wrap(text, width - 1, break_on_hyphens=False)
+        if len(narrower) > len(lines):
+            break
+        width, lines = width - 1, narrower
+    return "\n".join(lines) or text
 
 
 def _chars(fig: Any, fontsize: float = 10.0, share: float = 1.0) -> int:
