@@ -78,17 +78,24 @@ def test_ctrl_c_early_in_a_sweep_exits_130(here):
 
     from tests.conftest import ROOT
 
+    from benchmarks.fuzz_surfaces import _catches
+
     (here / "exp.yaml").write_text("model: m.lqa\ntime: 5000\nseeds: 2\nout: sw\n")
     codes = []
-    for delay in (0.5, 0.6, 0.7, 0.8, 0.9):  # where the fuzzer found it: the sweep's imports and planning
+    # measured from lqa.cli's first lines: on the code before the fix, 0.15 s after them gave -2 (2 in 2)
+    for delay in (0.1, 0.125, 0.15, 0.175, 0.2, 0.3):
         p = subprocess.Popen([sys.executable, "-m", "lqa", "sweep", "exp.yaml", "--workers", "1", "--quiet"],
                              cwd=here, stderr=subprocess.PIPE, env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+        for _ in range(6000):  # measured from lqa's first lines, not from the launch: load does not move it
+            if _catches(p.pid, signal.SIGHUP):
+                break
+            time.sleep(0.005)
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
         err = p.communicate(timeout=60)[1].decode()
         assert "Traceback" not in err, err
         codes.append(p.returncode)
-    assert codes == [130] * 5, codes
+    assert codes == [130] * 6, codes
 
 
 @pytest.mark.parametrize("option,line", [("dt: '1/2'", "dt"), ("iterations: 5", "iterations")])
