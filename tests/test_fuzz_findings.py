@@ -82,7 +82,9 @@ def test_ctrl_c_early_in_a_sweep_exits_130(here):
 
     (here / "exp.yaml").write_text("model: m.lqa\ntime: 5000\nseeds: 2\nout: sw\n")
     codes = []
-    # measured from lqa.cli's first lines: on the code before the fix, 0.15 s after them gave -2 (2 in 2)
+    # The behaviour at the moments where it was seen: before the fix, 0.15 s after lqa.cli's first lines
+    # gave -2 in 2 of 2 tries once and in none another time (the window moves with the machine); the test
+    # above is the one that fails on that code every time.
     for delay in (0.1, 0.125, 0.15, 0.175, 0.2, 0.3):
         p = subprocess.Popen([sys.executable, "-m", "lqa", "sweep", "exp.yaml", "--workers", "1", "--quiet"],
                              cwd=here, stderr=subprocess.PIPE, env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
