@@ -206,3 +206,23 @@ def test_nohup_lqa_run_outlives_a_hangup_and_still_ends_on_sigterm(here):
         assert p.wait(timeout=60) == 143
     finally:
         p.kill()
+
+
+def test_a_sweep_worker_ends_quietly_on_sigterm():
+    # before: a sweep stopped by SIGHUP ended its forked workers with SIGTERM, and each printed a traceback
+    # ending 'lqa.cli._Terminated: 15' (they had inherited lqa.cli's handler that raises it)
+    import signal
+
+    from lqa.experiments.sweep import _quiet_worker
+
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    try:
+        signal.signal(signal.SIGTERM, lambda signum, frame: None)  # as lqa.cli's raise_it
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)  # as under nohup
+        _quiet_worker(None)
+        assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+        assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)

@@ -325,6 +325,9 @@ def _save(folder: Path, files: dict[str, bytes]) -> None:
 def _quiet_worker(parent: int | None = None) -> None:
     # Ctrl-C is the client's to handle: it stops the sweep and ends the workers itself.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for s in (signal.SIGTERM, signal.SIGHUP):  # lqa.cli's handlers, forked: a worker the sweep stops with
+        if callable(signal.getsignal(s)):      # SIGTERM just ends, not with a traceback (nohup's SIG_IGN stays)
+            signal.signal(s, signal.SIG_DFL)
     if parent is not None:
         _die_with(parent)
 
