@@ -218,6 +218,24 @@ def test_an_engine_past_its_body_cap_stops_unstable_not_failed(tmp_path, monkeyp
     assert recorded["counts"]["A"] <= 61  # what the run made up to the cap is kept
 
 
+def test_a_source_far_faster_than_its_full_region_takes_ends_in_bounded_work(tmp_path, monkeypatch):
+    # d4d8365 (and the fuzzer's 20-minute run) searched ~1.7 million placements a step: 142 s for two steps.
+    from lqa.engines import liquid
+    from lqa.runtime.runner import RunOptions, run
+
+    searched = []
+    real = liquid.LiquidEngine._random_free_spot
+    monkeypatch.setattr(liquid.LiquidEngine, "_random_free_spot",
+                        lambda self, *a, **k: searched.append(1) or real(self, *a, **k))
+    m = load_text("world { size 10 x 10 }\ntype A\n0 -> A @ 1e6\n")
+    summary = run(m, RunOptions(time=0.5, out=tmp_path, quiet=True, seed=1))
+    assert summary["status"] == "completed" and summary["steps"] == 30
+    fired = summary["events"]["0 -> A @ 1e+06"]
+    assert fired > 1_000_000  # every firing is counted ...
+    assert summary["refused"]["0 -> A @ 1e+06"] == fired - summary["counts"]["A"]  # ... refused or placed
+    assert len(searched) < 30 * (liquid.SOURCE_FULL + 200)  # but a full region is searched a few times a step
+
+
 def test_the_guard_is_off_for_models_that_cannot_grow_or_have_no_room():
     from lqa.engines import engine_class
     from lqa.runtime.runner import runaway_guard

@@ -42,6 +42,7 @@ MAX_SUBSTEPS = 1024  # adaptive sub-stepping never splits a step further
 BROKEN_BOND = 1.0  # a bond stretched to twice its rest length (|length/rest - 1| > 1) means the solver has lost it
 ANGLE_RECHECK = 0.25  # seconds between retries of touching pairs that an angle guard turned down
 SOURCE_TRIES = 32  # random spots a source tries for a new body before it counts the body as refused
+SOURCE_FULL = 16  # bodies in a row refused in one step after which a source's region counts as full
 ADD_TRIES = 400  # random spots 'at T: place N X random' tries per body before giving that body up
 _VEL = batch.BodyFields.VELOCITY
 _FORCE = batch.BodyFields.FORCE
@@ -1191,13 +1192,26 @@ class LiquidEngine(ContactChemistry, Engine):
         """Sources fire a Poisson(k * area * dt) number of times this step: exact for any dt."""
         for sp in self.plan.sources:
             n = int(self.rng.poisson(sp.rate * sp.region.area * self.dt))
-            for _ in range(n):
+            missed = 0  # bodies in a row this step that found no room
+            for fired in range(n):
+                if missed >= SOURCE_FULL:
+                    # The region gave no room to SOURCE_FULL bodies in a row (SOURCE_FULL * SOURCE_TRIES
+                    # random spots): it is full for this step, and the rest of its firings are refused
+                    # in one count, so a source of 10^6 a second into a full arena costs a step what a
+                    # few refusals cost.
+                    rest = (n - fired) * len(sp.create)
+                    self.refused_by_rule[sp.index] += rest
+                    self.invariants.refused += rest
+                    self.events[sp.index] += n - fired
+                    break
                 for k in sp.create:
                     pos = self._random_free_spot(k, sp.region)
                     if pos is None:
+                        missed += 1
                         self.refused_by_rule[sp.index] += 1
                         self.invariants.refused += 1
                         continue
+                    missed = 0
                     self._new_particle(k, pos, float(self.rng.uniform(0, 2 * math.pi)), self._thermal_velocity(k))
                     self._account(self.types[k].mass)
                 self.events[sp.index] += 1
