@@ -126,6 +126,18 @@ def test_a_sweep_point_whose_value_a_setting_cannot_take_is_located_in_the_file(
     assert "failed: exp.yaml:5:3: place.A takes a whole number, not 0.25" in err, err
 
 
+def test_a_sweep_point_the_model_refuses_is_located_at_the_setting_that_gave_it(here, capsys):
+    # before (the third 20-minute run, seed 2): "failed: /tmp/.../m.lqa: iterations must be a whole number
+    # from 1 to 1000, not 1001 (...)": the model file named, not the experiment's line
+    (here / "exp.yaml").write_text("model: m.lqa\ntime: 1\nseeds: 1\nzip:\n  world.substeps: [2, 1]\n"
+                                   "  world.iterations: [10, 1001]\nout: sw\n")
+    assert main(["sweep", "exp.yaml", "--workers", "1", "--quiet"]) == 1
+    err = _err(capsys)
+    assert "failed: exp.yaml:6:3: iterations must be a whole number from 1 to 1000, not 1001" in err, err
+    rows = (here / "sw" / "summary.csv").read_text().splitlines()[1:]
+    assert sorted(",completed," in r for r in rows) == [False, True]  # the other point still ran
+
+
 def test_plot_of_a_run_with_garbled_cells_draws_it(here, capsys):
     # before: a numpy "RuntimeWarning: invalid value encountered in accumulate" on stderr, then
     # "d: cannot plot: cannot convert float NaN to integer" (a count cell of 1e400, reactions.csv cut mid-row)

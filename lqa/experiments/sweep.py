@@ -181,16 +181,22 @@ def plan(exp: Experiment) -> tuple[list[Planned], Any]:
             raise exp.error(f"the folder of a point is named by its values, and {folder[:40]}... would be "
                             f"{len(os.fsencode(folder))} bytes long; names on this system are at most {NAME_MAX}",
                             ("grid" if exp.grid else "zip", "key"), "sweep fewer names at once, or shorter values")
+        def at_setting(name: str | None) -> str:
+            mark = next((exp.marks[(block, name, "key")] for block in ("grid", "zip", "set")
+                         if (block, name, "key") in exp.marks), None)
+            return f"{exp.path}:{mark.line}:{mark.column}: " if mark else f"{exp.path}: "
+
         try:
             resolved = apply_overrides(model, overrides)
             error = None
-        except ModelErrors as err:
-            resolved, error = None, first_error(err)
+        except ModelErrors as err:  # the model refuses a value (iterations 1001): said at the setting that gave it
+            culprit = next((name for name, value in overrides.items() if _refused(model, name, value)), None)
+            said = first_error(err)
+            if not err.errors[0].span:  # a value's refusal has no place in the model file: only the setting's
+                said = said.removeprefix(f"{err.source.path}: ")
+            resolved, error = None, at_setting(culprit) + said
         except OverrideError as err:  # a value the setting cannot take: said at the setting in the file
-            mark = next((exp.marks[(block, err.name, "key")] for block in ("grid", "zip", "set")
-                         if (block, err.name, "key") in exp.marks), None)
-            where = f"{exp.path}:{mark.line}:{mark.column}: " if mark else f"{exp.path}: "
-            resolved, error = None, where + str(err)
+            resolved, error = None, at_setting(err.name) + str(err)
         if resolved is not None:
             _check_settings(exp, resolved, point)
         for seed in seeds:
@@ -201,6 +207,17 @@ def plan(exp: Experiment) -> tuple[list[Planned], Any]:
                                run_key(resolved, _options(spec, "")))
             runs.append(Planned(point, seed, where, spec if error is None else None, error))
     return runs, base
+
+
+def _refused(model, name: str, value) -> bool:
+    """Whether the model alone refuses ``name = value`` (which of a point's settings a refusal is of)."""
+    from lqa.lang.overrides import OverrideError, apply_overrides
+
+    try:
+        apply_overrides(model, {name: value})
+    except (ModelErrors, OverrideError):
+        return True
+    return False
 
 
 def _check_settings(exp: Experiment, model, point: dict) -> None:
