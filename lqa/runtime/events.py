@@ -388,7 +388,10 @@ class EventRunner:
                 if diff > 0:
                     return self._add(target.owner, diff, None, (0.0, 0.0)), 0.0
                 return 0.0, self._remove(target.owner, -diff, None)
-            value = get_value(self.model, ev.name) + ev.value if ev.action == "step" else ev.value
+            now = get_value(self.model, ev.name)
+            value = now + ev.value if ev.action == "step" else ev.value
+            if value == now:  # already so (a set-event firing again, += 0): nothing to check or tell the engine
+                return 0.0, 0.0
             state = (tuple((p.name, p.value) for p in self.model.params), tuple(sorted(self._named.items())),
                      ev.name, value)
             if state not in self._made:
