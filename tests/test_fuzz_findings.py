@@ -138,6 +138,24 @@ def test_a_sweep_point_the_model_refuses_is_located_at_the_setting_that_gave_it(
     assert sorted(",completed," in r for r in rows) == [False, True]  # the other point still ran
 
 
+def test_a_sweep_resumed_over_a_damaged_run_json_keeps_a_summary_its_readers_take(here, capsys):
+    # before (the third 20-minute run): a run.json whose wall_seconds was "x" went into summary.csv as it
+    # was, and the sweep ended in a SweepFolderError traceback reading it back for points.csv
+    import json
+
+    (here / "exp.yaml").write_text("model: m.lqa\ntime: 1\nseeds: 1\ngrid:\n  world.brownian: [1, 2]\nout: sw\n")
+    assert main(["sweep", "exp.yaml", "--workers", "1", "--quiet"]) == 0
+    run_json = here / "sw" / "world.brownian=2" / "seed-1" / "run.json"
+    info = json.loads(run_json.read_text())
+    run_json.write_text(json.dumps({**info, "wall_seconds": "x", "status": "completed"}))
+    capsys.readouterr()
+    assert main(["sweep", "exp.yaml", "--workers", "1", "--quiet"]) == 0
+    _err(capsys)
+    assert (here / "sw" / "points.csv").is_file()
+    assert main(["stats", "sw"]) == 0
+    _err(capsys)
+
+
 def test_plot_of_a_run_with_garbled_cells_draws_it(here, capsys):
     # before: a numpy "RuntimeWarning: invalid value encountered in accumulate" on stderr, then
     # "d: cannot plot: cannot convert float NaN to integer" (a count cell of 1e400, reactions.csv cut mid-row)

@@ -157,7 +157,12 @@ def run_row(folder: Path, types: list[str], window: tuple[float, float],
 
     info = read_json_object(folder / "run.json")
     cols = _read_counts(folder / "counts.csv")
-    row: dict[str, Any] = {"status": info.get("status", ""), "wall_seconds": info.get("wall_seconds"),
+    wall = info.get("wall_seconds")
+    status = info.get("status", "")
+    row: dict[str, Any] = {"status": status if isinstance(status, str) else str(status),
+                           # a damaged run.json's value is left out, not copied into a summary.csv no reader takes
+                           "wall_seconds": wall if isinstance(wall, (int, float)) and not isinstance(wall, bool)
+                           and math.isfinite(wall) else None,
                            "error": info.get("error") or ""}
     t = cols.get("t", np.zeros(0))
     inside = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)

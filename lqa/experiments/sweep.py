@@ -26,8 +26,8 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from lqa.experiments.schema import Experiment, ExperimentErrors, parse_experiment, read_experiment
-from lqa.experiments.summary import (EXPERIMENT_JSON, SUMMARY_CSV, run_row, summary_columns, write_points,
-                                     write_summary)
+from lqa.experiments.summary import (EXPERIMENT_JSON, SUMMARY_CSV, SweepFolderError, run_row, summary_columns,
+                                     write_points, write_summary)
 from lqa.lang.limits import NAME_MAX
 from lqa.lang.source import LqaError, ModelErrors, Source, Span
 
@@ -649,7 +649,10 @@ def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: 
     finally:
         progress.close()
         flush()
-        write_points(out_dir)
+        try:
+            write_points(out_dir)
+        except SweepFolderError as err:  # a damaged run folder kept from before: the runs stand, the table not
+            print(f"lqa sweep: points.csv not written: {err}", file=sys.stderr)
     statuses = [r.row["status"] if r.row else "pending" for r in runs]
     outcome.completed = statuses.count("completed")
     outcome.remaining = statuses.count("pending")
