@@ -255,7 +255,8 @@ def _explain(path: str, m) -> None:
     if "diffusion" not in _engine(m).type_keys:
         return
     for name, row in diffusion_table(m).items():
-        print(f"{path}: type {name}: D = {row['D']:.6g} (from {row['from']})")
+        # a free body's mean-square displacement is 2 d D t: D in the world's length units squared a second
+        print(f"{path}: type {name}: D = {row['D']:.6g} length^2/s (from {row['from']})")
 
 
 def cmd_run(args) -> int:

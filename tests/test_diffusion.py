@@ -99,8 +99,8 @@ def test_check_explain_and_run_json_state_D(tmp_path, capsys):
     assert main(["check", "--explain", str(p)]) == 0
     out = capsys.readouterr().out
     d_a = 9 / (2 * 4 * math.log(2) ** 2)
-    assert f"type A: D = {d_a:.6g} (from the world's brownian, damping and mass)" in out
-    assert "type B: D = 0.125 (from diffusion)" in out
+    assert f"type A: D = {d_a:.6g} length^2/s (from the world's brownian, damping and mass)" in out
+    assert "type B: D = 0.125 length^2/s (from diffusion)" in out
     assert main(["run", str(p), "--time", "1", "--out", str(tmp_path / "run")]) == 0
     meta = json.loads((tmp_path / "run" / "run.json").read_text())
     got = meta.get("diffusion") or meta.get("meta", {}).get("diffusion")
