@@ -251,6 +251,23 @@ def test_a_source_far_faster_than_its_full_region_takes_ends_in_bounded_work(tmp
     assert len(searched) < 30 * (liquid.SOURCE_FULL + 200)  # but a full region is searched a few times a step
 
 
+def test_a_place_event_into_a_full_arena_searches_it_once_a_step(monkeypatch):
+    # the fourth 20-minute fuzz run: 'at 0 every 1e-5: place 1 A random' in a full 10 x 10 arena searched
+    # 400 spots at each of its 500 001 firings (no end in 60 s)
+    from lqa.engines import liquid
+    from lqa.runtime.simulation import Simulation
+
+    searched = []
+    real = liquid.LiquidEngine._random_free_spot
+    monkeypatch.setattr(liquid.LiquidEngine, "_random_free_spot",
+                        lambda self, *a, **k: searched.append(1) or real(self, *a, **k))
+    m = load_text("world { size 3 x 3 }\ntype A\nplace 4 A random\nat 0 every 1e-4: place 1 A random\n")
+    sim = Simulation(m, seed=1, horizon=0.5)
+    sim.step(30)
+    assert len(sim.event_rows) > 4000 and 4 <= sim.counts()["A"] <= 12  # every firing happened; few fit
+    assert len(searched) < 30 * 3 + 20  # a search or two a step once full, not one a firing
+
+
 def test_the_guard_is_off_for_models_that_cannot_grow_or_have_no_room():
     from lqa.engines import engine_class
     from lqa.runtime.runner import runaway_guard

@@ -1599,8 +1599,15 @@ class LiquidEngine(ContactChemistry, Engine):
         region = Region("disc", tuple(center), radius=within) if within is not None else self._arena
         added = 0.0
         for _ in range(int(count)):
+            # A region that gave this kind no room in ADD_TRIES draws is full until a step moves the
+            # bodies or the bodies change: 'every 1e-5: place 1 A random' in a full arena would search
+            # 400 spots at each of its 500 000 firings.
+            full = (self.steps, kind, region, len(self._particles))
+            if full == getattr(self, "_full_for_adding", None):
+                continue
             pos = self._random_free_spot(kind, region, tries=ADD_TRIES)
             if pos is None:
+                self._full_for_adding = full
                 continue
             self._new_particle(kind, pos, float(self.rng.uniform(0, 2 * math.pi)), self._thermal_velocity(kind))
             added += self.types[kind].mass
