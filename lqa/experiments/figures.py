@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -267,8 +268,10 @@ def _timeseries(d: Path, s: dict, fmt: str) -> list[Path]:
     for k, name in enumerate(shown):
         ax = fig.add_subplot(rows, cols, k + 1)
         for (p, t, v), color in zip(data, shades(colors.get(name), len(data))):
-            m = np.nanmean(v[name], axis=0)
-            sd = np.nanstd(v[name], axis=0, ddof=1) if v[name].shape[0] > 1 else np.zeros_like(m)
+            with warnings.catch_warnings():  # a time no seed (or one seed) reached: a gap, not a warning
+                warnings.simplefilter("ignore", RuntimeWarning)
+                m = np.nanmean(v[name], axis=0)
+                sd = np.nanstd(v[name], axis=0, ddof=1) if v[name].shape[0] > 1 else np.zeros_like(m)
             label = ", ".join(f"{n} = {x:g}" for n, x in p["values"].items()) or f"{v[name].shape[0]} seeds"
             line, = ax.plot(t, m, lw=1.2, label=label, color=color)
             ax.fill_between(t, m - sd, m + sd, color=line.get_color(), alpha=0.18, lw=0)
