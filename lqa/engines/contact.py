@@ -10,7 +10,7 @@ dict: partner -> bond); it never touches a physics library.
 The host engine sets ``plan`` (lqa.chem.compile.Program), ``model``, ``types``, ``rng``, ``t``, ``dt`` and
 ``events``, calls :meth:`_init_chemistry` once the plan is made, queues contacts that begin into
 ``_candidates`` and calls :meth:`_react_contacts` and :meth:`_fire_due` each step; and it provides
-the hooks that change bodies: ``_transform`` (destroy, convert, create), ``_try_bond``, ``_bond``,
+the hooks that change bodies: ``_transform`` (destroy, convert, create), ``_angles_ok``, ``_bond``,
 ``_unbond`` and ``_position``.
 """
 from __future__ import annotations
@@ -62,8 +62,27 @@ class ContactChemistry:
         """Destroy, convert and create as ``tr`` says; returns the bodies created."""
         raise NotImplementedError
 
-    def _try_bond(self, plan: BondPlan, a, b) -> bool:
+    def _angles_ok(self, a, b, min_angle: float) -> bool:
+        """Whether a bond a-b would keep every bond angle at ``a`` at least ``min_angle`` degrees."""
         raise NotImplementedError
+
+    # ---- bonding, the same on every host: valence, the ring guard, the angle guard ------------
+    def _try_bond(self, plan: BondPlan, a, b) -> bool:
+        """A bonding rule's bond, if valence, the ring guard and the angle guard allow it."""
+        valence = self.types[plan.kind].valence
+        if b in a.bonds or len(a.bonds) >= valence or len(b.bonds) >= valence:
+            return False
+        # A ring of N bodies closes over a path of N - 1 bonds: forbid paths shorter than min_ring - 1.
+        if bondgraph.closes_small_ring(a, b, plan.min_ring):
+            self._guard_blocked[(min(a.uid, b.uid), max(a.uid, b.uid))] = (a, b)
+            return False
+        if plan.min_angle and not (self._angles_ok(a, b, plan.min_angle) and self._angles_ok(b, a, plan.min_angle)):
+            # Geometry changes without a contact event: such pairs are retried a few times a second.
+            self._angle_blocked[(min(a.uid, b.uid), max(a.uid, b.uid))] = (a, b)
+            return False
+        self._bond(a, b)
+        self.events[plan.index] += 1
+        return True
 
     def _bond(self, a, b, spec_kind: int | None = None) -> None:
         raise NotImplementedError

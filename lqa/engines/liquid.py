@@ -26,7 +26,7 @@ import pymunk
 import pymunk.batch as batch
 
 from lqa.chem import bonds as bondgraph
-from lqa.chem.compile import BondPlan, Program, Transform, compile_rules
+from lqa.chem.compile import Program, Transform, compile_rules
 from lqa.engines.base import Engine, Invariants, RunawayLimit
 from lqa.engines.contact import ContactChemistry
 from lqa.runtime.frame import Frame
@@ -1072,23 +1072,6 @@ class LiquidEngine(ContactChemistry, Engine):
         if self._guard_blocked:
             self._candidates.extend(self._guard_blocked.values())
             self._guard_blocked.clear()
-
-    def _try_bond(self, plan: BondPlan, a: Particle, b: Particle) -> bool:
-        valence = self.types[plan.kind].valence
-        if b in a.bonds or len(a.bonds) >= valence or len(b.bonds) >= valence:
-            return False
-        # A ring of N bodies closes over a path of N - 1 bonds: forbid paths shorter than min_ring - 1.
-        if bondgraph.closes_small_ring(a, b, plan.min_ring):
-            key = (min(a.uid, b.uid), max(a.uid, b.uid))
-            self._guard_blocked[key] = (a, b)
-            return False
-        if plan.min_angle and not (self._angles_ok(a, b, plan.min_angle) and self._angles_ok(b, a, plan.min_angle)):
-            # Geometry changes without a contact event: such pairs are retried a few times a second.
-            self._angle_blocked[(min(a.uid, b.uid), max(a.uid, b.uid))] = (a, b)
-            return False
-        self._bond(a, b)
-        self.events[plan.index] += 1
-        return True
 
     def _position(self, p: Particle) -> tuple[float, float]:
         return tuple(p.body.position)

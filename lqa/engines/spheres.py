@@ -26,7 +26,7 @@ from typing import ClassVar
 import numpy as np
 
 from lqa.chem import bonds as bondgraph
-from lqa.chem.compile import BondPlan, Program, Transform, compile_rules
+from lqa.chem.compile import Program, Transform, compile_rules
 from lqa.engines.base import Engine, Invariants, RunawayLimit
 from lqa.engines.contact import ContactChemistry
 from lqa.chem.rulekinds import kind_of
@@ -578,21 +578,6 @@ class SpheresEngine(ContactChemistry, Engine):
         if not self.langevin:
             return np.zeros(self.dims)
         return self.rng.standard_normal(self.dims) * math.sqrt(self._kT[kind] / self._mass[kind])
-
-    def _try_bond(self, plan: BondPlan, a: Body, b: Body) -> bool:
-        """A bonding rule's bond, if valence, the ring guard and the angle guard allow it (as in the liquid)."""
-        valence = self.types[plan.kind].valence
-        if b in a.bonds or len(a.bonds) >= valence or len(b.bonds) >= valence:
-            return False
-        if bondgraph.closes_small_ring(a, b, plan.min_ring):
-            self._guard_blocked[(min(a.uid, b.uid), max(a.uid, b.uid))] = (a, b)
-            return False
-        if plan.min_angle and not (self._angles_ok(a, b, plan.min_angle) and self._angles_ok(b, a, plan.min_angle)):
-            self._angle_blocked[(min(a.uid, b.uid), max(a.uid, b.uid))] = (a, b)
-            return False
-        self._bond(a, b)
-        self.events[plan.index] += 1
-        return True
 
     def _angles_ok(self, a: Body, b: Body, min_angle: float) -> bool:
         if not a.bonds:
