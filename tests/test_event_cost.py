@@ -38,18 +38,12 @@ shrink: T -> D @ 0.5
 
 
 def arbiter_contacts(sim: LiquidEngine) -> dict[tuple[int, int], int]:
-    """Watched shape pairs in contact now, read from pymunk's arbiters: what ``touching`` must say."""
-    out: dict[tuple[int, int], int] = {}
-    for p in sim.particles:
-        def note(arb, p=p):
-            sa, sb = arb.shapes
-            if (sa.collision_type, sb.collision_type) in sim._handled:
-                q = sim._by_body.get(sb.body if sa.body is p.body else sa.body)
-                if q is not None and q is not p:
-                    out[(p.uid, q.uid)] = out.get((p.uid, q.uid), 0) + 1
-        p.body.each_arbiter(note)
-    pending = {p.uid for p, _ in sim._retyped}  # retyped since the last step: read after the next
-    return {k: v for k, v in out.items() if not pending & set(k)}
+    """Watched shape pairs in contact now, from pymunk's arbiters (test_speed's reading), less the bodies
+    retyped since the last step: their contacts are read after the next."""
+    from test_speed import touching_from_arbiters
+
+    pending = {p.uid for p, _ in sim._retyped}
+    return {k: v for k, v in touching_from_arbiters(sim).items() if not pending & set(k)}
 
 
 def recorded_contacts(sim: LiquidEngine) -> dict[tuple[int, int], int]:
