@@ -256,3 +256,27 @@ def test_a_sweep_worker_ends_quietly_on_sigterm():
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def test_plot_of_a_sweep_with_cells_no_seed_or_one_seed_has_warns_nothing(here, capsys):
+    # before (the fourth fuzz run): numpy's "Degrees of freedom <= 0" and "Mean of empty slice" warnings on
+    # stderr from the sweep's time-course figure, at the times where only one seed (or none) had a number
+    import warnings
+
+    (here / "exp.yaml").write_text("model: m.lqa\ntime: 4\nevery: 0.5\nseeds: 2\nout: sw\n")
+    (here / "m.lqa").write_text("world { size 10 x 10 }\ntype A\ntype B\nplace 20 A random\nab: A -> B @ 0.5\n")
+    assert main(["sweep", "exp.yaml", "--workers", "1", "--quiet"]) == 0
+    for seed, row in ((1, 3), (2, 3), (2, 5)):  # row 3: no seed's A is a number; row 5: only seed 1's is
+        counts = here / "sw" / f"seed-{seed}" / "counts.csv"
+        rows = counts.read_text().splitlines()
+        cells = rows[row].split(",")
+        cells[rows[0].split(",").index("A")] = "nan"
+        rows[row] = ",".join(cells)
+        counts.write_text("\n".join(rows) + "\n")
+    capsys.readouterr()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main(["plot", "sw"]) == 0
+    _err(capsys)
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], [str(w.message) for w in caught]
+    assert list((here / "sw").glob("*.png"))
