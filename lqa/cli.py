@@ -514,8 +514,10 @@ def _unreadable_run(d: Path) -> str | None:
     if js.exists():
         try:
             meta = json.loads(js.read_text(encoding="utf-8"))
-        except (UnicodeDecodeError, OSError) as err:
-            return f"cannot read run.json: {err}"
+        except UnicodeDecodeError as err:
+            return f"run.json is not text: binary data at byte {err.start}; move it away to use counts.csv alone"
+        except OSError as err:
+            return f"cannot read run.json: {err.strerror or err}"
         except json.JSONDecodeError as err:
             return (f"run.json is not valid JSON (line {err.lineno}, column {err.colno}: {err.msg}); "
                     "it may have been cut short: move it away to use counts.csv alone")

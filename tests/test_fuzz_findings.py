@@ -280,3 +280,19 @@ def test_plot_of_a_sweep_with_cells_no_seed_or_one_seed_has_warns_nothing(here, 
     _err(capsys)
     assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], [str(w.message) for w in caught]
     assert list((here / "sw").glob("*.png"))
+
+
+@pytest.mark.parametrize("name", ["run.json", "reactions.csv"])
+def test_a_run_file_that_is_not_utf8_is_named_with_its_byte(here, capsys, name):
+    # before (the fifth fuzz run, seed 4): "lqa stats: 'utf-8' codec can't decode byte 0xc3 in position 5:
+    # invalid continuation byte" for reactions.csv (no file named), and Python's codec message for run.json
+    (here / "m.lqa").write_text("world { size 10 x 10; seed 1 }\ntype A\ntype B\nplace 20 A random\nab: A -> B @ 0.5\n")
+    assert main(["run", "m.lqa", "--time", "2", "--quiet", "--out", "d"]) == 0
+    f = here / "d" / name
+    data = f.read_bytes()
+    f.write_bytes(data[:5] + b"\xc3\x28" + data[5:])
+    for command in ("stats", "plot"):
+        capsys.readouterr()
+        assert main([command, "d"]) in (1, 2)
+        err = _err(capsys)
+        assert name in err and "binary data at byte 5" in err and "codec" not in err, err

@@ -12,6 +12,7 @@ a continued fraction for the regularized incomplete beta function.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from dataclasses import dataclass, field
@@ -213,8 +214,14 @@ def parse_roles(text: str) -> dict[str, str]:
 def _read_reactions(path: Path) -> dict[str, np.ndarray]:
     if not path.is_file():
         return {}
-    with open(path, newline="", encoding="utf-8") as fh:
-        rows = [r for r in csv.reader(fh) if r]
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:  # named and located, as counts.csv is
+        raise ValueError(f"{path}: not a text table: binary data at byte {err.start}") from None
+    if "\x00" in text:
+        raise ValueError(f"{path}: not a text table: binary data at byte {text.index(chr(0))}")
+    rows = [r for r in csv.reader(io.StringIO(text, newline="")) if r]
     if not rows or rows[0][0] != "t":
         return {}
     data = np.array([[_float(c) for c in r[: len(rows[0])]] for r in rows[1:]
