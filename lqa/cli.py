@@ -249,14 +249,17 @@ def cmd_check(args) -> int:
 
 
 def _explain(path: str, m) -> None:
-    """``lqa check --explain``: each type's free-particle D and where it comes from (engines that move bodies)."""
+    """``lqa check --explain``: each type's free-particle D and where it comes from (engines that move bodies),
+    and what each mass-action rule fires (its Doi λ and ρ, or k / V in a well-mixed reactor)."""
+    from lqa.engines.doi import conversions
     from lqa.lang.model import diffusion_table
 
-    if "diffusion" not in _engine(m).type_keys:
-        return
-    for name, row in diffusion_table(m).items():
-        # a free body's mean-square displacement is 2 d D t: D in the world's length units squared a second
-        print(f"{path}: type {name}: D = {row['D']:.6g} length^2/s (from {row['from']})")
+    if "diffusion" in _engine(m).type_keys:
+        for name, row in diffusion_table(m).items():
+            # a free body's mean-square displacement is 2 d D t: D in the world's length units squared a second
+            print(f"{path}: type {name}: D = {row['D']:.6g} length^2/s (from {row['from']})")
+    for c in conversions(m).values():
+        print(f"{path}: {c.explain(m)}")
 
 
 def cmd_run(args) -> int:

@@ -127,7 +127,7 @@ class SpheresEngine(ContactChemistry, Engine):
                             "repulsion", "substeps"})
     type_keys = frozenset({"shape", "mass", "brownian", "diffusion", "sensor", "color", "valence", "bond"})
     shapes = frozenset({"circle", "sphere"})
-    rule_options = frozenset()
+    rule_options = frozenset({"within", "mass-action"})  # reaction radii and Doi rates (lqa/engines/doi.py)
     run_options = frozenset({"dt"})
     observables = frozenset({"rings", "enclosed",  # of the bond graph, in 2D (bonds are refused in 3D)
                              # and those the run computes from its frames (ids, positions, box) and firings
@@ -199,7 +199,50 @@ class SpheresEngine(ContactChemistry, Engine):
             for ev in model.events:
                 if (ev.action == "place" and ev.within is not None) or (ev.action == "remove" and ev.nearest):
                     errs.append(LqaError(f"'{ev.text}' is a 2D form here: place and remove at random in 3D", ev.span))
-        return errs
+        return errs + cls._check_reactions(model)
+
+    @classmethod
+    def _check_reactions(cls, model: Model) -> list[LqaError]:
+        """Reaction radii: one per pair of types, and not inside a pair that repels; mass-action constants."""
+        from lqa.engines import doi
+
+        errs: list[LqaError] = []
+        names = {t.name for t in model.types}
+        seen: dict[frozenset, tuple] = {}
+        for r in model.rules:
+            if r.n_reactant_bodies != 2 or r.is_pair_rule or not all(t.type in names for t in r.reactants):
+                continue
+            a, b = (t.type for t in r.reactants) if len(r.reactants) == 2 else (r.reactants[0].type,) * 2
+            pair = frozenset((a, b))
+            span = r.option_spans.get("within", r.span)
+            if pair in seen and seen[pair][0] != r.within:
+                first, line = seen[pair]
+                errs.append(LqaError(f"{r.label} meets its {' and '.join(sorted(pair))} "
+                                     f"{'within ' + format(r.within, 'g') if r.within is not None else 'in contact'}, "
+                                     f"but the rule at line {line} "
+                                     f"{'within ' + format(first, 'g') if first is not None else 'in contact'}: "
+                                     "world spheres has one reaction distance for a pair of types", span,
+                                     "give the rules of this pair the same 'within R'"))
+            seen.setdefault(pair, (r.within, r.span.line))
+        apart = cls._unrepelled(model)
+        for r in model.rules:
+            if r.within is None or r.n_reactant_bodies != 2 or not all(t.type in names for t in r.reactants):
+                continue
+            a, b = (t.type for t in r.reactants) if len(r.reactants) == 2 else (r.reactants[0].type,) * 2
+            sigma = model.type(a).shape.size + model.type(b).shape.size
+            if r.within < sigma and frozenset((a, b)) not in apart:
+                errs.append(LqaError(f"'within {r.within:g}' is inside the sum of the radii of {a} and {b} "
+                                     f"({sigma:g}), where the two repel: they would meet there only by overlapping",
+                                     r.option_spans.get("within"), f"use 'within R' with R at least {sigma:g}, "
+                                     "or a mass-action rule (its reactants do not repel each other)"))
+        return errs + doi.problems(model)
+
+    @staticmethod
+    def _unrepelled(model: Model) -> set[frozenset]:
+        """Pairs of types that do not repel: the reactants of a mass-action rule (the Doi model's bodies do
+        not interact; docs/spheres.md, "Reaction radii and mass-action constants")."""
+        return {frozenset(t.type for t in r.reactants) for r in model.rules
+                if r.mass_action and r.mass_action_form == "pair"}
 
     @classmethod
     def placement_problem(cls, model: Model):
@@ -247,6 +290,9 @@ class SpheresEngine(ContactChemistry, Engine):
         self.langevin = w.dynamics == "langevin"
         self.box = np.array([*w.size, w.depth][:self.dims], dtype=float)
         self.plan: Program = compile_rules(model)
+        self._mass_action: dict = {}  # rule index -> lqa.engines.doi.Conversion (λ, μ, ρ)
+        self._spread: dict[int, float] = {}  # a mass-action split: its products uniformly within this ρ
+        self._doi_rates()
         self.types: tuple[ParticleType, ...] = model.types
         nk = len(self.types)
         self.events = np.zeros(len(model.rules), dtype=np.int64)
@@ -265,6 +311,7 @@ class SpheresEngine(ContactChemistry, Engine):
         r, reach = self._radius, self._reach
         self._sig2 = np.add.outer(r, r) ** 2  # repulsion closer than σ = r_i + r_j
         self._touch2 = np.maximum(np.add.outer(reach, r), np.add.outer(r, reach)) ** 2  # a contact for rules
+        self._reaction_distances()
         self._physics()
         cap = 64
         self._pos = np.zeros((cap, self.dims))
@@ -298,6 +345,31 @@ class SpheresEngine(ContactChemistry, Engine):
         self._workspace()
         self.invariants.mass_start = self.total_mass()
 
+    def _doi_rates(self) -> None:
+        """Mass-action rules fire their Doi rates: λ per pair within ρ, μ per split (lqa/engines/doi.py)."""
+        from lqa.engines import doi
+
+        self._mass_action = doi.conversions(self.model)
+        if self._mass_action:
+            self.plan = self.plan.with_rates({i: c.rate for i, c in self._mass_action.items()})
+        self._spread = {i: c.rho for i, c in self._mass_action.items() if c.split}
+
+    def _reaction_distances(self) -> None:
+        """A rule's ``within R`` is its pair's contact distance; a mass-action rule's reactants do not repel.
+
+        The kernel looks at a pair only inside touch² and repels it inside σ² ≤ touch², so a pair that
+        does not repel has σ = 0 and any R works; a pair that repels has R ≥ σ (lqa check says so).
+        """
+        index = self.model.type_index
+        for rule in self.model.rules:
+            if rule.within is not None and rule.n_reactant_bodies == 2 and not rule.is_pair_rule:
+                names = [t.type for t in rule.reactants] * (2 if len(rule.reactants) == 1 else 1)
+                a, b = index(names[0]), index(names[1])
+                self._touch2[a, b] = self._touch2[b, a] = float(rule.within) ** 2
+        for pair in self._unrepelled(self.model):
+            a, b = (index(n) for n in sorted(pair))
+            self._sig2[a, b] = self._sig2[b, a] = 0.0
+
     def _compiled_chemistry(self) -> bool:
         """Tables for :func:`~lqa.engines.spheres_kernels.react`, if every rule is one it fires; else False.
 
@@ -320,6 +392,7 @@ class SpheresEngine(ContactChemistry, Engine):
         self._r_after = np.full((max(nr, 1), 2), -1, dtype=np.int64)
         self._r_create = np.full((max(nr, 1), 2), -1, dtype=np.int64)
         self._r_dm = np.zeros(max(nr, 1))
+        self._r_spread = np.array([self._spread.get(p.index, 0.0) for p in rules] or [0.0])  # 0: touching
         for r, p in enumerate(rules):
             tr = p.transform
             for s, k in enumerate(tr.slots):
@@ -385,7 +458,8 @@ class SpheresEngine(ContactChemistry, Engine):
 
     def _grid(self) -> None:
         """Cells at least a largest diameter wide, and their half-shell neighbour table."""
-        self._cutoff = float(self._radius.max() + self._reach.max())
+        # at least every pair's reach (a 'within R' may reach further than radius plus reach)
+        self._cutoff = max(float(self._radius.max() + self._reach.max()), float(np.sqrt(self._touch2.max())))
         bodies = max(getattr(self, "_n", 0), sum(p.count for p in self.model.placements))
         self._grid_bodies = bodies
         self._nc, self._table = self._K.cell_grid(self.box, self._cutoff, self.periodic, bodies)
@@ -555,9 +629,14 @@ class SpheresEngine(ContactChemistry, Engine):
             self._vel[p.row] = v
             near = max(near, float(self._radius[k]))
         created = []
+        spread = self._spread.get(index)
         for k in tr.create:
             r = float(self._radius[k])
-            x = self._inside(site + self._direction() * ((near + r) if near else 0.0), r)
+            if spread:  # a mass-action split: uniformly within ρ of the site (detailed balance of the Doi model)
+                dist = spread * self.rng.uniform() ** (1.0 / self.dims)
+            else:
+                dist = (near + r) if near else 0.0
+            x = self._inside(site + self._direction() * dist, r)
             vel = v if mass or not thermal_start else self._thermal_velocity(k)
             created.append(self._new_body(k, x, vel))
             near = max(near, r)
@@ -737,7 +816,7 @@ class SpheresEngine(ContactChemistry, Engine):
                 self._pos, self._vel, self._force, self._image, self._kind, self._uid, n, self._next_uid, self._keys,
                 found, self.dt, self._radius, self._mass, vth, self.box, self.periodic, self.langevin,
                 self._pair_rules, self._spont_rules, self._spont_total, self._r_slots, self._r_after,
-                self._r_create, self._r_rate, fired, self._state)
+                self._r_create, self._r_rate, fired, self._state, self._r_spread)
             if fired.any():
                 np.add.at(self.events, self._r_index, fired[:self._r_index.size])
                 dm = float(fired[:self._r_index.size] @ self._r_dm[:self._r_index.size])
@@ -873,7 +952,9 @@ class SpheresEngine(ContactChemistry, Engine):
     def meta(self) -> dict:
         return {"dims": self.dims, "boundary": self.model.world.boundary, "dynamics": self.model.world.dynamics,
                 "substeps": self.nsub, "repulsion": self.stiffness, "cells": self._nc.tolist(),
-                "diffusion": diffusion_table(self.model)}
+                "diffusion": diffusion_table(self.model),
+                **({"mass_action": [c.as_json(self.model) for c in self._mass_action.values()]}
+                   if self._mass_action else {})}
 
     # ---- perturbations -------------------------------------------------------------------------
     def add_bodies(self, type_name: str, count: int, within: float | None = None,
@@ -957,9 +1038,12 @@ class SpheresEngine(ContactChemistry, Engine):
             self._replan({index: self.model.rules[index].rate})
             return
         self._physics()  # D, mobility, noise, mass and the sub-steps they need
+        if self._mass_action:
+            self._replan({})  # λ and μ follow D
 
     def _replan(self, rates: dict[int, float]) -> None:
         self.plan = self.plan.with_rates(rates)
+        self._doi_rates()  # a mass-action rule's new k (or a new D) is a new λ, and its split's μ
         self._index_plan()
         if self._fast:
             self._compiled_rates()

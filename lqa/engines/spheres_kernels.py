@@ -482,7 +482,8 @@ def random_addition(box, radius_of, kinds, tries, state, out, nc):
 # ---- the compiled chemistry: rated rules of one or two bodies, without a Python call per firing ----
 @njit(cache=True)
 def _place_near(pos, row, site, dist, r, box, periodic, state):
-    """Body ``row`` at ``dist`` from ``site`` in a uniform random direction, inside the box."""
+    """Body ``row`` at ``dist`` from ``site`` in a uniform random direction, inside the box; a ``dist``
+    below 0 places it uniformly in the ball of radius −dist (the unit-ball draw, not normalized)."""
     d = pos.shape[1]
     u = np.empty(d)
     norm = 0.0
@@ -493,9 +494,9 @@ def _place_near(pos, row, site, dist, r, box, periodic, state):
             norm += u[a] * u[a]
         if norm > 1.0:
             norm = 0.0
-    norm = np.sqrt(norm)
+    scale = -dist if dist < 0.0 else dist / np.sqrt(norm)
     for a in range(d):
-        x = site[a] + dist * u[a] / norm
+        x = site[a] + scale * u[a]
         half = 0.5 * box[a]
         if periodic:
             x -= box[a] * np.floor((x + half) / box[a])
@@ -507,14 +508,15 @@ def _place_near(pos, row, site, dist, r, box, periodic, state):
 
 @njit(cache=True)
 def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radius, mass, vth, box, periodic,
-          langevin, pair_rules, spont_rules, spont_total, r_slots, r_after, r_create, r_rate, fired, state):
+          langevin, pair_rules, spont_rules, spont_total, r_slots, r_after, r_create, r_rate, fired, state, r_spread):
     """Fire the rated rules due in one step of ``dt``; returns (bodies now, next uid).
 
     Each watched contact (rows in ``keys[:found]``) fires its pair's rules with probability
     1 − e^(−k dt), k the sum of their rates, and one of them in proportion to its rate; each body
     then fires its kind's spontaneous rules the same way. A body reacts at most once a step.
     ``r_after[r, s]``: the kind slot s becomes (−1 kept, −2 destroyed); ``r_create[r]``: kinds made
-    (−1 none), placed touching the site in a random direction. Destroyed rows are compacted away
+    (−1 none), placed touching the site in a random direction, or uniformly within ``r_spread[r]`` of
+    it where that is above 0 (a mass-action split, lqa/engines/doi.py). Destroyed rows are compacted away
     at the end, keeping the others' order. The arrays must have room for 2 n more bodies.
     """
     d = pos.shape[1]
@@ -553,7 +555,7 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
         else:
             rows[0], rows[1] = j, i
         m = _apply(pos, vel, force, image, kind, uid, r, rows, 2, m, next_uid, radius, mass, vth, box, periodic,
-                   langevin, r_after, r_create, done, dead, site, mom, state)
+                   langevin, r_after, r_create, done, dead, site, mom, state, r_spread)
         next_uid += (r_create[r, 0] >= 0) + (r_create[r, 1] >= 0)
         fired[r] += 1
     if spont_rules.shape[1] > 0:
@@ -575,7 +577,7 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
                     break
             rows[0] = i
             m = _apply(pos, vel, force, image, kind, uid, r, rows, 1, m, next_uid, radius, mass, vth, box, periodic,
-                       langevin, r_after, r_create, done, dead, site, mom, state)
+                       langevin, r_after, r_create, done, dead, site, mom, state, r_spread)
             next_uid += (r_create[r, 0] >= 0) + (r_create[r, 1] >= 0)
             fired[r] += 1
     # compact: the living rows in their order
@@ -597,7 +599,7 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
 
 @njit(cache=True)
 def _apply(pos, vel, force, image, kind, uid, r, rows, nslots, m, next_uid, radius, mass, vth, box, periodic,
-           langevin, r_after, r_create, done, dead, site, mom, state):
+           langevin, r_after, r_create, done, dead, site, mom, state, r_spread):
     """One firing of rule r on the bodies in ``rows``; returns the rows in use after it."""
     d = pos.shape[1]
     anchor = rows[0]
@@ -645,7 +647,8 @@ def _apply(pos, vel, force, image, kind, uid, r, rows, nslots, m, next_uid, radi
         if k < 0:
             continue
         rad = radius[k]
-        _place_near(pos, m, site, (near + rad) if near > 0.0 else 0.0, rad, box, periodic, state)
+        dist = -r_spread[r] if r_spread[r] > 0.0 else ((near + rad) if near > 0.0 else 0.0)
+        _place_near(pos, m, site, dist, rad, box, periodic, state)
         for a in range(d):
             if total > 0.0 and new_mass > 0.0:
                 vel[m, a] = mom[a] / new_mass

@@ -118,7 +118,7 @@ class WellMixedEngine(Engine):
     # size: the reactor's area, used by sources only (k per unit area per second); dt: the reporting step.
     world_keys = frozenset({"seed", "size", "dt"})
     type_keys = frozenset({"mass", "color"})
-    rule_options = frozenset()
+    rule_options = frozenset({"mass-action"})  # exact here: a pair at k / V per second (lqa/engines/doi.py)
     run_options = frozenset({"dt"})
     painter = "lqa.engines.well_mixed:WellMixedPainter"  # a bar a type: there are no positions to draw
     # Nothing moves (no kinetic energy) and nothing bonds (no rings): counts.csv holds the counts and bonds.
@@ -239,6 +239,12 @@ class WellMixedEngine(Engine):
             self._change[s.index] = tuple((k, d) for k, d in enumerate(change) if d)
             self._rate[s.index] = float(s.rate)
             self._scale[s.index] = self.area
+        from lqa.engines.doi import conversions
+
+        self._mass_action = conversions(model)
+        for i, c in self._mass_action.items():
+            if not c.split:  # dC/dt = k[A][B] is k / V per pair of bodies per second
+                self._scale[i] = 1.0 / c.volume
         for i, r in enumerate(model.rules):
             self._open[i] = bool(r.is_open)
         self._dn = [sum(d for _, d in ch) for ch in self._change]  # bodies a firing adds (or takes)
@@ -408,7 +414,10 @@ class WellMixedEngine(Engine):
 
     def meta(self) -> dict:
         return {"method": METHOD, "reactor_area": self.area,
-                "propensities": "spontaneous k n_A; contact k prod C(n_T, m_T); source k area"}
+                "propensities": "spontaneous k n_A; contact k prod C(n_T, m_T); source k area; "
+                                "mass-action k n_A n_B / V",
+                **({"mass_action": [c.as_json(self.model) for c in self._mass_action.values()]}
+                   if self._mass_action else {})}
 
     # ---- perturbations -------------------------------------------------------------------------
     def _changed(self) -> None:

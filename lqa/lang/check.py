@@ -172,6 +172,8 @@ def _check_limits(model: Model) -> list[LqaError]:
                                          t.span))
         if r.rate is not None and r.rate > 0:
             need("rate", r.rate, r.rate_span, "a rate")
+        if r.within is not None:
+            need("reaction_radius", r.within, r.option_spans.get("within"), "the reaction radius of 'within'")
         for g in r.guards:
             if g.name in ("ring", "angle"):
                 need(g.name, g.value, g.span, f"the {g.name} guard's value")
@@ -291,6 +293,29 @@ def _check_placements(model: Model, engine=None, place: bool = True) -> list[Lqa
     return errs
 
 
+def _check_reaction_options(r: Rule) -> list[LqaError]:
+    """``within R`` needs a rule of two bodies that meet; ``mass-action`` a rate and the form
+    ``A + B -> ...`` or its reverse ``C -> A + B`` (the engines that take them say what they mean)."""
+    errs: list[LqaError] = []
+    if r.within is not None and (r.n_reactant_bodies != 2 or r.is_pair_rule):
+        errs.append(LqaError(f"'within {r.within:g}' is the reaction radius of a rule of two bodies that meet "
+                             f"('A + B -> ...'); {r.label} has {'a bonded pair' if r.is_pair_rule else ''}"
+                             f"{'' if r.is_pair_rule else f'{r.n_reactant_bodies} reactant bodies'}",
+                             r.option_spans.get("within"), "remove 'within ...'"))
+    if r.mass_action:
+        span = r.option_spans.get("mass-action")
+        if r.rate is None:
+            errs.append(LqaError(f"{r.label} is marked mass-action but has no rate: 'mass-action' says what its "
+                                 "'@ k' means", span, f"write '{r.text().replace(' mass-action', '')} @ k mass-action'"))
+        if r.mass_action_form is None:
+            errs.append(LqaError(
+                f"a mass-action constant is for a rule of two bodies of different types, 'A + B -> ...' "
+                f"(dC/dt = k[A][B]), or its reverse 'C -> A + B'; {r.label} is neither", span,
+                "drop 'mass-action': '@ k' is then per contact (or per body) per second; '2A -> ...' is not "
+                "taken yet (its factor of 2 is a convention)"))
+    return errs
+
+
 def _check_rules(model: Model) -> list[LqaError]:
     errs: list[LqaError] = []
     types = {t.name: t for t in model.types}
@@ -316,6 +341,7 @@ def _check_rules(model: Model) -> list[LqaError]:
                 errs.append(LqaError("a count in a rule must be at least 1", t.span))
         if r.rate is not None and not r.rate > 0:
             errs.append(LqaError(f"a rate is in events per second and must be positive, not {r.rate:g}", r.rate_span))
+        errs += _check_reaction_options(r)
         if r.reactants or r.products:  # the checks of its own kind (lqa.chem.rulekinds)
             errs += kind_of(r).check(r, model)
         errs += _check_chains(r, types)

@@ -126,6 +126,9 @@ LIMITS: dict[str, Range] = {
     "bond_length": Range(0, 1e5),
     "count": Range(0, MAX_BODIES, whole=True),
     "within": Range(0, 1e5, lo_open=True),
+    # A rule's 'within R' (world spheres): the cells of the pair search are at least R wide, so R is bounded
+    # like a sensor's reach; a radius near the box's side makes every cell a neighbour of every other.
+    "reaction_radius": Range(0, 1e4, lo_open=True),
     "rule_count": Range(1, MAX_RULE_COUNT, whole=True),
     "rate": Range(0, 1e6, lo_open=True, unit="per second"),
     "ring": Range(0, MAX_BODIES, whole=True),

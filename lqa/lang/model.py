@@ -439,6 +439,10 @@ class Rule:
     rebond: Neighbourhood | None = None  # 'rebond moore'
     rebond_pairs: Neighbourhood | None = None  # 'rebond moore pairs vonneumann'
     rebond_guards: tuple[Guard, ...] = ()  # 'rebond moore where ring >= 4': rebonding's own guards
+    # 'within R': a two-body rule's reaction radius, where its centres must be (world spheres; None: in contact).
+    within: float | None = None
+    # 'mass-action': the rate is the macroscopic k of dC/dt = k[A][B] (lqa/engines/doi.py), not per contact.
+    mass_action: bool = False
     option_spans: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property
@@ -496,6 +500,22 @@ class Rule:
         """``A.B -> ...``: the reactants are one bonded pair, which reacts on its own."""
         return len(self.reactants) == 2 and self.reactants[0].bond_next and self.n_reactant_bodies == 2
 
+    @property
+    def mass_action_form(self) -> str | None:
+        """The forms a mass-action constant has: ``"pair"`` for ``A + B -> ...`` (two bodies of different
+        types, unbonded), ``"split"`` for ``C -> A + B`` (its reverse), else None."""
+        def two(side):
+            return (len(side) == 2 and all(t.count == 1 and t.chain is None for t in side)
+                    and side[0].type != side[1].type)
+
+        if self.writes_bonds:
+            return None
+        if two(self.reactants):
+            return "pair"
+        if self.is_spontaneous and two(self.products):
+            return "split"
+        return None
+
     def text(self) -> str:
         s = (side_text(self.reactants) or "0") + " -> " + (side_text(self.products) or "0")
         if self.rate is not None:
@@ -506,6 +526,10 @@ class Rule:
             s += f" where {g.subject} {g.op} {g.value:g}"
         if self.open:
             s += " open"
+        if self.mass_action:
+            s += " mass-action"
+        if self.within is not None:
+            s += f" within {self.within:g}"
         if self.near is not None:
             s += f" in {self.near}"
         if self.put:

@@ -461,6 +461,14 @@ class _Build(Transformer):
         return ("open", _span(meta))
 
     @v_args(meta=True)
+    def within_radius(self, meta, items):
+        return ("within", items[0][0], _span(meta))
+
+    @v_args(meta=True)
+    def mass_action(self, meta, items):
+        return ("mass-action", True, _span(meta))
+
+    @v_args(meta=True)
     def rate(self, meta, items):
         return ("rate", items[0][0], _span(meta))
 
@@ -518,6 +526,9 @@ class _Build(Transformer):
                 extra.update(open=True, open_span=opt[1])
             elif opt[0] == "guard":
                 guards += opt[1]
+            elif opt[0] in ("within", "mass-action"):  # engines declare them by these names (option_spans)
+                _once(opt[0], opt[2], option_spans, self.errors, "rule")
+                extra["mass_action" if opt[0] == "mass-action" else "within"] = opt[1]
             else:  # lattice options: 'in moore', 'put in ...', 'rebond ...'
                 _once(opt[0], opt[2], option_spans, self.errors, "rule")
                 if opt[0] == "rebond":

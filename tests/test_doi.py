@@ -1,0 +1,207 @@
+"""Reaction radii (``within R``) and mass-action constants (``mass-action``, the Doi λ–ρ relation in 3D).
+
+docs/spheres.md, "Reaction radii and mass-action constants", states the equations and the choices;
+benchmarks/doi_kinetics.py makes the larger checks of its table.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from lqa import load_text
+from lqa.engines import doi
+from lqa.lang.check import check
+from lqa.lang.parser import parse
+from lqa.lang.source import Source
+
+
+def _errors(text: str) -> list:
+    return check(parse(Source("m.lqa", text)))
+
+
+def _messages(text: str) -> list[str]:
+    return [e.message for e in _errors(text)]
+
+
+TYPES3 = """type A { shape sphere 0.5; diffusion 0.5 }
+type B { shape sphere 0.5; diffusion 0.5 }
+type C { shape sphere 0.5; mass 2; diffusion 0.5 }
+"""
+WORLD3 = "world spheres { dims 3; size 20 x 20 x 20; boundary periodic; seed 3 }\n"
+
+
+# ---- the Doi relation ------------------------------------------------------------------------
+@pytest.mark.parametrize("D,rho", [(1.0, 1.0), (0.1, 2.5), (3.0, 0.2)])
+def test_doi_lambda_inverts_the_erban_chapman_relation_over_its_whole_range(D, rho):
+    limit = doi.diffusion_limit(D, rho)
+    for g in (1e-6, 1e-3, 0.1, 0.5, 0.9, 0.999):
+        lam = doi.doi_lambda(g * limit, D, rho)
+        assert doi.doi_k(lam, D, rho) == pytest.approx(g * limit, rel=1e-10)
+
+
+def test_doi_limits_reaction_limited_and_diffusion_limited():
+    D, rho = 0.7, 1.3
+    lam = 1e-5  # reaction-limited: every pair within ρ reacts at λ, k = λ V_ρ
+    assert doi.doi_k(lam, D, rho) == pytest.approx(lam * 4 / 3 * math.pi * rho**3, rel=1e-4)
+    assert doi.doi_k(1e12, D, rho) == pytest.approx(4 * math.pi * D * rho, rel=1e-5)  # Smoluchowski
+    # in between the constant is below both λ V_ρ and 4πDρ (diffusion refills the ball too slowly)
+    lam = 2.0
+    k = doi.doi_k(lam, D, rho)
+    assert k < min(lam * doi.ball_volume(rho), doi.diffusion_limit(D, rho))
+
+
+def test_doi_k_against_the_radial_diffusion_equation_solved_numerically():
+    """The closed form against the steady state of D ∇²c = λ c 1{r<ρ} with c(∞) = 1, integrated by RK4
+    (an independent check): with u = r c, u'' = (λ/D) u inside ρ, u(0) = 0, and u linear outside, so
+    c = 1 − a/r there with a = ρ − u(ρ)/u'(ρ), and k = 4πDa (the flux that reaches the ball)."""
+    for D, rho, lam in ((0.5, 1.0, 3.0), (1.0, 1.5, 0.2), (0.1, 0.5, 40.0)):
+        n = 4000
+        h = rho / n
+        q = lam / D
+        y = np.array([0.0, 1.0])  # (u, u')
+        f = lambda v: np.array([v[1], q * v[0]])  # noqa: E731
+        for _ in range(n):
+            k1 = f(y)
+            k2 = f(y + h / 2 * k1)
+            k3 = f(y + h / 2 * k2)
+            k4 = f(y + h * k3)
+            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        a = rho - y[0] / y[1]
+        assert 4 * math.pi * D * a == pytest.approx(doi.doi_k(lam, D, rho), rel=1e-9)
+
+
+def test_doi_lambda_refuses_k_at_or_above_the_diffusion_limit():
+    with pytest.raises(ValueError, match="4πDρ"):
+        doi.doi_lambda(doi.diffusion_limit(1.0, 1.0), 1.0, 1.0)
+
+
+def test_split_rate_gives_the_mass_action_equilibrium_by_detailed_balance():
+    k, k_off, rho = 2.0, 0.1, 1.0
+    lam = doi.doi_lambda(k, 1.0, rho)
+    mu = doi.split_rate(k_off, lam, k, rho)
+    assert lam * doi.ball_volume(rho) / mu == pytest.approx(k / k_off)  # [C]/([A][B]) = λ V_ρ / μ
+
+
+# ---- the language ----------------------------------------------------------------------------
+def test_within_and_mass_action_parse_in_any_order_and_print_back():
+    m = parse(Source("m", WORLD3 + TYPES3 + "param k = 1\nbind: A + B -> C @ k mass-action within 1.5\n"
+                     "C -> A + B mass-action @ 0.1\n"))
+    bind, split = m.rules
+    assert (bind.within, bind.mass_action, bind.rate) == (1.5, True, 1.0)
+    assert bind.text() == "A + B -> C @ 1 mass-action within 1.5"
+    assert split.mass_action and split.mass_action_form == "split" and bind.mass_action_form == "pair"
+    assert set(bind.option_spans) == {"within", "mass-action"}
+    assert bind.option_spans["within"].column == 34
+
+
+def test_an_option_written_twice_is_refused_at_the_second():
+    with pytest.raises(Exception, match="within"):
+        parse(Source("m", WORLD3 + TYPES3 + "A + B -> C @ 1 within 1 within 2\n"))
+
+
+@pytest.mark.parametrize("world,takers", [("world { size 20 x 20 }", "spheres"),
+                                          ("world lattice { size 20 x 20 }", "spheres")])
+def test_engines_that_cannot_refuse_within_at_the_option_naming_spheres(world, takers):
+    text = world + "\ntype A\ntype B\ntype C { mass 2 }\nA + B -> C @ 1 within 1.5\n"
+    errs = [e for e in _errors(text) if "within" in e.message]
+    assert errs and takers in errs[0].message and (errs[0].span.line, errs[0].span.column) == (5, 16)
+
+
+def test_the_well_mixed_engine_refuses_within_but_takes_mass_action():
+    base = "world well-mixed { size 10 x 10 x 10 }\ntype A\ntype B\ntype C { mass 2 }\n"
+    assert any("within" in m and "spheres" in m for m in _messages(base + "A + B -> C @ 1 within 1\n"))
+    assert _messages(base + "A + B -> C @ 1 mass-action\nC -> A + B @ 0.1 mass-action\n") == []
+
+
+def test_mass_action_is_refused_in_2d_at_its_option_pointing_to_rate():
+    text = ("world spheres { size 20 x 20 }\ntype A\ntype B\ntype C { mass 2 }\n"
+            "bind: A + B -> C @ 1 mass-action\n")
+    errs = [e for e in _errors(text) if "mass-action" in e.message]
+    assert len(errs) == 1 and "2D" in errs[0].message and "rate(RULE)" in errs[0].hint
+    assert (errs[0].span.line, errs[0].span.column) == (5, 22)
+
+
+def test_mass_action_at_or_above_the_diffusion_limit_is_refused_at_its_rate():
+    # D = 1, ρ = 1 (the sum of the radii): 4πDρ = 12.57
+    errs = [e for e in _errors(WORLD3 + TYPES3 + "bind: A + B -> C @ 13 mass-action\n") if "4πDρ" in e.message]
+    assert len(errs) == 1 and "12.566" in errs[0].message and errs[0].span.column == 18
+    assert _messages(WORLD3 + TYPES3 + "bind: A + B -> C @ 12 mass-action\n") == []
+
+
+@pytest.mark.parametrize("rule,words", [
+    ("A + B -> C mass-action", "no rate"),
+    ("2A -> C @ 1 mass-action", "two bodies of different types"),
+    ("C -> A + B @ 1 mass-action", "has none"),  # a split without its forward rule
+    ("A + B + C -> C + C @ 1 within 2", "3 reactant bodies"),
+    ("C -> A + B @ 1 within 2", "1 reactant bodies"),
+])
+def test_forms_that_have_no_reaction_radius_or_mass_action_constant_are_refused(rule, words):
+    assert any(words in m for m in _messages(WORLD3 + TYPES3 + rule + "\n")), _messages(WORLD3 + TYPES3 + rule)
+
+
+def test_within_inside_a_repelling_pair_and_two_radii_for_one_pair_are_refused():
+    msgs = _messages(WORLD3 + TYPES3 + "A + B -> C @ 1 within 0.6\n")
+    assert any("inside the sum of the radii" in m for m in msgs)
+    assert _messages(WORLD3 + TYPES3 + "A + B -> C @ 1 mass-action within 0.6\n") == []  # they do not repel
+    msgs = _messages(WORLD3 + TYPES3 + "A + B -> C @ 1 within 2\nA + B -> A + A @ 1\n")
+    assert any("one reaction distance for a pair" in m for m in msgs)
+
+
+def test_langevin_dynamics_refuse_a_mass_action_constant():
+    world = WORLD3.replace("seed 3", "seed 3; dynamics langevin")
+    assert any("Brownian" in m for m in _messages(world + TYPES3 + "A + B -> C @ 1 mass-action\n"))
+
+
+def test_the_limit_of_a_reaction_radius():
+    assert any("reaction radius" in m for m in _messages(WORLD3 + TYPES3 + "A + B -> C @ 1 within 1e5\n"))
+
+
+# ---- the engines -----------------------------------------------------------------------------
+def _pairs_within(pos, kinds, a, b, R, box):
+    d = pos[:, None, :] - pos[None, :, :]
+    d -= box * np.rint(d / box)
+    r = np.sqrt((d ** 2).sum(-1))
+    ka, kb = kinds[:, None], kinds[None, :]
+    mask = ((ka == a) & (kb == b)) | ((ka == b) & (kb == a))
+    return int(np.count_nonzero(np.triu(mask & (r < R), 1)))
+
+
+@pytest.mark.parametrize("compiled", [None, False])
+def test_within_is_the_contact_distance_of_both_chemistries(compiled):
+    """Every A-B pair closer than R is a contact, whatever its radii; the rule layer's touching sets and the
+    compiled chemistry's contact count both equal a brute-force count (a rate too small to fire)."""
+    from lqa.engines.spheres import SpheresEngine
+
+    m = load_text(WORLD3 + "type A { shape sphere 0.3; diffusion 0.05 }\ntype B { shape sphere 0.3; diffusion 0.05 }\n"
+                  "type C { shape sphere 0.3; mass 2 }\nplace 200 A random\nplace 200 B random\n"
+                  "A + B -> C @ 1e-9 within 2.5\n")
+    e = SpheresEngine(m, compiled=compiled)
+    for _ in range(3):
+        e.step()
+        f = e.frame()
+        want = _pairs_within(f.positions, f.kinds, 0, 1, 2.5, np.array(f.box))
+        got = e.last_contacts if e._fast else sum(len(b.touching) for b in e._rows if b.kind == 0)
+        assert got == want and want > 50
+
+
+def test_explain_and_run_json_show_lambda_and_rho(tmp_path):
+    from lqa.cli import main
+
+    path = tmp_path / "m.lqa"
+    path.write_text(WORLD3 + TYPES3 + "place 20 A random\nplace 20 B random\n"
+                    "bind: A + B -> C @ 2 mass-action within 1.5\nunbind: C -> A + B @ 0.1 mass-action\n")
+    lam = doi.doi_lambda(2.0, 1.0, 1.5)
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["check", "--explain", str(path)]) == 0
+    assert f"lambda = {lam:.6g} per second within rho = 1.5" in out.getvalue()
+    assert main(["run", str(path), "--time", "0.5", "--out", str(tmp_path / "run")]) == 0
+    info = json.loads((tmp_path / "run" / "run.json").read_text())
+    ma = json.dumps(info)
+    assert '"lambda": ' + repr(lam) in ma and '"rho": 1.5' in ma and '"mu": ' in ma
