@@ -109,9 +109,24 @@ def set_shape(shape: pymunk.Shape, friction: float, elasticity: float, collision
         shape.friction, shape.elasticity, shape.collision_type = friction, elasticity, collision_type
 
 
+_C_FILTERS: dict = {}  # pymunk.ShapeFilter -> (chipmunk's struct of it, the pointer that owns the struct)
+
+
+def c_filter(f: pymunk.ShapeFilter):
+    """A shape filter as chipmunk's struct, made once: cffi converts a named tuple anew at every call
+    (about 0.5 us of the 1 us that setting a filter costs)."""
+    got = _C_FILTERS.get(f)
+    if got is None:
+        from pymunk._chipmunk import ffi
+
+        owner = ffi.new("cpShapeFilter *", (f.group, f.categories, f.mask))
+        got = _C_FILTERS[f] = (owner[0], owner)
+    return got[0]
+
+
 def set_filter(shape: pymunk.Shape, f: pymunk.ShapeFilter) -> None:
     if C_SETTERS:
-        _cp.cpShapeSetFilter(shape._shape, f)
+        _cp.cpShapeSetFilter(shape._shape, c_filter(f))
     else:
         shape.filter = f
 
@@ -126,6 +141,8 @@ def mass_momentum_centre(body: pymunk.Body) -> tuple[float, float, float, float,
     return body.mass, vx, vy, x, y
 
 
+# The angles of the spots a new body beside its parent tries, on rings of 8, 12, 16 and 20 (_free_spot).
+RING_ANGLES = tuple(tuple(2 * math.pi * j / n for j in range(n)) for n in (8, 12, 16, 20))
 NOTHING = pymunk.ShapeFilter(categories=0, mask=0)  # a parked body's shapes: they meet and are found by nothing
 PROBE = pymunk.ShapeFilter(categories=ALL_CATEGORIES)  # a free-spot query: finds every outline but parked ones
 
@@ -402,7 +419,7 @@ class LiquidEngine(ContactChemistry, Engine):
         self.plan: Program = compile_rules(model)
         self.types: tuple[ParticleType, ...] = model.types
         n_kinds = len(model.types)
-        self.count_by_kind = np.zeros(n_kinds, dtype=np.int64)
+        self._counts = [0] * n_kinds  # bodies of each kind (a list: a numpy element costs 0.4 us to bump)
         self.n_bonds = 0
         # Bumped when a bond or a body's kind changes: what the closure sample may keep between samples.
         self._graph_version = 0
@@ -476,6 +493,9 @@ class LiquidEngine(ContactChemistry, Engine):
         self._park_gap = 2 * reach + 1.0
         self._park_origin = (-span / 2, -(2.5 * span + 10.0 + self._park_gap))  # below the thick walls
         self._retyped: list[tuple[Particle, int]] = []  # converted in place: contacts to settle after a step
+        self._recipes: dict[int, tuple] = {}  # id(Transform) -> (it, ...): _recipe
+        self._bounds: dict[int, tuple] = {}  # kind -> where its centre may be: _spot_bounds
+        self._any_sensor = any(t.sensor for t in model.types)  # (else a query never finds a sensor)
         self._handled: set[tuple[int, int]] = set()  # collision-type pairs with lqa's contact callbacks
         self._get = batch.Buffer()
         self._set = batch.Buffer()
@@ -485,6 +505,10 @@ class LiquidEngine(ContactChemistry, Engine):
         self._sensor_filter = {k: pymunk.ShapeFilter(categories=self._category(k), mask=m)
                                for k, m in self._sensor_mask.items()}
         self._body_filter = [self._filter_for(k) for k in range(n_kinds)]
+        if C_SETTERS:  # the same filters as chipmunk's structs, for the hot paths (c_filter)
+            self._c_body_filter = [c_filter(f) for f in self._body_filter]
+            self._c_sensor_filter = {k: c_filter(f) for k, f in self._sensor_filter.items()}
+            self._c_nothing, self._c_probe = c_filter(NOTHING), c_filter(PROBE)
         self._guard_blocked: dict[tuple[int, int], tuple[Particle, Particle]] = {}
         self._angle_blocked: dict[tuple[int, int], tuple[Particle, Particle]] = {}
         self._angle_recheck = max(1, int(round(ANGLE_RECHECK / self.dt)))
@@ -501,6 +525,12 @@ class LiquidEngine(ContactChemistry, Engine):
         if max_move == "auto" and substeps_needed(model, self.dt):
             self.max_move = AUTO_MAX_MOVE
         self._install_handlers(watched)
+        n = len(model.types)
+        # Kinds whose shapes some contact callback watches: a body converted in place to one of them has
+        # its contacts read after the next step (_settle_retyped); to another kind, it has none to read.
+        handled_types = {c for pair in self._handled for c in pair}
+        self._settles = [k + 1 in handled_types or n + k + 1 in handled_types for k in range(n)]
+        self._tethered = [t.tether > 0 for t in model.types]
         self._arena = w.arena
         if w.boundary == "walls":
             self._add_walls()
@@ -693,10 +723,12 @@ class LiquidEngine(ContactChemistry, Engine):
         self._kind_by_id[bid] = kind
         self._set_row(bid, kind)
         self._particles[p.uid] = p
-        self._attach_tether(p)
-        self.count_by_kind[kind] += 1
+        if self._tethered[kind]:
+            self._attach_tether(p)
+        self._counts[kind] += 1
         self._graph_version += 1
-        self._schedule_spontaneous(p)
+        if kind in self._spont_total:
+            self._schedule_spontaneous(p)
         return p
 
     def _body_for(self, kind: int, pos, angle: float, velocity) -> tuple[pymunk.Body, list[pymunk.Shape], int]:
@@ -722,9 +754,14 @@ class LiquidEngine(ContactChemistry, Engine):
             set_shape(shapes[0], t.friction, t.elasticity, kind + 1)
             if t.sensor:
                 shapes[1].collision_type = len(self.types) + kind + 1
-        set_filter(shapes[0], self._body_filter[kind])
-        if len(shapes) > 1:
-            set_filter(shapes[1], self._sensor_filter[kind])
+        if C_SETTERS:
+            _cp.cpShapeSetFilter(shapes[0]._shape, self._c_body_filter[kind])
+            if len(shapes) > 1:
+                _cp.cpShapeSetFilter(shapes[1]._shape, self._c_sensor_filter[kind])
+        else:
+            set_filter(shapes[0], self._body_filter[kind])
+            if len(shapes) > 1:
+                set_filter(shapes[1], self._sensor_filter[kind])
         put_body(self.space, body, pos, angle, velocity, 0.0)  # queries see it at once, as an added body
         return body, shapes, bid
 
@@ -735,13 +772,18 @@ class LiquidEngine(ContactChemistry, Engine):
         own below the arena (bodies never stack, so the broadphase finds no pairs among them), gets
         no kick (its row's kind is -1), and is reused after the next step (:meth:`_after_pymunk_step`).
         """
-        for shape in shapes:
-            set_filter(shape, NOTHING)
         row = self._row_of[bid]
         x0, y0 = self._park_origin
         gap = self._park_gap
+        if C_SETTERS:
+            nothing = self._c_nothing
+            for shape in shapes:
+                _cp.cpShapeSetFilter(shape._shape, nothing)
+        else:
+            for shape in shapes:
+                shape.filter = NOTHING
         put_body(self.space, body, (x0 + (row % 1024) * gap, y0 - (row // 1024) * gap), 0.0, (0.0, 0.0), 0.0)
-        self._set_row(bid, -1)
+        self._row_pending[row] = -1  # (_set_row, inlined)
         self._parking.append((self._geometry[kind], body, shapes, bid, kind))
 
     def _after_pymunk_step(self) -> None:
@@ -753,13 +795,15 @@ class LiquidEngine(ContactChemistry, Engine):
 
     def _end_contacts(self, p: Particle) -> None:
         """p's contacts end now, as pymunk's ``separate`` would report them (p leaves, or changes kind)."""
-        armed = bool(self._rate_armed)
-        for q in list(p.touching):
-            q.touching.pop(p, None)
-            if armed:
-                self._rearm(q)  # its rated rules lost a partner: redraw (memoryless)
-        p.touching.clear()
-        self._disarm(p)
+        if p.touching:
+            armed = bool(self._rate_armed)
+            for q in list(p.touching):
+                q.touching.pop(p, None)
+                if armed:
+                    self._rearm(q)  # its rated rules lost a partner: redraw (memoryless)
+            p.touching.clear()
+        if self._armed_by_uid:
+            self._disarm(p)
 
     def _attach_tether(self, p: Particle) -> None:
         """``tether F``: a zero-length spring of stiffness F to where the body is now."""
@@ -781,18 +825,21 @@ class LiquidEngine(ContactChemistry, Engine):
 
     def _destroy(self, p: Particle) -> None:
         """A body leaves the world: its bonds and contacts end, and its pymunk body is parked for reuse."""
-        self._detach(p)
+        if p.bonds or p.tether is not None:
+            self._detach(p)
         self._end_contacts(p)
         p.alive = False
         p.version += 1
-        del self._by_body[p.body]
-        self._by_ptr.pop(p.body._body if C_SETTERS else None, None)
-        del self._by_id[p.bid]
-        del self._kind_by_id[p.bid]
+        body, bid = p.body, p.bid
+        del self._by_body[body]
+        if C_SETTERS:
+            del self._by_ptr[body._body]
+        del self._by_id[bid]
+        del self._kind_by_id[bid]
         del self._particles[p.uid]
-        self.count_by_kind[p.kind] -= 1
+        self._counts[p.kind] -= 1
         self._graph_version += 1
-        self._park(p.kind, p.body, p.shapes, p.bid)
+        self._park(p.kind, body, p.shapes, bid)
 
     def _convert(self, p: Particle, kind: int, keep_bonds: bool = False) -> None:
         """Change a body's type: same body and position, new shape and mass.
@@ -810,9 +857,9 @@ class LiquidEngine(ContactChemistry, Engine):
             if p.tether is not None:
                 self.space.remove(p.tether)
                 p.tether = None
-        else:
+        elif p.bonds or p.tether is not None:
             self._detach(p)
-        if self._same_geometry(p.kind, kind):
+        if self._geometry[p.kind] == self._geometry[kind]:
             self._retype(p, kind)
         else:
             old_kind = p.kind
@@ -825,8 +872,10 @@ class LiquidEngine(ContactChemistry, Engine):
                 self._swap_body(p, kind)
             if self.types[kind].shape.radius > self.types[old_kind].shape.radius:
                 self._make_room(p)
-        self._attach_tether(p)
-        self._schedule_spontaneous(p)
+        if self._tethered[kind]:
+            self._attach_tether(p)
+        if kind in self._spont_total:
+            self._schedule_spontaneous(p)
         if p.bonds:
             if self._angles is not None:
                 self._angles.changed(p)
@@ -888,14 +937,14 @@ class LiquidEngine(ContactChemistry, Engine):
             self._clamp_inside(q.body, rq)
 
     def _set_kind(self, p: Particle, kind: int, body_ready: bool = False) -> None:
-        self.count_by_kind[p.kind] -= 1
+        self._counts[p.kind] -= 1
         p.kind = kind
         p.version += 1
         if not body_ready:
             set_mass(p.body, self.types[kind].mass, self._moments[kind])
-        self.count_by_kind[kind] += 1
+        self._counts[kind] += 1
         self._kind_by_id[p.bid] = kind
-        self._set_row(p.bid, kind)
+        self._row_pending[self._row_of[p.bid]] = kind  # (_set_row, inlined)
         self._graph_version += 1
 
     def _swap_body(self, p: Particle, kind: int) -> None:
@@ -939,13 +988,22 @@ class LiquidEngine(ContactChemistry, Engine):
         t = self.types[kind]
         self._set_kind(p, kind, body_ready=old.mass == t.mass)  # the same geometry: the same moment
         body_shape = p.shapes[0]
-        set_shape(body_shape, t.friction, t.elasticity, kind + 1)
-        set_filter(body_shape, self._body_filter[kind])
+        if C_SETTERS:  # only what differs (a shape always holds its kind's friction and elasticity)
+            raw = body_shape._shape
+            if t.friction != old.friction:
+                _cp.cpShapeSetFriction(raw, t.friction)
+            if t.elasticity != old.elasticity:
+                _cp.cpShapeSetElasticity(raw, t.elasticity)
+            _cp.cpShapeSetCollisionType(raw, kind + 1)
+            _cp.cpShapeSetFilter(raw, self._c_body_filter[kind])
+        else:
+            set_shape(body_shape, t.friction, t.elasticity, kind + 1)
+            set_filter(body_shape, self._body_filter[kind])
         if t.sensor:
             sensor = p.shapes[1]
             sensor.collision_type = len(self.types) + kind + 1
             set_filter(sensor, self._sensor_filter[kind])
-        if self._handled:
+        if self._settles[kind]:  # (a kind that no handled pair names has no contacts to settle)
             self._retyped.append((p, p.version))
 
     def _settle_retyped(self) -> None:
@@ -994,22 +1052,39 @@ class LiquidEngine(ContactChemistry, Engine):
         self._retyped.clear()
 
     def _free_spot(self, kind: int, site: tuple[float, float], near: float) -> tuple[float, float]:
-        """A position near ``site`` where a new body of ``kind`` overlaps nothing (or the site itself)."""
+        """A position near ``site`` where a new body of ``kind`` overlaps nothing (or the site itself).
+
+        The spots tried lie on rings ever further from the site (8, 12, 16, 20 spots, the first at
+        touching distance ``near``), from an angle drawn at random; the first inside the arena that
+        no outline comes within the body's radius of is taken.
+        """
         r = self.types[kind].shape.radius
-        w, h = self.model.world.size
-        start = float(self.rng.uniform(0, 2 * math.pi))
-
-        def rings():  # 8, 12, 16, 20 points on rings ever further from the site
-            for ring in range(4):
+        # (rng.random() * 2 pi is rng.uniform(0, 2 pi): the same draw and value, a third of its cost)
+        start = self.rng.random() * (2 * math.pi)
+        sx, sy = site
+        cos, sin = math.cos, math.sin
+        if C_SETTERS:  # _first_free's loop, inlined: a search tries 7 spots on average at area fraction 0.3
+            raw, null, nearest, sensor = self._c_query
+            probe = self._c_probe
+            hw, hh, disc, cx, cy, inside = self._spot_bounds(kind)
+            sensors = self._any_sensor
+            for ring, angles in enumerate(RING_ANGLES):
                 dist = near + r * (1.05 + 0.9 * ring)
-                n = 8 + 4 * ring
-                for j in range(n):
-                    a = start + 2 * math.pi * j / n
-                    yield site[0] + dist * math.cos(a), site[1] + dist * math.sin(a)
-
-        spot = self._first_free(kind, rings())
-        if spot is not None:
-            return spot
+                for a in angles:
+                    a += start
+                    x, y = sx + dist * cos(a), sy + dist * sin(a)
+                    if not (-hw <= x <= hw and -hh <= y <= hh) or (disc and (x - cx) ** 2 + (y - cy) ** 2 > inside):
+                        continue
+                    shape = nearest(raw, (x, y), r, probe, null)
+                    if shape == null or (sensors and sensor(shape) and self._only_sensors((x, y), r)):
+                        return (x, y)
+        else:
+            spot = self._first_free(kind, ((sx + (near + r * (1.05 + 0.9 * ring)) * cos(start + a),
+                                            sy + (near + r * (1.05 + 0.9 * ring)) * sin(start + a))
+                                           for ring, angles in enumerate(RING_ANGLES) for a in angles))
+            if spot is not None:
+                return spot
+        w, h = self.model.world.size
         x, y = min(max(site[0], -w / 2 + r), w / 2 - r), min(max(site[1], -h / 2 + r), h / 2 - r)
         a = self._arena
         if a.kind == "disc" and not a.contains(x, y, r):  # pull it in along the radius
@@ -1017,6 +1092,22 @@ class LiquidEngine(ContactChemistry, Engine):
             k = max(a.radius - r, 0.0) / max(math.hypot(dx, dy), 1e-12)
             x, y = a.center[0] + dx * k, a.center[1] + dy * k
         return (x, y)
+
+    def _spot_bounds(self, kind: int) -> tuple:
+        """Where the centre of a body of this kind may be: (half width, half height, in a disc?, the
+        disc's centre x, y, and its squared radius less the body's), worked out once per kind."""
+        got = self._bounds.get(kind)
+        if got is None:
+            r = self.types[kind].shape.radius
+            w, h = self.model.world.size
+            arena = self._arena  # (a box arena is the world's box about the origin)
+            got = self._bounds[kind] = (w / 2 - r, h / 2 - r, arena.kind == "disc", *arena.center,
+                                        max(arena.radius - r, 0.0) ** 2)
+        return got
+
+    def _only_sensors(self, xy: tuple[float, float], r: float) -> bool:
+        """No outline but sensors within r of the point (the nearest-point query finds sensors too)."""
+        return not any(not q.shape.sensor for q in self.space.point_query(xy, r, PROBE))
 
     # ---- bonds --------------------------------------------------------------
     def _bond(self, a: Particle, b: Particle, spec_kind: int | None = None) -> None:
@@ -1093,36 +1184,47 @@ class LiquidEngine(ContactChemistry, Engine):
         ``thermal_start``: a body made from nothing (no reactant changed) starts at the temperature
         rather than at rest.
         """
-        keep = tr.keep
-        changed = [b for s, b in enumerate(bodies) if s not in keep]
+        recipe = self._recipes.get(id(tr))
+        if recipe is None or recipe[0] is not tr:
+            recipe = self._recipe(tr)
+        _, changed_slots, new_mass, near = recipe
         momentum_x = momentum_y = mass = cx = cy = 0.0
-        for p in changed:
-            m, vx, vy, x, y = mass_momentum_centre(p.body)
+        for s in changed_slots:
+            m, vx, vy, x, y = mass_momentum_centre(bodies[s].body)
             momentum_x += m * vx
             momentum_y += m * vy
             cx += m * x
             cy += m * y
             mass += m
         site = (cx / mass, cy / mass) if mass else tuple(bodies[0].body.position)
-        new_mass = sum(self.types[k].mass for _, k in tr.convert) + sum(self.types[k].mass for k in tr.create)
         v = (momentum_x / new_mass, momentum_y / new_mass) if new_mass else (0.0, 0.0)
         if index in self._open_rules:  # an open rule: the difference enters or leaves the system
             self._account(new_mass - mass)
         for s in tr.destroy:
             self._destroy(bodies[s])
-        near = 0.0
         for s, k in tr.convert:
             p = bodies[s]
             self._convert(p, k, keep_bonds=keep_bonds)
             set_velocity(p.body, v)
-            near = max(near, self.types[k].shape.radius)
+        if not tr.create:
+            return []
         created = []
         for k in tr.create:
             pos = self._free_spot(k, site, near)
             # Made from nothing (X -> 2X open): no momentum to share, so it starts at the temperature.
             vel = v if mass or not thermal_start else self._thermal_velocity(k)
-            created.append(self._new_particle(k, pos, float(self.rng.uniform(0, 2 * math.pi)), vel))
+            # (rng.random() * 2 pi: rng.uniform(0, 2 pi)'s draw and value, a third of its cost)
+            created.append(self._new_particle(k, pos, self.rng.random() * (2 * math.pi), vel))
         return created
+
+    def _recipe(self, tr: Transform) -> tuple:
+        """What an event of ``tr`` needs every time, worked out once: the slots that change, the products'
+        mass, and how far from the site created bodies go (the largest converted radius)."""
+        changed = tuple(s for s in range(len(tr.slots)) if s not in tr.keep)
+        new_mass = sum(self.types[k].mass for _, k in tr.convert) + sum(self.types[k].mass for k in tr.create)
+        near = max((self.types[k].shape.radius for _, k in tr.convert), default=0.0)
+        recipe = self._recipes[id(tr)] = (tr, changed, new_mass, near)
+        return recipe
 
     # ---- open systems: sources, and the mass that enters and leaves -----------
     def _account(self, dm: float) -> None:
@@ -1144,21 +1246,19 @@ class LiquidEngine(ContactChemistry, Engine):
     def _first_free(self, kind: int, points) -> tuple[float, float] | None:
         """The first of ``points`` inside the arena where a body of this kind would overlap no outline."""
         r = self.types[kind].shape.radius
-        w, h = self.model.world.size
-        hw, hh = w / 2 - r, h / 2 - r
-        arena = self._arena
-        disc = arena.kind == "disc"  # (a box arena is the world's box about the origin: hw, hh)
-        cx, cy = arena.center
-        inside = max(arena.radius - r, 0.0) ** 2
+        hw, hh, disc, cx, cy, inside = self._spot_bounds(kind)
         # The outlines within r of the point are those a disc of radius r there would overlap: a
         # point query (no probe body to make, no contact sets built as a shape query does), and
-        # chipmunk's own nearest-point query where it can be called directly (1.5 us, not 5.4).
+        # chipmunk's own nearest-point query where it can be called directly (1.3 us, not 5.4), with
+        # the filter made into chipmunk's struct once. (Testing each point first against the outlines
+        # that blocked earlier ones was measured: it saves 9 % of the queries' cost, not worth it.)
         raw, null, nearest, sensor = self._c_query if C_SETTERS else (None, None, None, None)
+        probe = self._c_probe if C_SETTERS else PROBE
         for x, y in points:
             if abs(x) > hw or abs(y) > hh or (disc and (x - cx) ** 2 + (y - cy) ** 2 > inside):
                 continue
             if raw is not None:
-                shape = nearest(raw, (x, y), r, PROBE, null)
+                shape = nearest(raw, (x, y), r, probe, null)
                 if shape == null:
                     return (x, y)
                 hit_sensor = sensor(shape)
@@ -1167,7 +1267,7 @@ class LiquidEngine(ContactChemistry, Engine):
                 if hit is None:
                     return (x, y)
                 hit_sensor = hit.shape.sensor
-            if hit_sensor and not any(not q.shape.sensor for q in self.space.point_query((x, y), r, PROBE)):
+            if hit_sensor and self._only_sensors((x, y), r):
                 return (x, y)
         return None
 
@@ -1195,7 +1295,7 @@ class LiquidEngine(ContactChemistry, Engine):
                         self.invariants.refused += 1
                         continue
                     missed = 0
-                    self._new_particle(k, pos, float(self.rng.uniform(0, 2 * math.pi)), self._thermal_velocity(k))
+                    self._new_particle(k, pos, self.rng.random() * (2 * math.pi), self._thermal_velocity(k))
                     self._account(self.types[k].mass)
                 self.events[sp.index] += 1
 
@@ -1420,7 +1520,7 @@ class LiquidEngine(ContactChemistry, Engine):
     # ---- observation (at sample times only) ---------------------------------
     def counts(self) -> dict[str, int]:
         """Bodies of each type and the number of bonds."""
-        out = {t.name: int(c) for t, c in zip(self.types, self.count_by_kind)}
+        out = {t.name: c for t, c in zip(self.types, self._counts)}
         out["bonds"] = self.n_bonds
         return out
 
@@ -1564,11 +1664,16 @@ class LiquidEngine(ContactChemistry, Engine):
     def total_mass(self) -> float:
         """Bodies of each kind times the kind's mass: every body carries its type's mass (set where
         it is made or converted), and a sum over kinds costs nothing per body at each sample."""
-        return math.fsum(c * m for c, m in zip(self.count_by_kind.tolist(), self._mass.tolist()))
+        return math.fsum(c * m for c, m in zip(self._counts, self._mass.tolist()))
 
     @property
     def particles(self) -> list[Particle]:
         return list(self._particles.values())
+
+    @property
+    def count_by_kind(self) -> np.ndarray:
+        """Bodies of each kind, indexed like ``model.types``."""
+        return np.array(self._counts, dtype=np.int64)
 
     # ---- perturbations (issue 7): called between steps by lqa.runtime.events, which keeps the books ----
     def add_bodies(self, type_name: str, count: int, within: float | None = None,
@@ -1668,7 +1773,10 @@ class LiquidEngine(ContactChemistry, Engine):
         self._kind_force = self._kick_forces(self.dt / self._substeps)
         self.brownian = bool(np.any(self._kind_force > 0))
         self._moments = [self._moment(k) for k in range(len(self.types))]
+        self._tethered = [t.tether > 0 for t in self.types]
         self._rows_dirty = True
+        self._recipes.clear()  # (a product's mass may have changed)
+        self._bounds.clear()
         # Parked bodies take every property of their next kind afresh (a mass, friction... changed).
         self._pools = [[(b, s, i, -1) for b, s, i, _ in pool] for pool in self._pools]
         self._parking = [(g, b, s, i, -1) for g, b, s, i, _ in self._parking]
