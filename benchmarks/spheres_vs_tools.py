@@ -49,7 +49,7 @@ SLAB = 1.5  # ReaDDy's 2D scene: the box's thickness in z (one cell layer; the p
 
 TOOLS = ("spheres", "liquid", "readdy", "readdy-ua", "smoldyn")
 LABELS = {"spheres": "lqa spheres", "liquid": "lqa liquid", "readdy": "ReaDDy SingleCPU",
-          "readdy-ua": "ReaDDy SingleCPU, approximate handler", "smoldyn": "Smoldyn"}
+          "readdy-ua": "ReaDDy, approximate handler", "smoldyn": "Smoldyn"}
 DEFAULT_PYTHON = {"readdy": "/tmp/rd/bin/python", "smoldyn": "/tmp/sm/bin/python"}
 MAKE_VENV = {"readdy": "python3 -m venv /tmp/rd && /tmp/rd/bin/pip install readdy",
              "smoldyn": "/root/.pyenv/versions/3.10.13/bin/python -m venv /tmp/sm && /tmp/sm/bin/pip install smoldyn numpy"}
@@ -147,7 +147,7 @@ def _child_lqa(cfg: dict, warmup: int, steps: int) -> dict:
     def bodies() -> int:
         return int(sum(v for k, v in sim.counts().items() if k != "bonds"))
 
-    for _ in range(warmup):
+    for _ in range(1 + warmup):  # ReaDDy and Smoldyn take their first step in set-up: the same start here
         sim.step()
     before = bodies()
     t0 = time.process_time()
@@ -191,6 +191,9 @@ def _child_readdy(cfg: dict, warmup: int, steps: int, seed: int) -> dict:
         sim.add_particles("B", pos[n // 2:])
     else:
         sim.add_particles("A", pos)
+    # ReaDDy builds its kernel's state and neighbour lists at a run: one step of it is counted as set-up,
+    # as for Smoldyn (lqa's engine is whole when make_engine returns)
+    sim.run(1, cfg["dt"], show_summary=False)
     setup = time.process_time() - t0
 
     def counts() -> dict:
