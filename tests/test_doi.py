@@ -205,3 +205,68 @@ def test_explain_and_run_json_show_lambda_and_rho(tmp_path):
     info = json.loads((tmp_path / "run" / "run.json").read_text())
     ma = json.dumps(info)
     assert '"lambda": ' + repr(lam) in ma and '"rho": 1.5' in ma and '"mu": ' in ma
+
+
+# ---- kinetics and equilibrium (small versions of benchmarks/doi_kinetics.py) -------------------------
+def test_a_mass_action_split_places_its_products_uniformly_within_rho():
+    """The split of C puts B uniformly in the ball of radius ρ around A (detailed balance of the Doi model):
+    (r/ρ)³ is uniform on [0, 1], mean 1/2, with 200 splits (standard error 0.02; each B's nearest A is its
+    partner but for about 1 %, the box being dilute), in the compiled chemistry and in the rule layer."""
+    from lqa.engines.spheres import SpheresEngine
+
+    text = ("world spheres { dims 3; size 80 x 80 x 80; boundary periodic; seed 3; dt 0.01 }\n"
+            "type A { shape sphere 0.3; diffusion 0.001 }\ntype B { shape sphere 0.3; diffusion 0.001 }\n"
+            "type C { shape sphere 0.3; mass 2; diffusion 0.001 }\n"
+            "place 200 C random\nbind: A + B -> C @ 1e-4 mass-action within 2\nunbind: C -> A + B @ 1e3 mass-action\n")
+    for compiled in (None, False):
+        e = SpheresEngine(load_text(text), compiled=compiled)
+        e.step()  # every C splits within one step (μ dt is large); the bodies hardly move in it
+        f = e.frame()
+        a, b = f.positions[f.kinds == 0], f.positions[f.kinds == 1]
+        assert len(a) == len(b) == 200
+        d = b[:, None, :] - a[None, :, :]
+        d -= 80 * np.rint(d / 80)
+        u = (np.sqrt((d ** 2).sum(-1)).min(axis=1) / 2.0) ** 3
+        assert u.max() < 1.01 and abs(u.mean() - 0.5) < 0.06 and abs(np.mean(u < 0.25) - 0.25) < 0.1, u.mean()
+
+
+def test_the_well_mixed_engine_fires_a_mass_action_pair_at_k_over_v():
+    """Gillespie with k / V per pair is exact mass action: A left at the ODE's t½ over 20 seeds of 400 + 400
+    (standard error of the mean about 0.004; the stochastic correction at this size is below 0.002)."""
+    from benchmarks import doi_kinetics as b
+
+    p = dict(b.IRR)
+    left = [b.fraction_left(b.irreversible_text(p["n"], p["k"], p["D_each"], p["radius"], p["rho"], p["t_half"],
+                                                seed, 0.5, "well-mixed"), p["t_half"], p["n"]) for seed in range(1, 21)]
+    assert np.mean(left) == pytest.approx(0.5, abs=0.015)
+
+
+@pytest.mark.slow  # about 12 s of cpu (4 seeds of 24 000 steps of 600 bodies)
+def test_mass_action_kinetics_in_3d_follow_the_doi_rate():
+    """A + B -> C @ k mass-action, k = 0.3 of 4πDρ so that λ V_ρ = 1.56 k: the A left at t½ = 1/(k a₀) over
+    4 seeds of 300 + 300 against the ODE with its diffusion transient (b.transient_fraction: 0.482). The
+    standard error is about 0.015 (1/√1200 of 0.5), the tolerance 0.045; a rate of k / V_ρ per pair within
+    ρ (no Doi correction) would leave about 0.56, and k itself as λ about 0.34."""
+    from benchmarks import doi_kinetics as b
+
+    n, k, D_each, radius, rho, t_half = 300, 0.3 * doi.diffusion_limit(1.0, 1.0), 0.5, 0.5, 1.0, 20.0
+    a0 = 1 / (k * t_half)
+    want = b.transient_fraction(k, a0, t_half, 2 * D_each)
+    left = [b.fraction_left(b.irreversible_text(n, k, D_each, radius, rho, t_half, seed, 0.05), t_half, n)
+            for seed in (1, 2, 3, 4)]
+    assert np.mean(left) == pytest.approx(want, abs=0.045), left
+
+
+@pytest.mark.slow  # about 25 s of cpu
+def test_the_reversible_equilibrium_is_the_mass_action_one():
+    """A + B <-> C with k = 5 (0.4 of 4πDρ, within 2) and k_off = 0.1: mean C from 20 to 120 s over 3 seeds of
+    100 + 100 in a box of 16.5³ against the exact mean of the master equation (40.1). Its standard error is
+    about 0.7 (a relaxation time of 4 s); the tolerance 2.5 (6 %). Without the split's conversion (μ = k_off)
+    the equilibrium constant would be λ V_ρ / k_off, 1.9 times larger: 51 C."""
+    from benchmarks import doi_kinetics as b
+
+    n, k, k_off, side = 100, 5.0, 0.1, 16.5
+    exact = b.cme_mean(n, k, k_off, side ** 3)
+    got = [b.equilibrium_mean(b.reversible_text(n, k, k_off, side, 0.25, 0.3, 2.0, seed, 0.05), 20.0, 120.0)
+           for seed in (1, 2, 3)]
+    assert np.mean(got) == pytest.approx(exact, abs=2.5), (got, exact)
