@@ -13,11 +13,9 @@ import numpy as np
 import pytest
 
 from lqa import load_text
-from lqa.chem.rulekinds import kind_of
 from lqa.cli import main
-from lqa.engines import ENGINES, make_engine
+from lqa.engines import make_engine
 from lqa.engines.spheres import SpheresEngine
-from lqa.lang.source import ModelErrors
 from tests.conftest import MODELS
 
 
@@ -189,37 +187,113 @@ def test_what_it_cannot_do_is_refused_at_its_line(tmp_path, capsys, text, where,
     assert where in err and says in err, err
 
 
-def _disc_only(path) -> bool:
-    """Every type a circle with keys world spheres takes, and every rule of a kind it fires."""
-    try:
-        m = load_text(path.read_text(), path=str(path))
-    except ModelErrors:
-        return False
-    if m.world.kind != "liquid" or m.obstacles or getattr(m, "observe", ()):  # observables: issue 15's, not here yet
-        return False
-    e = ENGINES["spheres"]
-    return (all(t.shape.kind == "circle" and set(t.spans) <= e.type_keys and t.bond.kind == "spring" for t in m.types)
-            and all(kind_of(r).name in e.rule_kinds for r in m.rules)
-            and all(key in e.world_keys for key in m.world.spans))
+def _circle_only(path) -> bool:
+    """A shipped liquid-engine model whose every type is a circle: the disc-only models world spheres is for."""
+    m = load_text(path.read_text(), path=str(path))
+    return m.world.kind == "liquid" and all(t.shape.kind == "circle" for t in m.types)
 
 
-SHIPPED = sorted(p for p in MODELS.glob("*.lqa") if _disc_only(p))
+SHIPPED = sorted(p for p in MODELS.glob("*.lqa") if _circle_only(p))
+
+# Circle-only models that use what world spheres does not do (yet): lqa check refuses each at the line
+# of the key, naming the liquid engine's `world { ... }`. Should the engine learn one, its model runs
+# through the same checks as the others (the test below does not insist on the refusal).
+NOT_YET = {"galton.lqa": "gravity",       # walls and pegs with elasticity and friction under gravity
+           "polymers.lqa": "bond pin",    # rigid pin bonds; the spheres engine's bonds are springs
+           "sensing.lqa": "tether"}       # a tethered enzyme
 
 
 def test_the_shipped_disc_only_models_are_found():
     names = {p.name for p in SHIPPED}
-    assert {"chemostat.lqa", "decay.lqa", "lotka-volterra.lqa", "michaelis-menten.lqa", "bimolecular.lqa"} <= names
+    assert {"chemostat.lqa", "decay.lqa", "lotka-volterra.lqa", "michaelis-menten.lqa", "bimolecular.lqa",
+            "sir.lqa", "template.lqa", "hutton.lqa", "autocatalytic-feed.lqa", "self-assembly.lqa"} <= names
+    assert set(NOT_YET) <= names
+    assert "varela.lqa" not in names and "scl.lqa" not in names  # squares and triangles
+
+
+def _table(path) -> tuple[list[str], np.ndarray]:
+    """A CSV file's header and its cells as floats (every cell must be a number; nan allowed)."""
+    import csv
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    return rows[0], np.array([[float(c) for c in row] for row in rows[1:]], dtype=float)
+
+
+def _run(tmp_path, text: str, name: str, out: str) -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    assert main(["check", str(p)]) == 0
+    assert main(["run", str(p), "--time", "2", "--out", str(tmp_path / out), "--quiet"]) == 0
+    return tmp_path / out
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
-def test_shipped_disc_only_models_run_on_spheres_by_their_world_line(tmp_path, path):
-    text = re.sub(r"^world\s*\{", "world spheres {", path.read_text(), count=1, flags=re.M)
-    p = tmp_path / path.name
-    p.write_text(text)
-    assert main(["check", str(p)]) == 0
-    assert main(["run", str(p), "--time", "2", "--out", str(tmp_path / "run")]) == 0
-    rows = (tmp_path / "run" / "counts.csv").read_text().splitlines()
-    assert rows[0].startswith("t,") and len(rows) == 4
+def test_shipped_disc_only_models_run_on_spheres_by_their_world_line(tmp_path, capsys, path):
+    """Each shipped circle-only model, with `world {` changed to `world spheres {` and nothing else, runs
+    for 2 s and writes what the liquid engine writes for it: the same counts.csv columns and the same
+    observables' files (issue 15's clusters, compositions, g(r), density maps, rates, MSD), and they
+    are sane: counts are whole and non-negative, mass balances, clusters and density maps add up to the
+    counts of the same sample, g(r) is finite and non-negative. A model using what the engine does not
+    do (NOT_YET) is refused at that key's line instead, naming the liquid engine."""
+    text = path.read_text()
+    spheres, n = re.subn(r"^world\s*\{", "world spheres {", text, count=1, flags=re.M)
+    assert n == 1
+    if path.name in NOT_YET:
+        p = tmp_path / path.name
+        p.write_text(spheres)
+        if main(["check", str(p)]) == 1:
+            err = capsys.readouterr().err
+            assert re.search(rf"{re.escape(str(p))}:\d+:\d+: .*{NOT_YET[path.name]}", err), err
+            assert "world { ... }" in err
+            return
+    run = _run(tmp_path, spheres, path.name, "spheres")
+    liquid = _run(tmp_path, text, "liquid-" + path.name, "liquid")
+    import json
+    info = json.loads((run / "run.json").read_text())
+    assert info["engine"] == "spheres" and info["status"] == "completed"
+    inv = info["invariants"]
+    assert inv["escaped"] == 0 and inv["nonfinite"] == 0
+    assert inv["mass_end"] == pytest.approx(inv["mass_expected"])
+
+    header, rows = _table(run / "counts.csv")
+    # all of the liquid's columns but its kinetic energy 'ke' (overdamped bodies have no velocity)
+    assert header == [c for c in _table(liquid / "counts.csv")[0] if c != "ke"]
+    assert list(rows[:, 0]) == [0.0, 1.0, 2.0]
+    types = [t.name for t in load_text(text).types]
+    whole = rows[:, [header.index(c) for c in types + ["bonds"]]]
+    assert (whole >= 0).all() and (whole == np.round(whole)).all()
+    # every cell a number; only a rate (no firings yet at t = 0) and D (the MSD's slope over the later
+    # half of the samples so far) may have no value yet
+    some = [i for i, c in enumerate(header) if c.startswith(("rate(", "D("))]
+    assert np.isfinite(np.delete(rows, some, axis=1)).all(), header
+
+    made = sorted(f.name for f in run.iterdir() if f.name not in {"run.json", "counts.csv", "reactions.csv"})
+    assert made == sorted(f.name for f in liquid.iterdir() if f.name not in {"run.json", "counts.csv", "reactions.csv"})
+    bodies = dict(zip(rows[:, 0], whole[:, :len(types)].sum(axis=1)))
+    if (run / "clusters.csv").exists():  # every body is in one complex, a lone body a complex of size 1
+        h, c = _table(run / "clusters.csv")
+        assert h == ["t", "size", "count"]
+        for t, n_bodies in bodies.items():
+            at = c[c[:, 0] == t]
+            assert (at[:, 1] * at[:, 2]).sum() == n_bodies
+    if (run / "compositions.csv").exists():
+        import csv
+        with open(run / "compositions.csv", newline="") as f:
+            comp = list(csv.DictReader(f))
+        for t, n_bodies in bodies.items():
+            size = sum(int(r["count"]) * sum(int(k) for k in re.findall(r"\d+", r["composition"]))
+                       for r in comp if float(r["t"]) == t)
+            assert size == n_bodies
+    if (run / "rdf.csv").exists():
+        h, g = _table(run / "rdf.csv")
+        assert h == _table(liquid / "rdf.csv")[0] and len(g) > 10
+        assert np.isfinite(g).all() and (g >= 0).all() and (g[:, 1:] > 0).any()
+    if (run / "density.npz").exists():  # a map times the cell's area is the type's count at that sample
+        z = np.load(run / "density.npz")
+        area = np.diff(z["x_edges"])[0] * np.diff(z["y_edges"])[0]
+        for i, t in enumerate(z["t"]):
+            for j, name in enumerate(z["types"]):
+                assert z["maps"][i, j].sum() * area == pytest.approx(rows[rows[:, 0] == t, header.index(str(name))][0])
 
 
 def test_bonds_are_springs_with_valence_and_the_ring_guard():
@@ -253,14 +327,6 @@ def test_bonded_pairs_break_at_their_rate():
         assert c["A"] == c["B"] == 40 and 0 < c["bonds"] <= 40
         assert sim.events[0] > 20 and sim.events[1] > 10
         assert sim.events[0] - sim.events[1] == c["bonds"]
-
-
-def test_bonds_in_3d_are_refused_at_the_rule(tmp_path, capsys):
-    p = tmp_path / "m.lqa"
-    p.write_text("world spheres { dims 3; size 9 x 9 x 9 }\ntype L { shape sphere 0.5; valence 2 }\nL + L -> L.L\n")
-    assert main(["check", str(p)]) == 1
-    err = capsys.readouterr().err
-    assert ":3:1:" in err and "2D only" in err
 
 
 @pytest.mark.slow
@@ -307,3 +373,75 @@ def test_a_3d_run_writes_a_3d_trajectory(tmp_path):
         assert frame.configuration.dimensions == 3 and frame.particles.position.shape == (100, 3)
         assert list(frame.configuration.box[:3]) == [10, 10, 10]
         assert np.all(np.abs(frame.particles.position) <= 5)
+
+
+def test_counts_are_byte_identical_for_any_thread_count(tmp_path):
+    """--threads 2 runs the kernels on two threads (above PARALLEL_FROM bodies) and gives the same
+    counts.csv, byte for byte, as one thread: the noise is keyed by (seed, body, sub-step), each body
+    sums its own forces, and contacts come out in chunk order."""
+    from lqa.engines.spheres import PARALLEL_FROM
+
+    n = PARALLEL_FROM + 1000
+    side = math.sqrt(n * math.pi * 0.25 / 0.3)
+    p = tmp_path / "m.lqa"
+    p.write_text(f"world spheres {{ size {side:.4f} x {side:.4f}; boundary periodic; seed 6 }}\n"
+                 "type A { shape circle 0.5; diffusion 0.05 }\ntype B { shape circle 0.5; diffusion 0.05 }\n"
+                 "type C { shape circle 0.5; mass 2; diffusion 0.05 }\n"
+                 f"place {n // 2} A random\nplace {n - n // 2} B random\nA + B -> C @ 1\nC -> A + B @ 0.5\n")
+    for threads in ("1", "2"):
+        assert main(["run", str(p), "--time", "1", "--threads", threads, "--out", str(tmp_path / threads)]) == 0
+    one, two = ((tmp_path / t / "counts.csv").read_bytes() for t in ("1", "2"))
+    assert one == two and len(one.splitlines()) == 3
+    m = load_text(p.read_text())
+    with SpheresEngine(m, threads=1) as a, SpheresEngine(m, threads=2) as b:
+        for _ in range(20):
+            a.step()
+            b.step()
+        assert a.events[0] > 0 and np.array_equal(a.events, b.events)
+        ua, xa = a.unwrapped()
+        ub, xb = b.unwrapped()
+        assert np.array_equal(ua, ub) and np.array_equal(xa, xb)  # every position, to the last bit
+
+
+def test_the_noise_is_standard_normal_and_a_bodys_own():
+    """The counter-based normals (ziggurat over splitmix64, keyed by seed, body and sub-step): 10^6 of
+    them have mean 0 (standard error 0.001), variance 1 (0.0014), the normal's tails beyond 2 and 3
+    (standard errors 2 % and 6 % of the expected counts; 5 of them here), no correlation between axes
+    or with the next sub-step; and a body's numbers do not depend on its row."""
+    from lqa.engines import spheres_kernels as K
+
+    key = K.stream_key(11)
+    uid = np.arange(1, 250_001)
+    a, b = np.zeros((uid.size, 2)), np.zeros((uid.size, 2))
+    K.normals(key, uid, 7, a)
+    K.normals(key, uid, 8, b)
+    x = np.concatenate([a.ravel(), b.ravel()])
+    assert abs(x.mean()) < 0.005 and abs(x.var() - 1) < 0.007
+    from math import erfc
+
+    for z in (2.0, 3.0):
+        expected = erfc(z / math.sqrt(2)) * x.size
+        assert abs(np.count_nonzero(np.abs(x) > z) / expected - 1) < 5 / math.sqrt(expected)
+    assert abs(np.corrcoef(a[:, 0], a[:, 1])[0, 1]) < 0.01 and abs(np.corrcoef(a[:, 0], b[:, 0])[0, 1]) < 0.01
+    c = np.zeros((uid.size, 2))
+    K.normals(key, uid[::-1].copy(), 7, c)
+    assert np.array_equal(c[::-1], a)
+    K.normals(K.stream_key(12), uid, 7, c)
+    assert not np.array_equal(c, a)
+
+
+def test_plain_random_2d_placement_is_compiled_and_clear():
+    """2D bodies placed 'random' in the box at up to 0.4 of its area go by compiled random addition: no
+    two overlap, all inside the walls, and lqa check does not place them in Python first."""
+    m = load_text("world spheres { size 50 x 50; boundary walls; seed 3 }\n"
+                  "type A { shape circle 0.5 }\ntype B { shape circle 0.7 }\nplace 500 A random\nplace 300 B random\n")
+    assert SpheresEngine._plain_2d(m) and SpheresEngine.placement_problem(m) is None
+    with make_engine(m) as sim:
+        f = sim.frame()
+        r = sim._radius[f.kinds]
+        d = np.sqrt(((f.positions[:, None, :] - f.positions[None, :, :]) ** 2).sum(axis=2))
+        np.fill_diagonal(d, np.inf)
+        assert f.n == 800 and np.all(d >= (r[:, None] + r[None, :]) - 1e-9)
+        assert np.all(np.abs(f.positions) <= 25 - r[:, None] + 1e-12)
+    dense = load_text("world spheres { size 10 x 10 }\ntype A { shape circle 0.5 }\nplace 60 A random\n")
+    assert not SpheresEngine._plain_2d(dense)  # 0.47 of the area: the liquid engine's placement

@@ -45,8 +45,10 @@ STIFF_KT = 200.0  # the chosen repulsion: K σ² / kT for the smallest pair (ove
 MAX_SUBSTEPS = 4096
 RESORT_EVERY = 50  # steps between reorderings of the body arrays by cell (from RESORT_FROM bodies)
 RESORT_FROM = 2000
+PARALLEL_FROM = 4 * 2048  # bodies from which --threads N runs the kernels on N threads (four chunks of work)
 RSA_TRIES = 1000  # 3D placement: uniform draws per body before it counts as not fitting
 RSA_LIMIT = 0.25  # 3D placement: the volume fraction random addition reaches readily (jamming is 0.38)
+RSA_LIMIT_2D = 0.4  # 2D: the area fraction compiled random addition takes (jamming is 0.547); denser: the liquid's
 
 
 class Body:
@@ -104,6 +106,9 @@ def substeps(model: Model, dt: float) -> tuple[int, float]:
         # long bodies overlap, so how long they are in contact, with dt. The sub-steps follow K instead.
         stiffness = w.repulsion or STIFF_KT * max(float(kT.max()), 1e-12) / sigma_min**2
         nsub = max(nsub, math.ceil(stiffness * mu * dt / RELAX))
+    from lqa.engines.spheres_bonds import angle_substeps
+
+    nsub = max(nsub, angle_substeps(model, dt, mobility, w.dynamics == "langevin", LANGEVIN_OMEGA_DT))
     for k, t in enumerate(types):  # bonds: a spring of two bodies of this type must be stable too
         if t.valence > 0 and t.bond.kind == "spring":
             spring = t.mass / 2 * (2 * math.pi * t.bond.frequency) ** 2  # the pair's reduced mass
@@ -122,18 +127,18 @@ class SpheresEngine(ContactChemistry, Engine):
     time_unit = "s"
     default_time = 100.0
     rule_kinds = frozenset({"contact", "spontaneous", "source", "bonding", "graph"})
-    features = frozenset({"sources", "sinks", "open rules", "regions"})
+    features = frozenset({"sources", "sinks", "open rules", "regions", "obstacles", "3d obstacles"})
+    painter = "lqa.drawing.spheres_draw:SpheresPainter"  # 3D: a projection drawn back to front
     world_keys = frozenset({"size", "boundary", "brownian", "damping", "dt", "seed", "dims", "dynamics",
                             "repulsion", "substeps"})
-    type_keys = frozenset({"shape", "mass", "brownian", "diffusion", "sensor", "color", "valence", "bond"})
+    type_keys = frozenset({"shape", "mass", "brownian", "diffusion", "sensor", "color", "valence", "bond", "angle"})
     shapes = frozenset({"circle", "sphere"})
     rule_options = frozenset({"within", "mass-action"})  # reaction radii and Doi rates (lqa/engines/doi.py)
-    run_options = frozenset({"dt"})
-    observables = frozenset({"rings", "enclosed",  # of the bond graph, in 2D (bonds are refused in 3D)
+    run_options = frozenset({"dt", "threads"})  # threads: the kernels' (the same results for any number)
+    observables = frozenset({"rings", "enclosed",  # of the bond graph (enclosed in 3D: lqa/chem/closure3d.py)
                              # and those the run computes from its frames (ids, positions, box) and firings
                              "clusters", "bonds", "bound", "free", "msd", "D", "rdf", "density", "rate"})
-    _IGNORED: ClassVar[dict] = {"iterations": (None,), "max_move": (None, "auto"), "threads": (1, None),
-                                "kick": (None,)}
+    _IGNORED: ClassVar[dict] = {"iterations": (None,), "max_move": (None, "auto"), "kick": (None,)}
 
     # ---- lqa check -----------------------------------------------------------------------------
     @classmethod
@@ -183,11 +188,10 @@ class SpheresEngine(ContactChemistry, Engine):
             if "bond" in t.spans and t.bond.kind != "spring":
                 errs.append(LqaError(f"world spheres makes bonds as springs; 'bond {t.bond.kind}' is the liquid "
                                      f"engine's ('{_liquid_header()}')", t.spans["bond"], "write 'bond spring HZ RATIO'"))
+        from lqa.engines.spheres_obstacles import check_obstacles
+
+        errs += check_obstacles(model)
         if w.dims == 3:
-            for r in model.rules:
-                if kind_of(r).name in ("bonding", "graph"):
-                    errs.append(LqaError(f"{r.label} makes or names bonds: world spheres has bonds in 2D only, so far",
-                                         r.span, f"use 'dims 2', or the liquid engine ('{_liquid_header()}')"))
             flat = "is a 2D form; world spheres in 3D places bodies 'random' in the whole box"
             for p in model.placements:
                 if p.at is not None or p.within is not None or p.region is not None:
@@ -246,13 +250,18 @@ class SpheresEngine(ContactChemistry, Engine):
 
     @classmethod
     def placement_problem(cls, model: Model):
-        """2D: the liquid engine's placement (the same spots for the same seed); 3D: a volume it can fill."""
+        """2D: the area compiled random addition fills, or else the liquid engine's placement (the same
+        spots for the same seed); 3D: a volume it can fill."""
         if model.world.dims != 3:
+            if cls._plain_2d(model):
+                return None
             from lqa.chem.placement import capacity_problem
 
             return capacity_problem(model)
         w = model.world
-        volume = w.size[0] * w.size[1] * w.depth
+        from lqa.engines.spheres_obstacles import free_volume
+
+        volume = free_volume(model)  # the box less its 3D obstacles
         taken = sum(p.count * 4 / 3 * math.pi * model.type(p.type).shape.size ** 3 for p in model.placements
                     if p.type in {t.name for t in model.types})
         if volume > 0 and taken > RSA_LIMIT * volume:
@@ -260,6 +269,18 @@ class SpheresEngine(ContactChemistry, Engine):
             return LqaError(f"the spheres placed fill {taken / volume:.0%} of the box; random placement reaches "
                             f"{RSA_LIMIT:.0%}", span, "make the box larger or place fewer or smaller spheres")
         return None
+
+    @staticmethod
+    def _plain_2d(model: Model) -> bool:
+        """2D bodies all placed 'random' in the whole box, no obstacles, at most RSA_LIMIT_2D of its area:
+        compiled random sequential addition places them (10^6 in about a second, no Python per body)."""
+        w = model.world
+        names = {t.name for t in model.types}
+        if model.obstacles or any(p.at is not None or p.within is not None or p.region is not None or p.type not in names
+                                  for p in model.placements):
+            return False
+        taken = sum(p.count * math.pi * model.type(p.type).shape.size ** 2 for p in model.placements)
+        return taken <= RSA_LIMIT_2D * w.size[0] * w.size[1]
 
     @classmethod
     def failure_hint(cls, invariant: str, model: Model, frame) -> str:
@@ -270,14 +291,20 @@ class SpheresEngine(ContactChemistry, Engine):
 
     # ---- the engine ----------------------------------------------------------------------------
     def __init__(self, model: Model, seed: int | None = None, dt: float | None = None, compiled: bool | None = None,
-                 **options):
+                 threads: int | None = None, **options):
         """``compiled``: None (the compiled chemistry wherever it takes every rule), or False (the rule
-        layer always: the reference it is tested against)."""
+        layer always: the reference it is tested against). ``threads``: the kernels' threads (1 by
+        default); counts.csv is byte-identical for any number (docs/spheres.md, "Threads")."""
         from lqa.engines import spheres_kernels as K
 
         bad = {k: v for k, v in options.items() if v not in self._IGNORED.get(k, ())}
         if bad:
             raise TypeError(f"world spheres takes no options {sorted(bad)}")
+        self.threads = max(1, int(threads or 1))
+        if self.threads > 1:
+            import numba
+
+            self.threads = min(self.threads, numba.config.NUMBA_NUM_THREADS)
         self._K = K
         self.model = model
         w = model.world
@@ -300,7 +327,9 @@ class SpheresEngine(ContactChemistry, Engine):
         self.count_by_kind = np.zeros(nk, dtype=np.int64)
         self._open_rules = {i for i, r in enumerate(model.rules) if r.is_open and not r.is_source}
         self.refused_by_rule = np.zeros(len(model.rules), dtype=np.int64)
-        self._state = K.seed_state(self.seed)
+        self._state = K.seed_state(self.seed)  # the chemistry's and the placement's stream (one thread)
+        self._key = K.stream_key(self.seed)  # the motion's noise: keyed by (seed, body, sub-step), any thread
+        self._tick = 0  # sub-steps run so far: the noise's counter
         watched = self.plan.watched_pairs
         self._watched = np.zeros((nk, nk) if watched else (0, 0), dtype=np.bool_)
         for a, b in watched:
@@ -335,14 +364,32 @@ class SpheresEngine(ContactChemistry, Engine):
         self._angle_blocked: dict[tuple[int, int], tuple] = {}
         self._graph_version = 0
         self._closure_cache: tuple | None = None
+        from lqa.engines import spheres_obstacles as K_obs
+        from lqa.engines.spheres_bonds import AngleTriples, no_triples
+
+        self._K_obs = K_obs
+        self._obstacles = K_obs.obstacle_table(model.obstacles, self.dims)  # soft surfaces (spheres_obstacles.py)
+        self._angles, self._triples = AngleTriples(self.types), no_triples()
         self._grid()
         self._init_chemistry()
         self._fast = compiled is not False and self._compiled_chemistry()
         self.last_contacts = 0  # watched contacts at the end of the last step (before its firings)
-        for k, x in zip(*self._initial_positions()):
-            self._new_body(int(k), x)
+        kinds, xs = self._initial_positions()
+        if self._fast and kinds.size:  # no Body objects: the rows at once, in arrays of just the size needed
+            self._grow(kinds.size + 64, exact=True)
+            n = kinds.size
+            self._pos[:n], self._kind[:n] = xs, kinds
+            self._uid[:n] = np.arange(1, n + 1)
+            self._n = self._next_uid = n
+            self.count_by_kind = np.bincount(kinds, minlength=nk).astype(np.int64)
+        else:
+            for k, x in zip(kinds, xs):
+                self._new_body(int(k), x)
+        del kinds, xs
         self._thermalize()
         self._workspace()
+        if self._n >= RESORT_FROM:  # placed in random order: near in space, near in memory from the start
+            self._sort_rows(self._n)
         self.invariants.mass_start = self.total_mass()
 
     def _doi_rates(self) -> None:
@@ -422,6 +469,12 @@ class SpheresEngine(ContactChemistry, Engine):
             if r >= len(plan.contact):
                 row = self._spont_rules[p.kind]
                 row[int(np.count_nonzero(row >= 0))] = r
+        # room react() may need for new bodies: two a pair firing, two a body with a spontaneous rule that makes some
+        self._pair_creates = int(any(len(p.transform.create) for p in plan.contact))
+        self._spont_creates = np.zeros(nk, dtype=np.int64)
+        for p in plan.spontaneous:
+            if p.transform.create:
+                self._spont_creates[p.kind] = 1
         self._compiled_rates()
         return True
 
@@ -465,35 +518,47 @@ class SpheresEngine(ContactChemistry, Engine):
         self._nc, self._table = self._K.cell_grid(self.box, self._cutoff, self.periodic, bodies)
 
     def _workspace(self) -> None:
-        """Arrays the kernels sort bodies into: as large as the body arrays (grown with them)."""
+        """Arrays the kernels sort bodies into (as large as the body arrays, grown with them): each row's
+        cell, the cells' starts, the rows in cell order, positions and kinds in that order; and the
+        contact keys, ``kcap`` for each chunk of bodies."""
         cap = self._pos.shape[0]
         ncells = int(np.prod(self._nc))
-        self._ws = (np.zeros(cap, dtype=np.int64), np.zeros(ncells + 1, dtype=np.int64),
-                    np.zeros(cap, dtype=np.int64), np.zeros((cap, 3)), np.zeros(cap, dtype=np.int64),
-                    np.zeros((cap, 3)))  # sorted copies in three coordinates (z = 0 in 2D)
-        self._noise = np.zeros(cap * self.dims)
+        self._ws = (np.zeros(cap, dtype=np.int32), np.zeros(ncells + 1, dtype=np.int32),
+                    np.zeros(cap, dtype=np.int32), np.zeros((cap, self.dims)), np.zeros(cap, dtype=np.int32))
+        chunks = cap // self._K.CHUNK + 2
+        if not hasattr(self, "_kcap"):
+            self._kcap = 256 if self._watched.size else 1
+        self._keys = np.zeros(chunks * self._kcap, dtype=np.int64)
+        self._kcount = np.zeros(chunks, dtype=np.int64)
+        self._deep = np.zeros(chunks)
 
     def _initial_positions(self) -> tuple[np.ndarray, np.ndarray]:
-        """2D: the liquid engine's placement (same spots for the same seed); 3D: random sequential addition."""
-        if self.dims == 2:
+        """Random sequential addition in compiled code (3D, and 2D bodies placed 'random' in the box at up
+        to RSA_LIMIT_2D of its area); other 2D placements: the liquid engine's (same spots, same seed)."""
+        if self.dims == 2 and not self._plain_2d(self.model):
             from lqa.chem.placement import place_seeded
 
             kinds, xy, _ = place_seeded(self.model, self.seed, self.rng)
             return kinds, xy
         kinds = np.concatenate([np.full(p.count, self.model.type_index(p.type), dtype=np.int64)
                                 for p in self.model.placements] or [np.zeros(0, dtype=np.int64)])
-        out = np.zeros((kinds.size, 3))
+        out = np.zeros((kinds.size, self.dims))
         cells = np.maximum(1, np.floor(self.box / self._cutoff).astype(np.int64))
         while int(np.prod(cells)) > 8_000_000:
             cells = np.maximum(1, cells // 2)
+        if self._obstacles[0].size:  # keep clear of obstacles: each body at a spot that clears them
+            return kinds, self._K_obs.place_clear(self.box, self._radius, kinds, RSA_TRIES, self._state, cells,
+                                                  *self._obstacles, self.periodic)
         placed = self._K.random_addition(self.box, self._radius, kinds, RSA_TRIES, self._state, out, cells)
         if placed < kinds.size:
-            raise ValueError(f"only {placed} of {kinds.size} spheres found room in the box")
+            raise ValueError(f"only {placed} of {kinds.size} {'spheres' if self.dims == 3 else 'discs'} found room "
+                             "in the box")
         return kinds, out
 
     # ---- bodies --------------------------------------------------------------------------------
-    def _grow(self, at_least: int = 0) -> None:
-        cap = max(2 * self._pos.shape[0], at_least)
+    def _grow(self, at_least: int = 0, exact: bool = False) -> None:
+        """Room for more rows: twice as many (or ``at_least``; just that if ``exact``)."""
+        cap = at_least if exact else max(2 * self._pos.shape[0], at_least)
         for name in ("_pos", "_vel", "_force", "_image"):
             old = getattr(self, name)
             new = np.zeros((cap, self.dims), dtype=old.dtype)
@@ -588,6 +653,7 @@ class SpheresEngine(ContactChemistry, Engine):
         b.version += 1
         self._kind[b.row] = kind
         self._fresh = True
+        self._bonds_dirty |= self._angles.any and bool(b.bonds)  # its angle springs follow its new type
         self._schedule_spontaneous(b)
         if b.bonds and self.plan.pair_rules:
             for q in b.bonds:  # the old kinds' pair events are stale (version); the new kinds' start now
@@ -715,10 +781,18 @@ class SpheresEngine(ContactChemistry, Engine):
                     kb.append(k)
         self._bond_arrays = (np.array(bi, dtype=np.int64), np.array(bj, dtype=np.int64), np.array(rest, dtype=float),
                              np.array(kb, dtype=float))
+        self._triples = self._angles.rows(self._rows, self._pos, self.box, self.periodic)  # angle springs
         self._bonds_dirty = False
 
     # ---- sources -------------------------------------------------------------------------------
     def _random_spot(self, region: Region | None, r: float) -> np.ndarray:
+        for _ in range(100 if self._obstacles[0].size else 0):  # a spot clear of the obstacles
+            x = self._random_spot_anywhere(region, r)
+            if self._K_obs.clear_of(x[None, :], [r], *self._obstacles, self.box, self.periodic)[0]:
+                return x
+        return self._random_spot_anywhere(region, r)
+
+    def _random_spot_anywhere(self, region: Region | None, r: float) -> np.ndarray:
         if self.dims == 3 or region is None:
             lim = np.maximum(self.box / 2 - (0.0 if self.periodic else r), 0.0)
             return self.rng.uniform(-lim, lim)
@@ -742,32 +816,43 @@ class SpheresEngine(ContactChemistry, Engine):
     def _kernel_args(self):
         if self._bonds_dirty:
             self._bond_rows()
-        return (*self._ws, self._noise, *self._bond_arrays)
+        return (*self._ws, *self._bond_arrays, *self._triples, *self._obstacles)
+
+    def _advance(self, by_row: bool) -> int:
+        """The compiled sub-steps of one step (on ``threads`` threads); returns the watched contacts at
+        its end, whose keys are ``_keys[:found]``, in an order that does not depend on the threads."""
+        K = self._K
+        n = self._n
+        par = self.threads > 1 and n >= PARALLEL_FROM  # below it, the threads' start costs more than they save
+        if par:
+            import numba
+
+            numba.set_num_threads(self.threads)  # per calling thread: another engine may use another count
+        found, over, deepest = K.advance(
+            self._pos, self._vel, self._force, self._image, self._kind, self._uid, n, self._radius, self._sig2,
+            self._touch2, self._mobility, self._noise_amp, self._inv_mass, self._c1, self._c2, self.box,
+            self.periodic, self.langevin, self.nsub, self.dt_sub, self.stiffness, self._nc, self._watched,
+            self._keys, self._kcap, self._kcount, self._deep, self._fresh, self._key, self._tick,
+            *self._kernel_args(), by_row, par)
+        self._tick += self.nsub
+        self._fresh = False
+        if over:  # a chunk of bodies had more contacts than its room: more room, and counted again (no motion)
+            self._kcap = 2 * int(self._kcount.max())
+            self._workspace()
+            found, over, _ = K.contacts_now(self._pos, self._kind, self._uid, n, self._sig2, self._touch2, self.box,
+                                            self.periodic, self._nc, self._watched, self._keys, self._kcap,
+                                            self._kcount, self._deep, self._force, *self._ws, by_row, par)
+            self._fresh = True  # contacts_now left the forces without bonds and obstacles
+        self._deepest = max(self._deepest, float(deepest))
+        return int(found)
 
     def step(self) -> None:
         """One dt: the compiled sub-steps, then the contacts that began and ended, then the reactions."""
         if self._fast:
             self._step_compiled()
             return
-        K = self._K
         n = self._n
-        while True:
-            found, deepest = K.advance(self._pos, self._vel, self._force, self._image, self._kind, self._uid, n,
-                                       self._radius, self._sig2, self._touch2, self._mobility, self._noise_amp, self._inv_mass, self._c1,
-                                       self._c2, self.box, self.periodic, self.langevin, self.nsub, self.dt_sub,
-                                       self.stiffness, self._nc, self._table, self._watched, self._keys, self._fresh,
-                                       self._state, *self._kernel_args())
-            self._fresh = False
-            if found <= self._keys.size:
-                break
-            # More contacts than the buffer holds: a larger one, and the contacts counted again (no motion).
-            self._keys = np.zeros(2 * found, dtype=np.int64)
-            found, deepest = K.contacts_now(self._pos, self._kind, self._uid, n, self._sig2, self._touch2, self.box, self.periodic,
-                                            self._nc, self._table, self._watched, self._keys, self._force,
-                                            *self._ws)
-            self._fresh = True  # contacts_now left zero forces
-            break
-        self._deepest = max(self._deepest, float(deepest))
+        found = self._advance(by_row=False)
         if n >= RESORT_FROM and self.steps % RESORT_EVERY == 0:
             self._sort_rows(n)
         self.steps += 1
@@ -793,21 +878,10 @@ class SpheresEngine(ContactChemistry, Engine):
         """One dt with the compiled chemistry: motion and contacts, then every firing, in compiled code."""
         K = self._K
         n = self._n
-        if self._pos.shape[0] < 3 * n + 8:  # react() may make two bodies for each it has
-            self._grow(3 * n + 8)
-        args = (self._pos, self._vel, self._force, self._image, self._kind, self._uid, n, self._radius, self._sig2,
-                self._touch2, self._mobility, self._noise_amp, self._inv_mass, self._c1, self._c2, self.box,
-                self.periodic, self.langevin, self.nsub, self.dt_sub, self.stiffness, self._nc, self._table,
-                self._watched, self._keys, self._fresh, self._state, *self._kernel_args(), True)
-        found, deepest = K.advance(*args)
-        self._fresh = False
-        if found > self._keys.size:  # more contacts than the buffer holds: counted again into a larger one
-            self._keys = np.zeros(2 * found, dtype=np.int64)
-            found, _ = K.contacts_now(self._pos, self._kind, self._uid, n, self._sig2, self._touch2, self.box,
-                                      self.periodic, self._nc, self._table, self._watched, self._keys, self._force,
-                                      *self._ws, True)
-            self._fresh = True
-        self._deepest = max(self._deepest, float(deepest))
+        found = self._advance(by_row=True)
+        room = n + 2 * min(found, n) * self._pair_creates + 2 * int(self.count_by_kind @ self._spont_creates)
+        if self._pos.shape[0] < room + 8:  # react() makes at most two bodies a firing, one firing a body
+            self._grow(room + 8)
         self.last_contacts = int(found)
         fired = np.zeros(self._r_rate.size, dtype=np.int64)
         if found or self._spont_rules.shape[1]:
@@ -836,7 +910,7 @@ class SpheresEngine(ContactChemistry, Engine):
     def _sort_rows(self, n: int) -> None:
         """Bodies reordered by cell in memory (the kernels' copy into cell order then reads in sequence)."""
         order = self._K.sort_by_cell(self._pos, self._vel, self._force, self._image, self._kind, self._uid, n,
-                                     self.box, self._nc, self._ws[0], self._ws[1], self._ws[2])
+                                     self.box, self._nc, self._ws[0], self._ws[1], self._ws[2]).astype(np.int64)
         if self._fast:
             return
         rows = self._rows
@@ -882,6 +956,8 @@ class SpheresEngine(ContactChemistry, Engine):
         r = self._radius[self._kind[:n]]
         lim = (self.box / 2)[None, :] - (0.0 if self.periodic else r[:, None])
         escaped = int(np.count_nonzero((np.abs(pos) > lim + 1e-9).any(axis=1)))
+        if self._obstacles[0].size:  # a centre inside an obstacle has escaped too
+            escaped += int(np.count_nonzero(self._K_obs.signed_distance(pos, *self._obstacles, self.box, self.periodic) < 0))
         inv.nonfinite = max(inv.nonfinite, nonfinite)
         inv.escaped = max(inv.escaped, escaped)
         if (nonfinite or escaped) and inv.first_failure is None:
@@ -919,15 +995,20 @@ class SpheresEngine(ContactChemistry, Engine):
             cache = self._closure_cache = (self._graph_version, bonded + cats, edges, mask,
                                            ring_cycles(edges) if edges.size else [])
         _, bodies, edges, mask, cycles = cache
-        pts = self._pos[[p.row for p in bodies]].reshape(-1, 2)
-        return rings_and_enclosed(pts, edges, mask, cycles)
+        pts = self._pos[[p.row for p in bodies]]
+        if self.dims == 3:  # no polygons in space: can a substrate get out? (lqa/chem/closure3d.py)
+            from lqa.engines.spheres_bonds import closure_in_space
+
+            return len(cycles), closure_in_space(self.model, bodies, pts, edges, mask, self._radius, self.box,
+                                                 self.periodic)
+        return rings_and_enclosed(pts.reshape(-1, 2), edges, mask, cycles)
 
     def deepest_overlap(self) -> float:
         """The deepest overlap of two bodies now (σ − r at its largest), by the compiled pair search."""
         n = self._n
-        _, deepest = self._K.contacts_now(self._pos, self._kind, self._uid, n, self._sig2, self._touch2, self.box, self.periodic,
-                                          self._nc, self._table, np.zeros((0, 0), dtype=np.bool_), self._keys,
-                                          self._force, *self._ws)
+        _, _, deepest = self._K.contacts_now(self._pos, self._kind, self._uid, n, self._sig2, self._touch2, self.box,
+                                             self.periodic, self._nc, np.zeros((0, 0), dtype=np.bool_), self._keys,
+                                             self._kcap, self._kcount, self._deep, self._force, *self._ws)
         self._fresh = True
         return float(deepest)
 
@@ -1040,7 +1121,6 @@ class SpheresEngine(ContactChemistry, Engine):
         self._physics()  # D, mobility, noise, mass and the sub-steps they need
         if self._mass_action:
             self._replan({})  # λ and μ follow D
-
     def _replan(self, rates: dict[int, float]) -> None:
         self.plan = self.plan.with_rates(rates)
         self._doi_rates()  # a mass-action rule's new k (or a new D) is a new λ, and its split's μ

@@ -20,8 +20,14 @@ is the exact Ornstein–Uhlenbeck step v' = c₁v + c₂ξ, c₁ = e^(−γdt), 
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from numba import njit
+from numba import njit, prange
+
+# Angle springs and obstacles (2D and 3D). numba's disk cache does not see a change in another module,
+# so a change to spheres_bonds.py or spheres_obstacles.py must come with one here (or a cleared cache).
+from lqa.engines import spheres_bonds as _bonds  # a module, read when advance compiles: the two import each other
 
 _U = np.uint64
 
@@ -85,230 +91,566 @@ def seed_state(seed: int) -> np.ndarray:
     return np.array(out, dtype=np.uint64)
 
 
-# ---- cells -----------------------------------------------------------------------------------
-def cell_grid(box: np.ndarray, cutoff: float, periodic: bool, bodies: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Cells per axis (each at least ``cutoff`` wide) and the half-shell table of neighbour runs.
+# ---- counter-based normal numbers: the same noise for a body whatever thread moves it -----------------
+_G = np.uint64(0x9E3779B97F4A7C15)  # the golden-ratio increment of splitmix64
+_M_UID = np.uint64(0xD1B54A32D192ED03)  # odd: spreads body uids over the 64-bit counter space
 
-    ``runs[c, k] = (first, end)``: cells first..end-1, a run of consecutive indices; together the
-    runs of cell c are c itself and its neighbours with a larger index, so that with the pairs
-    inside c every pair of bodies within the cut-off is visited exactly once. Bodies are sorted by
-    cell, so a run is one contiguous range of bodies (in 2D a cell's half shell is two runs: its
-    right neighbour and the three cells of the row above). Neighbours wrap on periodic sides and
-    are deduplicated, so a side of one or two cells is still right. A dilute box gets coarser
-    cells, at most about two per body (at least 64): every cell is visited each sub-step.
+
+@njit(cache=True, inline="always")
+def _mix(z):
+    """splitmix64's finalizer (Stafford's variant 13): 64 well-mixed bits from a counter."""
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+def _ziggurat_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Marsaglia and Tsang's (2000) 128-layer ziggurat for the normal: thresholds, widths, densities."""
+    m1 = 2147483648.0
+    dn = tn = 3.442619855899
+    vn = 9.91256303526217e-3
+    kn, wn, fn = np.zeros(128, dtype=np.int64), np.zeros(128), np.zeros(128)
+    q = vn / math.exp(-0.5 * dn * dn)
+    kn[0] = int(dn / q * m1)
+    wn[0], wn[127] = q / m1, dn / m1
+    fn[0], fn[127] = 1.0, math.exp(-0.5 * dn * dn)
+    for i in range(126, 0, -1):
+        dn = math.sqrt(-2.0 * math.log(vn / dn + math.exp(-0.5 * dn * dn)))
+        kn[i + 1] = int(dn / tn * m1)
+        tn = dn
+        fn[i] = math.exp(-0.5 * dn * dn)
+        wn[i] = dn / m1
+    return kn, wn, fn
+
+
+_ZK, _ZW, _ZF = _ziggurat_tables()
+
+
+@njit(cache=True, inline="always")
+def _normal(z):
+    """A standard normal number from the counter stream z, z + G, z + 2G, ...; returns (x, next z).
+
+    The ziggurat: one hash gives a 32-bit signed value and, from other bits, one of 128 layers;
+    98.8 % of draws are accepted by one comparison, the rest by the exact tail and wedge tests.
     """
-    d = box.size
-    nc = np.maximum(1, np.floor(box / max(cutoff, 1e-12)).astype(np.int64))
-    limit = min(8_000_000, max(64, 2 * int(bodies)))
-    while int(np.prod(nc)) > limit and np.any(nc > 1):
-        nc = np.maximum(1, (nc * 0.8).astype(np.int64))
-    total = int(np.prod(nc))
-    coords = np.stack(np.unravel_index(np.arange(total), tuple(nc)), axis=1)  # (total, d)
-    offsets = np.stack(np.meshgrid(*([np.array([-1, 0, 1])] * d), indexing="ij"), axis=-1).reshape(-1, d)
-    offsets = offsets[np.any(offsets != 0, axis=1)]
-    nb = coords[:, None, :] + offsets[None, :, :]  # (total, 3^d - 1, d)
-    if periodic:
-        nb %= nc
-        ok = np.ones(nb.shape[:2], dtype=bool)
-    else:
-        ok = np.all((nb >= 0) & (nb < nc), axis=2)
-        nb = np.clip(nb, 0, nc - 1)
-    ids = np.ravel_multi_index(tuple(nb[..., a] for a in range(d)), tuple(nc))
-    big = np.iinfo(np.int64).max
-    ids = np.where(ok & (ids > np.arange(total)[:, None]), ids, big)
-    ids = np.concatenate([np.arange(total)[:, None], ids], axis=1)  # the cell itself first
-    ids.sort(axis=1)
-    dup = ids[:, 1:] == ids[:, :-1]  # a periodic side of one or two cells repeats a neighbour
-    ids[:, 1:][dup] = big
-    ids.sort(axis=1)
-    valid = ids < big
-    prev_next = np.zeros_like(valid)
-    prev_next[:, 1:] = valid[:, 1:] & (ids[:, 1:] == ids[:, :-1] + 1)
-    starts = valid & ~prev_next
-    ends = valid.copy()
-    ends[:, :-1] &= ~prev_next[:, 1:]
-    which = np.cumsum(starts, axis=1) - 1
-    width = int(starts.sum(axis=1).max()) if total else 1
-    runs = np.full((total, max(width, 1), 2), -1, dtype=np.int64)
-    r, c = np.nonzero(starts)
-    runs[r, which[r, c], 0] = ids[r, c]
-    r, c = np.nonzero(ends)
-    runs[r, which[r, c], 1] = ids[r, c] + 1
-    return nc, runs
+    while True:
+        h = _mix(z)
+        z += _G
+        j = np.int64(h >> np.uint64(32)) - 2147483648
+        i = np.int64(h & np.uint64(127))
+        if abs(j) < _ZK[i]:
+            return j * _ZW[i], z
+        x = j * _ZW[i]
+        if i == 0:  # the tail beyond r = 3.4426 (Marsaglia's method)
+            while True:
+                h = _mix(z)
+                z += _G
+                u1 = (np.float64(h >> np.uint64(32)) + 1.0) * (1.0 / 4294967296.0)
+                u2 = (np.float64(h & np.uint64(0xFFFFFFFF)) + 1.0) * (1.0 / 4294967296.0)
+                x = -np.log(u1) * 0.2904764
+                if -2.0 * np.log(u2) >= x * x:
+                    break
+            return (3.442620 + x) if j > 0 else (-3.442620 - x), z
+        h = _mix(z)
+        z += _G
+        u = np.float64(h >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+        if _ZF[i] + u * (_ZF[i - 1] - _ZF[i]) < np.exp(-0.5 * x * x):
+            return x, z
+
+
+def stream_key(seed: int) -> np.uint64:
+    """The run's 64-bit noise key from its seed (sub-step t's key is mix(key + t G))."""
+    mask = (1 << 64) - 1
+    z = (int(seed) * 0x9E3779B97F4A7C15 + 0x2545F4914F6CDD1D) & mask
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & mask
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & mask
+    return np.uint64(z ^ (z >> 31))
 
 
 @njit(cache=True)
-def _bin(pos, n, box, nc, cell_of, start, order):
-    """Counting sort of rows 0..n-1 into cells: ``order[start[c]:start[c+1]]`` are cell c's rows."""
-    d = pos.shape[1]
+def normals(key, uid, tick, out):
+    """The normal numbers the step draws for bodies ``uid`` at sub-step ``tick`` (``out``: (n, d)); for tests.
+
+    >>> import numpy as np
+    >>> a = np.zeros((3, 2)); b = np.zeros((3, 2))
+    >>> normals(stream_key(1), np.array([5, 6, 7]), 4, a); normals(stream_key(1), np.array([7, 6, 5]), 4, b)
+    >>> bool(np.array_equal(a, b[::-1]))   # a body's noise is its own, not its row's
+    True
+    """
+    t = _mix(key + np.uint64(tick) * _G)
+    for i in range(uid.size):
+        z = np.uint64(uid[i]) * _M_UID + t
+        for a in range(out.shape[1]):
+            out[i, a], z = _normal(z)
+
+
+# ---- cells -----------------------------------------------------------------------------------
+CHUNK = 2048  # bodies per unit of parallel work: fixed, so contacts come out in one order for any thread count
+
+
+def cell_grid(box: np.ndarray, cutoff: float, periodic: bool, bodies: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Cells per axis, each at least ``cutoff`` wide, and (kept for the callers) an empty table.
+
+    A body's neighbours are the bodies of the 3^d cells around its own; with bodies sorted by cell,
+    cells in a row along the last axis hold consecutive bodies, so they are 3^(d-1) ranges (two
+    where a periodic side wraps). A dilute box gets coarser cells, about three per body at most
+    (at least 64): the cell starts are an array of that size.
+
+    >>> nc, _ = cell_grid(np.array([10.0, 4.0]), 1.0, True, 40)
+    >>> nc.tolist()
+    [10, 4]
+    """
+    nc = np.maximum(1, np.floor(box / max(cutoff, 1e-12)).astype(np.int64))
+    limit = min(16_000_000, max(64, 3 * int(bodies)))
+    while int(np.prod(nc)) > limit and np.any(nc > 1):
+        nc = np.maximum(1, (nc * 0.8).astype(np.int64))
+    return nc, np.zeros((0, 0, 2), dtype=np.int64)
+
+
+@njit(cache=True, inline="always")
+def _cell(pos, i, box, nc):
+    """The cell of row i (row-major, the last axis fastest)."""
+    c = 0
+    for a in range(pos.shape[1]):
+        k = int((pos[i, a] / box[a] + 0.5) * nc[a])
+        if k < 0:
+            k = 0
+        elif k >= nc[a]:
+            k = nc[a] - 1
+        c = c * nc[a] + k
+    return c
+
+
+# Each kernel below is a loop over rows lo..hi-1 (or chunk q of CHUNK bodies), run over all rows on one
+# thread, or over chunks by a prange wrapper (``_par``) on numba's threads: the results are the same.
+@njit(cache=True)
+def _cells(pos, lo, hi, box, nc, cell_of):
+    for i in range(lo, hi):
+        cell_of[i] = _cell(pos, i, box, nc)
+
+
+@njit(cache=True, parallel=True)
+def _cells_par(pos, n, box, nc, cell_of):
+    for q in prange((n + CHUNK - 1) // CHUNK):
+        _cells(pos, q * CHUNK, min(n, (q + 1) * CHUNK), box, nc, cell_of)
+
+
+@njit(cache=True)
+def _sort(cell_of, n, start, order):
+    """Counting sort of rows 0..n-1 by ``cell_of``: ``order[start[c]:start[c+1]]`` are cell c's rows, in
+    row order. One array of starts, filled from the back (a stable sort)."""
     ncells = start.size - 1
     for c in range(ncells + 1):
         start[c] = 0
     for i in range(n):
-        c = 0
-        for a in range(d):
-            k = int((pos[i, a] / box[a] + 0.5) * nc[a])
-            if k < 0:
-                k = 0
-            elif k >= nc[a]:
-                k = nc[a] - 1
-            c = c * nc[a] + k
-        cell_of[i] = c
-        start[c + 1] += 1
-    for c in range(ncells):
-        start[c + 1] += start[c]
-    fill = start[:ncells].copy()
-    for i in range(n):
+        start[cell_of[i]] += 1
+    for c in range(1, ncells):
+        start[c] += start[c - 1]
+    start[ncells] = n
+    for i in range(n - 1, -1, -1):
         c = cell_of[i]
-        order[fill[c]] = i
-        fill[c] += 1
+        start[c] -= 1
+        order[start[c]] = i
 
 
 @njit(cache=True)
-def _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, stiffness, force, watched, uid, keys, want_keys,
-           ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, by_row=False):
-    """Repulsion forces into ``force`` (rows 0..n-1) and, if ``want_keys``, the watched contacts' keys.
-
-    Returns (contacts found, deepest overlap). Bodies repel closer than σ (``sig2`` = σ² per pair
-    of kinds, the sum of radii squared). A contact is a pair whose kinds some rule watches, closer
-    than one's reach plus the other's radius (``touch2``; the reach is the radius, or a type's
-    ``sensor``); its key is min(uid) * 2^32 + max(uid). The sorted copies hold three coordinates
-    (z = 0 in 2D), so one loop serves both.
-    """
+def _gather(pos, kind, lo, hi, order, spos, skind):
+    """Positions and kinds copied into cell order: a body's neighbours are then near in memory."""
     d = pos.shape[1]
-    _bin(pos, n, box, nc, ws_cell, ws_start, ws_order)
-    for s in range(n):  # copy into cell order: neighbours are near in memory
-        i = ws_order[s]
-        ws_pos[s, 0] = pos[i, 0]
-        ws_pos[s, 1] = pos[i, 1]
-        ws_pos[s, 2] = pos[i, 2] if d == 3 else 0.0
-        ws_f[s, 0] = 0.0
-        ws_f[s, 1] = 0.0
-        ws_f[s, 2] = 0.0
-        ws_kind[s] = kind[i]
-    bx, by = box[0], box[1]
-    bz = box[2] if d == 3 else 1.0
-    ncells = ws_start.size - 1
-    width = runs.shape[1]
+    for s in range(lo, hi):
+        i = order[s]
+        for a in range(d):
+            spos[s, a] = pos[i, a]
+        skind[s] = kind[i]
+
+
+@njit(cache=True, parallel=True)
+def _gather_par(pos, kind, n, order, spos, skind):
+    for q in prange((n + CHUNK - 1) // CHUNK):
+        _gather(pos, kind, q * CHUNK, min(n, (q + 1) * CHUNK), order, spos, skind)
+
+
+@njit(cache=True)
+def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+             watched, want, by_row, keys, kcap, kcount, deep):
+    """:func:`_forces` in 2D with at least three cells a side where the sides are periodic: the 3 x 3
+    cells around a body are three rows of consecutive cells (two ranges where a periodic side wraps),
+    each with the shift of its image; one loop visits them (a loop per range, inlined, was 2.5x slower)."""
+    CH = CHUNK
+    ny, nx = nc[0], nc[1]
+    by, bx = box[0], box[1]
     found = 0
     deepest = 0.0
-    cap = keys.size
-    for c in range(ncells):
-        a0, a1 = ws_start[c], ws_start[c + 1]
-        if a0 == a1:
-            continue
-        for w in range(width):
-            lo = runs[c, w, 0]
-            if lo < 0:
-                break
-            b1 = ws_start[runs[c, w, 1]]
-            b0 = ws_start[lo]
-            for s in range(a0, a1):
-                ks = ws_kind[s]
-                xs, ys, zs = ws_pos[s, 0], ws_pos[s, 1], ws_pos[s, 2]
-                fx = fy = fz = 0.0
-                t0 = s + 1 if lo == c else b0
-                for t in range(t0, b1):
-                    kt = ws_kind[t]
-                    dx = xs - ws_pos[t, 0]
-                    dy = ys - ws_pos[t, 1]
-                    dz = zs - ws_pos[t, 2]
-                    if periodic:
-                        dx -= bx * np.rint(dx / bx)
-                        dy -= by * np.rint(dy / by)
-                        dz -= bz * np.rint(dz / bz)
-                    r2 = dx * dx + dy * dy + dz * dz
-                    if r2 >= touch2[ks, kt]:
+    base = q * kcap
+    g0 = np.empty(6, dtype=np.int64)  # the ranges of bodies to visit, and their images' shifts
+    g1 = np.empty(6, dtype=np.int64)
+    gx = np.empty(6)
+    gy = np.empty(6)
+    for s in range(q * CH, min(n, (q + 1) * CH)):
+        x0 = spos[s, 0]
+        x1 = spos[s, 1]
+        cy = int((x0 / by + 0.5) * ny)
+        cy = 0 if cy < 0 else (ny - 1 if cy >= ny else cy)
+        cx = int((x1 / bx + 0.5) * nx)
+        cx = 0 if cx < 0 else (nx - 1 if cx >= nx else cx)
+        ng = 0
+        for oy in range(-1, 2):
+            yy = cy + oy
+            sy = 0.0
+            if yy < 0:
+                if not periodic:
+                    continue
+                yy += ny
+                sy = -by
+            elif yy >= ny:
+                if not periodic:
+                    continue
+                yy -= ny
+                sy = by
+            row = yy * nx
+            if not periodic or 0 < cx < nx - 1:
+                g0[ng], g1[ng] = start[row + (cx - 1 if cx > 0 else 0)], start[row + (cx + 1 if cx < nx - 1 else nx - 1) + 1]
+                gx[ng], gy[ng] = 0.0, sy
+                ng += 1
+            elif cx == 0:
+                g0[ng], g1[ng], gx[ng], gy[ng] = start[row + nx - 1], start[row + nx], -bx, sy
+                g0[ng + 1], g1[ng + 1], gx[ng + 1], gy[ng + 1] = start[row], start[row + 2], 0.0, sy
+                ng += 2
+            else:
+                g0[ng], g1[ng], gx[ng], gy[ng] = start[row + nx - 2], start[row + nx], 0.0, sy
+                g0[ng + 1], g1[ng + 1], gx[ng + 1], gy[ng + 1] = start[row], start[row + 1], bx, sy
+                ng += 2
+        ks = skind[s]
+        fx = fy = 0.0
+        for g in range(ng):
+            sx, sy = gx[g], gy[g]
+            for t in range(g0[g], g1[g]):
+                dx = x0 - spos[t, 0] - sx
+                dy = x1 - spos[t, 1] - sy
+                r2 = dx * dx + dy * dy
+                if r2 >= cut2 or t == s:
+                    continue
+                kt = skind[t]
+                s2 = sig2[ks, kt]
+                if r2 < s2:
+                    rr = np.sqrt(r2)
+                    over = np.sqrt(s2) - rr
+                    if over > deepest:
+                        deepest = over
+                    if rr > 0.0:
+                        f = stiffness * over / rr
+                        fx += f * dx
+                        fy += f * dy
+                if want and s < t and r2 < touch2[ks, kt] and watched[ks, kt]:
+                    if by_row:
+                        u, v = np.int64(order[s]), np.int64(order[t])
+                    else:
+                        u, v = np.int64(uid[order[s]]), np.int64(uid[order[t]])
+                    if u > v:
+                        u, v = v, u
+                    if found < kcap:
+                        keys[base + found] = (u << 32) + v
+                    found += 1
+        i = order[s]
+        force[i, 0] = fx
+        force[i, 1] = fy
+    kcount[q] = found
+    deep[q] = deepest
+
+
+@njit(cache=True)
+def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+            watched, want, by_row, keys, kcap, kcount, deep):
+    """Repulsion on every body from its neighbours (each body sums its own: no two threads write one
+    row, and the sum's order is the cells', so it is the same for any thread count), the deepest
+    overlap and, if ``want``, the watched contacts' keys: for the bodies of chunk q.
+
+    Bodies repel closer than σ (``sig2``, per pair of kinds); a contact is a pair of watched kinds
+    closer than ``touch2`` (the reach plus the radius, or a rule's ``within``), keyed
+    min * 2^32 + max of the two uids (rows if ``by_row``). Chunk q of ``CHUNK`` bodies writes its keys
+    at ``keys[q * kcap:]`` and their count, even past ``kcap``, into ``kcount[q]``.
+    """
+    d = spos.shape[1]
+    if d == 2 and not (periodic and (nc[0] < 3 or nc[1] < 3)):
+        _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+                 watched, want, by_row, keys, kcap, kcount, deep)
+        return
+    la = d - 1  # the last axis: cells along it hold consecutive bodies
+    rows_k = np.empty(3, dtype=np.int64)  # (cell offset, wraps) of the neighbour rows
+    rows_s = np.empty((9, 3))
+    rows_c = np.empty(9, dtype=np.int64)
+    rng_lo = np.empty(3, dtype=np.int64)
+    rng_hi = np.empty(3, dtype=np.int64)
+    rng_sh = np.empty(3)
+    cell = np.empty(3, dtype=np.int64)
+    found = 0
+    deepest = 0.0
+    base = q * kcap
+    for s in range(q * CHUNK, min(n, (q + 1) * CHUNK)):
+        for a in range(d):
+            k = int((spos[s, a] / box[a] + 0.5) * nc[a])
+            cell[a] = 0 if k < 0 else (nc[a] - 1 if k >= nc[a] else k)
+        # the rows of cells around (every axis but the last): up to 3^(d-1), each with its image shift
+        nrow = 1
+        rows_c[0] = 0
+        for a in range(la):
+            rows_s[0, a] = 0.0
+        for a in range(la):
+            m = 0
+            small = periodic and nc[a] < 3
+            if small:  # every cell of this axis once; its image by the nearest one
+                for k in range(nc[a]):
+                    rows_k[m] = k
+                    m += 1
+            else:
+                for o in range(-1, 2):
+                    k = cell[a] + o
+                    if 0 <= k < nc[a] or periodic:
+                        rows_k[m] = k
+                        m += 1
+            for r in range(nrow - 1, -1, -1):  # expand each row found so far by this axis's m choices
+                for j in range(m - 1, -1, -1):
+                    k = rows_k[j]
+                    sh = np.nan if small else 0.0
+                    if k < 0:
+                        k += nc[a]
+                        sh = -box[a]
+                    elif k >= nc[a]:
+                        k -= nc[a]
+                        sh = box[a]
+                    w = r * m + j
+                    rows_c[w] = rows_c[r] * nc[a] + k
+                    for b in range(a):
+                        rows_s[w, b] = rows_s[r, b]
+                    rows_s[w, a] = sh
+            nrow *= m
+        # the ranges along the last axis: [k0, k1] of cells, with the shift of their images
+        nr = 0
+        if periodic and nc[la] < 3:
+            rng_lo[0], rng_hi[0], rng_sh[0] = 0, nc[la] - 1, np.nan  # nan: the nearest image
+            nr = 1
+        elif not periodic or (0 < cell[la] < nc[la] - 1):
+            rng_lo[0], rng_hi[0], rng_sh[0] = max(cell[la] - 1, 0), min(cell[la] + 1, nc[la] - 1), 0.0
+            nr = 1
+        elif cell[la] == 0:
+            rng_lo[0], rng_hi[0], rng_sh[0] = nc[la] - 1, nc[la] - 1, -box[la]
+            rng_lo[1], rng_hi[1], rng_sh[1] = 0, 1, 0.0
+            nr = 2
+        else:
+            rng_lo[0], rng_hi[0], rng_sh[0] = nc[la] - 2, nc[la] - 1, 0.0
+            rng_lo[1], rng_hi[1], rng_sh[1] = 0, 0, box[la]
+            nr = 2
+        ks = skind[s]
+        x0 = spos[s, 0]
+        x1 = spos[s, 1]
+        x2 = spos[s, 2] if d == 3 else 0.0
+        fx = fy = fz = 0.0
+        for r in range(nrow):
+            for g in range(nr):
+                c0 = rows_c[r] * nc[la] + rng_lo[g]
+                c1 = rows_c[r] * nc[la] + rng_hi[g]
+                # the image of the neighbours: where they lie, seen from s (the shift of their cell)
+                s0 = rows_s[r, 0] if la > 0 else rng_sh[g]
+                s1 = (rows_s[r, 1] if la > 1 else rng_sh[g]) if d > 1 else 0.0
+                s2 = rng_sh[g] if d == 3 else 0.0
+                nearest = periodic and (np.isnan(s0) or np.isnan(s1) or np.isnan(s2))
+                for t in range(start[c0], start[c1 + 1]):
+                    if t == s:
                         continue
-                    s2 = sig2[ks, kt]
-                    if r2 < s2:
-                        r = np.sqrt(r2)
-                        over = np.sqrt(s2) - r
+                    if not nearest:
+                        dx = x0 - spos[t, 0] - s0
+                        dy = x1 - spos[t, 1] - s1
+                        dz = (x2 - spos[t, 2] - s2) if d == 3 else 0.0
+                    else:
+                        dx = x0 - spos[t, 0]
+                        dy = x1 - spos[t, 1]
+                        dz = (x2 - spos[t, 2]) if d == 3 else 0.0
+                        dx -= box[0] * np.rint(dx / box[0])
+                        dy -= box[1] * np.rint(dy / box[1])
+                        if d == 3:
+                            dz -= box[2] * np.rint(dz / box[2])
+                    r2 = dx * dx + dy * dy + dz * dz
+                    if r2 >= cut2:
+                        continue
+                    kt = skind[t]
+                    s2q = sig2[ks, kt]
+                    if r2 < s2q:
+                        rr = np.sqrt(r2)
+                        over = np.sqrt(s2q) - rr
                         if over > deepest:
                             deepest = over
-                        if r > 0.0:
-                            f = stiffness * over / r
+                        if rr > 0.0:
+                            f = stiffness * over / rr
                             fx += f * dx
                             fy += f * dy
                             fz += f * dz
-                            ws_f[t, 0] -= f * dx
-                            ws_f[t, 1] -= f * dy
-                            ws_f[t, 2] -= f * dz
-                    if want_keys and watched[ks, kt]:
-                        if found < cap:
-                            if by_row:  # the compiled chemistry wants rows (they hold until it runs)
-                                u, v = ws_order[s], ws_order[t]
-                            else:
-                                u, v = uid[ws_order[s]], uid[ws_order[t]]
-                            if u > v:
-                                u, v = v, u
-                            keys[found] = (u << 32) + v
+                    if want and s < t and r2 < touch2[ks, kt] and watched[ks, kt]:
+                        if by_row:
+                            u, v = np.int64(order[s]), np.int64(order[t])
+                        else:
+                            u, v = np.int64(uid[order[s]]), np.int64(uid[order[t]])
+                        if u > v:
+                            u, v = v, u
+                        if found < kcap:
+                            keys[base + found] = (u << 32) + v
                         found += 1
-                ws_f[s, 0] += fx
-                ws_f[s, 1] += fy
-                ws_f[s, 2] += fz
-    for s in range(n):
-        i = ws_order[s]
-        for a in range(d):
-            force[i, a] = ws_f[s, a]
-    return found, deepest
+        i = order[s]
+        force[i, 0] = fx
+        force[i, 1] = fy
+        if d == 3:
+            force[i, 2] = fz
+    kcount[q] = found
+    deep[q] = deepest
+
+
+@njit(cache=True, parallel=True)
+def _forces_par(spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+                watched, want, by_row, keys, kcap, kcount, deep):
+    for q in prange((n + CHUNK - 1) // CHUNK):
+        _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+                watched, want, by_row, keys, kcap, kcount, deep)
 
 
 @njit(cache=True)
-def sort_by_cell(pos, vel, force, image, kind, uid, n, box, nc, ws_cell, ws_start, ws_order):
+def _collect(n, keys, kcap, kcount, deep):
+    """The chunks' keys packed in chunk order; returns (contacts, whether a chunk overflowed, deepest)."""
+    nch = (n + CHUNK - 1) // CHUNK
+    found = 0
+    over = False
+    deepest = 0.0
+    for q in range(nch):
+        m = kcount[q]
+        if m > kcap:
+            over = True
+            m = kcap
+        if not over:
+            for j in range(m):
+                keys[found + j] = keys[q * kcap + j]
+        found += kcount[q]
+        deepest = max(deepest, deep[q])
+    return found, over, deepest
+
+
+@njit(cache=True)
+def _pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, want, by_row,
+           keys, kcap, kcount, deep, cell_of, start, order, spos, skind, par):
+    """Sort by cell, gather, and the forces and contacts (:func:`_forces`) at the positions as they are;
+    ``par``: on numba's threads."""
+    if par:
+        _cells_par(pos, n, box, nc, cell_of)
+    else:
+        _cells(pos, 0, n, box, nc, cell_of)
+    _sort(cell_of, n, start, order)
+    if par:
+        _gather_par(pos, kind, n, order, spos, skind)
+    else:
+        _gather(pos, kind, 0, n, order, spos, skind)
+    cut2 = 0.0
+    for a in range(touch2.shape[0]):
+        for b in range(touch2.shape[1]):
+            cut2 = max(cut2, touch2[a, b], sig2[a, b])
+    want = want and watched.shape[0] > 0
+    if par:
+        _forces_par(spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+                    watched, want, by_row, keys, kcap, kcount, deep)
+    else:
+        for q in range((n + CHUNK - 1) // CHUNK):
+            _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+                    watched, want, by_row, keys, kcap, kcount, deep)
+    return _collect(n, keys, kcap, kcount, deep)
+
+
+@njit(cache=True)
+def sort_by_cell(pos, vel, force, image, kind, uid, n, box, nc, cell_of, start, order):
     """Reorder rows 0..n-1 of every body array by cell, in place; returns the old row of each new row.
 
     Done every few dozen steps, it keeps the bodies that are near in space near in memory, so the
     per-sub-step copy into cell order reads almost sequentially.
     """
-    _bin(pos, n, box, nc, ws_cell, ws_start, ws_order)
-    order = ws_order[:n].copy()
+    _cells(pos, 0, n, box, nc, cell_of)
+    _sort(cell_of, n, start, order)
+    perm = order[:n].copy()
     for arr in (pos, vel, force):
         tmp = arr[:n].copy()
         for r in range(n):
-            arr[r] = tmp[order[r]]
+            arr[r] = tmp[perm[r]]
     tmp_i = image[:n].copy()
     for r in range(n):
-        image[r] = tmp_i[order[r]]
+        image[r] = tmp_i[perm[r]]
     for arr in (kind, uid):
         tmp1 = arr[:n].copy()
         for r in range(n):
-            arr[r] = tmp1[order[r]]
-    return order
+            arr[r] = tmp1[perm[r]]
+    return perm
 
 
 @njit(cache=True)
-def _confine(pos, vel, image, kind, radius, n, box, periodic, langevin):
-    """Periodic sides: wrap into the box (counting images, for unwrapped paths). Walls: reflect the
-    centre off the plane a radius inside each wall (and the velocity with it), then clamp."""
+def _move(pos, vel, force, image, kind, uid, lo, hi, radius, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
+          langevin, h, key):
+    """One sub-step's motion of every row, with the walls or periodic sides; the noise is the body's own.
+
+    Brownian: x += μ F h + √(2 D h) ξ. Langevin (BAOAB, the closing half-kick is :func:`_kick`):
+    v += F/m h/2; x += v h/2; v = c₁ v + c₂ ξ; x += v h/2. Walls reflect the centre off the plane a
+    radius inside (and the velocity with it); periodic sides wrap and count images.
+    """
     d = pos.shape[1]
-    for i in range(n):
-        r = radius[kind[i]]
+    for i in range(lo, hi):
+        k = kind[i]
+        z = np.uint64(uid[i]) * _M_UID + key
         for a in range(d):
+            xi, z = _normal(z)
+            v = 0.0
+            if langevin:
+                v = vel[i, a] + 0.5 * h * inv_mass[k] * force[i, a]
+                x = pos[i, a] + 0.5 * h * v
+                v = c1[k] * v + c2[k] * xi
+                x += 0.5 * h * v
+            else:
+                x = pos[i, a] + mobility[k] * force[i, a] * h + noise_amp[k] * xi
             half = 0.5 * box[a]
-            x = pos[i, a]
             if periodic:
                 if x >= half or x < -half:
-                    k = np.floor((x + half) / box[a])
-                    pos[i, a] = x - k * box[a]
-                    image[i, a] += int(k)
+                    w = np.floor((x + half) / box[a])
+                    x -= w * box[a]
+                    if x >= half:  # rounding
+                        x -= box[a]
+                        w += 1.0
+                    image[i, a] += int(w)
             else:
-                lim = half - r
+                lim = half - radius[k]
                 if lim < 0.0:
                     lim = 0.0
                 if x > lim:
                     x = 2.0 * lim - x
-                    if langevin:
-                        vel[i, a] = -vel[i, a]
+                    v = -v
                 elif x < -lim:
                     x = -2.0 * lim - x
-                    if langevin:
-                        vel[i, a] = -vel[i, a]
+                    v = -v
                 if x > lim:
                     x = lim
                 elif x < -lim:
                     x = -lim
-                pos[i, a] = x
+            pos[i, a] = x
+            if langevin:
+                vel[i, a] = v
+
+
+@njit(cache=True, parallel=True)
+def _move_par(pos, vel, force, image, kind, uid, n, radius, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
+              langevin, h, key):
+    for q in prange((n + CHUNK - 1) // CHUNK):
+        _move(pos, vel, force, image, kind, uid, q * CHUNK, min(n, (q + 1) * CHUNK), radius, mobility, noise_amp,
+              inv_mass, c1, c2, box, periodic, langevin, h, key)
+
+
+@njit(cache=True)
+def _kick(vel, force, kind, n, inv_mass, h):
+    """Langevin's closing half-kick, v += F/m h/2, with the forces at the new positions."""
+    d = vel.shape[1]
+    for i in range(n):
+        k = kind[i]
+        for a in range(d):
+            vel[i, a] += 0.5 * h * inv_mass[k] * force[i, a]
 
 
 @njit(cache=True)
@@ -336,57 +678,47 @@ def _bond_forces(pos, force, bi, bj, rest, kb, box, periodic):
 
 @njit(cache=True)
 def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
-            langevin, nsub, dt_sub, stiffness, nc, runs, watched, keys, fresh, state,
-            ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, noise, bi, bj, rest, kb, by_row=False):
-    """One step of ``nsub`` sub-steps for rows 0..n-1; returns (watched contacts at its end, deepest overlap).
+            langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
+            cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, by_row=False, par=False):
+    """One step of ``nsub`` sub-steps for rows 0..n-1, from sub-step number ``tick`` (the noise's counter);
+    returns (watched contacts at its end, whether the key buffer overflowed, deepest overlap).
 
     ``fresh``: the forces in ``force`` are stale (bodies changed between steps): compute them first.
-    Brownian: x += μ F dt + A ξ (A = √(2 D dt)). Langevin BAOAB: v += F/m dt/2; x += v dt/2;
-    v = c₁ v + c₂ ξ; x += v dt/2; F(x); v += F/m dt/2.
+    After the pairs and bonds, :func:`lqa.engines.spheres_bonds.more_forces` adds the angle springs
+    (``triples``, ``tpar``) and the obstacles (``obs``, ``poly``), each sub-step. The parallel parts
+    run on numba's threads if ``par`` (``numba.set_num_threads``); every result is the same for any number.
     """
-    d = pos.shape[1]
-    want = watched.shape[0] > 0
-    found, deepest = 0, 0.0
+    found, over, deepest = 0, False, 0.0
     if fresh:
-        _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, stiffness, force, watched, uid, keys, False,
-               ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f)
+        _pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, False, by_row,
+               keys, kcap, kcount, deep, cell_of, start, order, spos, skind, par)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
-    buf = noise[:n * d]
+        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly)
     for step in range(nsub):
-        fill_normal(state, buf)
-        if langevin:
-            for i in range(n):
-                k = kind[i]
-                for a in range(d):
-                    v = vel[i, a] + 0.5 * dt_sub * inv_mass[k] * force[i, a]
-                    pos[i, a] += 0.5 * dt_sub * v
-                    v = c1[k] * v + c2[k] * buf[i * d + a]
-                    pos[i, a] += 0.5 * dt_sub * v
-                    vel[i, a] = v
+        k = _mix(key + np.uint64(tick + step) * _G)
+        if par:
+            _move_par(pos, vel, force, image, kind, uid, n, radius, mobility, noise_amp, inv_mass, c1, c2, box,
+                      periodic, langevin, dt_sub, k)
         else:
-            for i in range(n):
-                k = kind[i]
-                for a in range(d):
-                    pos[i, a] += mobility[k] * force[i, a] * dt_sub + noise_amp[k] * buf[i * d + a]
-        _confine(pos, vel, image, kind, radius, n, box, periodic, langevin)
-        last = step == nsub - 1
-        found, deepest = _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, stiffness, force, watched, uid, keys,
-                                want and last, ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, by_row)
+            _move(pos, vel, force, image, kind, uid, 0, n, radius, mobility, noise_amp, inv_mass, c1, c2, box,
+                  periodic, langevin, dt_sub, k)
+        found, over, deepest = _pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched,
+                                      step == nsub - 1, by_row, keys, kcap, kcount, deep, cell_of, start, order,
+                                      spos, skind, par)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
+        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly)
         if langevin:
-            for i in range(n):
-                k = kind[i]
-                for a in range(d):
-                    vel[i, a] += 0.5 * dt_sub * inv_mass[k] * force[i, a]
-    return found, deepest
+            _kick(vel, force, kind, n, inv_mass, dt_sub)
+    return found, over, deepest
 
 
 @njit(cache=True)
-def contacts_now(pos, kind, uid, n, sig2, touch2, box, periodic, nc, runs, watched, keys, force,
-                 ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, by_row=False):
-    """The watched contacts and the deepest overlap at the positions as they are (no motion)."""
-    return _pairs(pos, kind, sig2, touch2, n, box, periodic, nc, runs, 0.0, force, watched, uid, keys,
-                  watched.shape[0] > 0, ws_cell, ws_start, ws_order, ws_pos, ws_kind, ws_f, by_row)
+def contacts_now(pos, kind, uid, n, sig2, touch2, box, periodic, nc, watched, keys, kcap, kcount, deep, force,
+                 cell_of, start, order, spos, skind, by_row=False, par=False):
+    """The watched contacts (found, overflowed) and the deepest overlap at the positions as they are
+    (no motion; ``force`` is left holding the repulsion alone)."""
+    return _pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, 0.0, force, watched, True, by_row,
+                  keys, kcap, kcount, deep, cell_of, start, order, spos, skind, par)
 
 
 @njit(cache=True)
