@@ -70,14 +70,18 @@ def closes_small_ring(a, b, min_ring: int) -> bool:
 
 def angle_ok(at: Sequence[float], new: Sequence[float], others: Iterable[Sequence[float]], min_angle: float) -> bool:
     """Varela's rule: a new bond from ``at`` to ``new`` makes at least ``min_angle`` degrees
-    with each existing bond from ``at`` (to the points ``others``)."""
-    ux, uy = new[0] - at[0], new[1] - at[1]
-    nu = math.hypot(ux, uy)
+    with each existing bond from ``at`` (to the points ``others``); points of 2 or 3 coordinates.
+
+    >>> angle_ok((0, 0, 0), (1, 0, 0), [(0, 0, 1)], 90), angle_ok((0, 0, 0), (1, 0, 0), [(1, 0, 1)], 90)
+    (True, False)
+    """
+    u = [p - q for p, q in zip(new, at)]
+    nu = math.hypot(*u)
     limit = math.cos(math.radians(min_angle))
     for o in others:
-        wx, wy = o[0] - at[0], o[1] - at[1]
-        n = nu * math.hypot(wx, wy)
-        if n > 0 and (ux * wx + uy * wy) / n > limit + 1e-12:
+        w = [p - q for p, q in zip(o, at)]
+        n = nu * math.hypot(*w)
+        if n > 0 and sum(a * b for a, b in zip(u, w)) / n > limit + 1e-12:
             return False
     return True
 

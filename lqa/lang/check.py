@@ -101,6 +101,9 @@ def _check_engine_takes(model: Model, engine) -> list[LqaError]:
     if model.obstacles and "obstacles" not in engine.features:
         takers = _takers("features", "obstacles")
         errs += [not_taken("an obstacle", kind, takers, ob.span) for ob in model.obstacles]
+    elif "3d obstacles" not in engine.features:  # a sphere or a plane is an obstacle of 3D space
+        takers = _takers("features", "3d obstacles")
+        errs += [not_taken(f"the 3D obstacle '{ob.kind}'", kind, takers, ob.span) for ob in model.obstacles if ob.solid]
     for r in model.rules:
         if not r.reactants and not r.products:  # '0 -> 0': an error of its own, and of no kind
             continue

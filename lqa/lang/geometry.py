@@ -24,6 +24,7 @@ from lqa.lang.source import Span
 __all__ = ["Obstacle", "clearance", "convex", "inner_area", "signed_area", "check_geometry"]
 
 _NO_SPAN = Span(0, 0)
+SOLID_KINDS = ("sphere", "plane")  # obstacles of 3D space; the others are of the plane
 
 
 # ---- regions (lqa.lang.model.Region: a disc or a box) ------------------------------
@@ -83,7 +84,8 @@ def _segment_distance(x: np.ndarray, y: np.ndarray, a, b) -> np.ndarray:
 @dataclass(frozen=True)
 class Obstacle:
     """A static obstacle: ``segment`` (two points, ``radius`` = half its thickness),
-    ``circle`` (one centre and a ``radius``) or ``polygon`` (convex corners)."""
+    ``circle`` (one centre and a ``radius``) or ``polygon`` (convex corners); in 3D ``sphere``
+    (one centre (x, y, z) and a ``radius``) or ``plane`` (a point and a normal, solid behind it)."""
 
     kind: str
     points: tuple[tuple[float, float], ...]
@@ -132,8 +134,19 @@ class Obstacle:
         inside = np.all([(b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]) >= 0 for a, b in edges], axis=0)
         return np.where(inside, -d, d)
 
+    @property
+    def solid(self) -> bool:
+        """A 3D obstacle (``sphere``, ``plane``: world spheres in 3D, lqa/engines/spheres_obstacles.py)."""
+        return self.kind in SOLID_KINDS
+
     def describe(self) -> str:
         """How messages name it: ``the obstacle circle 1 at (0, 2)``."""
+        if self.kind == "sphere":
+            return f"the obstacle sphere {self.radius:g} at ({', '.join(f'{v:g}' for v in self.points[0])})"
+        if self.kind == "plane":
+            (p, n) = self.points
+            return (f"the obstacle plane ({', '.join(f'{v:g}' for v in p)}) normal "
+                    f"({', '.join(f'{v:g}' for v in n)})")
         if self.kind == "circle":
             (cx, cy), = self.points
             return f"the obstacle circle {self.radius:g} at ({cx:g}, {cy:g})"
@@ -179,6 +192,8 @@ def check_geometry(model) -> list:
     arena = w.arena
     ax0, ay0, ax1, ay1 = arena.bounds
     for ob in getattr(model, "obstacles", ()):
+        if ob.solid:  # a 3D obstacle: refused by lqa.lang.check on engines without them
+            continue
         if ob.kind == "circle" and not ob.radius > 0:
             errs.append(LqaError(f"an obstacle circle needs a positive radius, not {ob.radius:g}", ob.span))
             continue

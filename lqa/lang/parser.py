@@ -148,6 +148,9 @@ class _Build(Transformer):
     def point(self, items):
         return (items[0][0], items[1][0])
 
+    def point3(self, items):
+        return ("xyz", (items[0][0], items[1][0], items[2][0]))
+
     # ---- parameters
     @v_args(meta=True)
     def param(self, meta, items):
@@ -387,6 +390,20 @@ class _Build(Transformer):
         (x0, y0), (x1, y1) = points
         corners = ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
         return ("obstacles", [Obstacle("polygon", corners, span=_span(meta), **o)], None, _span(meta))
+
+    @v_args(meta=True)
+    def obstacle_sphere(self, meta, items):
+        radius, *rest = items
+        points = [i[1] for i in rest if isinstance(i, tuple) and i[0] == "xyz"]
+        o = self._obstacle_options([i for i in rest if i[0] != "xyz"], ("friction", "elasticity"))
+        return ("obstacles", [Obstacle("sphere", (c,), radius=radius[0], span=_span(meta), **o) for c in points],
+                None, _span(meta))
+
+    @v_args(meta=True)
+    def obstacle_plane(self, meta, items):
+        (_, at), (_, normal), *rest = items
+        o = self._obstacle_options(rest, ("friction", "elasticity"))
+        return ("obstacles", [Obstacle("plane", (at, normal), span=_span(meta), **o)], None, _span(meta))
 
     # ---- rules
     def exp_var(self, items):

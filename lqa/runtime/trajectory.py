@@ -8,7 +8,7 @@ with as many particles as are alive at that sample:
   (N, 4), the frame's own quaternions from a 3D engine, else the unit quaternion
   (cos θ/2, 0, 0, sin θ/2) of a rotation by θ about z;
 - ``particles/typeid`` and ``particles/types`` (the model's type names, in
-  declaration order, the same in every frame);
+  declaration order, the same in every frame); ``particles/diameter``, twice each body's radius;
 - ``bonds/N``, ``bonds/group`` (pairs of particle rows) and ``bonds/typeid``,
   with ``bonds/types`` named ``A-B`` for every pair of types that may bond;
 - ``configuration/box`` (the arena's lengths; ``dimensions`` 2 or 3, as the frame's positions) and
@@ -82,6 +82,8 @@ class TrajectoryWriter:
         self.type_names = [t.name for t in model.types]
         self.bond_names = bond_types(model)
         self.frames = 0
+        # each body's diameter: twice its type's enclosing radius (OVITO draws spheres and discs that size)
+        self._diameter = np.array([2 * t.shape.radius for t in model.types] or [1.0], dtype=np.float32)
         self._file = gsd.hoomd.open(str(self.path), mode="w")
 
     def _bond_typeids(self, kinds: np.ndarray, bonds: np.ndarray) -> np.ndarray:
@@ -112,6 +114,7 @@ class TrajectoryWriter:
             g.particles.types = list(self.type_names)
         g.particles.typeid = np.asarray(frame.kinds, dtype=np.uint32)
         g.particles.position = pos
+        g.particles.diameter = self._diameter[np.asarray(frame.kinds, dtype=np.int64)] if n else np.zeros(0, np.float32)
         q = frame.orientations if frame.orientations is not None else quaternions(frame.angles)
         g.particles.orientation = np.asarray(q, dtype=np.float32).reshape(n, 4)
         bonds = np.asarray(frame.bonds, dtype=np.int64).reshape(-1, 2)
