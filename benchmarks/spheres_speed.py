@@ -189,7 +189,7 @@ def plot(rows: list[dict], out: str) -> None:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, nargs="+", default=[1000, 10_000, 100_000])
+    ap.add_argument("--n", type=int, nargs="+", default=None, help="N (default 10^3, 10^4, 10^5; --plot: 10^3 to 10^6)")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="fewer steps per block (a smoke run)")
     ap.add_argument("--no-compile", action="store_true", help="skip the first-run compile measurement")
@@ -202,7 +202,7 @@ def main(argv=None) -> None:
         print(memory(args.memory, 3))
         return
     if args.plot:
-        rows = cost_curve(rounds=args.rounds)
+        rows = cost_curve(sizes=args.n or PLOT_SIZES, rounds=args.rounds)
         import csv
 
         with open(args.plot.rsplit(".", 1)[0] + ".csv", "w", newline="") as f:
@@ -211,6 +211,7 @@ def main(argv=None) -> None:
             w.writerows(rows)
         plot(rows, args.plot)
         return
+    args.n = args.n or [1000, 10_000, 100_000]
     for name in ("readdy", "smoldyn"):
         if importlib.util.find_spec(name) is None:
             print(f"# {name}: not importable here, not measured")
