@@ -276,3 +276,80 @@ def test_a_large_start_is_made_in_morton_order_and_stays_reproducible(monkeypatc
         one.step()
         two.step()
     assert np.array_equal(positions(one), positions(two))
+
+
+SENSED = """
+world { size 16 x 16; brownian 3; damping 0.5; seed 2 }
+type A { shape circle 0.5; mass 1; sensor 0.7 }
+type B { shape circle 0.5; mass 2 }
+type C { shape circle 0.7; mass 3 }
+type P { shape square 0.8; mass 2 }
+place 50 A random
+place 50 B random
+place 10 P random
+association: A + B -> C @ 5
+dissociation: C -> A + B @ 1
+turn: P -> P + B @ 1 open
+lose: B -> 0 @ 0.5 open
+"""
+
+
+@pytest.mark.parametrize("text", [CHURN.format(seed=3), SENSED], ids=["churn", "sensors-and-boxes"])
+def test_the_fast_paths_run_as_pymunks_own_properties_do(monkeypatch, text):
+    """The event paths call chipmunk directly (filters as structs, an inlined free-spot search, cached
+    recipes, velocities without Vec2d); with C_SETTERS off they go through pymunk's properties and
+    queries. The two runs must be the same run, bit for bit."""
+    import lqa.engines.liquid as liquid
+
+    def run(fast: bool):
+        monkeypatch.setattr(liquid, "C_SETTERS", fast)
+        with LiquidEngine(load_text(text), seed=3) as sim:  # (closed before C_SETTERS is put back)
+            for _ in range(150):
+                sim.step()
+            return sim.events.tolist(), sorted((p.uid, p.kind, tuple(p.body.position), tuple(p.body.velocity))
+                                               for p in sim.particles)
+
+    fast, plain = run(True), run(False)
+    assert sum(fast[0]) > 100 and min(fast[0]) > 0
+    assert fast == plain
+
+
+def test_a_new_body_goes_to_the_first_ring_spot_that_overlaps_nothing():
+    """_free_spot against the geometry worked out from the bodies' positions: the spot it returns is
+    the first spot of its rings (from the same random start) that is inside the walls and that no
+    outline comes within the new body's radius of."""
+    m = load_text(CHURN.format(seed=5))
+    sim = LiquidEngine(m, seed=5)
+    for _ in range(30):
+        sim.step()
+    w, h = m.world.size
+    kind = m.type_index("B")
+    r = m.types[kind].shape.radius
+    bodies = [(tuple(p.body.position), m.types[p.kind].shape.radius) for p in sim.particles]
+    tried = found = 0
+    for p in sim.particles[:60]:
+        site, near = tuple(p.body.position), m.types[p.kind].shape.radius
+        state = sim.rng.bit_generator.state
+        start = sim.rng.random() * 2 * math.pi
+        sim.rng.bit_generator.state = state  # _free_spot draws the same start
+        spot = sim._free_spot(kind, site, near)
+        expected = None
+        for ring, n in enumerate((8, 12, 16, 20)):
+            dist = near + r * (1.05 + 0.9 * ring)
+            for j in range(n):
+                a = start + 2 * math.pi * j / n
+                x, y = site[0] + dist * math.cos(a), site[1] + dist * math.sin(a)
+                if abs(x) > w / 2 - r or abs(y) > h / 2 - r:
+                    continue
+                if all(math.dist((x, y), c) - rc >= r for c, rc in bodies):
+                    expected = (x, y)
+                    break
+            if expected is not None:
+                break
+        tried += 1
+        if expected is None:  # every spot blocked: the site itself, inside the walls
+            assert spot == pytest.approx((min(max(site[0], r - w / 2), w / 2 - r), min(max(site[1], r - h / 2), h / 2 - r)))
+        else:
+            found += 1
+            assert spot == pytest.approx(expected, abs=1e-12)
+    assert tried == 60 and found > 40

@@ -19,8 +19,6 @@ import heapq
 import math
 from typing import Protocol
 
-import numpy as np
-
 from lqa.chem import bonds as bondgraph
 from lqa.chem.compile import BondPlan, ContactPlan, GraphPlan, Transform
 
@@ -52,7 +50,7 @@ class ContactChemistry:
         self._armed_by_uid: dict[int, list[int]] = {}  # hub uid -> plan indices armed, for O(1) disarming
         self._pair_events: dict[int, tuple] = {}  # schedule seq -> (other body, its version, the bond)
         self._firing = False  # inside _fire_due: bonded pairs due "at once" wait for the next step
-        self._exp_pool = np.zeros(0)
+        self._exp_pool: list[float] = []  # (a list: a numpy element costs more to read than the division)
         self._exp_next = 0
         self._index_plan()
 
@@ -107,6 +105,8 @@ class ContactChemistry:
 
     @staticmethod
     def _order_slots(tr: Transform, hub: Particle, chosen: list[Particle], partners) -> list[Particle]:
+        if len(chosen) == 1:  # one partner (A + B -> ...): its slot is the only one after the hub
+            return [hub, chosen[0]]
         pools: dict[int, list[Particle]] = {}
         i = 0
         for kind, need in partners:
@@ -302,12 +302,12 @@ class ContactChemistry:
 
     def _waiting(self, rate: float) -> float:
         """An exponential waiting time of the given rate, from draws made in bulk."""
-        if self._exp_next >= self._exp_pool.size:
-            self._exp_pool = self.rng.standard_exponential(EXP_POOL)
-            self._exp_next = 0
-        w = self._exp_pool[self._exp_next]
-        self._exp_next += 1
-        return float(w) / rate
+        i = self._exp_next
+        if i >= len(self._exp_pool):
+            self._exp_pool = self.rng.standard_exponential(EXP_POOL).tolist()
+            i = 0
+        self._exp_next = i + 1
+        return self._exp_pool[i] / rate
 
     def _schedule_spontaneous(self, p: Particle) -> None:
         total = self._spont_total.get(p.kind)

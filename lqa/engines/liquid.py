@@ -56,9 +56,12 @@ def _c_setters() -> bool:
     event sets a dozen: half the cost of an event at 10 000 bodies. Needs pymunk's ``_body``,
     ``_shape`` and ``_space`` (pymunk 7.4); without them the properties are used."""
     try:
-        probe = pymunk.Body(1, 1)
+        from pymunk._chipmunk import ffi
+
+        probe, space = pymunk.Body(1, 1), pymunk.Space()
         return hasattr(probe, "_body") and hasattr(pymunk.Circle(probe, 1), "_shape") and \
-            hasattr(pymunk.Space(), "_space") and hasattr(_cp, "cpSpaceReindexShapesForBody")
+            hasattr(space, "_space") and hasattr(_cp, "cpSpaceReindexShapesForBody") and \
+            hasattr(pymunk.Arbiter(ffi.NULL, space), "_arbiter")
     except Exception:  # noqa: BLE001 - any pymunk that differs: the properties
         return False
 
@@ -129,6 +132,15 @@ def set_filter(shape: pymunk.Shape, f: pymunk.ShapeFilter) -> None:
         _cp.cpShapeSetFilter(shape._shape, c_filter(f))
     else:
         shape.filter = f
+
+
+def body_velocity(body: pymunk.Body) -> tuple[float, float]:
+    """(vx, vy) of a body, read without making a Vec2d."""
+    if C_SETTERS:
+        v = _cp.cpBodyGetVelocity(body._body)
+        return v.x, v.y
+    vx, vy = body.velocity
+    return vx, vy
 
 
 def mass_momentum_centre(body: pymunk.Body) -> tuple[float, float, float, float, float]:
@@ -460,6 +472,7 @@ class LiquidEngine(ContactChemistry, Engine):
         self._mass = np.array([t.mass for t in model.types], float)
         self._radius = np.array([t.shape.radius for t in model.types], float)
         self._moments = [self._moment(k) for k in range(n_kinds)]
+        self._kind_mass = [float(t.mass) for t in model.types]
         self._kind_force = self._kick_forces(self.dt / self._substeps)
         self.brownian = bool(np.any(self._kind_force > 0))
         # The kick rows, in pymunk's body order: the engine's dynamic bodies in the order they were
@@ -495,6 +508,7 @@ class LiquidEngine(ContactChemistry, Engine):
         self._retyped: list[tuple[Particle, int]] = []  # converted in place: contacts to settle after a step
         self._recipes: dict[int, tuple] = {}  # id(Transform) -> (it, ...): _recipe
         self._bounds: dict[int, tuple] = {}  # kind -> where its centre may be: _spot_bounds
+        self._sigmas: dict[int, float] = {}  # kind -> its stationary speed per axis: _thermal_velocity
         self._any_sensor = any(t.sensor for t in model.types)  # (else a query never finds a sensor)
         self._handled: set[tuple[int, int]] = set()  # collision-type pairs with lqa's contact callbacks
         self._get = batch.Buffer()
@@ -647,16 +661,21 @@ class LiquidEngine(ContactChemistry, Engine):
     def _pair(self, arbiter: pymunk.Arbiter) -> tuple[Particle | None, Particle | None]:
         """The particles of an arbiter's two bodies (None for the walls and parked bodies). Read through
         chipmunk where it can be (2 us, against 11 us for pymunk's ``shapes`` and their ``body``)."""
-        raw = getattr(arbiter, "_arbiter", None) if C_SETTERS else None
-        if raw is not None:
+        if C_SETTERS:
             out_a, out_b = self._out_bodies
-            _cp.cpArbiterGetBodies(raw, out_a, out_b)
+            _cp.cpArbiterGetBodies(arbiter._arbiter, out_a, out_b)
             return self._by_ptr.get(out_a[0]), self._by_ptr.get(out_b[0])
         sa, sb = arbiter.shapes
         return self._by_body.get(sa.body), self._by_body.get(sb.body)
 
     def _begin(self, arbiter: pymunk.Arbiter, space, data) -> None:
-        pa, pb = self._pair(arbiter)
+        if C_SETTERS:  # (_pair, inlined: a contact rule's every firing begins here)
+            out_a, out_b = self._out_bodies
+            _cp.cpArbiterGetBodies(arbiter._arbiter, out_a, out_b)
+            by_ptr = self._by_ptr
+            pa, pb = by_ptr.get(out_a[0]), by_ptr.get(out_b[0])
+        else:
+            pa, pb = self._pair(arbiter)
         if pa is None or pb is None or pa is pb:
             return
         n = pa.touching.get(pb, 0)
@@ -666,7 +685,13 @@ class LiquidEngine(ContactChemistry, Engine):
             self._candidates.append((pa, pb))
 
     def _separate(self, arbiter: pymunk.Arbiter, space, data) -> None:
-        pa, pb = self._pair(arbiter)
+        if C_SETTERS:  # (_pair, inlined: a destroyed body's contacts end here, with no particle)
+            out_a, out_b = self._out_bodies
+            _cp.cpArbiterGetBodies(arbiter._arbiter, out_a, out_b)
+            by_ptr = self._by_ptr
+            pa, pb = by_ptr.get(out_a[0]), by_ptr.get(out_b[0])
+        else:
+            pa, pb = self._pair(arbiter)
         if pa is None or pb is None or pa is pb:
             return
         n = pa.touching.get(pb, 0) - 1
@@ -1189,14 +1214,26 @@ class LiquidEngine(ContactChemistry, Engine):
             recipe = self._recipe(tr)
         _, changed_slots, new_mass, near = recipe
         momentum_x = momentum_y = mass = cx = cy = 0.0
-        for s in changed_slots:
-            m, vx, vy, x, y = mass_momentum_centre(bodies[s].body)
-            momentum_x += m * vx
-            momentum_y += m * vy
-            cx += m * x
-            cy += m * y
-            mass += m
-        site = (cx / mass, cy / mass) if mass else tuple(bodies[0].body.position)
+        kind_mass = self._kind_mass
+        if not tr.create:  # no site needed, and no momentum without products: only what is needed is read
+            for s in changed_slots:
+                p = bodies[s]
+                m = kind_mass[p.kind]  # (a body's mass is its kind's, set where it is made or converted)
+                if new_mass:
+                    vx, vy = body_velocity(p.body)
+                    momentum_x += m * vx
+                    momentum_y += m * vy
+                mass += m
+            site = None
+        else:
+            for s in changed_slots:
+                m, vx, vy, x, y = mass_momentum_centre(bodies[s].body)
+                momentum_x += m * vx
+                momentum_y += m * vy
+                cx += m * x
+                cy += m * y
+                mass += m
+            site = (cx / mass, cy / mass) if mass else tuple(bodies[0].body.position)
         v = (momentum_x / new_mass, momentum_y / new_mass) if new_mass else (0.0, 0.0)
         if index in self._open_rules:  # an open rule: the difference enters or leaves the system
             self._account(new_mass - mass)
@@ -1232,11 +1269,13 @@ class LiquidEngine(ContactChemistry, Engine):
 
     def _thermal_velocity(self, kind: int) -> tuple[float, float]:
         """A velocity drawn from the stationary distribution of a free body of this kind."""
-        sigma = stationary_sigma(self._delta[kind], self._mass[kind], self.gamma)
+        sigma = self._sigmas.get(kind)
+        if sigma is None:
+            sigma = self._sigmas[kind] = float(stationary_sigma(self._delta[kind], self._mass[kind], self.gamma))
         if sigma <= 0:
             return (0.0, 0.0)
-        vx, vy = self.rng.standard_normal(2) * sigma
-        return (float(vx), float(vy))
+        vx, vy = self.rng.standard_normal(2).tolist()  # (the same draws and products as an array's)
+        return (vx * sigma, vy * sigma)
 
     def _random_free_spot(self, kind: int, region, tries: int = SOURCE_TRIES) -> tuple[float, float] | None:
         """A uniform random point of the region where a body of this kind overlaps no outline, or None."""
@@ -1773,10 +1812,12 @@ class LiquidEngine(ContactChemistry, Engine):
         self._kind_force = self._kick_forces(self.dt / self._substeps)
         self.brownian = bool(np.any(self._kind_force > 0))
         self._moments = [self._moment(k) for k in range(len(self.types))]
+        self._kind_mass = [float(t.mass) for t in self.types]
         self._tethered = [t.tether > 0 for t in self.types]
         self._rows_dirty = True
         self._recipes.clear()  # (a product's mass may have changed)
         self._bounds.clear()
+        self._sigmas.clear()
         # Parked bodies take every property of their next kind afresh (a mass, friction... changed).
         self._pools = [[(b, s, i, -1) for b, s, i, _ in pool] for pool in self._pools]
         self._parking = [(g, b, s, i, -1) for g, b, s, i, _ in self._parking]
