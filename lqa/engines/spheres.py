@@ -806,11 +806,46 @@ class SpheresEngine(ContactChemistry, Engine):
         """Sources fire a Poisson(k · area · dt) number of times (k · volume · dt in 3D): exact for any dt."""
         for sp in self.plan.sources:
             n = int(self.rng.poisson(sp.rate * self._source_size(sp.region) * self.dt))
+            if n and self._fast and not self._obstacles[0].size:
+                self._feed_rows(sp, n)
+                continue
             for _ in range(n):
                 for k in sp.create:
                     self._new_body(k, self._random_spot(sp.region, float(self._radius[k])), self._thermal_velocity(k))
                     self.invariants.account(self.types[k].mass)
                 self.events[sp.index] += 1
+
+    def _feed_rows(self, sp, n: int) -> None:
+        """``n`` firings of source ``sp`` as whole arrays: with the compiled chemistry there are no Body
+        objects to make, so nothing runs per body in Python (a 10^6-body chemostat adds 10^4 bodies a
+        step). Each made body gets its own uniform spot, as in the loop of :meth:`_feed`."""
+        if self._n + n * len(sp.create) > MAX_BODIES:
+            raise RunawayLimit(f"the rules made more than {MAX_BODIES} bodies, the most a run holds "
+                               f"(lqa/lang/limits.py); the run stops here")
+        for k in sp.create:
+            r = float(self._radius[k])
+            if self.dims == 3 or sp.region is None:
+                lim = np.maximum(self.box / 2 - (0.0 if self.periodic else r), 0.0)
+                x = self.rng.uniform(-lim, lim, (n, self.dims))
+            else:
+                xs, ys = sp.region.sample(self.rng, n, margin=0.0 if self.periodic else r)
+                x = self._inside(np.stack([xs, ys], axis=1), r)
+            a, b = self._n, self._n + n
+            if b > self._pos.shape[0]:
+                self._grow(b)
+            self._pos[a:b] = x
+            self._vel[a:b] = (self.rng.standard_normal((n, self.dims)) * math.sqrt(self._kT[k] / self._mass[k])
+                              if self.langevin else 0.0)
+            self._force[a:b] = 0.0
+            self._image[a:b] = 0
+            self._kind[a:b] = k
+            self._uid[a:b] = np.arange(self._next_uid + 1, self._next_uid + n + 1)
+            self._next_uid += n
+            self._n = b
+            self.count_by_kind[k] += n
+            self._fresh = True
+            self.invariants.account(self.types[k].mass * n)
+        self.events[sp.index] += n
 
     # ---- stepping ------------------------------------------------------------------------------
     def _kernel_args(self):
