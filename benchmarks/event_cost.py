@@ -2,7 +2,7 @@
 
 Usage:
     nice -n 10 python benchmarks/event_cost.py [--sizes 1000,10000,100000] [--rounds 3]
-        [--only ab,births,deaths,shape] [--code DIR] [--markdown]
+        [--only ab,births,deaths,shape] [--code DIR [--code DIR2 ...]] [--markdown]
 
 Every run is a whole ``lqa run`` process (start-up, check, placement, stepping, samples, output,
 exit), its cpu time (user + system) read from ``os.wait4``; its events are the last row of the
@@ -24,7 +24,8 @@ run twice as long. Rounds are interleaved (all the scenes of a round, then the n
 figure is the median over rounds of the per-round cost per event.
 
 ``--code DIR`` runs the lqa found in DIR (a checkout, e.g. ``git archive`` of an earlier commit)
-instead of this one, for before/after tables.
+instead of this one, for before/after tables; given more than once (``.`` is this tree), the trees
+take turns within each round, so that the machine's load falls on both alike.
 """
 from __future__ import annotations
 
@@ -138,18 +139,28 @@ def run_time(n: int, kind: str = "ab") -> float:
     return {1000: 20.0, 10000: 4.0}.get(n, 1.0 if n <= 100000 else 0.5)
 
 
+def tree_env(code: str | None) -> tuple[str, dict]:
+    """(label, environment) for running the lqa of a source tree (None: this one)."""
+    env = dict(os.environ)
+    if code is None:
+        return "this", env
+    tree = str(Path(code).resolve())
+    env["PYTHONPATH"] = tree + os.pathsep + env.get("PYTHONPATH", "")
+    env["LQA_TREE"] = tree
+    return Path(code).name or tree, env
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--sizes", default="1000,10000,100000")
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--only", default="ab,births,deaths,shape")
-    p.add_argument("--code", default=None, help="run the lqa of this source tree instead")
+    p.add_argument("--code", action="append", default=None,
+                   help="run the lqa of this source tree instead ('.' is this one); given twice or more, "
+                        "the trees take turns within each round")
     p.add_argument("--markdown", action="store_true")
     args = p.parse_args(argv)
-    env = dict(os.environ)
-    if args.code:
-        env["PYTHONPATH"] = str(Path(args.code).resolve()) + os.pathsep + env.get("PYTHONPATH", "")
-        env["LQA_TREE"] = str(Path(args.code).resolve())
+    trees = [tree_env(None if c in (None, ".") else c) for c in (args.code or [None])]
     kinds = args.only.split(",")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -157,40 +168,44 @@ def main(argv=None) -> int:
         for n in (int(s) for s in args.sizes.split(",")):
             # each scene against the floor of its bodies run for as long: (floor scene, seconds)
             floors = sorted({(floor_of(k), run_time(n, k)) for k in kinds})
-            per: dict[str, list[float]] = {k: [] for k in kinds}
-            info: dict[str, tuple] = {}
+            per: dict[tuple, list[float]] = {(t, k): [] for t, _ in trees for k in kinds}
+            info: dict[tuple, list] = {}
             for r in range(args.rounds):
-                got = {}
-                for name in kinds:
-                    got[name] = run_once(name, n, run_time(n, name), folder, env)
-                for f, t in floors:
-                    got[f, t] = run_once(f, n, t, folder, env)
-                for f in sorted({f for f, _ in floors}):  # the floor's cpu per body-step: a run twice
-                    t = max(t for g, t in floors if g == f)  # as long, less the first
-                    cpu2, _, steps2 = run_once(f, n, 2 * t, folder, env)
-                    cpu1, _, steps1 = got[f, t]
-                    got[f + "/body-step"] = (cpu2 - cpu1) / max(steps2 - steps1, 1.0)
+                for label, env in trees:  # (interleaved: every tree once in each round)
+                    got = {}
+                    for name in kinds:
+                        got[name] = run_once(name, n, run_time(n, name), folder, env)
+                    for f, t in floors:
+                        got[f, t] = run_once(f, n, t, folder, env)
+                    for f in sorted({f for f, _ in floors}):  # the floor's cpu per body-step: a run twice
+                        t = max(t for g, t in floors if g == f)  # as long, less the first
+                        cpu2, _, steps2 = run_once(f, n, 2 * t, folder, env)
+                        cpu1, _, steps1 = got[f, t]
+                        got[f + "/body-step"] = (cpu2 - cpu1) / max(steps2 - steps1, 1.0)
+                    for k in kinds:
+                        time = run_time(n, k)
+                        cpu, ev, steps = got[k]
+                        fcpu, _, fsteps = got[floor_of(k), time]
+                        floor = fcpu + (steps - fsteps) * got[floor_of(k) + "/body-step"]
+                        per[label, k].append((cpu - floor) / max(ev, 1))
+                        info.setdefault((label, k), []).append((cpu, floor, ev, steps / (time / DT)))
+                        print(f"N={n} round {r + 1} {label} {k}: cpu {cpu:.2f} s, floor {floor:.2f} s, {ev} events, "
+                              f"{(cpu - floor) / max(ev, 1) * 1e6:.1f} us/event, ratio {cpu / floor:.2f}", flush=True)
+            for label, _ in trees:
                 for k in kinds:
-                    time = run_time(n, k)
-                    cpu, ev, steps = got[k]
-                    fcpu, _, fsteps = got[floor_of(k), time]
-                    floor = fcpu + (steps - fsteps) * got[floor_of(k) + "/body-step"]
-                    per[k].append((cpu - floor) / max(ev, 1))
-                    info.setdefault(k, []).append((cpu, floor, ev, steps / (time / DT)))
-                    print(f"N={n} round {r + 1} {k}: cpu {cpu:.2f} s, floor {floor:.2f} s, {ev} events, "
-                          f"{(cpu - floor) / max(ev, 1) * 1e6:.1f} us/event, ratio {cpu / floor:.2f}", flush=True)
-            for k in kinds:
-                cpu = statistics.median(i[0] for i in info[k])
-                floor = statistics.median(i[1] for i in info[k])
-                ev = statistics.median(i[2] for i in info[k])
-                bodies = statistics.median(i[3] for i in info[k])
-                rows.append((k, n, bodies, run_time(n, k), ev, cpu, floor, statistics.median(per[k]) * 1e6))
+                    got = info[label, k]
+                    cpu = statistics.median(i[0] for i in got)
+                    floor = statistics.median(i[1] for i in got)
+                    ev = statistics.median(i[2] for i in got)
+                    bodies = statistics.median(i[3] for i in got)
+                    rows.append((label, k, n, bodies, run_time(n, k), ev, cpu, floor,
+                                 statistics.median(per[label, k]) * 1e6))
     print()
-    head = "| scene | N | mean bodies | s | events | cpu s | floor s | run / floor | µs per event |"
-    print(head)
-    print("|" + "---|" * 9)
-    for k, n, bodies, time, ev, cpu, floor, us in rows:
-        print(f"| {k} | {n} | {bodies:.0f} | {time:g} | {ev:.0f} | {cpu:.2f} | {floor:.2f} | {cpu / floor:.2f} | {us:.1f} |")
+    print("| code | scene | N | mean bodies | s | events | cpu s | floor s | run / floor | µs per event |")
+    print("|" + "---|" * 10)
+    for label, k, n, bodies, time, ev, cpu, floor, us in rows:
+        print(f"| {label} | {k} | {n} | {bodies:.0f} | {time:g} | {ev:.0f} | {cpu:.2f} | {floor:.2f} | "
+              f"{cpu / floor:.2f} | {us:.1f} |")
     return 0
 
 
