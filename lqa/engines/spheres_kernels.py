@@ -532,32 +532,44 @@ def _collect(n, keys, kcap, kcount, deep):
 
 
 @njit(cache=True)
-def _pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, want, by_row,
-           keys, kcap, kcount, deep, cell_of, start, order, spos, skind, par):
-    """Sort by cell, gather, and the forces and contacts (:func:`_forces`) at the positions as they are;
-    ``par``: on numba's threads."""
-    if par:
-        _cells_par(pos, n, box, nc, cell_of)
-    else:
-        _cells(pos, 0, n, box, nc, cell_of)
+def _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, want, by_row,
+             keys, kcap, kcount, deep, cell_of, start, order, spos, skind):
+    """Sort by cell, gather, and the forces and contacts (:func:`_forces`) at the positions as they are,
+    on this thread. :func:`_pairs_p` is the same on numba's threads; they are two functions, not a flag,
+    so that a run on one thread never compiles the parallel kernels (they cost most of the compile)."""
+    _cells(pos, 0, n, box, nc, cell_of)
     _sort(cell_of, n, start, order)
-    if par:
-        _gather_par(pos, kind, n, order, spos, skind)
-    else:
-        _gather(pos, kind, 0, n, order, spos, skind)
+    _gather(pos, kind, 0, n, order, spos, skind)
+    cut2 = _cutoff2(sig2, touch2)
+    want = want and watched.shape[0] > 0
+    for q in range((n + CHUNK - 1) // CHUNK):
+        _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+                watched, want, by_row, keys, kcap, kcount, deep)
+    return _collect(n, keys, kcap, kcount, deep)
+
+
+@njit(cache=True)
+def _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, want, by_row,
+             keys, kcap, kcount, deep, cell_of, start, order, spos, skind):
+    """:func:`_pairs_s` on numba's threads (the same results)."""
+    _cells_par(pos, n, box, nc, cell_of)
+    _sort(cell_of, n, start, order)
+    _gather_par(pos, kind, n, order, spos, skind)
+    cut2 = _cutoff2(sig2, touch2)
+    want = want and watched.shape[0] > 0
+    _forces_par(spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+                watched, want, by_row, keys, kcap, kcount, deep)
+    return _collect(n, keys, kcap, kcount, deep)
+
+
+@njit(cache=True)
+def _cutoff2(sig2, touch2):
+    """The squared cut-off of the pair search: the largest contact or repulsion distance of any pair."""
     cut2 = 0.0
     for a in range(touch2.shape[0]):
         for b in range(touch2.shape[1]):
             cut2 = max(cut2, touch2[a, b], sig2[a, b])
-    want = want and watched.shape[0] > 0
-    if par:
-        _forces_par(spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-                    watched, want, by_row, keys, kcap, kcount, deep)
-    else:
-        for q in range((n + CHUNK - 1) // CHUNK):
-            _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-                    watched, want, by_row, keys, kcap, kcount, deep)
-    return _collect(n, keys, kcap, kcount, deep)
+    return cut2
 
 
 @njit(cache=True)
@@ -677,6 +689,55 @@ def _bond_forces(pos, force, bi, bj, rest, kb, box, periodic):
 
 
 @njit(cache=True)
+def _advance_s(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
+            langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
+            cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, by_row):
+    """:func:`advance` on this thread."""
+    found, over, deepest = 0, False, 0.0
+    if fresh:
+        _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, False, by_row,
+               keys, kcap, kcount, deep, cell_of, start, order, spos, skind)
+        _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
+        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly)
+    for step in range(nsub):
+        k = _mix(key + np.uint64(tick + step) * _G)
+        _move(pos, vel, force, image, kind, uid, 0, n, radius, mobility, noise_amp, inv_mass, c1, c2, box,
+              periodic, langevin, dt_sub, k)
+        found, over, deepest = _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched,
+                                      step == nsub - 1, by_row, keys, kcap, kcount, deep, cell_of, start, order,
+                                      spos, skind)
+        _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
+        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly)
+        if langevin:
+            _kick(vel, force, kind, n, inv_mass, dt_sub)
+    return found, over, deepest
+
+
+@njit(cache=True)
+def _advance_p(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
+            langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
+            cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, by_row):
+    """:func:`advance` on numba's threads."""
+    found, over, deepest = 0, False, 0.0
+    if fresh:
+        _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, False, by_row,
+               keys, kcap, kcount, deep, cell_of, start, order, spos, skind)
+        _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
+        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly)
+    for step in range(nsub):
+        k = _mix(key + np.uint64(tick + step) * _G)
+        _move_par(pos, vel, force, image, kind, uid, n, radius, mobility, noise_amp, inv_mass, c1, c2, box,
+                  periodic, langevin, dt_sub, k)
+        found, over, deepest = _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched,
+                                      step == nsub - 1, by_row, keys, kcap, kcount, deep, cell_of, start, order,
+                                      spos, skind)
+        _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
+        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly)
+        if langevin:
+            _kick(vel, force, kind, n, inv_mass, dt_sub)
+    return found, over, deepest
+
+
 def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
             langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
             cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, by_row=False, par=False):
@@ -688,37 +749,19 @@ def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility
     (``triples``, ``tpar``) and the obstacles (``obs``, ``poly``), each sub-step. The parallel parts
     run on numba's threads if ``par`` (``numba.set_num_threads``); every result is the same for any number.
     """
-    found, over, deepest = 0, False, 0.0
-    if fresh:
-        _pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, False, by_row,
-               keys, kcap, kcount, deep, cell_of, start, order, spos, skind, par)
-        _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
-        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly)
-    for step in range(nsub):
-        k = _mix(key + np.uint64(tick + step) * _G)
-        if par:
-            _move_par(pos, vel, force, image, kind, uid, n, radius, mobility, noise_amp, inv_mass, c1, c2, box,
-                      periodic, langevin, dt_sub, k)
-        else:
-            _move(pos, vel, force, image, kind, uid, 0, n, radius, mobility, noise_amp, inv_mass, c1, c2, box,
-                  periodic, langevin, dt_sub, k)
-        found, over, deepest = _pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched,
-                                      step == nsub - 1, by_row, keys, kcap, kcount, deep, cell_of, start, order,
-                                      spos, skind, par)
-        _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
-        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly)
-        if langevin:
-            _kick(vel, force, kind, n, inv_mass, dt_sub)
-    return found, over, deepest
+    step = _advance_p if par else _advance_s  # two compiled functions: one thread never compiles the other
+    return step(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box,
+                periodic, langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
+                cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, by_row)
 
 
-@njit(cache=True)
 def contacts_now(pos, kind, uid, n, sig2, touch2, box, periodic, nc, watched, keys, kcap, kcount, deep, force,
                  cell_of, start, order, spos, skind, by_row=False, par=False):
     """The watched contacts (found, overflowed) and the deepest overlap at the positions as they are
     (no motion; ``force`` is left holding the repulsion alone)."""
-    return _pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, 0.0, force, watched, True, by_row,
-                  keys, kcap, kcount, deep, cell_of, start, order, spos, skind, par)
+    pairs = _pairs_p if par else _pairs_s
+    return pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, 0.0, force, watched, True, by_row,
+                 keys, kcap, kcount, deep, cell_of, start, order, spos, skind)
 
 
 @njit(cache=True)
