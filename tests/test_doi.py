@@ -270,3 +270,14 @@ def test_the_reversible_equilibrium_is_the_mass_action_one():
     got = [b.equilibrium_mean(b.reversible_text(n, k, k_off, side, 0.25, 0.3, 2.0, seed, 0.05), 20.0, 120.0)
            for seed in (1, 2, 3)]
     assert np.mean(got) == pytest.approx(exact, abs=2.5), (got, exact)
+
+
+def test_a_new_k_during_a_run_is_a_new_lambda_and_mu():
+    from lqa.engines.spheres import SpheresEngine
+
+    e = SpheresEngine(load_text(WORLD3 + TYPES3 + "place 10 A random\nplace 10 B random\n"
+                                "bind: A + B -> C @ 2 mass-action within 1.5\nunbind: C -> A + B @ 0.1 mass-action\n"))
+    e.set_value("bind.rate", 3.0)
+    lam = doi.doi_lambda(3.0, 1.0, 1.5)
+    assert e._mass_action[0].rate == pytest.approx(lam) and float(e._r_rate[0]) == pytest.approx(lam)
+    assert e._mass_action[1].rate == pytest.approx(doi.split_rate(0.1, lam, 3.0, 1.5))
