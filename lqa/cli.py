@@ -98,8 +98,10 @@ def _pixels(text: str) -> int:
 
 
 def _threads(text: str) -> int:
-    if text not in ("1", "2"):
-        raise argparse.ArgumentTypeError(f"pymunk's solver runs on 1 or 2 threads, not {text}")
+    from lqa.lang.limits import MAX_THREADS
+
+    if not text.isdigit() or not 1 <= int(text) <= MAX_THREADS:
+        raise argparse.ArgumentTypeError(f"a whole number from 1 to {MAX_THREADS}, not {text}")
     return int(text)
 
 
@@ -160,8 +162,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--iterations", type=_limited("iterations"), default=None,
                    help="pymunk solver iterations, 1 to 1000 (default: the model's)")
     r.add_argument("--threads", type=_threads, default=RUN_DEFAULTS["threads"],
-                   help="pymunk solver threads, 1 or 2 (default 1). With 2 threads a run is NOT reproducible: "
-                        "the same seed can give different counts")
+                   help="threads (default 1). The liquid engine's pymunk solver takes 1 or 2, and with 2 a run is "
+                        "NOT reproducible (the same seed can give different counts); world spheres takes up to "
+                        "64 and gives the same counts for any number")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="overrides",
                    help="override a parameter or setting, repeatable: decay=0.01, world.brownian=10, "
@@ -403,6 +406,11 @@ def _check_run_values(args, model) -> str | None:
             flag = "--" + option.replace("_", "-")
             takers = [k for k in ENGINES if option in ENGINES[k].run_options]
             return f"{flag}: the {engine.kind} engine takes no {flag}; the engines that do: {', '.join(takers)}"
+    most = engine.max_threads
+    if getattr(args, "threads", 1) > most:
+        more = [k for k in ENGINES if ENGINES[k].max_threads >= args.threads]
+        return (f"--threads {args.threads}: the {engine.kind} engine runs on at most {most} threads"
+                + (f"; the engines that take {args.threads}: {', '.join(more)}" if more else ""))
     dt = engine.time_step(model, args.dt)
     unit = engine.time_unit
     if args.time < dt:

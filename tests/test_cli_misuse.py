@@ -46,7 +46,8 @@ VALUES = [
     (("--seed", "-5"), "whole number from 0"), (("--seed", "1.5"), "not a whole number"),
     (("--seed", "99999999999999999999"), "whole number from 0"),
     (("--iterations", "0"), "from 1 to 1000"), (("--iterations", "99999999999999999999"), "from 1 to 1000"),
-    (("--threads", "0"), "1 or 2"), (("--threads", "3"), "1 or 2"), (("--threads", "-1"), "1 or 2"),
+    (("--threads", "0"), "from 1 to 64"), (("--threads", "3"), "at most 2 threads"),
+    (("--threads", "-1"), "from 1 to 64"), (("--threads", "65"), "from 1 to 64"),
     (("--max-move", "nan"), "finite"), (("--max-move", "inf"), "finite"),
 ]
 
@@ -234,3 +235,13 @@ def test_threads_help_says_two_threads_are_not_reproducible(tmp_path, capsys):
 
     text = _parser()._subparsers._group_actions[0].choices["run"].format_help()
     assert "NOT reproducible" in " ".join(text.split())
+
+
+def test_spheres_takes_more_threads_than_the_liquid_engine(tmp_path, capsys):
+    # pymunk's solver runs on 1 or 2 threads; world spheres' kernels on any number, with the same counts
+    model = tmp_path / "s.lqa"
+    model.write_text("world spheres { size 10 x 10; seed 1 }\ntype A { shape circle 0.5; diffusion 0.1 }\n"
+                     "place 20 A random\nA -> 0 @ 0.1\n")
+    code, err = cli("run", str(model), "--time", "0.5", "--threads", "3", "--quiet", "--out", str(tmp_path / "r"),
+                    capsys=capsys)
+    assert code == 0, err

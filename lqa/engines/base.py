@@ -127,6 +127,7 @@ class Engine(ABC):
     rule_options: ClassVar[frozenset[str]] = frozenset()
     # lqa run / view options it takes besides --time and --seed ("dt", "iterations", "threads", "max_move", "kick").
     run_options: ClassVar[frozenset[str]] = frozenset()
+    max_threads: ClassVar[int] = 1  # the most --threads it runs on, when it takes 'threads'
 
     @classmethod
     def header(cls) -> str:

@@ -378,6 +378,7 @@ class LiquidEngine(ContactChemistry, Engine):
                            "elasticity", "color", "passes", "angle"})
     rule_options = frozenset()
     run_options = frozenset({"dt", "iterations", "threads", "max_move", "kick"})
+    max_threads = 2  # pymunk's threaded solver: 1 or 2
     # Its own (ke, rings, enclosed), and those the run computes from its frames and firings (lqa.runtime.observers).
     observables = frozenset({"ke", "rings", "enclosed", "clusters", "bonds", "bound", "free", "msd", "D", "rdf",
                              "density", "rate"})

@@ -135,6 +135,7 @@ class SpheresEngine(ContactChemistry, Engine):
     shapes = frozenset({"circle", "sphere"})
     rule_options = frozenset({"within", "mass-action"})  # reaction radii and Doi rates (lqa/engines/doi.py)
     run_options = frozenset({"dt", "threads"})  # threads: the kernels' (the same results for any number)
+    max_threads = 64  # lqa.lang.limits.MAX_THREADS; numba runs at most its NUMBA_NUM_THREADS (the cores)
     observables = frozenset({"rings", "enclosed",  # of the bond graph (enclosed in 3D: lqa/chem/closure3d.py)
                              # and those the run computes from its frames (ids, positions, box) and firings
                              "clusters", "bonds", "bound", "free", "msd", "D", "rdf", "density", "rate"})

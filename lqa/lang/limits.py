@@ -59,6 +59,7 @@ MAX_YAML_NODES = 100_000  # values in the file once aliases are expanded: a "bil
 MAX_SWEEP_POINTS = 10_000  # points of one sweep (grid combinations x zip rows): each is checked before any run
 MAX_SWEEP_SEEDS = 10_000  # seeds of one sweep ('seeds: N' makes a list of N)
 MAX_SWEEP_RUNS = 100_000  # runs of one sweep (points x seeds): a folder and a summary.csv row each
+MAX_THREADS = 64  # --threads of an engine that takes any number (world spheres): numba starts them all
 MAX_WORKERS = 64  # local worker processes of a sweep: each is a process of its own, and a forking pool starts
 #                   them all at once (--workers 100000 forked until the machine stalled)
 
