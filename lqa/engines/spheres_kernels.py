@@ -270,12 +270,65 @@ def _gather_par(pos, kind, n, order, spos, skind):
         _gather(pos, kind, q * CHUNK, min(n, (q + 1) * CHUNK), order, spos, skind)
 
 
+@njit(cache=True, inline="always")
+def _ranges2(cy, cx, ny, nx, by, bx, periodic, half, start, g0, g1, gx, gy):
+    """The ranges of sorted bodies in the 3 x 3 cells around cell (cy, cx) with their images' shifts, in
+    ascending order; returns how many. ``half``: not the row below where it does not wrap (its bodies
+    are all lower)."""
+    ng = 0
+    for oy in range(-1, 2):
+        if half and oy == -1 and cy > 0:
+            continue
+        yy = cy + oy
+        sy = 0.0
+        if yy < 0:
+            if not periodic:
+                continue
+            yy += ny
+            sy = -by
+        elif yy >= ny:
+            if not periodic:
+                continue
+            yy -= ny
+            sy = by
+        row = yy * nx
+        if not periodic or 0 < cx < nx - 1:
+            g0[ng], g1[ng] = start[row + (cx - 1 if cx > 0 else 0)], start[row + (cx + 1 if cx < nx - 1 else nx - 1) + 1]
+            gx[ng], gy[ng] = 0.0, sy
+            ng += 1
+        elif cx == 0:
+            g0[ng], g1[ng], gx[ng], gy[ng] = start[row + nx - 1], start[row + nx], -bx, sy
+            g0[ng + 1], g1[ng + 1], gx[ng + 1], gy[ng + 1] = start[row], start[row + 2], 0.0, sy
+            ng += 2
+        else:
+            g0[ng], g1[ng], gx[ng], gy[ng] = start[row + nx - 2], start[row + nx], 0.0, sy
+            g0[ng + 1], g1[ng + 1], gx[ng + 1], gy[ng + 1] = start[row], start[row + 1], bx, sy
+            ng += 2
+    if periodic:  # a side may wrap: the ranges in ascending order of their bodies (insertion sort)
+        for a in range(1, ng):
+            b = a
+            while b > 0 and g0[b - 1] > g0[b]:
+                g0[b - 1], g0[b] = g0[b], g0[b - 1]
+                g1[b - 1], g1[b] = g1[b], g1[b - 1]
+                gx[b - 1], gx[b] = gx[b], gx[b - 1]
+                gy[b - 1], gy[b] = gy[b], gy[b - 1]
+                b -= 1
+    return ng
+
+
 @njit(cache=True)
 def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-             watched, want, by_row, keys, kcap, kcount, deep):
+             watched, want, by_row, keys, kcap, kcount, deep, half):
     """:func:`_forces` in 2D with at least three cells a side where the sides are periodic: the 3 x 3
     cells around a body are three rows of consecutive cells (two ranges where a periodic side wraps),
-    each with the shift of its image; one loop visits them (a loop per range, inlined, was 2.5x slower)."""
+    each with the shift of its image; one loop visits them (a loop per range, inlined, was 2.5x slower).
+
+    The ranges are visited in the order of their first body, so a body's neighbours come in
+    ascending sorted index. ``half`` (one thread only: it writes other bodies' rows): each pair once,
+    from its lower index, its force added to both rows (``force`` zeroed before). A body's sum then
+    takes its lower neighbours' terms as they come (ascending) and then its higher ones (ascending):
+    the full stencil's order, term by term, and each term is the same bits negated (a − b = −(b − a)),
+    so both give the same forces to the last bit, and the contacts in the same order."""
     CH = CHUNK
     ny, nx = nc[0], nc[1]
     by, bx = box[0], box[1]
@@ -286,6 +339,8 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
     g1 = np.empty(6, dtype=np.int64)
     gx = np.empty(6)
     gy = np.empty(6)
+    ng = 0
+    py = px = -1
     for s in range(q * CH, min(n, (q + 1) * CH)):
         x0 = spos[s, 0]
         x1 = spos[s, 1]
@@ -293,38 +348,21 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
         cy = 0 if cy < 0 else (ny - 1 if cy >= ny else cy)
         cx = int((x1 / bx + 0.5) * nx)
         cx = 0 if cx < 0 else (nx - 1 if cx >= nx else cx)
-        ng = 0
-        for oy in range(-1, 2):
-            yy = cy + oy
-            sy = 0.0
-            if yy < 0:
-                if not periodic:
-                    continue
-                yy += ny
-                sy = -by
-            elif yy >= ny:
-                if not periodic:
-                    continue
-                yy -= ny
-                sy = by
-            row = yy * nx
-            if not periodic or 0 < cx < nx - 1:
-                g0[ng], g1[ng] = start[row + (cx - 1 if cx > 0 else 0)], start[row + (cx + 1 if cx < nx - 1 else nx - 1) + 1]
-                gx[ng], gy[ng] = 0.0, sy
-                ng += 1
-            elif cx == 0:
-                g0[ng], g1[ng], gx[ng], gy[ng] = start[row + nx - 1], start[row + nx], -bx, sy
-                g0[ng + 1], g1[ng + 1], gx[ng + 1], gy[ng + 1] = start[row], start[row + 2], 0.0, sy
-                ng += 2
-            else:
-                g0[ng], g1[ng], gx[ng], gy[ng] = start[row + nx - 2], start[row + nx], 0.0, sy
-                g0[ng + 1], g1[ng + 1], gx[ng + 1], gy[ng + 1] = start[row], start[row + 1], bx, sy
-                ng += 2
+        if cy != py or cx != px:  # a new cell (the previous body's: the same ranges)
+            ng = _ranges2(cy, cx, ny, nx, by, bx, periodic, half, start, g0, g1, gx, gy)
+            py, px = cy, cx
         ks = skind[s]
-        fx = fy = 0.0
+        i = order[s]
+        if half:
+            fx, fy = force[i, 0], force[i, 1]  # the lower neighbours' terms, in ascending order
+        else:
+            fx = fy = 0.0
         for g in range(ng):
             sx, sy = gx[g], gy[g]
-            for t in range(g0[g], g1[g]):
+            t0 = g0[g]
+            if half and t0 <= s:
+                t0 = s + 1
+            for t in range(t0, g1[g]):
                 dx = x0 - spos[t, 0] - sx
                 dy = x1 - spos[t, 1] - sy
                 r2 = dx * dx + dy * dy
@@ -341,6 +379,10 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
                         f = stiffness * over / rr
                         fx += f * dx
                         fy += f * dy
+                        if half:
+                            j = order[t]
+                            force[j, 0] += f * -dx
+                            force[j, 1] += f * -dy
                 if want and s < t and r2 < touch2[ks, kt] and watched[ks, kt]:
                     if by_row:
                         u, v = np.int64(order[s]), np.int64(order[t])
@@ -351,7 +393,6 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
                     if found < kcap:
                         keys[base + found] = (u << 32) + v
                     found += 1
-        i = order[s]
         force[i, 0] = fx
         force[i, 1] = fy
     kcount[q] = found
@@ -360,10 +401,12 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
 
 @njit(cache=True)
 def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-            watched, want, by_row, keys, kcap, kcount, deep):
+            watched, want, by_row, keys, kcap, kcount, deep, half=False):
     """Repulsion on every body from its neighbours (each body sums its own: no two threads write one
     row, and the sum's order is the cells', so it is the same for any thread count), the deepest
     overlap and, if ``want``, the watched contacts' keys: for the bodies of chunk q.
+
+    ``half``: each pair once (2D, one thread; :func:`_forces2`), the forces the same to the last bit.
 
     Bodies repel closer than σ (``sig2``, per pair of kinds); a contact is a pair of watched kinds
     closer than ``touch2`` (the reach plus the radius, or a rule's ``within``), keyed
@@ -373,7 +416,7 @@ def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch
     d = spos.shape[1]
     if d == 2 and not (periodic and (nc[0] < 3 or nc[1] < 3)):
         _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-                 watched, want, by_row, keys, kcap, kcount, deep)
+                 watched, want, by_row, keys, kcap, kcount, deep, half)
         return
     la = d - 1  # the last axis: cells along it hold consecutive bodies
     rows_k = np.empty(3, dtype=np.int64)  # (cell offset, wraps) of the neighbour rows
@@ -542,9 +585,15 @@ def _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, forc
     _gather(pos, kind, 0, n, order, spos, skind)
     cut2 = _cutoff2(sig2, touch2)
     want = want and watched.shape[0] > 0
+    # 2D: the half shell (each pair once; the same forces to the bit as the threads' full stencil)
+    half = pos.shape[1] == 2 and not (periodic and (nc[0] < 3 or nc[1] < 3))
+    if half:
+        for i in range(n):
+            force[i, 0] = 0.0
+            force[i, 1] = 0.0
     for q in range((n + CHUNK - 1) // CHUNK):
         _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-                watched, want, by_row, keys, kcap, kcount, deep)
+                watched, want, by_row, keys, kcap, kcount, deep, half)
     return _collect(n, keys, kcap, kcount, deep)
 
 
