@@ -2,6 +2,8 @@
 
     python benchmarks/varela_3d_shell.py RUN_FOLDER [RUN_FOLDER ...] [--pictures docs/img]
 
+(--pictures: the last frame of each run, links, bonds and the catalyst only, as varela-3d-seedN.png.)
+
 Each folder is a ``lqa run models/varela-spheres-3d.lqa --seed N --out FOLDER --trajectory
 FOLDER/t.gsd``. For each: L and bonds at the last sample, rings and the enclosed fraction over the
 samples (counts.csv), and from the last frame of the trajectory the links bonded into the
@@ -84,9 +86,13 @@ def summarize(folder: Path, pictures: Path | None) -> dict:
         from lqa.drawing.spheres_draw import SpheresPainter
         from lqa.runtime.frame import Frame
 
-        frame = Frame(float(g.log["lqa/t"][0]), pos, np.zeros(len(pos)), tid.astype(np.int64), bonds)
+        # the links, their bonds and the catalyst only: 450 substrates in front would hide them
+        keep = tid != types.index("S")
+        row = np.cumsum(keep) - 1
+        frame = Frame(float(g.log["lqa/t"][0]), pos[keep], np.zeros(int(keep.sum())), tid[keep].astype(np.int64),
+                      row[bonds])
         pictures.mkdir(parents=True, exist_ok=True)
-        SpheresPainter(model, pixels=600).render(frame).save(pictures / f"varela-3d-seed{out['seed']}.png")
+        SpheresPainter(model, pixels=500).render(frame).save(pictures / f"varela-3d-seed{out['seed']}.png")
     return out
 
 
