@@ -1,14 +1,14 @@
 """Varela's chemistry with disc links (world spheres) against the liquid engine's, over seeds.
 
-Reads the sweep folders of models/experiments/varela-spheres-*.yaml (any subset; a folder with no
-completed run is skipped), prints a markdown table of per-statistic means ± standard errors with a
+Reads the sweep folders of models/experiments/varela-spheres-*.yaml (any subset; a variant with no
+completed run is skipped; a variant may pool several folders, NAME=DIR,DIR), prints a markdown table of per-statistic means ± standard errors with a
 Welch t test and a Mann–Whitney U test of each variant against the liquid engine, and draws the mean
 ± s.e. of L and of the enclosed fraction against time (docs/spheres.md, "Varela's chemistry with disc
 links"):
 
     python benchmarks/varela_spheres_seeds.py --plot docs/img/varela-spheres-vs-liquid.png \\
-        liquid=runs/varela-spheres-liquid spheres=runs/varela-spheres-seeds \\
-        langevin=runs/varela-spheres-langevin big-links=runs/varela-spheres-big-links
+        liquid=runs/varela-spheres-liquid spheres=runs/varela-spheres-seeds,runs/varela-spheres-seeds-b \\
+        langevin=runs/varela-spheres-langevin
 
 The first folder is the reference the others are tested against. Statistics per run: L and bonds at
 the run's end, their means over the sweep's window, the time of first closure (runs that never close
@@ -30,10 +30,24 @@ STATS = (("final(L)", "L at the end"), ("L_mean", "L, window mean"), ("final(bon
          ("enclosed_fraction", "enclosed fraction, window"))
 
 
-def load(folder: Path) -> dict[str, np.ndarray]:
-    """Each statistic of the completed runs of a sweep folder, one value a run (nan where a run has none)."""
-    with open(folder / "summary.csv", newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r["status"] == "completed"]
+def _completed(folders: list[Path]) -> list[tuple[Path, dict]]:
+    """The completed rows of the sweeps' summary.csv files, each with its folder, one a seed (the first
+    folder that has a seed gives it)."""
+    out, seen = [], set()
+    for folder in folders:
+        if not (folder / "summary.csv").exists():
+            continue
+        with open(folder / "summary.csv", newline="") as f:
+            for r in csv.DictReader(f):
+                if r["status"] == "completed" and r["seed"] not in seen:
+                    seen.add(r["seed"])
+                    out.append((folder, r))
+    return out
+
+
+def load(folders: list[Path]) -> dict[str, np.ndarray]:
+    """Each statistic of the completed runs of sweep folders, one value a run (nan where a run has none)."""
+    rows = [r for _, r in _completed(folders)]
     out = {key: np.array([float(r[key]) if r[key] != "" else math.nan for r in rows]) for key, _ in STATS}
     out["seed"] = np.array([int(r["seed"]) for r in rows])
     return out
@@ -89,21 +103,19 @@ def table(data: dict[str, dict[str, np.ndarray]]) -> str:
     return "\n".join(lines)
 
 
-def courses(folder: Path, column: str) -> tuple[np.ndarray, np.ndarray]:
-    """Times and a (runs, times) array of one counts.csv column over the completed runs of a sweep."""
-    with open(folder / "summary.csv", newline="") as f:
-        runs = [r["run"] for r in csv.DictReader(f) if r["status"] == "completed"]
+def courses(folders: list[Path], column: str) -> tuple[np.ndarray, np.ndarray]:
+    """Times and a (runs, times) array of one counts.csv column over the completed runs of sweeps."""
     series = []
     t = None
-    for run in runs:
-        with open(folder / run / "counts.csv", newline="") as f:
+    for folder, r in _completed(folders):
+        with open(folder / r["run"] / "counts.csv", newline="") as f:
             rows = list(csv.DictReader(f))
         t = np.array([float(r["t"]) for r in rows])
         series.append([float(r[column]) for r in rows])
     return t, np.array(series)
 
 
-def plot(data_folders: dict[str, Path], path: Path) -> None:
+def plot(data_folders: dict[str, list[Path]], path: Path) -> None:
     """L and the share of runs with the catalyst enclosed against time, mean ± s.e. over seeds."""
     import matplotlib
     matplotlib.use("Agg")
@@ -133,20 +145,20 @@ def plot(data_folders: dict[str, Path], path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("folders", nargs="+", help="NAME=SWEEP_FOLDER, the reference first")
+    ap.add_argument("folders", nargs="+", help="NAME=SWEEP_FOLDER[,SWEEP_FOLDER...], the reference first")
     ap.add_argument("--plot", type=Path, help="write the time-course figure here")
     ap.add_argument("--json", action="store_true", help="print the per-run values as JSON too")
     args = ap.parse_args(argv)
     folders = {}
     for item in args.folders:
-        name, _, folder = item.partition("=")
-        p = Path(folder)
-        if (p / "summary.csv").exists() and load(p)["seed"].size:
-            folders[name] = p
+        name, _, listed = item.partition("=")
+        paths = [Path(f) for f in listed.split(",")]
+        if _completed(paths):
+            folders[name] = paths
     data = {n: load(p) for n, p in folders.items()}
     for n, p in folders.items():
-        window = json.loads((p / "experiment.json").read_text()).get("window")
-        print(f"{n}: {p}, seeds {sorted(data[n]['seed'].tolist())}, window {window}")
+        window = json.loads((p[0] / "experiment.json").read_text()).get("window")
+        print(f"{n}: {', '.join(map(str, p))}, seeds {sorted(data[n]['seed'].tolist())}, window {window}")
     print()
     print(table(data))
     if args.json:
