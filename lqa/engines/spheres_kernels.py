@@ -318,7 +318,7 @@ def _ranges2(cy, cx, ny, nx, by, bx, periodic, half, start, g0, g1, gx, gy):
 
 @njit(cache=True)
 def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-             watched, want, by_row, keys, kcap, kcount, deep, half):
+             watched, want, by_row, keys, kcap, kcount, deep, half, cell_of):
     """:func:`_forces` in 2D with at least three cells a side where the sides are periodic: the 3 x 3
     cells around a body are three rows of consecutive cells (two ranges where a periodic side wraps),
     each with the shift of its image; one loop visits them (a loop per range, inlined, was 2.5x slower).
@@ -340,19 +340,24 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
     gx = np.empty(6)
     gy = np.empty(6)
     ng = 0
-    py = px = -1
+    pc = cy = cx = -1
     for s in range(q * CH, min(n, (q + 1) * CH)):
         x0 = spos[s, 0]
         x1 = spos[s, 1]
-        cy = int((x0 / by + 0.5) * ny)
-        cy = 0 if cy < 0 else (ny - 1 if cy >= ny else cy)
-        cx = int((x1 / bx + 0.5) * nx)
-        cx = 0 if cx < 0 else (nx - 1 if cx >= nx else cx)
-        if cy != py or cx != px:  # a new cell (the previous body's: the same ranges)
-            ng = _ranges2(cy, cx, ny, nx, by, bx, periodic, half, start, g0, g1, gx, gy)
-            py, px = cy, cx
-        ks = skind[s]
         i = order[s]
+        c = np.int64(cell_of[i])  # the cell it was sorted into; cells only grow along the sorted rows
+        if c != pc:  # a new cell (the previous body's: the same ranges)
+            if pc < 0:
+                cy = c // nx
+                cx = c - cy * nx
+            else:
+                cx += c - pc
+                while cx >= nx:
+                    cx -= nx
+                    cy += 1
+            ng = _ranges2(cy, cx, ny, nx, by, bx, periodic, half, start, g0, g1, gx, gy)
+            pc = c
+        ks = skind[s]
         if half:
             fx, fy = force[i, 0], force[i, 1]  # the lower neighbours' terms, in ascending order
         else:
@@ -401,7 +406,7 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
 
 @njit(cache=True)
 def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-            watched, want, by_row, keys, kcap, kcount, deep, half=False):
+            watched, want, by_row, keys, kcap, kcount, deep, half, cell_of):
     """Repulsion on every body from its neighbours (each body sums its own: no two threads write one
     row, and the sum's order is the cells', so it is the same for any thread count), the deepest
     overlap and, if ``want``, the watched contacts' keys: for the bodies of chunk q.
@@ -416,7 +421,7 @@ def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch
     d = spos.shape[1]
     if d == 2 and not (periodic and (nc[0] < 3 or nc[1] < 3)):
         _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-                 watched, want, by_row, keys, kcap, kcount, deep, half)
+                 watched, want, by_row, keys, kcap, kcount, deep, half, cell_of)
         return
     la = d - 1  # the last axis: cells along it hold consecutive bodies
     rows_k = np.empty(3, dtype=np.int64)  # (cell offset, wraps) of the neighbour rows
@@ -548,10 +553,10 @@ def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch
 
 @njit(cache=True, parallel=True)
 def _forces_par(spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-                watched, want, by_row, keys, kcap, kcount, deep):
+                watched, want, by_row, keys, kcap, kcount, deep, cell_of):
     for q in prange((n + CHUNK - 1) // CHUNK):
         _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-                watched, want, by_row, keys, kcap, kcount, deep)
+                watched, want, by_row, keys, kcap, kcount, deep, False, cell_of)
 
 
 @njit(cache=True)
@@ -593,7 +598,7 @@ def _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, forc
             force[i, 1] = 0.0
     for q in range((n + CHUNK - 1) // CHUNK):
         _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-                watched, want, by_row, keys, kcap, kcount, deep, half)
+                watched, want, by_row, keys, kcap, kcount, deep, half, cell_of)
     return _collect(n, keys, kcap, kcount, deep)
 
 
@@ -607,7 +612,7 @@ def _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, forc
     cut2 = _cutoff2(sig2, touch2)
     want = want and watched.shape[0] > 0
     _forces_par(spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-                watched, want, by_row, keys, kcap, kcount, deep)
+                watched, want, by_row, keys, kcap, kcount, deep, cell_of)
     return _collect(n, keys, kcap, kcount, deep)
 
 
