@@ -30,8 +30,8 @@ constant a run shows is the ``rate(RULE)`` observable (docs/analysis.md).
 1.0
 >>> round(diffusion_limit(1.0, 1.0), 4)
 12.5664
->>> doi_k(1e-6, 1.0, 1.0) / (1e-6 * ball_volume(1.0))  # reaction-limited: k = λ V_ρ
-0.9999998...
+>>> round(doi_k(1e-6, 1.0, 1.0) / (1e-6 * ball_volume(1.0)), 5)  # reaction-limited: k = λ V_ρ
+1.0
 """
 from __future__ import annotations
 
@@ -61,8 +61,8 @@ def _shortfall(x: float) -> float:
 def doi_k(lam: float, D: float, rho: float) -> float:
     """The macroscopic constant of the Doi model (Erban and Chapman 2009, eq. 2.3).
 
-    >>> round(doi_k(2.0, 0.5, 1.5), 6)
-    5.062196
+    >>> round(doi_k(2.0, 0.5, 1.5), 6)  # below λ V_ρ = 28.27 and 4πDρ = 9.42
+    6.298721
     """
     if lam <= 0:
         return 0.0
