@@ -6,9 +6,11 @@ returns the contacts that rules watch; nothing per body runs in Python. Per sub-
 - the bodies are binned into square (cubic) cells at least one cut-off wide by a counting
   sort, and copied into cell order (positions, kinds, radii), so that neighbours lie
   close in memory;
-- pairs are visited once, over a half-shell of neighbour cells (each cell and the
-  neighbours with a larger index: 4 of 8 in 2D, 13 of 26 in 3D, fewer at walls), with
-  the minimum image across periodic sides;
+- each body's neighbours are the bodies of the 3^d cells around its own, with the image
+  shift of each cell across periodic sides; on one thread in 2D each pair is visited once
+  (a half shell: the neighbours after it in cell order) and its force added to both rows,
+  on numba's threads each body sums its own (the full stencil): both sum the same terms in
+  the same order, so the forces are the same to the last bit (:func:`_forces2`);
 - a soft harmonic repulsion F = K (σ − r) n̂ acts between bodies closer than σ, the sum
   of their radii;
 - the noise is drawn here, from a xoshiro256** stream per engine (seeded from the
