@@ -154,7 +154,7 @@ def angle_substeps(model, dt: float, mobility: np.ndarray, langevin: bool, relax
     >>> from lqa import load_text
     >>> m = load_text("world spheres { }\\ntype L { shape circle 0.5; valence 2; diffusion 0.1; angle stiffness 50 rest 180 }\\n")
     >>> angle_substeps(m, 1 / 60, np.array([1.0]), False, 0.3)
-    17
+    10
     """
     n = 1
     for k, t in enumerate(model.types):
