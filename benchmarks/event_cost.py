@@ -23,6 +23,9 @@ run's body-steps (from counts.csv) with the floor's own cost per body-step, meas
 run twice as long. Rounds are interleaved (all the scenes of a round, then the next round), and the
 figure is the median over rounds of the per-round cost per event.
 
+``--steps-only KIND N STEPS`` steps one scene in this process between two marker calls, for
+valgrind's instruction counts (:func:`steps_only`).
+
 ``--code DIR`` runs the lqa found in DIR (a checkout, e.g. ``git archive`` of an earlier commit)
 instead of this one, for before/after tables; given more than once (``.`` is this tree), the trees
 take turns within each round, so that the machine's load falls on both alike.
@@ -150,7 +153,31 @@ def tree_env(code: str | None) -> tuple[str, dict]:
     return Path(code).name or tree, env
 
 
+def steps_only(kind: str, n: int, steps: int, warm: int = 10) -> int:
+    """Step a scene in this process between two marker calls, for an instruction count that load
+    does not move: under ``valgrind --tool=callgrind --zero-before=cpMomentForBox
+    --dump-before=cpMomentForSegment``, the dump's ``totals:`` line counts the ``steps`` alone."""
+    from pymunk._chipmunk import lib
+
+    from lqa import load_text
+    from lqa.engines.liquid import LiquidEngine
+
+    sim = LiquidEngine(load_text(scene(kind, n)), seed=1)
+    for _ in range(warm):
+        sim.step()
+    before = int(sim.events.sum())
+    lib.cpMomentForBox(1.0, 1.0, 1.0)  # callgrind zeroes its counts here
+    for _ in range(steps):
+        sim.step()
+    lib.cpMomentForSegment(1.0, (0.0, 0.0), (1.0, 1.0), 0.0)  # and dumps them here
+    print("events", int(sim.events.sum()) - before, flush=True)
+    os._exit(0)  # (the teardown is not counted either way)
+
+
 def main(argv=None) -> int:
+    if argv is None and sys.argv[1:2] == ["--steps-only"]:
+        kind, n, steps = sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+        return steps_only(kind, n, steps)
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--sizes", default="1000,10000,100000")
     p.add_argument("--rounds", type=int, default=3)
