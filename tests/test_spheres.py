@@ -445,3 +445,29 @@ def test_plain_random_2d_placement_is_compiled_and_clear():
         assert np.all(np.abs(f.positions) <= 25 - r[:, None] + 1e-12)
     dense = load_text("world spheres { size 10 x 10 }\ntype A { shape circle 0.5 }\nplace 60 A random\n")
     assert not SpheresEngine._plain_2d(dense)  # 0.47 of the area: the liquid engine's placement
+
+
+@pytest.mark.parametrize("boundary", ["walls", "periodic"])
+def test_half_shell_and_full_stencil_give_the_same_bits(boundary):
+    """One thread visits each 2D pair once (a half shell, the force added to both rows); numba's threads
+    sum each body's own neighbours (the full stencil). Both must give the same forces to the last bit,
+    and the same watched contacts in the same order: with two radii, bodies overlapping (a step of
+    motion at a large dt) and, if periodic, neighbours across every side."""
+    from lqa.engines import spheres_kernels as K
+
+    m = load_text(f"world spheres {{ size 90 x 70; boundary {boundary}; seed 5 }}\n"
+                  "type A { shape circle 0.5; diffusion 0.5 }\ntype B { shape circle 0.7; diffusion 0.5 }\n"
+                  "place 700 A random\nplace 500 B random\nA + B -> A + A @ 1\n")
+    with make_engine(m) as sim:
+        for _ in range(3):
+            sim.step()
+        got = []
+        for pairs in (K._pairs_s, K._pairs_p):
+            force = np.full_like(sim._force, 7.0)  # the half shell zeroes what it adds to
+            found, over, deepest = pairs(sim._pos, sim._kind, sim._uid, sim._n, sim.box, sim.periodic, sim._nc,
+                                         sim._sig2, sim._touch2, sim.stiffness, force, sim._watched, True, False,
+                                         sim._keys, sim._kcap, sim._kcount, sim._deep, *sim._ws)
+            got.append((force[:sim._n].copy(), sim._keys[:found].copy(), over, deepest))
+        (fa, ka, oa, da), (fb, kb, ob, db) = got
+        assert np.count_nonzero(fa) > 100 and ka.size > 10 and not oa  # the case is not empty
+        assert np.array_equal(fa, fb) and np.array_equal(ka, kb) and oa == ob and da == db > 0.0
