@@ -13,9 +13,11 @@ timed with ``time.process_time``), takes ``warmup`` untimed steps, then ``steps`
 figures as one JSON line; the parent also reads the child's whole cpu from ``os.wait4``. Rounds are
 interleaved: one round runs every tool on every scene for one N, then the next round; the figure is the
 median over rounds. Costs are per particle present (the mean of the counts before and after the block).
+Each lqa scene is first run once untimed, so that numba's disk cache holds every kernel before timing.
+``--lqa-commit REV`` times lqa as committed (unpacked by ``git archive``), not the checkout's edits.
 
-    python benchmarks/spheres_vs_tools.py                      # N = 10^3, 10^4, 10^5, 3 rounds
-    python benchmarks/spheres_vs_tools.py --n 1000000 --rounds 1 --json big.json
+    python benchmarks/spheres_vs_tools.py --lqa-commit HEAD --json small.json   # N = 10^3, 10^4, 10^5, 3 rounds
+    python benchmarks/spheres_vs_tools.py --lqa-commit HEAD --n 1000000 --rounds 1 --json big.json
     python benchmarks/spheres_vs_tools.py --from-json a.json b.json --plot docs/img/spheres-vs-tools.png
     python benchmarks/spheres_vs_tools.py --n 1000 --rounds 1 --steps 20 --tools spheres   # a smoke run
 
@@ -155,7 +157,7 @@ def _child_lqa(cfg: dict, warmup: int, steps: int) -> dict:
         sim.step()
     stepping = time.process_time() - t0
     after = bodies()
-    extra = {"substeps": getattr(sim, "nsub", 1)}
+    extra = {"substeps": getattr(sim, "nsub", 1), "threads": getattr(sim, "threads", 1)}
     counts = {k: int(v) for k, v in sim.counts().items() if k != "bonds"}
     sim.close()
     return {"setup_s": setup, "step_s": stepping, "before": before, "after": after, "counts": counts, **extra}
@@ -335,8 +337,10 @@ def jobs(n: int, tools: list[str], dims: list[int]) -> list[tuple[Scene, str]]:
 
 
 def measure(ns: list[int], rounds: int, tools: list[str], dims: list[int], seed: int, steps: int | None,
-            log=print) -> list[dict]:
-    """Every (scene, tool, round) measurement, interleaved: all jobs of one N, round after round."""
+            log=print, save=None) -> list[dict]:
+    """Every (scene, tool, round) measurement, interleaved: all jobs of one N, round after round.
+
+    ``save(records)`` is called after each one, so a long run stopped early keeps what it measured."""
     records = []
     for n in ns:
         warmup, nsteps = steps_for(n)
@@ -351,6 +355,8 @@ def measure(ns: list[int], rounds: int, tools: list[str], dims: list[int], seed:
                 rec = {"scene": scene.key, "n": n, "tool": tool, "round": rnd, "steps": nsteps, "warmup": warmup,
                        **r}
                 records.append(rec)
+                if save:
+                    save(records)
                 log(f"# {scene.key:14s} N={n:<8d} round {rnd + 1}: {LABELS[tool]:40s} "
                     f"{r['us_per_particle_step']:8.3f} µs/particle-step, set-up {r['setup_s']:6.2f} s, "
                     f"counts {r['counts']}", flush=True)
@@ -555,12 +561,15 @@ def main(argv=None) -> None:
             prime(tools, args.dims)
         print(f"# primed numba's cache in {time.time() - started:.0f} s wall; lqa from {LQA_SRC or 'the installed lqa'}",
               flush=True)
-        records = measure(args.n, args.rounds, tools, args.dims, args.seed, args.steps)
+        meta = {"argv": sys.argv[1:], "git": _git_head(), "lqa_src": LQA_SRC,
+                "scenes": [asdict(Scene(n, r, d)) for n in args.n for r in (False, True) for d in args.dims]}
+
+        def save(records: list[dict]) -> None:
+            if args.json:
+                Path(args.json).write_text(json.dumps({"meta": meta, "records": records}, indent=1))
+
+        records = measure(args.n, args.rounds, tools, args.dims, args.seed, args.steps, save=save)
         print(f"# {time.time() - started:.0f} s wall")
-        if args.json:
-            meta = {"argv": sys.argv[1:], "git": _git_head(), "lqa_src": LQA_SRC, "scenes": [asdict(Scene(n, r, d)) for n in args.n
-                                                                         for r in (False, True) for d in args.dims]}
-            Path(args.json).write_text(json.dumps({"meta": meta, "records": records}, indent=1))
     print(report(records))
     if args.plot:
         plot(summarise(records), args.plot)
