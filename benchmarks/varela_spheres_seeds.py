@@ -7,7 +7,8 @@ Welch t test and a Mann–Whitney U test of each variant against the liquid engi
 links"):
 
     python benchmarks/varela_spheres_seeds.py --plot docs/img/varela-spheres-vs-liquid.png \\
-        liquid=runs/varela-spheres-liquid spheres=runs/varela-spheres-seeds,runs/varela-spheres-seeds-b \\
+        liquid=runs/varela-spheres-liquid \\
+        spheres=runs/varela-spheres-seeds,runs/varela-spheres-seeds-b,runs/varela-spheres-seeds-c \\
         langevin=runs/varela-spheres-langevin
 
 The first folder is the reference the others are tested against. Statistics per run: L and bonds at
