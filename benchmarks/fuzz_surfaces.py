@@ -317,8 +317,16 @@ def mutate_bytes(rnd: random.Random, data: bytes, keywords: list[str]) -> bytes:
 
 
 def shrink_shipped(text: str) -> str:
-    """A shipped model made small enough to run in a second or two: placements of at most 40 bodies."""
-    return re.sub(r"^(place\s+)(\d+)", lambda m: m.group(1) + str(min(int(m.group(2)), 40)), text, flags=re.M)
+    """A shipped model made small enough to run in a second or two: placements of at most 40 bodies, and a
+    world of at most 200 a side (a source's bodies grow with the area: models/spheres-million.lqa's inflow
+    fills its 2000 x 2000 box with 10^6 discs within seconds however few it places).
+
+    >>> shrink_shipped("world spheres { size 2000 x 2000 }\\nplace 1000000 A random\\n")
+    'world spheres { size 200 x 200 }\\nplace 40 A random\\n'
+    """
+    text = re.sub(r"^(place\s+)(\d+)", lambda m: m.group(1) + str(min(int(m.group(2)), 40)), text, flags=re.M)
+    return re.sub(r"(\bsize\s+)(\d+)(\s*x\s*)(\d+)", lambda m: f"{m.group(1)}{min(int(m.group(2)), 200)}{m.group(3)}"
+                  f"{min(int(m.group(4)), 200)}", text)
 
 
 # ---- inputs ----------------------------------------------------------------------------------------------

@@ -296,3 +296,26 @@ def test_a_run_file_that_is_not_utf8_is_named_with_its_byte(here, capsys, name):
         assert main([command, "d"]) in (1, 2)
         err = _err(capsys)
         assert name in err and "binary data at byte 5" in err and "codec" not in err, err
+
+
+@pytest.mark.parametrize("first", ["spheres_obstacles", "spheres_bonds", "spheres_kernels"])
+def test_the_spheres_modules_import_in_any_order(first):
+    # before (the seed-5 fuzz run): checking a spheres model whose first spheres import was the obstacles'
+    # ended in "ImportError: cannot import name 'obstacle_forces' from partially initialized module"
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    done = subprocess.run([sys.executable, "-c", f"import lqa.engines.{first}"], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+
+
+def test_a_langevin_spheres_type_of_mass_zero_is_located(here, capsys):
+    # before (the seed-5 fuzz run): 'mass -0' in a Langevin spheres model: ZeroDivisionError in substeps()
+    (here / "m.lqa").write_text("world spheres { size 10 x 10; dynamics langevin }\n"
+                                "type A { shape circle 0.5; mass -0 }\nplace 3 A random\n")
+    assert main(["check", "m.lqa"]) == 1
+    err = _err(capsys)
+    assert LOCATED.search(err.splitlines()[0]) and "mass" in err, err

@@ -161,7 +161,9 @@ class SpheresEngine(ContactChemistry, Engine):
             errs.append(LqaError("the box must have a positive size" + ("" if "size" in w.spans else
                                  ": a box in 3D has three lengths, 'size X x Y x Z'"),
                                  sp("size") or sp("dims") or sp("kind")))
-        elif 0 < w.dt <= 1 and 0 < w.damping < 1 and w.dynamics in DYNAMICS and model.types:
+        elif (0 < w.dt <= 1 and 0 < w.damping < 1 and w.dynamics in DYNAMICS and model.types
+              and all(t.mass > 0 and t.shape.size > 0 and t.diffusion_coefficient(w) >= 0 for t in model.types)):
+            # (a mass, size or D out of range has its own message from the generic check)
             n, _ = substeps(model, w.dt)
             if n > MAX_SUBSTEPS:
                 fast = max(model.types, key=lambda t: t.diffusion_coefficient(w))

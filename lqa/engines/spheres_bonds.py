@@ -31,7 +31,7 @@ import math
 import numpy as np
 from numba import njit
 
-from lqa.engines.spheres_obstacles import obstacle_forces
+from lqa.engines import spheres_obstacles as _obstacles  # a module, not a name: the three spheres modules import each other, in any order
 
 __all__ = ["angle_forces", "more_forces", "AngleTriples", "angle_substeps", "closure_in_space"]
 
@@ -85,7 +85,7 @@ def more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, 
     if triples.shape[0]:
         angle_forces(pos, force, triples, par, box, periodic)
     if obs.shape[0]:
-        obstacle_forces(pos, force, kind, radius, n, box, periodic, stiffness, obs, poly)
+        _obstacles.obstacle_forces(pos, force, kind, radius, n, box, periodic, stiffness, obs, poly)
 
 
 def no_triples() -> tuple[np.ndarray, np.ndarray]:
