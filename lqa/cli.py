@@ -240,7 +240,11 @@ def cmd_check(args) -> int:
             status = 1
             continue
         bodies = sum(p.count for p in m.placements)
-        print(f"{path}: ok ({len(m.types)} types, {bodies} bodies, {len(m.rules)} rules)")
+        def n(k: int, one: str, many: str) -> str:
+            return f"{k} {one if k == 1 else many}"
+
+        print(f"{path}: ok ({n(len(m.types), 'type', 'types')}, {n(bodies, 'body', 'bodies')}, "
+              f"{n(len(m.rules), 'rule', 'rules')})")
         from lqa.lang.open import open_rules_summary
 
         opened = open_rules_summary(m)
