@@ -925,7 +925,9 @@ def judge(case: Case, res: Result, cwd: Path) -> tuple[str, str, str]:
     cmd = case.argv[0] if case.argv else ""
     head = f"{case.surface}: lqa {cmd}"
     if res.code is None:
-        return "finding", f"{head}: hang", f"no end within the time limit ({res.seconds:.0f} s)"
+        # by the input's source too: hangs have no traceback to tell them apart, and one folder a signature is kept
+        source = f" ({case.note})" if case.note else ""
+        return "finding", f"{head}: hang{source}", f"no end within the time limit ({res.seconds:.0f} s)"
     if case.signal is not None and res.pre_lqa and not res.leftovers and (
             res.code == -case.signal or ("Traceback" in res.stderr and "/lqa/" not in res.stderr)):
         return "pre-start", "", f"signal at {case.delay:.2f} s, before lqa.cli held signals (Python's own start-up)"
