@@ -361,7 +361,7 @@ def long_but_valid(value: str, most: float = 10.0) -> bool:
     """A run time that lqa takes and that would run for minutes (``1e5`` s of a model): not a hang to find."""
     try:
         x = float(__import__("fractions").Fraction(value.strip().strip("'\"")))
-    except (ValueError, ZeroDivisionError):
+    except (ValueError, ZeroDivisionError, OverflowError):  # OverflowError: a fraction such as 1e400/3
         return False
     return most < x <= 1e9
 
