@@ -825,7 +825,10 @@ def _terminate_like_ctrl_c() -> None:
     Ctrl-C does: a message and exit code 128 + the signal, not a silent kill."""
     import signal
 
+    from lqa.runtime.pending import note
+
     def raise_it(signum, frame):
+        note(signum)  # if this exception is lost (raised in a cffi callback), the run's handler still stops it
         raise _Terminated(signum)
 
     for name in ("SIGTERM", "SIGHUP"):

@@ -319,3 +319,20 @@ def test_a_langevin_spheres_type_of_mass_zero_is_located(here, capsys):
     assert main(["check", "m.lqa"]) == 1
     err = _err(capsys)
     assert LOCATED.search(err.splitlines()[0]) and "mass" in err, err
+
+
+def test_a_sigterm_whose_exception_python_dropped_still_stops_the_run(here, capsys):
+    # before (the seed-7 fuzz run): SIGTERM 0.36 s into 'lqa run m.lqa --time 100000' landed in pymunk's
+    # ffi.gc callback; Python printed "Exception ignored from callback" and dropped lqa's _Terminated, and
+    # the run went on. The handler now notes the signal first, and the run's own handler takes it up.
+    import json
+
+    from lqa.runtime import pending
+
+    (here / "m.lqa").write_text("world { size 20 x 20; seed 1 }\ntype A\ntype B\nplace 150 A random\nab: A -> B @ 0.5\n")
+    pending.note(15)  # as raise_it does before raising, when the raise is then lost
+    code = main(["run", "m.lqa", "--time", "100000", "--quiet", "--out", "r"])
+    assert code == 143, code
+    info = json.loads((here / "r" / "run.json").read_text())
+    assert info["status"] == "interrupted" and info.get("signal") == "SIGTERM", info
+    assert pending.taken() == []

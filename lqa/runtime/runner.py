@@ -120,10 +120,15 @@ class StopOnSignal:
         self.signal = signal.Signals(signum).name
 
     def __enter__(self) -> "StopOnSignal":
+        from lqa.runtime.pending import taken
+
         if threading.current_thread() is threading.main_thread():
             for s in self.SIGNALS:
                 if signal.getsignal(s) != signal.SIG_IGN:  # ignored from the start (nohup): stays ignored
                     self._old[s] = signal.signal(s, self._note)
+            lost = taken()  # a SIGTERM or SIGHUP whose exception Python dropped before this handler came
+            if lost and self.signal is None:
+                self.signal = signal.Signals(lost[0]).name
         return self
 
     def __exit__(self, *exc) -> None:
