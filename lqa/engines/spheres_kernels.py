@@ -747,68 +747,93 @@ def _bond_forces(pos, force, bi, bj, rest, kb, box, periodic):
 @njit(cache=True)
 def _advance_s(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
             langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
-            cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, by_row):
+            cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
+            ci, cj, clo, chi, cold, cstat, by_row):
     """:func:`advance` on this thread."""
     found, over, deepest = 0, False, 0.0
     if fresh:
         _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, False, by_row,
                keys, kcap, kcount, deep, cell_of, start, order, spos, skind)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
-        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly)
+        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly, anchor,
+                           tether, gforce)
     for step in range(nsub):
         k = _mix(key + np.uint64(tick + step) * _G)
+        if ci.size:  # pin and slide bonds: SHAKE's directions before the move (spheres_bonds.constrain_positions)
+            _bonds.bond_directions(pos, ci, cj, box, periodic, cold)
         _move(pos, vel, force, image, kind, uid, 0, n, radius, mobility, noise_amp, inv_mass, c1, c2, box,
               periodic, langevin, dt_sub, k)
+        if ci.size:
+            _bonds.constrain_positions(pos, vel, image, kind, radius, ci, cj, clo, chi, cold,
+                                       inv_mass if langevin else mobility, box, periodic, langevin, dt_sub, cstat)
         found, over, deepest = _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched,
                                       step == nsub - 1, by_row, keys, kcap, kcount, deep, cell_of, start, order,
                                       spos, skind)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
-        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly)
+        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly, anchor,
+                           tether, gforce)
         if langevin:
             _kick(vel, force, kind, n, inv_mass, dt_sub)
+            if ci.size:
+                _bonds.constrain_velocities(vel, pos, kind, ci, cj, clo, chi, inv_mass, box, periodic)
     return found, over, deepest
 
 
 @njit(cache=True)
 def _advance_p(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
             langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
-            cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, by_row):
+            cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
+            ci, cj, clo, chi, cold, cstat, by_row):
     """:func:`advance` on numba's threads."""
     found, over, deepest = 0, False, 0.0
     if fresh:
         _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, False, by_row,
                keys, kcap, kcount, deep, cell_of, start, order, spos, skind)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
-        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly)
+        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly, anchor,
+                           tether, gforce)
     for step in range(nsub):
         k = _mix(key + np.uint64(tick + step) * _G)
+        if ci.size:  # pin and slide bonds: SHAKE's directions before the move (spheres_bonds.constrain_positions)
+            _bonds.bond_directions(pos, ci, cj, box, periodic, cold)
         _move_par(pos, vel, force, image, kind, uid, n, radius, mobility, noise_amp, inv_mass, c1, c2, box,
                   periodic, langevin, dt_sub, k)
+        if ci.size:
+            _bonds.constrain_positions(pos, vel, image, kind, radius, ci, cj, clo, chi, cold,
+                                       inv_mass if langevin else mobility, box, periodic, langevin, dt_sub, cstat)
         found, over, deepest = _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched,
                                       step == nsub - 1, by_row, keys, kcap, kcount, deep, cell_of, start, order,
                                       spos, skind)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
-        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly)
+        _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly, anchor,
+                           tether, gforce)
         if langevin:
             _kick(vel, force, kind, n, inv_mass, dt_sub)
+            if ci.size:
+                _bonds.constrain_velocities(vel, pos, kind, ci, cj, clo, chi, inv_mass, box, periodic)
     return found, over, deepest
 
 
 def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
             langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
-            cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, by_row=False, par=False):
+            cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
+            ci, cj, clo, chi, cold, cstat, by_row=False, par=False):
     """One step of ``nsub`` sub-steps for rows 0..n-1, from sub-step number ``tick`` (the noise's counter);
     returns (watched contacts at its end, whether the key buffer overflowed, deepest overlap).
 
     ``fresh``: the forces in ``force`` are stale (bodies changed between steps): compute them first.
     After the pairs and bonds, :func:`lqa.engines.spheres_bonds.more_forces` adds the angle springs
-    (``triples``, ``tpar``) and the obstacles (``obs``, ``poly``), each sub-step. The parallel parts
+    (``triples``, ``tpar``), the obstacles (``obs``, ``poly``) and the fields (weights ``gforce`` per kind,
+    tethers of stiffness ``tether`` per kind to each row's ``anchor``), each sub-step; pin and slide
+    bonds (rows ``ci``, ``cj``, lengths within [``clo``, ``chi``]) are constraints, projected after
+    each move (``cold``: workspace; ``cstat``: the largest violation left and sweeps used). The parallel parts
     run on numba's threads if ``par`` (``numba.set_num_threads``); every result is the same for any number.
     """
     step = _advance_p if par else _advance_s  # two compiled functions: one thread never compiles the other
     return step(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box,
                 periodic, langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
-                cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, by_row)
+                cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
+                ci, cj, clo, chi, cold, cstat, by_row)
 
 
 def contacts_now(pos, kind, uid, n, sig2, touch2, box, periodic, nc, watched, keys, kcap, kcount, deep, force,
@@ -939,7 +964,8 @@ def _place_near(pos, row, site, dist, r, box, periodic, state):
 
 @njit(cache=True)
 def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radius, mass, vth, box, periodic,
-          langevin, pair_rules, spont_rules, spont_total, r_slots, r_after, r_create, r_rate, fired, state, r_spread):
+          langevin, pair_rules, spont_rules, spont_total, r_slots, r_after, r_create, r_rate, fired, state, r_spread,
+          anchor):
     """Fire the rated rules due in one step of ``dt``; returns (bodies now, next uid).
 
     Each watched contact (rows in ``keys[:found]``) fires its pair's rules with probability
@@ -949,6 +975,7 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
     (−1 none), placed touching the site in a random direction, or uniformly within ``r_spread[r]`` of
     it where that is above 0 (a mass-action split, lqa/engines/doi.py). Destroyed rows are compacted away
     at the end, keeping the others' order. The arrays must have room for 2 n more bodies.
+    ``anchor`` (rows, or 0 rows without tethers): a converted or made body's tether point is where it is.
     """
     d = pos.shape[1]
     done = np.zeros(n + 2 * n + 2, dtype=np.bool_)
@@ -986,7 +1013,7 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
         else:
             rows[0], rows[1] = j, i
         m = _apply(pos, vel, force, image, kind, uid, r, rows, 2, m, next_uid, radius, mass, vth, box, periodic,
-                   langevin, r_after, r_create, done, dead, site, mom, state, r_spread)
+                   langevin, r_after, r_create, done, dead, site, mom, state, r_spread, anchor)
         next_uid += (r_create[r, 0] >= 0) + (r_create[r, 1] >= 0)
         fired[r] += 1
     if spont_rules.shape[1] > 0:
@@ -1008,7 +1035,7 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
                     break
             rows[0] = i
             m = _apply(pos, vel, force, image, kind, uid, r, rows, 1, m, next_uid, radius, mass, vth, box, periodic,
-                       langevin, r_after, r_create, done, dead, site, mom, state, r_spread)
+                       langevin, r_after, r_create, done, dead, site, mom, state, r_spread, anchor)
             next_uid += (r_create[r, 0] >= 0) + (r_create[r, 1] >= 0)
             fired[r] += 1
     # compact: the living rows in their order
@@ -1022,6 +1049,8 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
                 vel[w, a] = vel[i, a]
                 force[w, a] = force[i, a]
                 image[w, a] = image[i, a]
+                if anchor.shape[0]:
+                    anchor[w, a] = anchor[i, a]
             kind[w] = kind[i]
             uid[w] = uid[i]
         w += 1
@@ -1030,7 +1059,7 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
 
 @njit(cache=True)
 def _apply(pos, vel, force, image, kind, uid, r, rows, nslots, m, next_uid, radius, mass, vth, box, periodic,
-           langevin, r_after, r_create, done, dead, site, mom, state, r_spread):
+           langevin, r_after, r_create, done, dead, site, mom, state, r_spread, anchor):
     """One firing of rule r on the bodies in ``rows``; returns the rows in use after it."""
     d = pos.shape[1]
     anchor = rows[0]
@@ -1072,6 +1101,9 @@ def _apply(pos, vel, force, image, kind, uid, r, rows, nslots, m, next_uid, radi
                 for a in range(d):
                     vel[b, a] = mom[a] / new_mass
             force[b, 0] = force[b, 0]  # (forces are recomputed: the caller marks them stale)
+            if anchor.shape[0]:  # a new type: a new tether, to where it is (docs/language.md)
+                for a in range(d):
+                    anchor[b, a] = pos[b, a]
             near = max(near, radius[after])
     for q in range(2):
         k = r_create[r, q]
@@ -1091,6 +1123,8 @@ def _apply(pos, vel, force, image, kind, uid, r, rows, nslots, m, next_uid, radi
                 vel[m, a] = 0.0
             force[m, a] = 0.0
             image[m, a] = 0
+            if anchor.shape[0]:
+                anchor[m, a] = pos[m, a]
         kind[m] = k
         uid[m] = next_uid + q + 1 if r_create[r, 0] >= 0 else next_uid + 1
         done[m] = True
