@@ -573,6 +573,10 @@ def yaml_case(rnd: random.Random, keywords: list[str]) -> Case:
             model = shrink_shipped(model.decode()).encode()
     data = re.sub(rb"^time: *(.*)$", lambda m: b"time: 1" if long_but_valid(m.group(1).decode("latin-1"))
                   else m.group(0), data, flags=re.M)  # valid but long: minutes of runs, not a hang
+    from lqa.lang.limits import MAX_SWEEP_SEEDS
+
+    data = re.sub(rb"^seeds: *([0-9]+) *$", lambda m: b"seeds: 2" if 3 < int(m.group(1)) <= MAX_SWEEP_SEEDS
+                  else m.group(0), data, flags=re.M)  # 3000 seeds of a default-length run: 20 minutes, not a hang
     return Case("yaml", ["sweep", "exp.yaml", "--workers", "1", "--quiet"],
                 {"exp.yaml": data, "m.lqa": model, "file.txt": b"x\n"}, note=note)
 

@@ -130,6 +130,16 @@ def test_events_that_would_break_the_model_are_errors_before_the_run(tmp_path):
     assert "e.lqa:15:7: unknown name 'decy'" in out and "did you mean 'decay'?" in out
 
 
+def test_a_count_stepped_by_a_fraction_is_refused_at_its_line():
+    """The seed-8 fuzz run's finding: 'place.Y += 41/4' was accepted and failed the run at t = 0."""
+    with pytest.raises(ModelErrors) as info:
+        load_text(BASE + "at 0: place.S += 41/4\nat 1: place.S += -3\n", "e.lqa")
+    out = info.value.render()
+    assert "e.lqa:12:1: place.S counts bodies: step it by a whole number, not 10.25" in out
+    assert "place.S += 10" in out  # the hint
+    assert ":13:" not in out  # a whole step (down, too) is a count
+
+
 def test_a_step_that_breaks_the_model_mid_run_fails_the_run_and_says_which_event(tmp_path):
     r = lqa.run(BASE + "at 0.5 every 0.5: world.damping += 0.3\n", time=3, seed=1)
     assert r.info["status"] == "failed"

@@ -184,6 +184,11 @@ def check_events(model: Model) -> list[LqaError]:
             why = fixed_during_run(model, ev.name)
             if why:
                 errs.append(LqaError(why, ev.name_span))
+            elif ev.action == "step" and resolve(model, ev.name).kind == "place" and not float(ev.value).is_integer():
+                # a count of bodies stepped by a fraction is never a count: refused here, not mid-run
+                whole = round(ev.value) if math.isfinite(ev.value) else 1
+                errs.append(LqaError(f"{ev.name} counts bodies: step it by a whole number, not {ev.value:g}", ev.span,
+                                     f"'{ev.name} += {whole}' adds {whole} bodies"))
             elif ev.action == "set":
                 if view is None:
                     view = events_view(model)
