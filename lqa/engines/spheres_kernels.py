@@ -965,7 +965,7 @@ def _place_near(pos, row, site, dist, r, box, periodic, state):
 @njit(cache=True)
 def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radius, mass, vth, box, periodic,
           langevin, pair_rules, spont_rules, spont_total, r_slots, r_after, r_create, r_rate, fired, state, r_spread,
-          anchor):
+          anchors):
     """Fire the rated rules due in one step of ``dt``; returns (bodies now, next uid).
 
     Each watched contact (rows in ``keys[:found]``) fires its pair's rules with probability
@@ -975,7 +975,7 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
     (−1 none), placed touching the site in a random direction, or uniformly within ``r_spread[r]`` of
     it where that is above 0 (a mass-action split, lqa/engines/doi.py). Destroyed rows are compacted away
     at the end, keeping the others' order. The arrays must have room for 2 n more bodies.
-    ``anchor`` (rows, or 0 rows without tethers): a converted or made body's tether point is where it is.
+    ``anchors`` (rows, or 0 rows without tethers): a converted or made body's tether point is where it is.
     """
     d = pos.shape[1]
     done = np.zeros(n + 2 * n + 2, dtype=np.bool_)
@@ -1013,7 +1013,7 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
         else:
             rows[0], rows[1] = j, i
         m = _apply(pos, vel, force, image, kind, uid, r, rows, 2, m, next_uid, radius, mass, vth, box, periodic,
-                   langevin, r_after, r_create, done, dead, site, mom, state, r_spread, anchor)
+                   langevin, r_after, r_create, done, dead, site, mom, state, r_spread, anchors)
         next_uid += (r_create[r, 0] >= 0) + (r_create[r, 1] >= 0)
         fired[r] += 1
     if spont_rules.shape[1] > 0:
@@ -1035,7 +1035,7 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
                     break
             rows[0] = i
             m = _apply(pos, vel, force, image, kind, uid, r, rows, 1, m, next_uid, radius, mass, vth, box, periodic,
-                       langevin, r_after, r_create, done, dead, site, mom, state, r_spread, anchor)
+                       langevin, r_after, r_create, done, dead, site, mom, state, r_spread, anchors)
             next_uid += (r_create[r, 0] >= 0) + (r_create[r, 1] >= 0)
             fired[r] += 1
     # compact: the living rows in their order
@@ -1049,8 +1049,8 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
                 vel[w, a] = vel[i, a]
                 force[w, a] = force[i, a]
                 image[w, a] = image[i, a]
-                if anchor.shape[0]:
-                    anchor[w, a] = anchor[i, a]
+                if anchors.shape[0]:
+                    anchors[w, a] = anchors[i, a]
             kind[w] = kind[i]
             uid[w] = uid[i]
         w += 1
@@ -1059,7 +1059,7 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
 
 @njit(cache=True)
 def _apply(pos, vel, force, image, kind, uid, r, rows, nslots, m, next_uid, radius, mass, vth, box, periodic,
-           langevin, r_after, r_create, done, dead, site, mom, state, r_spread, anchor):
+           langevin, r_after, r_create, done, dead, site, mom, state, r_spread, anchors):
     """One firing of rule r on the bodies in ``rows``; returns the rows in use after it."""
     d = pos.shape[1]
     anchor = rows[0]
@@ -1101,9 +1101,9 @@ def _apply(pos, vel, force, image, kind, uid, r, rows, nslots, m, next_uid, radi
                 for a in range(d):
                     vel[b, a] = mom[a] / new_mass
             force[b, 0] = force[b, 0]  # (forces are recomputed: the caller marks them stale)
-            if anchor.shape[0]:  # a new type: a new tether, to where it is (docs/language.md)
+            if anchors.shape[0]:  # a new type: a new tether, to where it is (docs/language.md)
                 for a in range(d):
-                    anchor[b, a] = pos[b, a]
+                    anchors[b, a] = pos[b, a]
             near = max(near, radius[after])
     for q in range(2):
         k = r_create[r, q]
@@ -1123,8 +1123,8 @@ def _apply(pos, vel, force, image, kind, uid, r, rows, nslots, m, next_uid, radi
                 vel[m, a] = 0.0
             force[m, a] = 0.0
             image[m, a] = 0
-            if anchor.shape[0]:
-                anchor[m, a] = pos[m, a]
+            if anchors.shape[0]:
+                anchors[m, a] = pos[m, a]
         kind[m] = k
         uid[m] = next_uid + q + 1 if r_create[r, 0] >= 0 else next_uid + 1
         done[m] = True
