@@ -57,6 +57,20 @@ def irreversible_text(n: int, k: float, D_each: float, radius: float, rho: float
             f"place {n} A random\nplace {n} B random\nbind: A + B -> C @ {k!r} mass-action{_within(engine, rho)}\n")
 
 
+def twin_text(n: int, k: float, D_each: float, radius: float, rho: float, t_half: float,
+              seed: int, dt: float, engine: str = "spheres") -> str:
+    """2A -> C @ k mass-action within ρ, n A's, in the periodic cube whose a₀ gives t½ = 1/(k a₀).
+
+    lqa's convention for two bodies of one type: dC/dt = k[A]²/2, so da/dt = −k a², the equation of
+    A + B -> C with equal numbers (:func:`ode_fraction`): each pair of A's within ρ reacts at the λ
+    that an A and a B of the same D_A + D_B would (docs/spheres.md)."""
+    side = (n * k * t_half) ** (1 / 3)
+    world = (f"world spheres {{ dims 3; size {side!r} x {side!r} x {side!r}; boundary periodic; seed {seed}; dt {dt} }}"
+             if engine == "spheres" else f"world well-mixed {{ size {side!r} x {side!r} x {side!r}; seed {seed}; dt {dt} }}")
+    return (f"{world}\n{_types(engine, D_each, radius)}"
+            f"place {n} A random\nbind: 2A -> C @ {k!r} mass-action{_within(engine, rho)}\n")
+
+
 def reversible_text(n: int, k: float, k_off: float, side: float, D_each: float, radius: float, rho: float,
                     seed: int, dt: float, engine: str = "spheres") -> str:
     """A + B <-> C with mass-action constants k and k_off, n of A and of B at the start."""

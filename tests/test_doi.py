@@ -133,13 +133,31 @@ def test_mass_action_at_or_above_the_diffusion_limit_is_refused_at_its_rate():
 
 @pytest.mark.parametrize("rule,words", [
     ("A + B -> C mass-action", "no rate"),
-    ("2A -> C @ 1 mass-action", "two bodies of different types"),
+    ("A + B + C -> 2C @ 1 mass-action", "is neither"),
     ("C -> A + B @ 1 mass-action", "has none"),  # a split without its forward rule
     ("A + B + C -> C + C @ 1 within 2", "3 reactant bodies"),
     ("C -> A + B @ 1 within 2", "1 reactant bodies"),
 ])
 def test_forms_that_have_no_reaction_radius_or_mass_action_constant_are_refused(rule, words):
     assert any(words in m for m in _messages(WORLD3 + TYPES3 + rule + "\n")), _messages(WORLD3 + TYPES3 + rule)
+
+
+def test_two_bodies_of_one_type_take_a_mass_action_constant_with_the_pairs_doi_rate():
+    """'2A -> C @ k mass-action' (dC/dt = k[A]²/2, so da/dt = −k a²): λ is the Doi rate of an A and a B of
+    the same D_A + D_B, and the reverse 'C -> 2A' converts as a split does (docs/spheres.md)."""
+    text = (WORLD3 + TYPES3 + "place 20 A random\nbind: 2A -> C @ 2 mass-action within 1.5\n"
+            "unbind: C -> 2A @ 0.1 mass-action\n")
+    assert _messages(text) == []
+    m = load_text(text)
+    fwd, back = doi.conversions(m)[0], doi.conversions(m)[1]
+    assert fwd.D == 1.0 and fwd.rho == 1.5 and fwd.rate == doi.doi_lambda(2.0, 1.0, 1.5)
+    assert back.split and back.rate == doi.split_rate(0.1, fwd.rate, 2.0, 1.5)
+    assert doi.conversions(load_text(text.replace("2A -> C @ 2", "A + A -> C @ 2")))[0] == fwd
+    well = load_text("world well-mixed { size 10 x 10 x 10 }\ntype A\ntype C { mass 2 }\n2A -> C @ 3 mass-action\n")
+    assert doi.conversions(well)[0].rate == 3 / 1000  # per pair of A's: k / V
+    errs = _errors(WORLD3 + TYPES3 + "bind: 2A -> C @ 7 mass-action\n")  # 4πDρ = 4π·1·1 = 12.57 for A with A
+    assert errs == []
+    assert any("D = D_A + D_A = 1" in m for m in _messages(WORLD3 + TYPES3 + "bind: 2A -> C @ 13 mass-action\n"))
 
 
 def test_within_inside_a_repelling_pair_and_two_radii_for_one_pair_are_refused():
@@ -239,6 +257,31 @@ def test_the_well_mixed_engine_fires_a_mass_action_pair_at_k_over_v():
     left = [b.fraction_left(b.irreversible_text(p["n"], p["k"], p["D_each"], p["radius"], p["rho"], p["t_half"],
                                                 seed, 0.5, "well-mixed"), p["t_half"], p["n"]) for seed in range(1, 21)]
     assert np.mean(left) == pytest.approx(0.5, abs=0.015)
+
+
+def test_the_well_mixed_engine_fires_a_mass_action_twin_at_k_over_v():
+    """2A -> C @ k mass-action: each pair of A's at k / V, so da/dt = −k a² and a/a₀ = 1/2 at t½ = 1/(k a₀):
+    20 seeds of 400 A (standard error of the mean about 0.006; tolerance 0.02, 3 of them)."""
+    from benchmarks import doi_kinetics as b
+
+    p = dict(b.IRR)
+    left = [b.fraction_left(b.twin_text(p["n"], p["k"], p["D_each"], p["radius"], p["rho"], p["t_half"],
+                                        seed, 0.5, "well-mixed"), p["t_half"], p["n"]) for seed in range(1, 21)]
+    assert np.mean(left) == pytest.approx(0.5, abs=0.02)
+
+
+@pytest.mark.slow  # about 12 s of cpu (4 seeds of 400 bodies)
+def test_mass_action_kinetics_of_a_twin_in_3d_follow_the_doi_rate():
+    """2A -> C @ k mass-action with k = 0.3 of 4πDρ (D = 2 D_A): the A left at t½ against the same ODE with
+    its transient as A + B (0.482); 4 seeds of 400 A, standard error about 0.01 (measured 0.007), tolerance
+    0.045 as for A + B. Taking the k of dC/dt = k[A]² instead (λ of 2k) would leave 1/3 by the ODE."""
+    from benchmarks import doi_kinetics as b
+
+    n, k, D_each, radius, rho, t_half = 400, 0.3 * doi.diffusion_limit(1.0, 1.0), 0.5, 0.5, 1.0, 20.0
+    want = b.transient_fraction(k, 1 / (k * t_half), t_half, 2 * D_each)
+    left = [b.fraction_left(b.twin_text(n, k, D_each, radius, rho, t_half, seed, 0.05), t_half, n)
+            for seed in (1, 2, 3, 4)]
+    assert np.mean(left) == pytest.approx(want, abs=0.045), left
 
 
 @pytest.mark.slow  # about 12 s of cpu (4 seeds of 24 000 steps of 600 bodies)

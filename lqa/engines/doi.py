@@ -110,13 +110,24 @@ def split_rate(k_off: float, lam: float, k: float, rho: float) -> float:
 
 # ---- the model's mass-action rules ----------------------------------------------------------
 def is_mass_action_pair(rule: Rule) -> bool:
-    """``A + B -> ...``: two reactant bodies of different types, not bonded (the forward form)."""
+    """``A + B -> ...`` or ``2A -> ...``: two reactant bodies, not bonded (the forward form)."""
     return rule.mass_action_form == "pair"
 
 
 def is_mass_action_split(rule: Rule) -> bool:
-    """``C -> A + B``: one body that splits into two of different types (the reverse form)."""
+    """``C -> A + B`` or ``C -> 2A``: one body that splits into two (the reverse form)."""
     return rule.mass_action_form == "split"
+
+
+def pair_types(side) -> tuple[str, str]:
+    """The types of a side's two bodies: ``A + B`` gives (A, B), ``2A`` gives (A, A).
+
+    >>> from lqa import load_text
+    >>> pair_types(load_text("world well-mixed { }\\ntype A\\ntype C { mass 2 }\\n2A -> C @ 1\\n").rules[0].reactants)
+    ('A', 'A')
+    """
+    names = [t.type for t in side for _ in range(t.count)]
+    return names[0], names[1]
 
 
 def reverse_of(rule: Rule, model: Model) -> Rule | None:
@@ -141,7 +152,7 @@ def reaction_radius(model: Model, rule: Rule) -> float:
     """ρ of a two-body rule: its ``within R``, else its types' contact distance."""
     if rule.within is not None:
         return float(rule.within)
-    return contact_distance(model, rule.reactants[0].type, rule.reactants[1].type)
+    return contact_distance(model, *pair_types(rule.reactants))
 
 
 @dataclass(frozen=True)
@@ -212,7 +223,7 @@ def conversions(model: Model) -> dict[int, Conversion]:
     forward: dict[int, Conversion] = {}
     for i, r in enumerate(model.rules):
         if r.mass_action and r.rate is not None and is_mass_action_pair(r):
-            a, b = (model.type(t.type) for t in r.reactants)
+            a, b = (model.type(name) for name in pair_types(r.reactants))
             D = a.diffusion_coefficient(w) + b.diffusion_coefficient(w)
             rho = reaction_radius(model, r)
             forward[i] = out[i] = Conversion(i, r.rate, doi_lambda(r.rate, D, rho), rho=rho, D=D)
@@ -251,7 +262,7 @@ def problems(model: Model):
             continue  # unknown types have their own message
         if is_mass_action_split(r):
             if reverse_of(r, model) is None:
-                a, b = (t.type for t in r.products)
+                a, b = pair_types(r.products)
                 errs.append(LqaError(f"{r.label}: a split's mass-action constant is the dissociation constant of a "
                                      f"mass-action rule '{a} + {b} -> {r.reactants[0].type} @ k mass-action', "
                                      "and the model has none", span,
@@ -259,7 +270,7 @@ def problems(model: Model):
             continue
         if not is_mass_action_pair(r):
             continue  # the generic check refuses the form
-        a, b = (model.type(t.type) for t in r.reactants)
+        a, b = (model.type(name) for name in pair_types(r.reactants))
         D = a.diffusion_coefficient(w) + b.diffusion_coefficient(w)
         rho = reaction_radius(model, r)
         limit = diffusion_limit(D, rho)

@@ -417,7 +417,8 @@ class SpheresEngine(ContactChemistry, Engine):
                 a, b = index(names[0]), index(names[1])
                 self._touch2[a, b] = self._touch2[b, a] = float(rule.within) ** 2
         for pair in self._unrepelled(self.model):
-            a, b = (index(n) for n in sorted(pair))
+            names = sorted(pair)  # one name for '2A': the pair of an A with an A
+            a, b = index(names[0]), index(names[-1])
             self._sig2[a, b] = self._sig2[b, a] = 0.0
 
     def _compiled_chemistry(self) -> bool:

@@ -312,10 +312,9 @@ def _check_reaction_options(r: Rule) -> list[LqaError]:
                                  "'@ k' means", span, f"write '{r.text().replace(' mass-action', '')} @ k mass-action'"))
         if r.mass_action_form is None:
             errs.append(LqaError(
-                f"a mass-action constant is for a rule of two bodies of different types, 'A + B -> ...' "
-                f"(dC/dt = k[A][B]), or its reverse 'C -> A + B'; {r.label} is neither", span,
-                "drop 'mass-action': '@ k' is then per contact (or per body) per second; '2A -> ...' is not "
-                "taken yet (its factor of 2 is a convention)"))
+                f"a mass-action constant is for a rule of two bodies, 'A + B -> ...' (dC/dt = k[A][B]) or "
+                f"'2A -> ...' (dC/dt = k[A]²/2), or its reverse 'C -> A + B'; {r.label} is neither", span,
+                "drop 'mass-action': '@ k' is then per contact (or per body) per second"))
     return errs
 
 

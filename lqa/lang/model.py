@@ -502,11 +502,12 @@ class Rule:
 
     @property
     def mass_action_form(self) -> str | None:
-        """The forms a mass-action constant has: ``"pair"`` for ``A + B -> ...`` (two bodies of different
-        types, unbonded), ``"split"`` for ``C -> A + B`` (its reverse), else None."""
+        """The forms a mass-action constant has: ``"pair"`` for ``A + B -> ...`` or ``2A -> ...`` (two
+        unbonded bodies), ``"split"`` for ``C -> A + B`` or ``C -> 2A`` (its reverse), else None."""
         def two(side):
-            return (len(side) == 2 and all(t.count == 1 and t.chain is None for t in side)
-                    and side[0].type != side[1].type)
+            if len(side) == 1:
+                return side[0].count == 2 and side[0].chain is None
+            return len(side) == 2 and all(t.count == 1 and t.chain is None for t in side)
 
         if self.writes_bonds:
             return None
