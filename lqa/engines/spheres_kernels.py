@@ -7,10 +7,11 @@ returns the contacts that rules watch; nothing per body runs in Python. Per sub-
   sort, and copied into cell order (positions, kinds, radii), so that neighbours lie
   close in memory;
 - each body's neighbours are the bodies of the 3^d cells around its own, with the image
-  shift of each cell across periodic sides; on one thread in 2D each pair is visited once
-  (a half shell: the neighbours after it in cell order) and its force added to both rows,
-  on numba's threads each body sums its own (the full stencil): both sum the same terms in
-  the same order, so the forces are the same to the last bit (:func:`_forces2`);
+  shift of each cell across periodic sides; on one thread each pair is visited once (a half
+  shell: the neighbours after it in cell order) and its force added to both rows, on numba's
+  threads each body sums its own (the full stencil): both sum the same terms in the same
+  order, so the forces are the same to the last bit (:func:`_forces2`, :func:`_forces3`; a
+  periodic side of fewer than three cells takes the general loop of :func:`_forces`);
 - a soft harmonic repulsion F = K (σ − r) n̂ acts between bodies closer than σ, the sum
   of their radii;
 - the noise is drawn here, from a xoshiro256** stream per engine (seeded from the
@@ -273,6 +274,17 @@ def _gather_par(pos, kind, n, order, spos, skind):
 
 
 @njit(cache=True, inline="always")
+def _stencil_ok(nc, periodic):
+    """Whether the 3^d cells around any cell are 3^d distinct cells (at least three a side where the sides
+    are periodic): then :func:`_forces2` and :func:`_forces3` visit each neighbour once, in ascending order."""
+    if periodic:
+        for a in range(nc.size):
+            if nc[a] < 3:
+                return False
+    return True
+
+
+@njit(cache=True, inline="always")
 def _ranges2(cy, cx, ny, nx, by, bx, periodic, half, start, g0, g1, gx, gy):
     """The ranges of sorted bodies in the 3 x 3 cells around cell (cy, cx) with their images' shifts, in
     ascending order; returns how many. ``half``: not the row below where it does not wrap (its bodies
@@ -365,7 +377,7 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
         else:
             fx = fy = 0.0
         for g in range(ng):
-            sx, sy = gx[g], gy[g]
+            sx, sy = gy[g], gx[g]  # spos axis 0 is the rows of cells (gy), axis 1 along them (gx)
             t0 = g0[g]
             if half and t0 <= s:
                 t0 = s + 1
@@ -406,6 +418,164 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
     deep[q] = deepest
 
 
+@njit(cache=True, inline="always")
+def _ranges3(cz, cy, cx, nz, ny, nx, bz, by, bx, periodic, half, start, g0, g1, gx, gy, gz):
+    """:func:`_ranges2` in 3D: the ranges of sorted bodies in the 3 x 3 x 3 cells around cell (cz, cy, cx),
+    nine rows of three consecutive cells along the last axis (two ranges where it wraps), each with its
+    image's shift, in ascending order; returns how many. ``half``: not the four rows before the own one
+    where they do not wrap (their bodies are all lower): 13 of the 26 neighbour cells and the own one."""
+    ng = 0
+    wrapped = False
+    for oz in range(-1, 2):
+        if half and oz == -1 and cz > 0:
+            continue
+        zz = cz + oz
+        sz = 0.0
+        if zz < 0:
+            if not periodic:
+                continue
+            zz += nz
+            sz = -bz
+            wrapped = True
+        elif zz >= nz:
+            if not periodic:
+                continue
+            zz -= nz
+            sz = bz
+            wrapped = True
+        for oy in range(-1, 2):
+            if half and oz == 0 and oy == -1 and cy > 0:
+                continue
+            yy = cy + oy
+            sy = 0.0
+            if yy < 0:
+                if not periodic:
+                    continue
+                yy += ny
+                sy = -by
+                wrapped = True
+            elif yy >= ny:
+                if not periodic:
+                    continue
+                yy -= ny
+                sy = by
+                wrapped = True
+            row = (zz * ny + yy) * nx
+            if not periodic or 0 < cx < nx - 1:
+                g0[ng], g1[ng] = start[row + (cx - 1 if cx > 0 else 0)], start[row + (cx + 1 if cx < nx - 1 else nx - 1) + 1]
+                gx[ng], gy[ng], gz[ng] = 0.0, sy, sz
+                ng += 1
+            elif cx == 0:
+                g0[ng], g1[ng], gx[ng], gy[ng], gz[ng] = start[row + nx - 1], start[row + nx], -bx, sy, sz
+                g0[ng + 1], g1[ng + 1], gx[ng + 1], gy[ng + 1], gz[ng + 1] = start[row], start[row + 2], 0.0, sy, sz
+                ng += 2
+                wrapped = True
+            else:
+                g0[ng], g1[ng], gx[ng], gy[ng], gz[ng] = start[row + nx - 2], start[row + nx], 0.0, sy, sz
+                g0[ng + 1], g1[ng + 1], gx[ng + 1], gy[ng + 1], gz[ng + 1] = start[row], start[row + 1], bx, sy, sz
+                ng += 2
+                wrapped = True
+    if wrapped:  # a side wraps: the ranges in ascending order of their bodies (insertion sort)
+        for a in range(1, ng):
+            b = a
+            while b > 0 and g0[b - 1] > g0[b]:
+                g0[b - 1], g0[b] = g0[b], g0[b - 1]
+                g1[b - 1], g1[b] = g1[b], g1[b - 1]
+                gx[b - 1], gx[b] = gx[b], gx[b - 1]
+                gy[b - 1], gy[b] = gy[b], gy[b - 1]
+                gz[b - 1], gz[b] = gz[b], gz[b - 1]
+                b -= 1
+    return ng
+
+
+@njit(cache=True)
+def _forces3(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+             watched, want, by_row, keys, kcap, kcount, deep, half, cell_of):
+    """:func:`_forces2` in 3D (at least three cells a side where the sides are periodic): the 27 cells
+    around a body are nine rows of consecutive cells (:func:`_ranges3`), visited in ascending order of
+    their bodies, so ``half`` (one thread) and the full stencil (threads) give the same forces to the last
+    bit and the same contacts in the same order, for the reason :func:`_forces2` gives."""
+    CH = CHUNK
+    nz, ny, nx = nc[0], nc[1], nc[2]
+    bz, by, bx = box[0], box[1], box[2]
+    found = 0
+    deepest = 0.0
+    base = q * kcap
+    g0 = np.empty(18, dtype=np.int64)  # the ranges of bodies to visit, and their images' shifts
+    g1 = np.empty(18, dtype=np.int64)
+    gx = np.empty(18)
+    gy = np.empty(18)
+    gz = np.empty(18)
+    ng = 0
+    pc = cz = cy = cx = -1
+    nyx = ny * nx
+    for s in range(q * CH, min(n, (q + 1) * CH)):
+        x0 = spos[s, 0]
+        x1 = spos[s, 1]
+        x2 = spos[s, 2]
+        i = order[s]
+        c = np.int64(cell_of[i])  # the cell it was sorted into; cells only grow along the sorted rows
+        if c != pc:  # a new cell (the previous body's: the same ranges)
+            if pc >= 0 and cx + (c - pc) < nx:  # along the same row of cells: no division
+                cx += c - pc
+            else:
+                cz = c // nyx
+                r = c - cz * nyx
+                cy = r // nx
+                cx = r - cy * nx
+            ng = _ranges3(cz, cy, cx, nz, ny, nx, bz, by, bx, periodic, half, start, g0, g1, gx, gy, gz)
+            pc = c
+        ks = skind[s]
+        if half:
+            fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]  # the lower neighbours' terms, in ascending order
+        else:
+            fx = fy = fz = 0.0
+        for g in range(ng):
+            sx, sy, sz = gz[g], gy[g], gx[g]  # box order: axis 0, 1, 2 = z, y, x of the cells
+            t0 = g0[g]
+            if half and t0 <= s:
+                t0 = s + 1
+            for t in range(t0, g1[g]):
+                dx = x0 - spos[t, 0] - sx
+                dy = x1 - spos[t, 1] - sy
+                dz = x2 - spos[t, 2] - sz
+                r2 = dx * dx + dy * dy + dz * dz
+                if r2 >= cut2 or t == s:
+                    continue
+                kt = skind[t]
+                s2 = sig2[ks, kt]
+                if r2 < s2:
+                    rr = np.sqrt(r2)
+                    over = np.sqrt(s2) - rr
+                    if over > deepest:
+                        deepest = over
+                    if rr > 0.0:
+                        f = stiffness * over / rr
+                        fx += f * dx
+                        fy += f * dy
+                        fz += f * dz
+                        if half:
+                            j = order[t]
+                            force[j, 0] += f * -dx
+                            force[j, 1] += f * -dy
+                            force[j, 2] += f * -dz
+                if want and s < t and r2 < touch2[ks, kt] and watched[ks, kt]:
+                    if by_row:
+                        u, v = np.int64(order[s]), np.int64(order[t])
+                    else:
+                        u, v = np.int64(uid[order[s]]), np.int64(uid[order[t]])
+                    if u > v:
+                        u, v = v, u
+                    if found < kcap:
+                        keys[base + found] = (u << 32) + v
+                    found += 1
+        force[i, 0] = fx
+        force[i, 1] = fy
+        force[i, 2] = fz
+    kcount[q] = found
+    deep[q] = deepest
+
+
 @njit(cache=True)
 def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
             watched, want, by_row, keys, kcap, kcount, deep, half, cell_of):
@@ -413,7 +583,9 @@ def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch
     row, and the sum's order is the cells', so it is the same for any thread count), the deepest
     overlap and, if ``want``, the watched contacts' keys: for the bodies of chunk q.
 
-    ``half``: each pair once (2D, one thread; :func:`_forces2`), the forces the same to the last bit.
+    ``half``: each pair once (one thread; :func:`_forces2`, :func:`_forces3`), the forces the same to the
+    last bit. Where a periodic side has fewer than three cells (``_stencil_ok`` false) the general loop
+    below runs, on the full stencil only, each neighbour's image the nearest one there.
 
     Bodies repel closer than σ (``sig2``, per pair of kinds); a contact is a pair of watched kinds
     closer than ``touch2`` (the reach plus the radius, or a rule's ``within``), keyed
@@ -421,9 +593,13 @@ def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch
     at ``keys[q * kcap:]`` and their count, even past ``kcap``, into ``kcount[q]``.
     """
     d = spos.shape[1]
-    if d == 2 and not (periodic and (nc[0] < 3 or nc[1] < 3)):
-        _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-                 watched, want, by_row, keys, kcap, kcount, deep, half, cell_of)
+    if _stencil_ok(nc, periodic):
+        if d == 2:
+            _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+                     watched, want, by_row, keys, kcap, kcount, deep, half, cell_of)
+        else:
+            _forces3(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+                     watched, want, by_row, keys, kcap, kcount, deep, half, cell_of)
         return
     la = d - 1  # the last axis: cells along it hold consecutive bodies
     rows_k = np.empty(3, dtype=np.int64)  # (cell offset, wraps) of the neighbour rows
@@ -592,12 +768,12 @@ def _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, forc
     _gather(pos, kind, 0, n, order, spos, skind)
     cut2 = _cutoff2(sig2, touch2)
     want = want and watched.shape[0] > 0
-    # 2D: the half shell (each pair once; the same forces to the bit as the threads' full stencil)
-    half = pos.shape[1] == 2 and not (periodic and (nc[0] < 3 or nc[1] < 3))
+    # the half shell (each pair once; the same forces to the bit as the threads' full stencil)
+    half = _stencil_ok(nc, periodic)
     if half:
         for i in range(n):
-            force[i, 0] = 0.0
-            force[i, 1] = 0.0
+            for a in range(pos.shape[1]):
+                force[i, a] = 0.0
     for q in range((n + CHUNK - 1) // CHUNK):
         _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
                 watched, want, by_row, keys, kcap, kcount, deep, half, cell_of)

@@ -1,0 +1,108 @@
+"""The pair search of `world spheres` (lqa/engines/spheres_kernels.py) against a brute-force sum.
+
+The cell kernels (`_forces2` in 2D, `_forces3` in 3D, the general loop where a periodic side has fewer
+than three cells) must give each body the repulsion of every body within σ by the minimum image, and
+the watched contacts of every pair within reach, whatever the box's shape; the one-thread half shell
+and the threads' full stencil must agree to the last bit.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lqa import load_text
+from lqa.engines import make_engine
+from lqa.engines import spheres_kernels as K
+
+
+def _brute(pos, kind, uid, sig2, touch2, watched, box, periodic, stiffness):
+    """Forces and sorted contact keys by every pair, the minimum image by rounding (O(n²))."""
+    n = len(pos)
+    force = np.zeros_like(pos)
+    keys = []
+    for i in range(n):
+        d = pos[i] - pos
+        if periodic:
+            d -= box * np.rint(d / box)
+        r2 = (d * d).sum(1)
+        s2 = sig2[kind[i], kind]
+        hit = (r2 < s2) & (np.arange(n) != i)
+        rr = np.sqrt(r2[hit])
+        force[i] = ((stiffness * (np.sqrt(s2[hit]) - rr) / rr)[:, None] * d[hit]).sum(0)
+        near = (r2 < touch2[kind[i], kind]) & watched[kind[i], kind] & (uid > uid[i])
+        keys += [(int(uid[i]) << 32) + int(u) for u in uid[near]]
+    return force, np.array(sorted(keys), dtype=np.int64)
+
+
+def _engine(dims, boundary, size, n_a, n_b):
+    shape = "circle" if dims == 2 else "sphere"
+    m = load_text(f"world spheres {{ dims {dims}; size {size}; boundary {boundary}; seed 5 }}\n"
+                  f"type A {{ shape {shape} 0.5; diffusion 0.5 }}\ntype B {{ shape {shape} 0.7; diffusion 0.5 }}\n"
+                  f"place {n_a} A random\nplace {n_b} B random\nA + B -> A + A @ 1\nA + A -> A + B @ 1\n")
+    sim = make_engine(m)
+    for _ in range(3):  # D = 0.5: a step moves a body 0.13 per axis, so some overlap (the repulsion is soft)
+        sim.step()
+    return sim
+
+
+@pytest.mark.parametrize("dims,boundary,size,n_a,n_b", [
+    (2, "walls", "60 x 50", 600, 300),
+    (2, "periodic", "60 x 50", 600, 300),  # not square: the image shifts of the two axes differ
+    (2, "periodic", "100 x 2.9", 110, 20),  # two cells across: the general loop
+    (3, "walls", "16 x 13 x 11", 300, 100),
+    (3, "periodic", "16 x 13 x 11", 300, 100),
+    (3, "periodic", "30 x 25 x 2.5", 300, 100),  # two cells across: the general loop
+])
+def test_cell_forces_and_contacts_are_the_brute_force_sums(dims, boundary, size, n_a, n_b):
+    """Forces equal to the brute force's within 1e-12 (the sums' order differs), the contacts the same set,
+    and the half shell (one thread) equal to the full stencil (threads) to the bit, contacts in one order."""
+    with _engine(dims, boundary, size, n_a, n_b) as sim:
+        n = sim._n
+        want_f, want_k = _brute(sim._pos[:n], sim._kind[:n], sim._uid[:n], sim._sig2, sim._touch2, sim._watched,
+                                sim.box, sim.periodic, sim.stiffness)
+        assert np.count_nonzero(want_f) > 20 and want_k.size > 3  # the case is not empty
+        got = []
+        for pairs in (K._pairs_s, K._pairs_p):
+            force = np.full_like(sim._force, 7.0)  # the half shell zeroes what it adds to
+            found, over, deepest = pairs(sim._pos, sim._kind, sim._uid, n, sim.box, sim.periodic, sim._nc,
+                                         sim._sig2, sim._touch2, sim.stiffness, force, sim._watched, True, False,
+                                         sim._keys, sim._kcap, sim._kcount, sim._deep, *sim._ws)
+            assert not over
+            keys = sim._keys[:found].copy()
+            np.testing.assert_allclose(force[:n], want_f, rtol=0, atol=1e-12)
+            assert np.array_equal(np.sort(keys), want_k)
+            got.append((force[:n].copy(), keys, deepest))
+        (fa, ka, da), (fb, kb, db) = got
+        assert np.array_equal(fa, fb) and np.array_equal(ka, kb) and da == db > 0.0
+
+
+def test_the_3d_half_shell_visits_each_pair_once_from_its_lower_index():
+    """Where a cell's 26 neighbours are distinct, one thread uses the half shell in 3D too (13 cells and
+    the own cell's later bodies): the ranges it visits, over every cell, count each neighbouring pair of
+    cells once."""
+    nc = np.array([4, 5, 3])
+    assert K._stencil_ok(nc, True) and K._stencil_ok(np.array([2, 5, 3]), False)
+    assert not K._stencil_ok(np.array([2, 5, 3]), True)
+    ncell = int(np.prod(nc))
+    start = np.arange(ncell + 1, dtype=np.int32)  # one body per cell: body c is cell c
+    g0, g1 = np.empty(18, dtype=np.int64), np.empty(18, dtype=np.int64)
+    gx, gy, gz = np.empty(18), np.empty(18), np.empty(18)
+    for periodic in (True, False):
+        seen = np.zeros((ncell, ncell), dtype=np.int64)
+        for c in range(ncell):
+            cz, cy, cx = np.unravel_index(c, nc)
+            for half in (True, False):
+                ng = K._ranges3(cz, cy, cx, *nc, 1.0, 1.0, 1.0, periodic, half, start, g0, g1, gx, gy, gz)
+                assert np.all(np.diff(g0[:ng]) > 0) and np.all(g1[:ng - 1] <= g0[1:ng])  # ascending, disjoint
+                if half:
+                    for g in range(ng):
+                        for t in range(max(g0[g], c + 1), g1[g]):
+                            seen[min(c, t), max(c, t)] += 1
+        full = np.zeros_like(seen)  # the neighbouring pairs of cells, from their coordinates
+        for a in range(ncell):
+            for b in range(a + 1, ncell):
+                d = np.abs(np.array(np.unravel_index(a, nc)) - np.array(np.unravel_index(b, nc)))
+                if periodic:
+                    d = np.minimum(d, nc - d)
+                full[a, b] = int(np.all(d <= 1))
+        assert np.array_equal(seen, full)
