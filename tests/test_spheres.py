@@ -169,8 +169,7 @@ def test_counts_are_byte_identical_for_a_seed(tmp_path):
 
 @pytest.mark.parametrize("text,where,says", [
     ("world spheres { }\ntype A { shape square 1 }\n", ":2:10:", "belongs to the liquid engine"),
-    ("world spheres { }\ntype A { shape circle 1; valence 2; bond pin }\n", ":2:37:", "'bond spring HZ RATIO'"),
-    ("world spheres { }\ntype A { tether 2 }\n", ":2:10:", "belongs to the liquid engine"),
+    ("world spheres { }\ntype A { elasticity 0.5 }\n", ":2:10:", "belongs to the liquid engine"),
     ("world spheres { dims 3; size 9 x 9 x 9 }\ntype A { shape circle 1 }\n", ":2:10:", "write 'shape sphere 1'"),
     ("world spheres { dims 3; size 9 x 9 x 9 }\ntype A { shape sphere 0.5 }\nplace 3 A at (1, 1)\n", ":3:1:", "random"),
     ("world spheres { boundary circle }\ntype A\n", ":1:17:", "walls and periodic"),
@@ -198,9 +197,9 @@ SHIPPED = sorted(p for p in MODELS.glob("*.lqa") if _circle_only(p))
 # Circle-only models that use what world spheres does not do (yet): lqa check refuses each at the line
 # of the key, naming the liquid engine's `world { ... }`. Should the engine learn one, its model runs
 # through the same checks as the others (the test below does not insist on the refusal).
-NOT_YET = {"galton.lqa": "gravity",       # walls and pegs with elasticity and friction under gravity
-           "polymers.lqa": "bond pin",    # rigid pin bonds; the spheres engine's bonds are springs
-           "sensing.lqa": "tether"}       # a tethered enzyme
+# galton: gravity runs, but its balls' and pegs' elasticity and friction need velocities and rotation
+# that overdamped discs do not have (docs/spheres.md, "Fields and constraints").
+NOT_YET = {"galton.lqa": "elasticity"}
 
 
 def test_the_shipped_disc_only_models_are_found():

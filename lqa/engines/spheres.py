@@ -41,6 +41,7 @@ DYNAMICS = ("brownian", "langevin")
 STEP_FRACTION = 0.1  # the rms move of a body per sub-step, at most this many of the smallest radius
 RELAX = 0.25  # the repulsion and bonds remove at most this fraction of a deviation per sub-step (and body)
 LANGEVIN_OMEGA_DT = 0.3  # Langevin: the repulsion's frequency times the sub-step, at most this
+TETHER_RELAX = 0.05  # Brownian: μ F h of a tether at most this (its stationary variance then within 2.6 % of kT/F)
 STIFF_KT = 200.0  # the chosen repulsion: K σ² / kT for the smallest pair (overlaps of ~0.07 σ)
 MAX_SUBSTEPS = 4096
 RESORT_EVERY = 50  # steps between reorderings of the body arrays by cell (from RESORT_FROM bodies)
@@ -109,6 +110,7 @@ def substeps(model: Model, dt: float) -> tuple[int, float]:
     from lqa.engines.spheres_bonds import angle_substeps
 
     nsub = max(nsub, angle_substeps(model, dt, mobility, w.dynamics == "langevin", LANGEVIN_OMEGA_DT))
+    nsub = max(nsub, field_substeps(model, dt, gamma, mobility, mass, r_min))
     for k, t in enumerate(types):  # bonds: a spring of two bodies of this type must be stable too
         if t.valence > 0 and t.bond.kind == "spring":
             spring = t.mass / 2 * (2 * math.pi * t.bond.frequency) ** 2  # the pair's reduced mass
@@ -117,6 +119,33 @@ def substeps(model: Model, dt: float) -> tuple[int, float]:
             else:
                 nsub = max(nsub, math.ceil(2 * mobility[k] * spring * dt / (2 * RELAX)))
     return nsub, float(stiffness)
+
+
+def field_substeps(model: Model, dt: float, gamma: float, mobility: np.ndarray, mass: np.ndarray, r_min: float) -> int:
+    """Sub-steps that gravity and tethers need (docs/spheres.md, "Fields and constraints").
+
+    Gravity: the terminal drift per sub-step, |g|/γ · h, at most 0.1 r_min (both dynamics; in Langevin
+    a body gains at most g h of speed a sub-step and moves at most g/γ h once at its terminal speed).
+    A tether F: Brownian μ F h ≤ TETHER_RELAX (Euler–Maruyama's stationary variance of the tethered
+    coordinate is kT/F / (1 − μFh/2), 2.6 % high at the bound); Langevin √(F/m) h ≤ 0.3.
+
+    >>> from lqa import load_text
+    >>> m = load_text("world spheres { damping 0.5 }\\ntype A { diffusion 0.05; tether 10 }\\n")
+    >>> field_substeps(m, 1 / 60, math.log(2), np.array([1 / math.log(2)]), np.array([1.0]), 0.5)
+    5
+    """
+    w = model.world
+    nsub = 1
+    g = math.sqrt(sum(x * x for x in w.gravity))
+    if g > 0 and gamma > 0:
+        nsub = max(nsub, math.ceil(g / gamma * dt / (STEP_FRACTION * r_min)))
+    for k, t in enumerate(model.types):
+        if t.tether > 0:
+            if w.dynamics == "langevin":
+                nsub = max(nsub, math.ceil(math.sqrt(t.tether / float(mass[k])) * dt / LANGEVIN_OMEGA_DT))
+            else:
+                nsub = max(nsub, math.ceil(float(mobility[k]) * t.tether * dt / TETHER_RELAX))
+    return nsub
 
 
 class SpheresEngine(ContactChemistry, Engine):
@@ -129,9 +158,10 @@ class SpheresEngine(ContactChemistry, Engine):
     rule_kinds = frozenset({"contact", "spontaneous", "source", "bonding", "graph"})
     features = frozenset({"sources", "sinks", "open rules", "regions", "obstacles", "3d obstacles"})
     painter = "lqa.drawing.spheres_draw:SpheresPainter"  # 3D: a projection drawn back to front
-    world_keys = frozenset({"size", "boundary", "brownian", "damping", "dt", "seed", "dims", "dynamics",
+    world_keys = frozenset({"size", "boundary", "brownian", "damping", "gravity", "dt", "seed", "dims", "dynamics",
                             "repulsion", "substeps"})
-    type_keys = frozenset({"shape", "mass", "brownian", "diffusion", "sensor", "color", "valence", "bond", "angle"})
+    type_keys = frozenset({"shape", "mass", "brownian", "diffusion", "tether", "sensor", "color", "valence", "bond",
+                           "angle"})
     shapes = frozenset({"circle", "sphere"})
     rule_options = frozenset({"within", "mass-action"})  # reaction radii and Doi rates (lqa/engines/doi.py)
     run_options = frozenset({"dt", "threads"})  # threads: the kernels' (the same results for any number)
@@ -187,10 +217,8 @@ class SpheresEngine(ContactChemistry, Engine):
             if t.shape.kind in cls.shapes and t.shape.kind != want:
                 errs.append(LqaError(f"type {t.name} is a {t.shape.kind} in a {w.dims}D world", t.spans.get("shape", t.span),
                                      f"write 'shape {want} {t.shape.size:g}'"))
-        for t in model.types:
-            if "bond" in t.spans and t.bond.kind != "spring":
-                errs.append(LqaError(f"world spheres makes bonds as springs; 'bond {t.bond.kind}' is the liquid "
-                                     f"engine's ('{_liquid_header()}')", t.spans["bond"], "write 'bond spring HZ RATIO'"))
+        if "gravity" in w.spans and w.dims == 3 and len(w.gravity) != 3:  # (three in 2D: lqa.lang.check)
+            errs.append(LqaError("gravity in a 3D world has three components: 'gravity GX GY GZ'", sp("gravity")))
         from lqa.engines.spheres_obstacles import check_obstacles
 
         errs += check_obstacles(model)
@@ -352,6 +380,8 @@ class SpheresEngine(ContactChemistry, Engine):
         self._image = np.zeros((cap, self.dims), dtype=np.int64)
         self._kind = np.zeros(cap, dtype=np.int64)
         self._uid = np.zeros(cap, dtype=np.int64)
+        # each row's tether point (where the body was placed or made, or last changed type); no rows untethered
+        self._anchor = np.zeros((cap if self._tether.size else 0, self.dims))
         self._rows: list[Body] = []  # the rule layer's bodies, by row (empty with the compiled chemistry)
         self._n = 0  # bodies (rows in use)
         self._by_uid: dict[int, Body] = {}
@@ -363,6 +393,11 @@ class SpheresEngine(ContactChemistry, Engine):
         self.n_bonds = 0
         self._bonds_dirty = True  # the kernel's bond rows must be rebuilt (bonds or rows changed)
         self._bond_arrays = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
+        # pin and slide bonds, constraints (rows i, j; the length's bounds), SHAKE's directions, its statistics
+        self._cons_arrays = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
+        self._cons_old = np.zeros((0, self.dims))
+        self.constraint_stat = np.zeros(2)  # the largest relative violation left after a projection, most sweeps
+        self._project_due = False
         self._guard_blocked: dict[tuple[int, int], tuple] = {}
         self._angle_blocked: dict[tuple[int, int], tuple] = {}
         self._graph_version = 0
@@ -382,6 +417,8 @@ class SpheresEngine(ContactChemistry, Engine):
             self._grow(kinds.size + 64, exact=True)
             n = kinds.size
             self._pos[:n], self._kind[:n] = xs, kinds
+            if self._anchor.shape[0]:
+                self._anchor[:n] = xs
             self._uid[:n] = np.arange(1, n + 1)
             self._n = self._next_uid = n
             self.count_by_kind = np.bincount(kinds, minlength=nk).astype(np.int64)
@@ -512,6 +549,11 @@ class SpheresEngine(ContactChemistry, Engine):
         self._c1 = c1
         self._c2 = np.sqrt((1 - c1**2) * self._kT / self._mass)
         self._inv_mass = 1.0 / self._mass
+        # Fields (docs/spheres.md, "Fields and constraints"): each kind's weight m g, and its tether's stiffness.
+        g = np.array(list(w.gravity) + [0.0] * self.dims)[:self.dims] if len(w.gravity) == self.dims else np.zeros(self.dims)
+        self._gforce = (self._mass[:, None] * g[None, :] if np.any(g != 0) else np.zeros((0, self.dims)))
+        tether = np.array([t.tether for t in self.types] or [0.0], dtype=float)
+        self._tether = tether if np.any(tether > 0) else np.zeros(0)
 
     def _grid(self) -> None:
         """Cells at least a largest diameter wide, and their half-shell neighbour table."""
@@ -563,7 +605,7 @@ class SpheresEngine(ContactChemistry, Engine):
     def _grow(self, at_least: int = 0, exact: bool = False) -> None:
         """Room for more rows: twice as many (or ``at_least``; just that if ``exact``)."""
         cap = at_least if exact else max(2 * self._pos.shape[0], at_least)
-        for name in ("_pos", "_vel", "_force", "_image"):
+        for name in ("_pos", "_vel", "_force", "_image") + (("_anchor",) if self._anchor.shape[0] else ()):
             old = getattr(self, name)
             new = np.zeros((cap, self.dims), dtype=old.dtype)
             new[:old.shape[0]] = old
@@ -588,12 +630,18 @@ class SpheresEngine(ContactChemistry, Engine):
         self._vel[n] = 0.0 if v is None else v
         self._force[n] = 0.0
         self._image[n] = 0
+        if self._anchor.shape[0]:
+            self._anchor[n] = x
         self._kind[n] = kind
         self._uid[n] = self._next_uid
         self._n = n + 1
         self.count_by_kind[kind] += 1
         self._fresh = True
         return self._next_uid
+
+    def _row_arrays(self) -> tuple[str, ...]:
+        """The per-row arrays that move with a body (the anchors only where some type is tethered)."""
+        return ("_pos", "_vel", "_force", "_image", "_kind", "_uid") + (("_anchor",) if self._anchor.shape[0] else ())
 
     def _new_body(self, kind: int, x, v=None):
         if self._fast:
@@ -633,7 +681,7 @@ class SpheresEngine(ContactChemistry, Engine):
         row, last = b.row, len(self._rows) - 1
         if row != last:
             moved = self._rows[last]
-            for name in ("_pos", "_vel", "_force", "_image", "_kind", "_uid"):
+            for name in self._row_arrays():
                 arr = getattr(self, name)
                 arr[row] = arr[last]
             moved.row = row
@@ -656,6 +704,8 @@ class SpheresEngine(ContactChemistry, Engine):
         b.kind = kind
         b.version += 1
         self._kind[b.row] = kind
+        if self._anchor.shape[0]:  # a new type: a new tether, to where it is now (the liquid's meaning)
+            self._anchor[b.row] = self._pos[b.row]
         self._fresh = True
         self._bonds_dirty |= self._angles.any and bool(b.bonds)  # its angle springs follow its new type
         self._schedule_spontaneous(b)
@@ -743,15 +793,26 @@ class SpheresEngine(ContactChemistry, Engine):
         return tuple(x.tolist())
 
     def _bond(self, a: Body, b: Body, spec_kind: int | None = None) -> None:
-        """A harmonic spring a-b: rest length the sum of the radii (the distance at which they touch),
-        stiffness m_red (2π HZ)² from the bond spec of ``spec_kind``'s type (a's unless the rule says)."""
+        """A bond a-b as the bond spec of ``spec_kind``'s type says (a's unless the rule says): a harmonic
+        spring of rest length the sum of the radii (the distance at which they touch) and stiffness
+        m_red (2π HZ)²; or a constraint on the distance (``bond pin``: fixed at the distance it has now;
+        ``bond slide MIN MAX``: kept within [MIN, MAX]). The payload is (rest, k, lo, hi), k = 0 for a
+        constraint, whose length lies in [lo, hi]."""
         spec = self.types[a.kind if spec_kind is None else spec_kind].bond
-        ma, mb = self._mass[a.kind], self._mass[b.kind]
-        k = ma * mb / (ma + mb) * (2 * math.pi * spec.frequency) ** 2
-        rest = float(self._radius[a.kind] + self._radius[b.kind])
-        if b not in a.touching:  # bonded without touching (a product, a rule over a bond): the distance it has
-            rest = max(rest, float(np.linalg.norm(np.array(self._near_image(b, a)) - self._pos[a.row])))
-        bond = (rest, k)
+        now = float(np.linalg.norm(np.array(self._near_image(b, a)) - self._pos[a.row]))
+        if spec.kind == "pin":
+            bond = (now, 0.0, now, now)
+        elif spec.kind == "slide":
+            bond = (min(max(now, spec.min), spec.max), 0.0, float(spec.min), float(spec.max))
+            if not spec.min <= now <= spec.max:
+                self._project_due = True  # at the step's end (_project_now)
+        else:
+            ma, mb = self._mass[a.kind], self._mass[b.kind]
+            k = ma * mb / (ma + mb) * (2 * math.pi * spec.frequency) ** 2
+            rest = float(self._radius[a.kind] + self._radius[b.kind])
+            if b not in a.touching:  # bonded without touching (a product, a rule over a bond): the distance it has
+                rest = max(rest, now)
+            bond = (rest, k, 0.0, 0.0)
         a.bonds[b] = bond
         b.bonds[a] = bond
         self.n_bonds += 1
@@ -759,6 +820,26 @@ class SpheresEngine(ContactChemistry, Engine):
         self._graph_version += 1
         if self.plan.pair_rules:
             self._schedule_pair(a, b)
+
+    def _project_now(self) -> None:
+        """Slide bonds formed outside their range this step: every constraint projected at once (the
+        kernel's SHAKE from the bonds' present directions, no velocity change), so that each holds from
+        the step end it formed at, not from the next sub-step; ends of other bonds that the move disturbs
+        are set right in the same sweeps."""
+        self._project_due = False
+        if self._bonds_dirty:
+            self._bond_rows()
+        ci, cj, lo, hi = self._cons_arrays
+        if not ci.size:
+            return
+        from lqa.engines import spheres_bonds as B
+
+        old = np.zeros((ci.size, self.dims))
+        B.bond_directions(self._pos, ci, cj, self.box, self.periodic, old)
+        B.constrain_positions(self._pos, self._vel, self._image, self._kind, self._radius, ci, cj, lo, hi, old,
+                              self._inv_mass if self.langevin else self._mobility, self.box, self.periodic, False,
+                              self.dt_sub, self.constraint_stat)
+        self._fresh = True
 
     def _unbond(self, a: Body, b: Body) -> None:
         a.bonds.pop(b)
@@ -774,17 +855,27 @@ class SpheresEngine(ContactChemistry, Engine):
             self._guard_blocked.clear()
 
     def _bond_rows(self) -> None:
-        """The kernel's bond arrays (rows, rest lengths, stiffnesses) from the bodies' bonds."""
+        """The kernel's bond arrays from the bodies' bonds: springs (rows, rest lengths, stiffnesses) and
+        constraints (rows, the length's bounds)."""
         bi, bj, rest, kb = [], [], [], []
+        ci, cj, lo, hi = [], [], [], []
         for p in self._rows:
-            for q, (r0, k) in p.bonds.items():
+            for q, (r0, k, a, b) in p.bonds.items():
                 if p.uid < q.uid:
-                    bi.append(p.row)
-                    bj.append(q.row)
-                    rest.append(r0)
-                    kb.append(k)
+                    if k > 0:
+                        bi.append(p.row)
+                        bj.append(q.row)
+                        rest.append(r0)
+                        kb.append(k)
+                    else:
+                        ci.append(p.row)
+                        cj.append(q.row)
+                        lo.append(a)
+                        hi.append(b)
         self._bond_arrays = (np.array(bi, dtype=np.int64), np.array(bj, dtype=np.int64), np.array(rest, dtype=float),
                              np.array(kb, dtype=float))
+        self._cons_arrays = (np.array(ci, dtype=np.int64), np.array(cj, dtype=np.int64), np.array(lo, dtype=float),
+                             np.array(hi, dtype=float))
         self._triples = self._angles.rows(self._rows, self._pos, self.box, self.periodic)  # angle springs
         self._bonds_dirty = False
 
@@ -838,6 +929,8 @@ class SpheresEngine(ContactChemistry, Engine):
             if b > self._pos.shape[0]:
                 self._grow(b)
             self._pos[a:b] = x
+            if self._anchor.shape[0]:
+                self._anchor[a:b] = x
             self._vel[a:b] = (self.rng.standard_normal((n, self.dims)) * math.sqrt(self._kT[k] / self._mass[k])
                               if self.langevin else 0.0)
             self._force[a:b] = 0.0
@@ -855,7 +948,11 @@ class SpheresEngine(ContactChemistry, Engine):
     def _kernel_args(self):
         if self._bonds_dirty:
             self._bond_rows()
-        return (*self._ws, *self._bond_arrays, *self._triples, *self._obstacles)
+        ci = self._cons_arrays[0]
+        if self._cons_old.shape[0] != ci.size:
+            self._cons_old = np.zeros((ci.size, self.dims))
+        return (*self._ws, *self._bond_arrays, *self._triples, *self._obstacles, self._anchor, self._tether,
+                self._gforce, *self._cons_arrays, self._cons_old, self.constraint_stat)
 
     def _advance(self, by_row: bool) -> int:
         """The compiled sub-steps of one step (on ``threads`` threads); returns the watched contacts at
@@ -912,6 +1009,8 @@ class SpheresEngine(ContactChemistry, Engine):
             self._react_contacts()
         if self.plan.sources:
             self._feed()
+        if self._project_due:
+            self._project_now()
 
     def _step_compiled(self) -> None:
         """One dt with the compiled chemistry: motion and contacts, then every firing, in compiled code."""
@@ -929,7 +1028,7 @@ class SpheresEngine(ContactChemistry, Engine):
                 self._pos, self._vel, self._force, self._image, self._kind, self._uid, n, self._next_uid, self._keys,
                 found, self.dt, self._radius, self._mass, vth, self.box, self.periodic, self.langevin,
                 self._pair_rules, self._spont_rules, self._spont_total, self._r_slots, self._r_after,
-                self._r_create, self._r_rate, fired, self._state, self._r_spread)
+                self._r_create, self._r_rate, fired, self._state, self._r_spread, self._anchor)
             if fired.any():
                 np.add.at(self.events, self._r_index, fired[:self._r_index.size])
                 dm = float(fired[:self._r_index.size] @ self._r_dm[:self._r_index.size])
@@ -950,6 +1049,8 @@ class SpheresEngine(ContactChemistry, Engine):
         """Bodies reordered by cell in memory (the kernels' copy into cell order then reads in sequence)."""
         order = self._K.sort_by_cell(self._pos, self._vel, self._force, self._image, self._kind, self._uid, n,
                                      self.box, self._nc, self._ws[0], self._ws[1], self._ws[2]).astype(np.int64)
+        if self._anchor.shape[0]:  # the anchors follow their rows (sort_by_cell moved the others)
+            self._anchor[:n] = self._anchor[order]
         if self._fast:
             return
         rows = self._rows
@@ -1010,13 +1111,40 @@ class SpheresEngine(ContactChemistry, Engine):
             rings, enclosed = self._closure()
             row.update({k: v for k, v in (("rings", rings), ("enclosed", enclosed)) if k in want})
         if self.n_bonds:
-            bi, bj, rest, _ = self._bond_arrays if not self._bonds_dirty else (self._bond_rows() or self._bond_arrays)
-            dx = self._pos[bi] - self._pos[bj]
+            if self._bonds_dirty:
+                self._bond_rows()
+            inv.max_bond_stretch = max(inv.max_bond_stretch, self.bond_stretch())
+        return row
+
+    def bond_stretch(self) -> float:
+        """The largest |length / rest − 1| over spring bonds, and over constraints the largest distance
+        outside [lo, hi] as a fraction of the bound (0 when every pin and slide holds exactly)."""
+        if self._bonds_dirty:
+            self._bond_rows()
+        worst = 0.0
+        for i, j, a, b in (self._bond_arrays, self._cons_arrays):
+            if not i.size:
+                continue
+            dx = self._pos[i] - self._pos[j]
             if self.periodic:
                 dx -= self.box * np.rint(dx / self.box)
-            inv.max_bond_stretch = max(inv.max_bond_stretch,
-                                       float(np.abs(np.linalg.norm(dx, axis=1) / rest - 1).max()))
-        return row
+            r = np.linalg.norm(dx, axis=1)
+            if b is self._bond_arrays[3]:  # springs: a, b are the rest lengths and stiffnesses
+                worst = max(worst, float(np.abs(r / a - 1).max()))
+            else:
+                out = np.maximum(a - r, 0) / np.maximum(a, 1e-300) + np.maximum(r - b, 0) / np.maximum(b, 1e-300)
+                worst = max(worst, float(out.max()))
+        return worst
+
+    def constraint_lengths(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each pin or slide bond's length now (minimum image) with its bounds lo and hi (for tests)."""
+        if self._bonds_dirty:
+            self._bond_rows()
+        ci, cj, lo, hi = self._cons_arrays
+        dx = self._pos[ci] - self._pos[cj]
+        if self.periodic:
+            dx -= self.box * np.rint(dx / self.box)
+        return np.linalg.norm(dx, axis=1), lo.copy(), hi.copy()
 
     def _closure(self) -> tuple[int, int]:
         """Independent rings of bonds and the catalysts inside one (2D, as the liquid engine counts them)."""
@@ -1057,7 +1185,7 @@ class SpheresEngine(ContactChemistry, Engine):
         if self.n_bonds:
             if self._bonds_dirty:
                 self._bond_rows()
-            bonds = np.stack(self._bond_arrays[:2], axis=1)
+            bonds = np.concatenate([np.stack(self._bond_arrays[:2], axis=1), np.stack(self._cons_arrays[:2], axis=1)])
         return Frame(self.t, self._pos[:n].copy(), np.zeros(n), self._kind[:n].copy(), bonds,
                      self._uid[:n].copy(), box=tuple(self.box.tolist()))
 
@@ -1135,7 +1263,7 @@ class SpheresEngine(ContactChemistry, Engine):
         keep = np.ones(n, dtype=bool)
         keep[chosen] = False
         m = int(keep.sum())
-        for name in ("_pos", "_vel", "_force", "_image", "_kind", "_uid"):
+        for name in self._row_arrays():
             arr = getattr(self, name)
             arr[:m] = arr[:n][keep]
         self._n = m
@@ -1157,7 +1285,15 @@ class SpheresEngine(ContactChemistry, Engine):
             index = next(i for i, r in enumerate(self.model.rules) if r.name == target.owner)
             self._replan({index: self.model.rules[index].rate})
             return
-        self._physics()  # D, mobility, noise, mass and the sub-steps they need
+        self._physics()  # D, mobility, noise, mass, fields and the sub-steps they need
+        if target.kind == "type" and target.key == "tether" and self._tether.size:
+            n = self._n
+            if not self._anchor.shape[0]:  # the first tether: anchors for every row
+                self._anchor = np.zeros((self._pos.shape[0], self.dims))
+                self._anchor[:n] = self._pos[:n]
+            kind = self.model.type_index(target.owner)
+            mine = self._kind[:n] == kind
+            self._anchor[:n][mine] = self._pos[:n][mine]  # anchored where the bodies are now, as the liquid does
         if self._mass_action:
             self._replan({})  # λ and μ follow D
     def _replan(self, rates: dict[int, float]) -> None:

@@ -33,7 +33,8 @@ from numba import njit
 
 from lqa.engines import spheres_obstacles as _obstacles  # a module, not a name: the three spheres modules import each other, in any order
 
-__all__ = ["angle_forces", "more_forces", "AngleTriples", "angle_substeps", "closure_in_space"]
+__all__ = ["angle_forces", "more_forces", "field_forces", "constrain_positions", "constrain_velocities", "AngleTriples",
+           "angle_substeps", "closure_in_space"]
 
 ANGLE_RELAX = 0.5  # Brownian: μ K Σ|∇φ|² h at most this (a quarter of a deviation per body, as the springs)
 
@@ -80,12 +81,195 @@ def angle_forces(pos, force, triples, par, box, periodic):
 
 
 @njit(cache=True)
-def more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, par, obs, poly):
-    """The step's forces after the pairs and the bonds: angle springs, then obstacles' surfaces."""
+def more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, par, obs, poly, anchor, tether, gforce):
+    """The step's forces after the pairs and the bonds: angle springs, obstacles' surfaces, then the
+    fields (gravity and tethers, :func:`field_forces`)."""
     if triples.shape[0]:
         angle_forces(pos, force, triples, par, box, periodic)
     if obs.shape[0]:
         _obstacles.obstacle_forces(pos, force, kind, radius, n, box, periodic, stiffness, obs, poly)
+    if tether.size or gforce.shape[0]:
+        field_forces(pos, force, kind, n, anchor, tether, gforce, box, periodic)
+
+
+@njit(cache=True)
+def field_forces(pos, force, kind, n, anchor, tether, gforce, box, periodic):
+    """Gravity and tethers on rows 0..n-1: F = m g − F_t (x − a).
+
+    ``gforce[k]``: kind k's weight m g ((0, d) without gravity); ``tether[k]``: its tether's stiffness F_t
+    (size 0 without tethers), a zero-length spring to the row's anchor ``anchor[i]`` (where the body was
+    placed or made, or last changed type), by the minimum image across periodic sides. Each row's sum is
+    its own, in row order: the same bits on any thread count.
+
+    >>> import numpy as np
+    >>> pos = np.array([[1.0, 0.0], [0.0, 2.0]]); f = np.zeros((2, 2))
+    >>> field_forces(pos, f, np.array([0, 1]), 2, np.zeros((2, 2)), np.array([3.0, 0.0]),
+    ...              np.array([[0.0, -1.0], [0.0, -2.0]]), np.ones(2) * 10, False)
+    >>> f.tolist()   # kind 0: tethered at the origin, weight 1; kind 1: weight 2, no tether
+    [[-3.0, -1.0], [0.0, -2.0]]
+    """
+    d = pos.shape[1]
+    grav = gforce.shape[0] > 0
+    teth = tether.size > 0
+    for i in range(n):
+        k = kind[i]
+        ft = tether[k] if teth else 0.0
+        for a in range(d):
+            f = gforce[k, a] if grav else 0.0
+            if ft != 0.0:
+                x = pos[i, a] - anchor[i, a]
+                if periodic:
+                    x -= box[a] * np.rint(x / box[a])
+                f -= ft * x
+            force[i, a] += f
+
+
+CONSTRAINT_TOL = 1e-10  # a pin's or slide's length is within this fraction of its target after each sub-step
+CONSTRAINT_SWEEPS = 1000  # at most this many Gauss–Seidel sweeps over the constraints per sub-step
+
+
+@njit(cache=True)
+def bond_directions(pos, ci, cj, box, periodic, old):
+    """The constrained bonds' vectors x_i − x_j (minimum image) before a sub-step's move: SHAKE's directions."""
+    d = pos.shape[1]
+    for c in range(ci.size):
+        i, j = ci[c], cj[c]
+        for a in range(d):
+            x = pos[i, a] - pos[j, a]
+            if periodic:
+                x -= box[a] * np.rint(x / box[a])
+            old[c, a] = x
+
+
+@njit(cache=True)
+def constrain_positions(pos, vel, image, kind, radius, ci, cj, clo, chi, old, w, box, periodic, langevin, h, stat):
+    """SHAKE for pin and slide bonds after a sub-step's move (docs/spheres.md, "Fields and constraints").
+
+    Bond c (rows i, j) must have a length in [clo[c], chi[c]] (a pin: clo = chi). Each violated
+    constraint in turn (Gauss–Seidel) moves its two ends along the bond's direction before the move,
+    d = ``old[c]``, weighted by ``w`` (mobility μ in Brownian, 1/m in Langevin), by the multiplier λ
+    that puts the length at its nearest bound to first order:
+
+        x_i −= w_i λ d,  x_j += w_j λ d,   λ = (|r|² − L²) / (2 (w_i + w_j) r·d),
+
+    sweeping until every length is within ``CONSTRAINT_TOL`` of its bound (or ``CONSTRAINT_SWEEPS``).
+    Such moves keep the weighted centre Σ x/w of the pair (the momentum in Langevin, where each move
+    also adds Δx/h to the velocity, as RATTLE's position stage does). Walls: each end is kept a radius
+    inside; periodic sides: the ends are wrapped once done. ``stat[0]`` takes the largest relative
+    violation left, ``stat[1]`` the most sweeps used.
+    """
+    d = pos.shape[1]
+    nc = ci.size
+    sweeps = 0
+    worst = 0.0
+    r = np.empty(d)
+    for sweep in range(CONSTRAINT_SWEEPS):
+        worst = 0.0
+        for c in range(nc):
+            i, j = ci[c], cj[c]
+            s2 = 0.0
+            rd = 0.0
+            dd = 0.0
+            for a in range(d):
+                x = pos[i, a] - pos[j, a]
+                if periodic:
+                    x -= box[a] * np.rint(x / box[a])
+                r[a] = x
+                s2 += x * x
+                rd += x * old[c, a]
+                dd += old[c, a] * old[c, a]
+            lo, hi = clo[c], chi[c]
+            if s2 < lo * lo:
+                target = lo
+            elif s2 > hi * hi:
+                target = hi
+            else:
+                continue
+            length = np.sqrt(s2)
+            err = abs(length - target) / max(target, 1e-300)
+            if err > worst:
+                worst = err
+            if err <= CONSTRAINT_TOL:
+                continue
+            wi, wj = w[kind[i]], w[kind[j]]
+            if rd * rd < 0.01 * s2 * dd or dd == 0.0:  # the bond turned far within the sub-step: its own direction
+                for a in range(d):
+                    old[c, a] = r[a]
+                rd = s2
+            lam = (s2 - target * target) / (2.0 * (wi + wj) * rd)
+            for a in range(d):
+                di = -wi * lam * old[c, a]
+                dj = wj * lam * old[c, a]
+                pos[i, a] += di
+                pos[j, a] += dj
+                if langevin:
+                    vel[i, a] += di / h
+                    vel[j, a] += dj / h
+            if not periodic:
+                for b in (i, j):
+                    for a in range(d):
+                        lim = max(0.5 * box[a] - radius[kind[b]], 0.0)
+                        pos[b, a] = min(max(pos[b, a], -lim), lim)
+        sweeps = sweep + 1
+        if worst <= CONSTRAINT_TOL:
+            break
+    if periodic:
+        for c in range(nc):
+            for b in (ci[c], cj[c]):
+                for a in range(d):
+                    half = 0.5 * box[a]
+                    x = pos[b, a]
+                    if x >= half or x < -half:
+                        q = np.floor((x + half) / box[a])
+                        x -= q * box[a]
+                        if x >= half:
+                            x -= box[a]
+                            q += 1.0
+                        pos[b, a] = x
+                        image[b, a] += int(q)
+    stat[0] = max(stat[0], worst)
+    stat[1] = max(stat[1], float(sweeps))
+
+
+@njit(cache=True)
+def constrain_velocities(vel, pos, kind, ci, cj, clo, chi, inv_mass, box, periodic):
+    """RATTLE's velocity stage (Langevin): a pin's ends have no relative velocity along the bond, a slide's
+    none outwards at its bound (MAX) or inwards at MIN; removed mass-weighted (momentum kept), a few
+    Gauss–Seidel sweeps until the largest left is below 1e-12 of the relative speed."""
+    d = pos.shape[1]
+    r = np.empty(d)
+    for sweep in range(100):
+        worst = 0.0
+        for c in range(ci.size):
+            i, j = ci[c], cj[c]
+            s2 = 0.0
+            u = 0.0
+            for a in range(d):
+                x = pos[i, a] - pos[j, a]
+                if periodic:
+                    x -= box[a] * np.rint(x / box[a])
+                r[a] = x
+                s2 += x * x
+            if s2 <= 0.0:
+                continue
+            length = np.sqrt(s2)
+            for a in range(d):
+                r[a] /= length
+                u += (vel[i, a] - vel[j, a]) * r[a]
+            lo, hi = clo[c], chi[c]
+            pin = lo == hi
+            at_hi = length >= hi * (1.0 - 1e-8)
+            at_lo = length <= lo * (1.0 + 1e-8)
+            if not (pin or (at_hi and u > 0.0) or (at_lo and u < 0.0)):
+                continue
+            worst = max(worst, abs(u))
+            wi, wj = inv_mass[kind[i]], inv_mass[kind[j]]
+            g = u / (wi + wj)
+            for a in range(d):
+                vel[i, a] -= wi * g * r[a]
+                vel[j, a] += wj * g * r[a]
+        if worst <= 1e-12:
+            break
 
 
 def no_triples() -> tuple[np.ndarray, np.ndarray]:

@@ -199,6 +199,7 @@ def check_obstacles(model) -> list[LqaError]:
     w, errs = model.world, []
     dims = int(w.dims)
     box = np.array([*w.size, w.depth][:dims], dtype=float)
+    unbouncy: list = []
     for ob in model.obstacles:
         if ob.solid and dims != 3:
             errs.append(LqaError(f"{ob.describe()} is an obstacle of 3D space; this world is 2D", ob.span,
@@ -208,7 +209,8 @@ def check_obstacles(model) -> list[LqaError]:
             errs.append(LqaError(f"{ob.describe()} is a 2D form; world spheres in 3D has spheres and planes", ob.span,
                                  "write 'obstacle sphere R at (x, y, z)' or 'obstacle plane (x, y, z) normal (a, b, c)'"))
             continue
-        if ob.friction != Obstacle.friction or ob.elasticity != Obstacle.elasticity:
+        if (ob.friction != Obstacle.friction or ob.elasticity != Obstacle.elasticity) and ob.span not in unbouncy:
+            unbouncy.append(ob.span)  # once a line: 'obstacle circle R at P Q ...' is an obstacle per point
             errs.append(LqaError("world spheres' obstacles are soft surfaces without friction or elasticity", ob.span,
                                  "remove 'friction' and 'elasticity', or use the liquid engine ('world { ... }')"))
         if ob.kind in ("circle", "sphere", "segment") and not ob.radius > 0:

@@ -137,6 +137,9 @@ def _check_limits(model: Model) -> list[LqaError]:
             need(k.limit, getattr(w, k.name), ws(k.name), k.name)
     for g in w.gravity:
         need("gravity", g, ws("gravity"), "gravity")
+    if len(w.gravity) == 3 and w.dims != 3:
+        errs.append(LqaError("'gravity GX GY GZ' is a 3D world's ('world spheres { dims 3 }'); "
+                             "a 2D world's gravity is 'gravity GX GY'", ws("gravity")))
     for t in model.types:
         ts = lambda key: t.spans.get(key, t.span)  # noqa: E731
         need("shape", t.shape.size, ts("shape"), f"the size of the {t.shape.kind} of type {t.name}")

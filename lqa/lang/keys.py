@@ -42,7 +42,7 @@ KEYS: tuple[Key, ...] = (
     Key("world", "boundary", "word", "walls", None, False, "walls, circle or none (walls or periodic: spheres)"),
     Key("world", "brownian", "number", 1.0, "brownian", True, "δ, the strength of Brownian motion"),
     Key("world", "damping", "number", 0.5, "damping", True, "fraction of velocity kept after a second"),
-    Key("world", "gravity", "gx gy", "0 0", "gravity", False, "a uniform acceleration"),
+    Key("world", "gravity", "gx gy [gz]", "0 0", "gravity", False, "a uniform acceleration (gz in 3D)"),
     Key("world", "dt", "number", 1 / 60, "dt", True, "the time step in seconds"),
     Key("world", "seed", "whole number", 1, "seed", True, "the seed of the run's random generator"),
     Key("world", "iterations", "whole number", 10, "iterations", True, "pymunk solver iterations"),

@@ -34,7 +34,7 @@ class World:
     boundary: str = "walls"
     brownian: float = 1.0  # delta, the Wiener strength
     damping: float = 0.5  # fraction of velocity kept after one second
-    gravity: tuple[float, float] = (0.0, 0.0)
+    gravity: tuple[float, ...] = (0.0, 0.0)  # an acceleration: two components, three in a 3D world
     dt: float = 1 / 60
     seed: int = 1
     iterations: int = 10  # pymunk solver iterations

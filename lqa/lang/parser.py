@@ -673,7 +673,7 @@ def _build_world(items: list, errors: list[LqaError]) -> World:
         elif key in ("boundary", "kick", "dynamics"):
             values[key] = str(args[0])
         elif key == "gravity":
-            values["gravity"] = (args[0][0], args[1][0])
+            values["gravity"] = tuple(a[0] for a in args)  # GX GY, or GX GY GZ (world spheres in 3D)
         elif key in ("seed", "iterations", "substeps", "dims"):
             values[key] = int(args[0])
         else:
