@@ -94,8 +94,15 @@ class ContactChemistry:
     # ---- matching, firing and scheduling ------------------------------------------------------
     def _match(self, plan: ContactPlan, hub: Particle, reacted: set) -> list[Particle] | None:
         """Partners of ``hub`` that satisfy a contact rule (in contact order), or None."""
+        partners = plan.partners
+        if len(partners) == 1 and partners[0][1] == 1:  # one partner (A + B -> ...): the first that fits
+            kind = partners[0][0]
+            for q in hub.touching:
+                if q.kind == kind and q.alive and q.uid not in reacted:
+                    return [hub, q]
+            return None
         chosen: list[Particle] = []
-        for kind, need in plan.partners:
+        for kind, need in partners:
             got = [q for q in hub.touching if q.kind == kind and q.uid not in reacted and q.alive]
             if len(got) < need:
                 return None
@@ -287,7 +294,8 @@ class ContactChemistry:
                             continue
                         bodies = self._match(cp, hub, reacted)
                         if bodies is not None:
-                            reacted.update(p.uid for p in bodies)
+                            for p in bodies:
+                                reacted.add(p.uid)
                             self._apply(cp.index, cp.transform, bodies)
                             # The hub may still touch enough partners to fire again: next step.
                             if hub.alive and hub.touching:
@@ -311,8 +319,14 @@ class ContactChemistry:
 
     def _schedule_spontaneous(self, p: Particle) -> None:
         total = self._spont_total.get(p.kind)
-        if total:
-            self._push(self.t + self._waiting(total), -1, p)
+        if total:  # (_push and _waiting, inlined: every spontaneous firing and new body comes here)
+            i = self._exp_next
+            if i >= len(self._exp_pool):
+                self._exp_pool = self.rng.standard_exponential(EXP_POOL).tolist()
+                i = 0
+            self._exp_next = i + 1
+            self._seq += 1
+            heapq.heappush(self._schedule, (self.t + self._exp_pool[i] / total, self._seq, -1, p, p.version))
 
     def _arm(self, cp: ContactPlan, hub: Particle) -> None:
         """A rate contact rule: schedule its next firing while the hub's contacts allow it."""

@@ -73,6 +73,23 @@ except ImportError:  # pragma: no cover - pymunk without its cffi module
 C_SETTERS = _c_setters()
 
 
+def uniform_source(rng: np.random.Generator) -> tuple:
+    """``(f, state)`` such that ``f(state)`` is the next ``rng.random()``: the same draw from the same
+    stream, through numpy's cffi interface to the bit generator (0.3 us against 0.7 us a call);
+    ``rng.random`` itself where that interface is missing (no cffi).
+
+    >>> a, b = np.random.default_rng(4), np.random.default_rng(4)
+    >>> f, state = uniform_source(b)
+    >>> [a.random(), a.standard_normal(), a.random()] == [f(state), b.standard_normal(), f(state)]
+    True
+    """
+    try:
+        interface = rng.bit_generator.cffi
+        return interface.next_double, interface.state
+    except Exception:  # noqa: BLE001 - numpy without cffi, or another bit generator
+        return (lambda _: rng.random()), None
+
+
 def put_body(space: pymunk.Space, body: pymunk.Body, pos, angle: float, velocity, spin: float) -> None:
     """Place a body (position, angle, velocity, spin) and reindex its shapes, so queries see it at once."""
     if C_SETTERS:
@@ -154,6 +171,7 @@ def mass_momentum_centre(body: pymunk.Body) -> tuple[float, float, float, float,
 
 
 # The angles of the spots a new body beside its parent tries, on rings of 8, 12, 16 and 20 (_free_spot).
+TWO_PI = 2 * math.pi  # (a name: ``2 * math.pi`` in a hot path is a multiplication at every call)
 RING_ANGLES = tuple(tuple(2 * math.pi * j / n for j in range(n)) for n in (8, 12, 16, 20))
 NOTHING = pymunk.ShapeFilter(categories=0, mask=0)  # a parked body's shapes: they meet and are found by nothing
 PROBE = pymunk.ShapeFilter(categories=ALL_CATEGORIES)  # a free-spot query: finds every outline but parked ones
@@ -273,13 +291,14 @@ def release_space(space: pymunk.Space) -> bool:
 class Particle:
     """One body of the world: its pymunk body and shapes, its kind and bonds."""
 
-    __slots__ = ("uid", "kind", "body", "bid", "shapes", "bonds", "touching", "tether", "alive", "version")
+    __slots__ = ("uid", "kind", "body", "bid", "cp", "shapes", "bonds", "touching", "tether", "alive", "version")
 
     def __init__(self, uid: int, kind: int, body: pymunk.Body, bid: int | None = None):
         self.uid = uid
         self.kind = kind
         self.body = body
         self.bid = body.id if bid is None else bid  # pymunk's body id, read once (the property costs 1.6 us)
+        self.cp = body._body if C_SETTERS else None  # chipmunk's body, for the event paths' direct calls
         self.shapes: list[pymunk.Shape] = []
         self.bonds: dict[Particle, pymunk.Constraint] = {}
         self.touching: dict[Particle, int] = {}  # partner -> number of shape pairs in contact
@@ -465,6 +484,8 @@ class LiquidEngine(ContactChemistry, Engine):
             self._c_query = (space._space, ffi.NULL, _cp.cpSpacePointQueryNearest, _cp.cpShapeGetSensor)
             self._out_bodies = (ffi.new("cpBody *[1]"), ffi.new("cpBody *[1]"))  # out-parameters, reused
             self._out_shapes = (ffi.new("cpShape *[1]"), ffi.new("cpShape *[1]"))
+        self._shape_hits, self._arbiters = self._query_callbacks() if C_SETTERS else (None, None)
+        self._uniform = uniform_source(self.rng)  # (f, state): f(state) is the next self.rng.random()
         self.gamma = w.gamma
         self._substeps = max(1, int(w.substeps))
 
@@ -472,6 +493,7 @@ class LiquidEngine(ContactChemistry, Engine):
         self._delta = np.array([t.delta(w) for t in model.types], float)
         self._mass = np.array([t.mass for t in model.types], float)
         self._radius = np.array([t.shape.radius for t in model.types], float)
+        self._radii = [t.shape.radius for t in model.types]  # (the same, as Python numbers for the event paths)
         self._moments = [self._moment(k) for k in range(n_kinds)]
         self._kind_mass = [float(t.mass) for t in model.types]
         self._kind_force = self._kick_forces(self.dt / self._substeps)
@@ -508,6 +530,9 @@ class LiquidEngine(ContactChemistry, Engine):
         self._park_origin = (-span / 2, -(2.5 * span + 10.0 + self._park_gap))  # below the thick walls
         self._retyped: list[tuple[Particle, int]] = []  # converted in place: contacts to settle after a step
         self._recipes: dict[int, tuple] = {}  # id(Transform) -> (it, ...): _recipe
+        self._changes: dict[tuple[int, int], tuple] = {}  # (old kind, new kind) -> what to set: _differs
+        # Geometries whose outlines are discs about the body's centre: turning the body moves none of them.
+        self._round = [shape.kind == "circle" for shape, _ in geometries]
         self._bounds: dict[int, tuple] = {}  # kind -> where its centre may be: _spot_bounds
         self._sigmas: dict[int, float] = {}  # kind -> its stationary speed per axis: _thermal_velocity
         self._any_sensor = any(t.sensor for t in model.types)  # (else a query never finds a sensor)
@@ -516,6 +541,7 @@ class LiquidEngine(ContactChemistry, Engine):
         self._set = batch.Buffer()
 
         watched = self.plan.watched_pairs
+        self._kinds_filtered = any(t.sensor or t.passes for t in model.types)  # (_category)
         self._sensor_mask = self._sensor_masks(watched)
         self._sensor_filter = {k: pymunk.ShapeFilter(categories=self._category(k), mask=m)
                                for k, m in self._sensor_mask.items()}
@@ -598,7 +624,10 @@ class LiquidEngine(ContactChemistry, Engine):
         return pymunk.ShapeFilter(categories=self._category(kind), mask=mask)
 
     def _category(self, kind: int) -> int:
-        return 1 << kind if len(self.types) < 32 else ALL_CATEGORIES
+        """A kind's filter category. Categories only tell kinds apart for ``passes`` and sensors' masks:
+        without those (or with 32 kinds or more) every kind has them all, so that a conversion in place
+        has no filter to set (the same collisions and queries: a filter only rejects pairs)."""
+        return 1 << kind if len(self.types) < 32 and self._kinds_filtered else ALL_CATEGORIES
 
     def _add_walls(self) -> None:
         """Walls as thick static boxes: a body would have to jump a whole arena width to tunnel."""
@@ -644,6 +673,8 @@ class LiquidEngine(ContactChemistry, Engine):
 
     def _install_handlers(self, watched: set[tuple[int, int]]) -> None:
         n = len(self.types)
+        raw = self._chipmunk_callbacks() if C_SETTERS else None
+        self._raw_callbacks = raw  # (cffi frees a callback with its object: kept as long as the space)
         for a, b in watched:
             if a > b:
                 continue
@@ -656,7 +687,53 @@ class LiquidEngine(ContactChemistry, Engine):
                 pairs.append((a + 1, n + a + 1))
             for ca, cb in pairs:
                 self.space.on_collision(ca, cb, begin=self._begin, separate=self._separate)
+                handler = getattr(getattr(self.space, "_handlers", {}).get((ca, cb)), "_handler", None)
+                if raw is not None and handler is not None:  # chipmunk calls lqa's callbacks, not pymunk's
+                    handler.beginFunc, handler.separateFunc = raw
                 self._handled.update(((ca, cb), (cb, ca)))
+
+    def _query_callbacks(self) -> tuple:
+        """C callbacks (cffi's ``ffi.callback``) for chipmunk's shape query and a body's arbiters, each
+        with the list it fills: ``((hits, on_hit), (arbiters, on_arbiter))``, or ``(None, None)``
+        where cffi cannot make callbacks. pymunk's own make a contact-point set of every hit and an
+        ``Arbiter`` of every arbiter."""
+        from pymunk._chipmunk import ffi
+
+        hits: list = []
+        arbiters: list = []
+        try:
+            on_hit = ffi.callback("void(cpShape *, cpContactPointSet *, void *)",
+                                  lambda shape, points, data: hits.append(shape))
+            on_arbiter = ffi.callback("void(cpBody *, cpArbiter *, void *)",
+                                      lambda body, arbiter, data: arbiters.append(arbiter))
+        except Exception:  # noqa: BLE001 - no executable memory for callbacks, say: pymunk's route
+            return None, None
+        return (hits, on_hit), (arbiters, on_arbiter)
+
+    def _chipmunk_callbacks(self) -> tuple | None:
+        """``begin`` and ``separate`` as chipmunk's own C callbacks (cffi's ``ffi.callback``), or None
+        where cffi cannot make them. pymunk's route runs its wrapper and makes an ``Arbiter`` object
+        before lqa's handler sees the contact: 10 000 instructions a callback, about one callback per
+        event (docs/performance.md, events, the third round). These read the arbiter's bodies at once;
+        what they note is what :meth:`_begin` and :meth:`_separate` note."""
+        from pymunk._chipmunk import ffi
+
+        get_bodies, (out_a, out_b), by_ptr = _cp.cpArbiterGetBodies, self._out_bodies, self._by_ptr
+        touch, untouch = self._touch, self._untouch
+
+        def begin(arbiter, space, data) -> None:
+            get_bodies(arbiter, out_a, out_b)
+            touch(by_ptr.get(out_a[0]), by_ptr.get(out_b[0]))
+
+        def separate(arbiter, space, data) -> None:
+            get_bodies(arbiter, out_a, out_b)
+            untouch(by_ptr.get(out_a[0]), by_ptr.get(out_b[0]))
+
+        try:
+            kind = "void(cpArbiter *, cpSpace *, void *)"
+            return ffi.callback(kind, begin), ffi.callback(kind, separate)
+        except Exception:  # noqa: BLE001 - no executable memory for callbacks, say: pymunk's route
+            return None
 
     # ---- contact bookkeeping (called from inside pymunk's step) -------------
     def _pair(self, arbiter: pymunk.Arbiter) -> tuple[Particle | None, Particle | None]:
@@ -670,13 +747,16 @@ class LiquidEngine(ContactChemistry, Engine):
         return self._by_body.get(sa.body), self._by_body.get(sb.body)
 
     def _begin(self, arbiter: pymunk.Arbiter, space, data) -> None:
-        if C_SETTERS:  # (_pair, inlined: a contact rule's every firing begins here)
-            out_a, out_b = self._out_bodies
-            _cp.cpArbiterGetBodies(arbiter._arbiter, out_a, out_b)
-            by_ptr = self._by_ptr
-            pa, pb = by_ptr.get(out_a[0]), by_ptr.get(out_b[0])
-        else:
-            pa, pb = self._pair(arbiter)
+        """pymunk's ``begin`` (where lqa's own C callbacks are not installed)."""
+        pa, pb = self._pair(arbiter)
+        self._touch(pa, pb)
+
+    def _separate(self, arbiter: pymunk.Arbiter, space, data) -> None:
+        pa, pb = self._pair(arbiter)
+        self._untouch(pa, pb)
+
+    def _touch(self, pa: Particle | None, pb: Particle | None) -> None:
+        """A contact began: one more shape pair of pa and pb touches; a first one is a candidate."""
         if pa is None or pb is None or pa is pb:
             return
         n = pa.touching.get(pb, 0)
@@ -685,14 +765,8 @@ class LiquidEngine(ContactChemistry, Engine):
         if n == 0:
             self._candidates.append((pa, pb))
 
-    def _separate(self, arbiter: pymunk.Arbiter, space, data) -> None:
-        if C_SETTERS:  # (_pair, inlined: a destroyed body's contacts end here, with no particle)
-            out_a, out_b = self._out_bodies
-            _cp.cpArbiterGetBodies(arbiter._arbiter, out_a, out_b)
-            by_ptr = self._by_ptr
-            pa, pb = by_ptr.get(out_a[0]), by_ptr.get(out_b[0])
-        else:
-            pa, pb = self._pair(arbiter)
+    def _untouch(self, pa: Particle | None, pb: Particle | None) -> None:
+        """A contact ended (a destroyed body's contacts end here, with no particle)."""
         if pa is None or pb is None or pa is pb:
             return
         n = pa.touching.get(pb, 0) - 1
@@ -735,7 +809,8 @@ class LiquidEngine(ContactChemistry, Engine):
         return pymunk.moment_for_poly(t.mass, t.shape.vertices())
 
     def _new_particle(self, kind: int, pos, angle: float, velocity) -> Particle:
-        if len(self._particles) >= MAX_BODIES:
+        particles = self._particles
+        if len(particles) >= MAX_BODIES:
             raise BodyLimit(f"the rules made more than {MAX_BODIES} bodies, the most a run holds "
                             f"(lqa/lang/limits.py); the run stops here")
         body, shapes, bid = self._body_for(kind, pos, angle, velocity)
@@ -743,12 +818,12 @@ class LiquidEngine(ContactChemistry, Engine):
         p = Particle(self._uid, kind, body, bid)
         p.shapes = shapes
         self._by_body[body] = p
-        if C_SETTERS:
-            self._by_ptr[body._body] = p
+        if p.cp is not None:
+            self._by_ptr[p.cp] = p
         self._by_id[bid] = p
         self._kind_by_id[bid] = kind
-        self._set_row(bid, kind)
-        self._particles[p.uid] = p
+        self._row_pending[self._row_of[bid]] = kind  # (_set_row, inlined)
+        particles[p.uid] = p
         if self._tethered[kind]:
             self._attach_tether(p)
         self._counts[kind] += 1
@@ -774,43 +849,104 @@ class LiquidEngine(ContactChemistry, Engine):
             self._appended.append(bid)
             return body, shapes, bid
         body, shapes, bid, last = pool.pop()
-        if last != kind:  # -1 after set_value: every property is set again
+        if C_SETTERS:
+            b = body._body
+            if last != kind:  # (-1 after set_value: every property is set again)
+                self._set_properties(b, shapes, last, kind)
+            _cp.cpShapeSetFilter(shapes[0]._shape, self._c_body_filter[kind])
+            if len(shapes) > 1:
+                _cp.cpShapeSetFilter(shapes[1]._shape, self._c_sensor_filter[kind])
+            # (put_body, inlined) queries see it at once, as an added body
+            _cp.cpBodySetPosition(b, pos)
+            _cp.cpBodySetAngle(b, angle)
+            _cp.cpBodySetVelocity(b, velocity)
+            _cp.cpBodySetAngularVelocity(b, 0.0)
+            _cp.cpSpaceReindexShapesForBody(self._c_query[0], b)
+            return body, shapes, bid
+        if last != kind:
             t = self.types[kind]
             set_mass(body, t.mass, self._moments[kind])
             set_shape(shapes[0], t.friction, t.elasticity, kind + 1)
             if t.sensor:
                 shapes[1].collision_type = len(self.types) + kind + 1
-        if C_SETTERS:
-            _cp.cpShapeSetFilter(shapes[0]._shape, self._c_body_filter[kind])
-            if len(shapes) > 1:
-                _cp.cpShapeSetFilter(shapes[1]._shape, self._c_sensor_filter[kind])
-        else:
-            set_filter(shapes[0], self._body_filter[kind])
-            if len(shapes) > 1:
-                set_filter(shapes[1], self._sensor_filter[kind])
-        put_body(self.space, body, pos, angle, velocity, 0.0)  # queries see it at once, as an added body
+        set_filter(shapes[0], self._body_filter[kind])
+        if len(shapes) > 1:
+            set_filter(shapes[1], self._sensor_filter[kind])
+        put_body(self.space, body, pos, angle, velocity, 0.0)
         return body, shapes, bid
+
+    def _differs(self, old: int, new: int) -> tuple[bool, bool, bool, bool]:
+        """What a body of kind ``old`` must have set to be of kind ``new``, worked out once per pair:
+        (mass and moment, friction, elasticity, filters); everything for ``old`` -1 (a property changed).
+
+        A shape always holds its kind's values, so a property that two kinds share is not set again
+        (one cffi call less each: 600 to 1 300 instructions).
+        """
+        got = self._changes.get((old, new))
+        if got is None:
+            if old < 0:
+                got = (True, True, True, True)
+            else:
+                a, b = self.types[old], self.types[new]
+                got = (self._kind_mass[old] != self._kind_mass[new] or self._moments[old] != self._moments[new],
+                       a.friction != b.friction, a.elasticity != b.elasticity,
+                       self._body_filter[old] != self._body_filter[new]
+                       or self._sensor_filter.get(old) != self._sensor_filter.get(new))
+            self._changes[(old, new)] = got
+        return got
+
+    def _set_properties(self, b, shapes: list[pymunk.Shape], old: int, kind: int) -> None:
+        """Through chipmunk: the mass, moment, friction, elasticity and collision types of ``kind`` on a
+        body (chipmunk's ``b``) and its shapes that hold those of kind ``old`` (-1: unknown)."""
+        mass, friction, elasticity, _ = self._differs(old, kind)
+        if mass:
+            _cp.cpBodySetMass(b, self._kind_mass[kind])
+            _cp.cpBodySetMoment(b, self._moments[kind])
+        raw = shapes[0]._shape
+        t = self.types[kind]
+        if friction:
+            _cp.cpShapeSetFriction(raw, t.friction)
+        if elasticity:
+            _cp.cpShapeSetElasticity(raw, t.elasticity)
+        _cp.cpShapeSetCollisionType(raw, kind + 1)
+        if len(shapes) > 1:
+            _cp.cpShapeSetCollisionType(shapes[1]._shape, len(self.types) + kind + 1)
 
     def _park(self, kind: int, body: pymunk.Body, shapes: list[pymunk.Shape], bid: int) -> None:
         """Take a body out of the world without removing it from the space (O(log N), not O(N)).
 
         It collides with and is found by nothing (a filter of no categories), rests at a spot of its
-        own below the arena (bodies never stack, so the broadphase finds no pairs among them), gets
-        no kick (its row's kind is -1), and is reused after the next step (:meth:`_after_pymunk_step`).
+        own below the arena (bodies never stack, so the broadphase finds no pairs among them) at rest,
+        gets no kick (its row's kind is -1), and is reused after the next step
+        (:meth:`_after_pymunk_step`). A body whose outlines are all discs about its centre keeps its
+        angle and spin (which move no outline of it; they are set when it is reused).
         """
         row = self._row_of[bid]
         x0, y0 = self._park_origin
         gap = self._park_gap
+        spot = (x0 + (row % 1024) * gap, y0 - (row // 1024) * gap)
+        geometry = self._geometry[kind]
         if C_SETTERS:
             nothing = self._c_nothing
             for shape in shapes:
                 _cp.cpShapeSetFilter(shape._shape, nothing)
+            b = body._body
+            _cp.cpBodySetPosition(b, spot)
+            _cp.cpBodySetVelocity(b, (0.0, 0.0))
+            if not self._round[geometry]:
+                _cp.cpBodySetAngle(b, 0.0)
+                _cp.cpBodySetAngularVelocity(b, 0.0)
+            _cp.cpSpaceReindexShapesForBody(self._c_query[0], b)
         else:
             for shape in shapes:
                 shape.filter = NOTHING
-        put_body(self.space, body, (x0 + (row % 1024) * gap, y0 - (row // 1024) * gap), 0.0, (0.0, 0.0), 0.0)
+            if self._round[geometry]:
+                body.position, body.velocity = spot, (0.0, 0.0)
+                self.space.reindex_shapes_for_body(body)
+            else:
+                put_body(self.space, body, spot, 0.0, (0.0, 0.0), 0.0)
         self._row_pending[row] = -1  # (_set_row, inlined)
-        self._parking.append((self._geometry[kind], body, shapes, bid, kind))
+        self._parking.append((geometry, body, shapes, bid, kind))
 
     def _after_pymunk_step(self) -> None:
         """Bodies parked before this step have had their contacts' ends reported: they may be reused."""
@@ -821,13 +957,16 @@ class LiquidEngine(ContactChemistry, Engine):
 
     def _end_contacts(self, p: Particle) -> None:
         """p's contacts end now, as pymunk's ``separate`` would report them (p leaves, or changes kind)."""
-        if p.touching:
-            armed = bool(self._rate_armed)
-            for q in list(p.touching):
-                q.touching.pop(p, None)
-                if armed:
+        touching = p.touching
+        if touching:
+            if self._rate_armed:
+                for q in list(touching):
+                    q.touching.pop(p, None)
                     self._rearm(q)  # its rated rules lost a partner: redraw (memoryless)
-            p.touching.clear()
+            else:
+                for q in touching:
+                    del q.touching[p]
+            touching.clear()
         if self._armed_by_uid:
             self._disarm(p)
 
@@ -853,19 +992,20 @@ class LiquidEngine(ContactChemistry, Engine):
         """A body leaves the world: its bonds and contacts end, and its pymunk body is parked for reuse."""
         if p.bonds or p.tether is not None:
             self._detach(p)
-        self._end_contacts(p)
+        if p.touching or self._armed_by_uid:
+            self._end_contacts(p)
         p.alive = False
         p.version += 1
-        body, bid = p.body, p.bid
+        body, bid, kind = p.body, p.bid, p.kind
         del self._by_body[body]
-        if C_SETTERS:
-            del self._by_ptr[body._body]
+        if p.cp is not None:
+            del self._by_ptr[p.cp]
         del self._by_id[bid]
         del self._kind_by_id[bid]
         del self._particles[p.uid]
-        self._counts[p.kind] -= 1
+        self._counts[kind] -= 1
         self._graph_version += 1
-        self._park(p.kind, body, p.shapes, bid)
+        self._park(kind, body, p.shapes, bid)
 
     def _convert(self, p: Particle, kind: int, keep_bonds: bool = False) -> None:
         """Change a body's type: same body and position, new shape and mass.
@@ -885,7 +1025,8 @@ class LiquidEngine(ContactChemistry, Engine):
                 p.tether = None
         elif p.bonds or p.tether is not None:
             self._detach(p)
-        if self._geometry[p.kind] == self._geometry[kind]:
+        geometry = self._geometry
+        if geometry[p.kind] == geometry[kind]:
             self._retype(p, kind)
         else:
             old_kind = p.kind
@@ -896,7 +1037,7 @@ class LiquidEngine(ContactChemistry, Engine):
                 self.space.add(*p.shapes)
             else:
                 self._swap_body(p, kind)
-            if self.types[kind].shape.radius > self.types[old_kind].shape.radius:
+            if self._radii[kind] > self._radii[old_kind]:
                 self._make_room(p)
         if self._tethered[kind]:
             self._attach_tether(p)
@@ -921,7 +1062,11 @@ class LiquidEngine(ContactChemistry, Engine):
         if self.model.world.boundary != "walls":
             return
         w, h = self.model.world.size
-        x, y = body.position
+        if C_SETTERS:
+            xy = _cp.cpBodyGetPosition(body._body)
+            x, y = xy.x, xy.y
+        else:
+            x, y = body.position
         hx, hy = max(w / 2 - r, 0.0), max(h / 2 - r, 0.0)
         cx, cy = min(max(x, -hx), hx), min(max(y, -hy), hy)
         if (cx, cy) != (x, y):
@@ -929,10 +1074,22 @@ class LiquidEngine(ContactChemistry, Engine):
             self.space.reindex_shapes_for_body(body)
 
     def _overlapping(self, p: Particle) -> list[Particle]:
-        """Bodies whose outlines overlap p's outline (sensors and walls aside)."""
-        hits = self.space.shape_query(p.shapes[0])
+        """Bodies whose outlines overlap p's outline (sensors and walls aside), in the order chipmunk
+        finds them. Through chipmunk's shape query with a callback of lqa's where it can (pymunk's
+        builds a contact-point set of every overlap: a body that grows overlaps two or three)."""
+        if C_SETTERS and self._shape_hits is not None:
+            hits, callback = self._shape_hits
+            hits.clear()
+            _cp.cpSpaceShapeQuery(self._c_query[0], p.shapes[0]._shape, callback, self._c_query[1])
+            by_ptr, body_of, sensor = self._by_ptr, _cp.cpShapeGetBody, _cp.cpShapeGetSensor
+            out = []
+            for shape in hits:
+                other = by_ptr.get(body_of(shape))
+                if other is not None and other is not p and not sensor(shape) and other not in out:
+                    out.append(other)
+            return out
         out = []
-        for q in hits:
+        for q in self.space.shape_query(p.shapes[0]):
             other = self._by_body.get(q.shape.body)
             if other is not None and other is not p and not q.shape.sensor and other not in out:
                 out.append(other)
@@ -946,11 +1103,16 @@ class LiquidEngine(ContactChemistry, Engine):
         put at touching distance on its own side instead, inside the walls.
         Shallower overlaps are left to the solver, which undoes them gently.
         """
-        r = self.types[p.kind].shape.radius
+        r = self._radii[p.kind]
         self._clamp_inside(p.body, r)
         inner = self.types[p.kind].shape.inradius
         pos = p.body.position
         for q in self._overlapping(p):
+            if q.cp is not None:  # (the common case, a neighbour left to the solver, without Vec2d objects)
+                xy = _cp.cpBodyGetPosition(q.cp)
+                dx, dy = xy.x - pos.x, xy.y - pos.y
+                if math.sqrt(dx**2 + dy**2) >= inner:  # (Vec2d.length's arithmetic)
+                    continue
             d = q.body.position - pos
             if d.length >= inner:
                 continue
@@ -978,19 +1140,30 @@ class LiquidEngine(ContactChemistry, Engine):
         where its old body is (angle, velocity and spin too); the old body is parked. p's contacts
         end now and the new body's begin after the next step, as a removal and an addition report them."""
         old_kind, old_body, old_shapes, old_bid = p.kind, p.body, p.shapes, p.bid
-        self._end_contacts(p)
-        spin = old_body.angular_velocity
-        body, shapes, bid = self._body_for(kind, tuple(old_body.position), old_body.angle, tuple(old_body.velocity))
-        if spin:
-            body.angular_velocity = spin
+        if p.touching or self._armed_by_uid:
+            self._end_contacts(p)
+        if C_SETTERS:
+            b = p.cp
+            xy, v = _cp.cpBodyGetPosition(b), _cp.cpBodyGetVelocity(b)
+            spin = _cp.cpBodyGetAngularVelocity(b)
+            body, shapes, bid = self._body_for(kind, (xy.x, xy.y), _cp.cpBodyGetAngle(b), (v.x, v.y))
+            if spin:
+                _cp.cpBodySetAngularVelocity(body._body, spin)
+            del self._by_ptr[b]
+        else:
+            spin = old_body.angular_velocity
+            body, shapes, bid = self._body_for(kind, tuple(old_body.position), old_body.angle,
+                                               tuple(old_body.velocity))
+            if spin:
+                body.angular_velocity = spin
         del self._by_body[old_body]
         del self._by_id[old_bid]
         del self._kind_by_id[old_bid]
         p.body, p.shapes, p.bid = body, shapes, bid
         self._by_body[body] = p
         if C_SETTERS:
-            del self._by_ptr[old_body._body]
-            self._by_ptr[body._body] = p
+            p.cp = body._body
+            self._by_ptr[p.cp] = p
         self._by_id[bid] = p
         self._set_kind(p, kind, body_ready=True)
         self._park(old_kind, old_body, old_shapes, old_bid)
@@ -1009,28 +1182,63 @@ class LiquidEngine(ContactChemistry, Engine):
         contacts themselves, with their warm-started impulses, so the trajectory
         after the conversion differs from that of a removal, not its statistics.
         """
-        self._end_contacts(p)
-        old = self.types[p.kind]
-        t = self.types[kind]
-        self._set_kind(p, kind, body_ready=old.mass == t.mass)  # the same geometry: the same moment
-        body_shape = p.shapes[0]
-        if C_SETTERS:  # only what differs (a shape always holds its kind's friction and elasticity)
-            raw = body_shape._shape
-            if t.friction != old.friction:
-                _cp.cpShapeSetFriction(raw, t.friction)
-            if t.elasticity != old.elasticity:
-                _cp.cpShapeSetElasticity(raw, t.elasticity)
-            _cp.cpShapeSetCollisionType(raw, kind + 1)
-            _cp.cpShapeSetFilter(raw, self._c_body_filter[kind])
+        if p.touching or self._armed_by_uid:
+            self._end_contacts(p)
+        old = p.kind
+        if C_SETTERS:  # (_set_kind, inlined; only the properties that differ are set: _differs)
+            counts = self._counts
+            counts[old] -= 1
+            counts[kind] += 1
+            p.kind = kind
+            p.version += 1
+            self._kind_by_id[p.bid] = kind
+            self._row_pending[self._row_of[p.bid]] = kind
+            self._graph_version += 1
+            self._set_properties(p.cp, p.shapes, old, kind)
+            if self._differs(old, kind)[3]:
+                _cp.cpShapeSetFilter(p.shapes[0]._shape, self._c_body_filter[kind])
+                if len(p.shapes) > 1:
+                    _cp.cpShapeSetFilter(p.shapes[1]._shape, self._c_sensor_filter[kind])
         else:
-            set_shape(body_shape, t.friction, t.elasticity, kind + 1)
-            set_filter(body_shape, self._body_filter[kind])
-        if t.sensor:
-            sensor = p.shapes[1]
-            sensor.collision_type = len(self.types) + kind + 1
-            set_filter(sensor, self._sensor_filter[kind])
+            t = self.types[kind]
+            self._set_kind(p, kind, body_ready=self.types[old].mass == t.mass)  # the same geometry: moment
+            set_shape(p.shapes[0], t.friction, t.elasticity, kind + 1)
+            set_filter(p.shapes[0], self._body_filter[kind])
+            if t.sensor:
+                sensor = p.shapes[1]
+                sensor.collision_type = len(self.types) + kind + 1
+                set_filter(sensor, self._sensor_filter[kind])
         if self._settles[kind]:  # (a kind that no handled pair names has no contacts to settle)
             self._retyped.append((p, p.version))
+
+    def _arbiter_partners(self, p: Particle) -> list[Particle | None]:
+        """The bodies at the other end of p's arbiters whose shape pair a contact callback watches
+        (None for one that is no particle), in chipmunk's order of p's arbiters."""
+        handled = self._handled
+        out: list[Particle | None] = []
+        if C_SETTERS and self._arbiters is not None:  # through chipmunk, without pymunk's Arbiter objects
+            arbiters, callback = self._arbiters
+            arbiters.clear()
+            _cp.cpBodyEachArbiter(p.cp, callback, self._c_query[1])
+            out_a, out_b = self._out_shapes
+            shapes_of, type_of, body_of, by_ptr = (_cp.cpArbiterGetShapes, _cp.cpShapeGetCollisionType,
+                                                   _cp.cpShapeGetBody, self._by_ptr)
+            for arb in arbiters:
+                shapes_of(arb, out_a, out_b)
+                sa, sb = out_a[0], out_b[0]
+                if (type_of(sa), type_of(sb)) in handled:
+                    a, b = by_ptr.get(body_of(sa)), by_ptr.get(body_of(sb))
+                    out.append(b if a is p else a)
+            return out
+        by_body = self._by_body
+
+        def note(arb: pymunk.Arbiter) -> None:
+            sa, sb = arb.shapes
+            if (sa.collision_type, sb.collision_type) in handled:
+                out.append(by_body.get(sb.body if sa.body is p.body else sa.body))
+
+        p.body.each_arbiter(note)
+        return out
 
     def _settle_retyped(self) -> None:
         """After a step: the watched contacts of bodies retyped before it, as ``begin`` would give them.
@@ -1039,33 +1247,13 @@ class LiquidEngine(ContactChemistry, Engine):
         updates its handler silently), and one that ended in that step was reported
         to the old kind's handler: both are read here from the body's arbiters.
         """
-        handled = self._handled
-        by_body = self._by_body
-        raw_shapes = self._out_shapes if C_SETTERS else None
         for p, version in self._retyped:
             if not p.alive or p.version != version:
                 continue
             found: dict[Particle, int] = {}
-
-            def note(arb: pymunk.Arbiter) -> None:
-                raw = getattr(arb, "_arbiter", None) if raw_shapes is not None else None
-                if raw is not None:  # through chipmunk, as in _pair
-                    out_a, out_b = raw_shapes
-                    _cp.cpArbiterGetShapes(raw, out_a, out_b)
-                    sa, sb = out_a[0], out_b[0]
-                    if (_cp.cpShapeGetCollisionType(sa), _cp.cpShapeGetCollisionType(sb)) not in handled:
-                        return
-                    a, b = self._by_ptr.get(_cp.cpShapeGetBody(sa)), self._by_ptr.get(_cp.cpShapeGetBody(sb))
-                    q = b if a is p else a
-                else:
-                    sa, sb = arb.shapes
-                    if (sa.collision_type, sb.collision_type) not in handled:
-                        return
-                    q = by_body.get(sb.body if sa.body is p.body else sa.body)
+            for q in self._arbiter_partners(p):
                 if q is not None and q is not p:
                     found[q] = found.get(q, 0) + 1
-
-            p.body.each_arbiter(note)
             for q in list(p.touching):
                 if q not in found:
                     del p.touching[q]
@@ -1084,9 +1272,9 @@ class LiquidEngine(ContactChemistry, Engine):
         touching distance ``near``), from an angle drawn at random; the first inside the arena that
         no outline comes within the body's radius of is taken.
         """
-        r = self.types[kind].shape.radius
-        # (rng.random() * 2 pi is rng.uniform(0, 2 pi): the same draw and value, a third of its cost)
-        start = self.rng.random() * (2 * math.pi)
+        r = self._radii[kind]
+        next_double, state = self._uniform
+        start = next_double(state) * TWO_PI  # (rng.random() * 2 pi: rng.uniform(0, 2 pi)'s draw and value)
         sx, sy = site
         cos, sin = math.cos, math.sin
         if C_SETTERS:  # _first_free's loop, inlined: a search tries 7 spots on average at area fraction 0.3
@@ -1102,7 +1290,7 @@ class LiquidEngine(ContactChemistry, Engine):
                     if not (-hw <= x <= hw and -hh <= y <= hh) or (disc and (x - cx) ** 2 + (y - cy) ** 2 > inside):
                         continue
                     shape = nearest(raw, (x, y), r, probe, null)
-                    if shape == null or (sensors and sensor(shape) and self._only_sensors((x, y), r)):
+                    if not shape or (sensors and sensor(shape) and self._only_sensors((x, y), r)):
                         return (x, y)
         else:
             spot = self._first_free(kind, ((sx + (near + r * (1.05 + 0.9 * ring)) * cos(start + a),
@@ -1191,6 +1379,9 @@ class LiquidEngine(ContactChemistry, Engine):
             self._guard_blocked.clear()
 
     def _position(self, p: Particle) -> tuple[float, float]:
+        if p.cp is not None:
+            xy = _cp.cpBodyGetPosition(p.cp)
+            return (xy.x, xy.y)
         return tuple(p.body.position)
 
     @staticmethod
@@ -1215,26 +1406,38 @@ class LiquidEngine(ContactChemistry, Engine):
             recipe = self._recipe(tr)
         _, changed_slots, new_mass, near = recipe
         momentum_x = momentum_y = mass = cx = cy = 0.0
-        kind_mass = self._kind_mass
-        if not tr.create:  # no site needed, and no momentum without products: only what is needed is read
+        kind_mass = self._kind_mass  # (a body's mass is its kind's, set where it is made or converted)
+        create = tr.create
+        fast = C_SETTERS  # chipmunk's getters and setters, on the particles' own chipmunk bodies
+        if not create:  # no site needed, and no momentum without products: only what is needed is read
             for s in changed_slots:
                 p = bodies[s]
-                m = kind_mass[p.kind]  # (a body's mass is its kind's, set where it is made or converted)
+                m = kind_mass[p.kind]
                 if new_mass:
-                    vx, vy = body_velocity(p.body)
+                    if fast:
+                        xy = _cp.cpBodyGetVelocity(p.cp)
+                        vx, vy = xy.x, xy.y
+                    else:
+                        vx, vy = body_velocity(p.body)
                     momentum_x += m * vx
                     momentum_y += m * vy
                 mass += m
             site = None
         else:
             for s in changed_slots:
-                m, vx, vy, x, y = mass_momentum_centre(bodies[s].body)
+                p = bodies[s]
+                m = kind_mass[p.kind]
+                if fast:
+                    xy, at = _cp.cpBodyGetVelocity(p.cp), _cp.cpBodyGetPosition(p.cp)
+                    vx, vy, x, y = xy.x, xy.y, at.x, at.y
+                else:
+                    _, vx, vy, x, y = mass_momentum_centre(p.body)
                 momentum_x += m * vx
                 momentum_y += m * vy
                 cx += m * x
                 cy += m * y
                 mass += m
-            site = (cx / mass, cy / mass) if mass else tuple(bodies[0].body.position)
+            site = (cx / mass, cy / mass) if mass else self._position(bodies[0])
         v = (momentum_x / new_mass, momentum_y / new_mass) if new_mass else (0.0, 0.0)
         if index in self._open_rules:  # an open rule: the difference enters or leaves the system
             self._account(new_mass - mass)
@@ -1243,16 +1446,19 @@ class LiquidEngine(ContactChemistry, Engine):
         for s, k in tr.convert:
             p = bodies[s]
             self._convert(p, k, keep_bonds=keep_bonds)
-            set_velocity(p.body, v)
-        if not tr.create:
+            if fast:
+                _cp.cpBodySetVelocity(p.cp, v)  # (after _convert: a change of shape moves p to another body)
+            else:
+                set_velocity(p.body, v)
+        if not create:
             return []
         created = []
-        for k in tr.create:
+        next_double, state = self._uniform
+        for k in create:
             pos = self._free_spot(k, site, near)
             # Made from nothing (X -> 2X open): no momentum to share, so it starts at the temperature.
             vel = v if mass or not thermal_start else self._thermal_velocity(k)
-            # (rng.random() * 2 pi: rng.uniform(0, 2 pi)'s draw and value, a third of its cost)
-            created.append(self._new_particle(k, pos, self.rng.random() * (2 * math.pi), vel))
+            created.append(self._new_particle(k, pos, next_double(state) * TWO_PI, vel))
         return created
 
     def _recipe(self, tr: Transform) -> tuple:
@@ -1313,6 +1519,7 @@ class LiquidEngine(ContactChemistry, Engine):
 
     def _feed(self) -> None:
         """Sources fire a Poisson(k * area * dt) number of times this step: exact for any dt."""
+        next_double, state = self._uniform
         for sp in self.plan.sources:
             n = int(self.rng.poisson(sp.rate * sp.region.area * self.dt))
             missed = 0  # bodies in a row this step that found no room
@@ -1335,7 +1542,7 @@ class LiquidEngine(ContactChemistry, Engine):
                         self.invariants.refused += 1
                         continue
                     missed = 0
-                    self._new_particle(k, pos, self.rng.random() * (2 * math.pi), self._thermal_velocity(k))
+                    self._new_particle(k, pos, next_double(state) * TWO_PI, self._thermal_velocity(k))
                     self._account(self.types[k].mass)
                 self.events[sp.index] += 1
 
@@ -1365,8 +1572,10 @@ class LiquidEngine(ContactChemistry, Engine):
 
     def _rescale_rows(self) -> None:
         # (kind -1 picks the appended 0: the static body, also in a model with no types at all)
-        force = np.where(self._row_real, np.append(self._kind_force, 0.0)[self._row_kind], 0.0)
+        self._force_of = np.append(self._kind_force, 0.0)  # kind -> kick scale, -1 (parked, static) -> 0
+        force = np.where(self._row_real, self._force_of[self._row_kind], 0.0)
         self._row_scale = np.repeat(force, 2)
+        self._n_kicked = 2 * int(np.count_nonzero(force))  # nonzero scales (kept by _patch_rows, _extend_rows)
         self._row_scale_by_n = {}
         self._kicked_stale = True
 
@@ -1382,14 +1591,19 @@ class LiquidEngine(ContactChemistry, Engine):
         kinds = np.fromiter(pending.values(), dtype=np.int64, count=len(pending))
         pending.clear()
         inside = rows < self._rows_dyn  # (rows of bodies added since are made by _extend_rows)
-        rows, kinds = rows[inside], kinds[inside]
-        force = np.where(kinds >= 0, np.append(self._kind_force, 0.0)[kinds], 0.0)
-        if not np.array_equal(self._row_scale[2 * rows] != 0, force != 0):
+        if not inside.all():
+            rows, kinds = rows[inside], kinds[inside]
+        force = self._force_of[kinds]  # (kind -1: the appended 0)
+        even = 2 * rows
+        kicked, was = force != 0, self._row_scale[even] != 0
+        change = int(np.count_nonzero(kicked)) - int(np.count_nonzero(was))
+        if change or not np.array_equal(was, kicked):
             self._kicked_stale = True
+            self._n_kicked += 2 * change
         self._row_kind[rows] = kinds
         self._row_real[rows] = kinds >= 0
-        self._row_scale[2 * rows] = force
-        self._row_scale[2 * rows + 1] = force
+        self._row_scale[even] = force
+        self._row_scale[even + 1] = force
         self._row_scale_by_n = {}
 
     def _extend_rows(self) -> None:
@@ -1397,7 +1611,8 @@ class LiquidEngine(ContactChemistry, Engine):
         new = self._appended
         kinds = np.fromiter(map(self._kind_by_id.get, new, repeat(-1, len(new))), dtype=np.int64, count=len(new))
         ids = np.array(new, dtype=np.int64)
-        force = np.where(kinds >= 0, np.append(self._kind_force, 0.0)[kinds], 0.0)
+        force = self._force_of[kinds]  # (kind -1: the appended 0)
+        self._n_kicked += 2 * int(np.count_nonzero(force))
         d = self._rows_dyn
         self._row_kind = np.concatenate([self._row_kind[:d], kinds, self._row_kind[d:]])
         self._row_real = self._row_kind >= 0
@@ -1412,8 +1627,9 @@ class LiquidEngine(ContactChemistry, Engine):
         """The rows that get a kick, or None when nearly all do (index only when it saves draws:
         the static body row alone is not worth it)."""
         if self._kicked_stale:
-            kicked = np.flatnonzero(self._row_scale)
-            self._row_kicked = kicked if kicked.size < 0.9 * self._row_scale.size else None
+            # (the count of kicked rows is kept as they change: the O(N) search only when it is used)
+            many = self._n_kicked >= 0.9 * self._row_scale.size
+            self._row_kicked = None if many else np.flatnonzero(self._row_scale)
             self._kicked_stale = False
         return self._row_kicked
 
