@@ -719,6 +719,9 @@ def main(argv: list[str] | None = None) -> int:
         code = handler(args)
         leaving = argv is None and args.command == "run"
     except KeyboardInterrupt as err:
+        from lqa.runtime.pending import taken
+
+        taken()  # delivered, not lost: no later run in this process should stop on it
         print("interrupted", file=sys.stderr)
         return 128 + getattr(err, "signum", 2)
     except BrokenPipeError:
@@ -825,12 +828,22 @@ def _terminate_like_ctrl_c() -> None:
     Ctrl-C does: a message and exit code 128 + the signal, not a silent kill."""
     import signal
 
-    from lqa.runtime.pending import note
+    from lqa.runtime.pending import note, quiet_lost_signals
 
     def raise_it(signum, frame):
         note(signum)  # if this exception is lost (raised in a cffi callback), the run's handler still stops it
         raise _Terminated(signum)
 
+    def interrupt(signum, frame):
+        note(signum)  # Ctrl-C: the same, then Python's own KeyboardInterrupt
+        signal.default_int_handler(signum, frame)
+
+    quiet_lost_signals()
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not where SIGINT is ignored or taken
+        try:
+            signal.signal(signal.SIGINT, interrupt)
+        except ValueError:  # not the main thread
+            return
     for name in ("SIGTERM", "SIGHUP"):
         if hasattr(signal, name) and signal.getsignal(getattr(signal, name)) != signal.SIG_IGN:  # nohup: ignored
             try:

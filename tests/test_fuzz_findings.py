@@ -6,6 +6,7 @@ it ended with an unlocated message, a traceback or lost data.
 from __future__ import annotations
 
 import re
+import sys
 
 import pytest
 
@@ -336,3 +337,62 @@ def test_a_sigterm_whose_exception_python_dropped_still_stops_the_run(here, caps
     info = json.loads((here / "r" / "run.json").read_text())
     assert info["status"] == "interrupted" and info.get("signal") == "SIGTERM", info
     assert pending.taken() == []
+
+
+def test_a_signal_python_dropped_in_a_finalizer_is_not_printed_as_a_traceback():
+    # before (the seed-8 fuzz run): SIGHUP 0.5 s into 'lqa run' landed in pymunk's ffi.gc callback; the run
+    # stopped as it should (exit 129), but Python printed "Exception ignored from callback ... Traceback ...
+    # lqa.cli._Terminated: 1" on stderr. The dropped KeyboardInterrupt was noted, so it goes unprinted;
+    # any other exception a finalizer drops is printed as before.
+    import gc
+
+    import lqa.cli as cli
+    from lqa.runtime import pending
+
+    class Dropping:
+        def __init__(self, exc):
+            self.exc = exc
+
+        def __del__(self):
+            raise self.exc
+
+    old = sys.unraisablehook
+    printed = []  # what the hook before lqa's (Python's: it prints "Exception ignored ...") was given
+    try:
+        sys.unraisablehook = lambda u: printed.append(u.exc_value)
+        pending.quiet_lost_signals()
+        pending.note(1)  # as raise_it does before raising
+        Dropping(cli._Terminated(1))
+        gc.collect()
+        assert printed == []
+        Dropping(ValueError("a real one"))
+        gc.collect()
+        assert [str(e) for e in printed] == ["a real one"]
+    finally:
+        sys.unraisablehook = old
+        pending.taken()
+
+
+def test_ctrl_c_before_the_run_is_noted_so_a_dropped_one_still_stops_it():
+    # Python's own KeyboardInterrupt is dropped in a callback as lqa's SIGTERM was: lqa's early SIGINT
+    # handler notes it first (then raises as Python's does), and a delivered one is forgotten.
+    import os
+    import signal
+
+    import lqa.cli as cli
+    from lqa.runtime import pending
+
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    hook = sys.unraisablehook
+    try:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        cli._terminate_like_ctrl_c()
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(10 ** 6):  # Python runs the handler between bytecodes: at once, in practice
+                pass
+        assert pending.taken() == [signal.SIGINT]
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        sys.unraisablehook = hook

@@ -4,7 +4,12 @@ Before :class:`lqa.runtime.runner.StopOnSignal` is installed, SIGTERM and SIGHUP
 (``lqa.cli._terminate_like_ctrl_c``). Python drops an exception raised while it runs a finalizer or a
 cffi callback (pymunk frees its bodies in one: "Exception ignored from callback for ffi.gc"), so a
 signal that lands there would be lost and the run would go on. The handler notes the signal here
-first; StopOnSignal reads it when it takes over, and the run stops at its first step.
+first; StopOnSignal reads it when it takes over, and the run stops at its first step. Ctrl-C is noted
+too (Python's own KeyboardInterrupt is lost there the same way).
+
+Python then prints the dropped exception as "Exception ignored ..." with a traceback, which reads as
+a crash although the run stops as asked; :func:`quiet_lost_signals` keeps that print for every other
+exception and drops it for these, which were noted.
 
 >>> note(15); taken()
 [15]
@@ -12,6 +17,8 @@ first; StopOnSignal reads it when it takes over, and the run stops at its first 
 []
 """
 from __future__ import annotations
+
+import sys
 
 _PENDING: list[int] = []
 
@@ -26,3 +33,20 @@ def taken() -> list[int]:
     out = list(_PENDING)
     _PENDING.clear()
     return out
+
+
+def quiet_lost_signals() -> None:
+    """Let ``sys.unraisablehook`` say nothing of a KeyboardInterrupt (Ctrl-C, or lqa's SIGTERM and SIGHUP,
+    which are KeyboardInterrupts) that Python dropped in a finalizer or callback: it was noted, and the
+    run stops on it. Every other unraisable exception goes to the hook as before. Installed once."""
+    previous = sys.unraisablehook
+    if getattr(previous, "_lqa_quiet", False):
+        return
+
+    def hook(unraisable) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt) and _PENDING:
+            return
+        previous(unraisable)
+
+    hook._lqa_quiet = True  # type: ignore[attr-defined]
+    sys.unraisablehook = hook
