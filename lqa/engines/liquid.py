@@ -727,7 +727,9 @@ class LiquidEngine(ContactChemistry, Engine):
 
         def separate(arbiter, space, data) -> None:
             get_bodies(arbiter, out_a, out_b)
-            untouch(by_ptr.get(out_a[0]), by_ptr.get(out_b[0]))
+            pa = by_ptr.get(out_a[0])
+            if pa is not None:  # (the contacts of a destroyed, parked body end here: nothing to note)
+                untouch(pa, by_ptr.get(out_b[0]))
 
         try:
             kind = "void(cpArbiter *, cpSpace *, void *)"
@@ -895,10 +897,11 @@ class LiquidEngine(ContactChemistry, Engine):
             self._changes[(old, new)] = got
         return got
 
-    def _set_properties(self, b, shapes: list[pymunk.Shape], old: int, kind: int) -> None:
+    def _set_properties(self, b, shapes: list[pymunk.Shape], old: int, kind: int, filters: bool = False) -> None:
         """Through chipmunk: the mass, moment, friction, elasticity and collision types of ``kind`` on a
-        body (chipmunk's ``b``) and its shapes that hold those of kind ``old`` (-1: unknown)."""
-        mass, friction, elasticity, _ = self._differs(old, kind)
+        body (chipmunk's ``b``) and its shapes that hold those of kind ``old`` (-1: unknown), and with
+        ``filters`` its filters too."""
+        mass, friction, elasticity, filter_differs = self._changes.get((old, kind)) or self._differs(old, kind)
         if mass:
             _cp.cpBodySetMass(b, self._kind_mass[kind])
             _cp.cpBodySetMoment(b, self._moments[kind])
@@ -911,6 +914,10 @@ class LiquidEngine(ContactChemistry, Engine):
         _cp.cpShapeSetCollisionType(raw, kind + 1)
         if len(shapes) > 1:
             _cp.cpShapeSetCollisionType(shapes[1]._shape, len(self.types) + kind + 1)
+        if filters and filter_differs:
+            _cp.cpShapeSetFilter(raw, self._c_body_filter[kind])
+            if len(shapes) > 1:
+                _cp.cpShapeSetFilter(shapes[1]._shape, self._c_sensor_filter[kind])
 
     def _park(self, kind: int, body: pymunk.Body, shapes: list[pymunk.Shape], bid: int) -> None:
         """Take a body out of the world without removing it from the space (O(log N), not O(N)).
@@ -1185,20 +1192,9 @@ class LiquidEngine(ContactChemistry, Engine):
         if p.touching or self._armed_by_uid:
             self._end_contacts(p)
         old = p.kind
-        if C_SETTERS:  # (_set_kind, inlined; only the properties that differ are set: _differs)
-            counts = self._counts
-            counts[old] -= 1
-            counts[kind] += 1
-            p.kind = kind
-            p.version += 1
-            self._kind_by_id[p.bid] = kind
-            self._row_pending[self._row_of[p.bid]] = kind
-            self._graph_version += 1
-            self._set_properties(p.cp, p.shapes, old, kind)
-            if self._differs(old, kind)[3]:
-                _cp.cpShapeSetFilter(p.shapes[0]._shape, self._c_body_filter[kind])
-                if len(p.shapes) > 1:
-                    _cp.cpShapeSetFilter(p.shapes[1]._shape, self._c_sensor_filter[kind])
+        if C_SETTERS:  # only the properties that differ are set (_differs)
+            self._set_kind(p, kind, body_ready=True)
+            self._set_properties(p.cp, p.shapes, old, kind, filters=True)
         else:
             t = self.types[kind]
             self._set_kind(p, kind, body_ready=self.types[old].mass == t.mass)  # the same geometry: moment
@@ -1486,12 +1482,25 @@ class LiquidEngine(ContactChemistry, Engine):
 
     def _random_free_spot(self, kind: int, region, tries: int = SOURCE_TRIES) -> tuple[float, float] | None:
         """A uniform random point of the region where a body of this kind overlaps no outline, or None."""
-        xs, ys = region.sample(self.rng, tries, margin=self.types[kind].shape.radius)
-        return self._first_free(kind, zip(xs.tolist(), ys.tolist()))
+        return self._first_free(kind, self._random_points(region, tries, self._radii[kind]))
+
+    def _random_points(self, region, n: int, margin: float):
+        """``region.sample(self.rng, n, margin)``'s points, as (x, y) pairs. A box's are worked out from one
+        array of draws as numpy's ``uniform`` works them out (``low + (high - low) * u``, then the centre
+        added), and only as far as they are read: the same draws, the same doubles, without the four
+        array operations (a source's new body usually takes the first or second point)."""
+        if region.kind != "box":
+            xs, ys = region.sample(self.rng, n, margin=margin)
+            return zip(xs.tolist(), ys.tolist())
+        cx, cy = region.center
+        hw, hh = max(region.size[0] / 2 - margin, 0.0), max(region.size[1] / 2 - margin, 0.0)
+        u = self.rng.random(2 * n).tolist()  # (xs from the first n draws, ys from the next n, as sample's)
+        sx, sy = hw - -hw, hh - -hh
+        return ((cx + (-hw + sx * u[i]), cy + (-hh + sy * u[n + i])) for i in range(n))
 
     def _first_free(self, kind: int, points) -> tuple[float, float] | None:
         """The first of ``points`` inside the arena where a body of this kind would overlap no outline."""
-        r = self.types[kind].shape.radius
+        r = self._radii[kind]
         hw, hh, disc, cx, cy, inside = self._spot_bounds(kind)
         # The outlines within r of the point are those a disc of radius r there would overlap: a
         # point query (no probe body to make, no contact sets built as a shape query does), and
@@ -1505,7 +1514,7 @@ class LiquidEngine(ContactChemistry, Engine):
                 continue
             if raw is not None:
                 shape = nearest(raw, (x, y), r, probe, null)
-                if shape == null:
+                if not shape:
                     return (x, y)
                 hit_sensor = sensor(shape)
             else:
