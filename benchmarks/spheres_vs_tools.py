@@ -14,12 +14,15 @@ figures as one JSON line; the parent also reads the child's whole cpu from ``os.
 interleaved: one round runs every tool on every scene for one N, then the next round; the figure is the
 median over rounds. Costs are per particle present (the mean of the counts before and after the block).
 Each lqa scene is first run once untimed, so that numba's disk cache holds every kernel before timing.
-``--lqa-commit REV`` times lqa as committed (unpacked by ``git archive``), not the checkout's edits.
+``--lqa-commit REV`` times lqa as committed (unpacked by ``git archive``), not the checkout's edits
+(``--lqa-src DIR``: a source tree); ``--before REV`` (or a DIR) adds lqa spheres from that commit as
+one more tool, ``spheres-before``, interleaved with the rest: a before/after of the same run.
 
     python benchmarks/spheres_vs_tools.py --lqa-commit HEAD --json small.json   # N = 10^3, 10^4, 10^5, 3 rounds
     python benchmarks/spheres_vs_tools.py --lqa-commit HEAD --n 1000000 --rounds 1 --json big.json
     python benchmarks/spheres_vs_tools.py --from-json a.json b.json --plot docs/img/spheres-vs-tools.png
     python benchmarks/spheres_vs_tools.py --n 1000 --rounds 1 --steps 20 --tools spheres   # a smoke run
+    python benchmarks/spheres_vs_tools.py --lqa-commit HEAD --before HEAD~3 --tools spheres readdy --dims 3
 
 ReaDDy and Smoldyn are found by ``--readdy-python`` / ``--smoldyn-python`` (defaults /tmp/rd/bin/python and
 /tmp/sm/bin/python, when they exist); a tool whose Python is missing or cannot import it is said and left out.
@@ -49,9 +52,10 @@ DAMPING = 0.5  # lqa's world damping in spheres_speed.scene: gamma = -ln(0.5)
 STIFFNESS = 200.0  # lqa's chosen repulsion: K = 200 kT_max / sigma^2 (docs/spheres.md, "Soft repulsion")
 SLAB = 1.5  # ReaDDy's 2D scene: the box's thickness in z (one cell layer; the particles are held at z = 0)
 
-TOOLS = ("spheres", "liquid", "readdy", "readdy-ua", "smoldyn")
-LABELS = {"spheres": "lqa spheres", "liquid": "lqa liquid", "readdy": "ReaDDy SingleCPU",
-          "readdy-ua": "ReaDDy, approximate handler", "smoldyn": "Smoldyn"}
+TOOLS = ("spheres", "spheres-before", "liquid", "readdy", "readdy-ua", "smoldyn")
+LABELS = {"spheres": "lqa spheres", "spheres-before": "lqa spheres before", "liquid": "lqa liquid",
+          "readdy": "ReaDDy SingleCPU", "readdy-ua": "ReaDDy, approximate handler", "smoldyn": "Smoldyn"}
+LQA_TOOLS = ("spheres", "spheres-before", "liquid")  # run by lqa's Python; spheres-before from BEFORE_SRC
 DEFAULT_PYTHON = {"readdy": "/tmp/rd/bin/python", "smoldyn": "/tmp/sm/bin/python"}
 MAKE_VENV = {"readdy": "python3 -m venv /tmp/rd && /tmp/rd/bin/pip install readdy",
              "smoldyn": "/root/.pyenv/versions/3.10.13/bin/python -m venv /tmp/sm && /tmp/sm/bin/pip install smoldyn numpy"}
@@ -111,11 +115,12 @@ def tool_config(tool: str, scene: Scene) -> dict:
     L, r = scene.side, RADIUS
     base = {"tool": tool, "n": scene.n, "dims": scene.dims, "reactions": scene.reactions, "dt": DT,
             "diffusion": DIFFUSION, "radius": r, "side": L}
-    if tool in ("spheres", "liquid"):
+    if tool in LQA_TOOLS:
         sys.path.insert(0, str(ROOT))
         from benchmarks.spheres_speed import scene as lqa_scene
 
-        return dict(base, model=lqa_scene(tool, scene.n, scene.reactions, scene.dims),
+        engine = "liquid" if tool == "liquid" else "spheres"
+        return dict(base, model=lqa_scene(engine, scene.n, scene.reactions, scene.dims),
                     low=[r] * scene.dims, high=[L - r] * scene.dims)
     if tool in ("readdy", "readdy-ua"):
         # ReaDDy's box is centred on 0; walls are its box potential (harmonic outside the centres' region).
@@ -253,7 +258,7 @@ def child_main(spec: dict) -> None:
     """Run one measurement (in the tool's own Python) and print it as a ``RESULT {json}`` line."""
     t0 = time.process_time()
     tool, cfg = spec["tool"], spec["config"]
-    if tool in ("spheres", "liquid"):
+    if tool in LQA_TOOLS:
         import lqa.engines  # (import cost kept out of set-up, as for the other tools)
         imported = time.process_time() - t0
         out = _child_lqa(cfg, spec["warmup"], spec["steps"])
@@ -274,7 +279,7 @@ def child_main(spec: dict) -> None:
 # ---------------------------------------------------------------------------------------------- parent
 def tool_python(tool: str, paths: dict) -> str | None:
     """The Python that runs ``tool``: lqa's own for lqa, else the given or default venv, if it imports the tool."""
-    if tool in ("spheres", "liquid"):
+    if tool in LQA_TOOLS:
         return sys.executable
     which = "readdy" if tool.startswith("readdy") else "smoldyn"
     py = paths.get(which) or DEFAULT_PYTHON[which]
@@ -289,8 +294,9 @@ def run_child(python: str, spec: dict) -> dict:
     import tempfile
 
     env = dict(os.environ, OMP_NUM_THREADS="1")  # one core: no library may start its own threads
-    if spec["tool"] in ("spheres", "liquid") and LQA_SRC:
-        env["PYTHONPATH"] = LQA_SRC  # ahead of the editable install: lqa from that source tree
+    src = BEFORE_SRC if spec["tool"] == "spheres-before" else (LQA_SRC if spec["tool"] in LQA_TOOLS else "")
+    if src:
+        env["PYTHONPATH"] = src  # ahead of the editable install: lqa from that source tree
     with tempfile.TemporaryFile("w+") as errfile:  # a file, not a pipe: a chatty child cannot block on it
         proc = subprocess.Popen([python, str(Path(__file__).resolve()), "--child", json.dumps(spec)],
                                 stdout=subprocess.PIPE, stderr=errfile, text=True, env=env,
@@ -364,7 +370,8 @@ def measure(ns: list[int], rounds: int, tools: list[str], dims: list[int], seed:
 
 
 PYTHONS: dict[str, str] = {}
-LQA_SRC = ""  # a source tree to import lqa from (--lqa-src); empty: the installed lqa
+LQA_SRC = ""  # a source tree to import lqa from (--lqa-commit, --lqa-src); empty: the installed lqa
+BEFORE_SRC = ""  # the tree of the tool spheres-before (--before)
 
 
 def prime(tools: list[str], dims: list[int]) -> None:
@@ -372,7 +379,7 @@ def prime(tools: list[str], dims: list[int]) -> None:
 
     3000 bodies and 60 steps: the spheres engine reorders its arrays by cell every 50 steps from 2000 bodies
     (lqa/engines/spheres.py), and that kernel too must be compiled before it is timed."""
-    for scene, tool in jobs(3000, [t for t in tools if t in ("spheres", "liquid")], dims):
+    for scene, tool in jobs(3000, [t for t in tools if t in LQA_TOOLS], dims):
         run_child(PYTHONS[tool], {"tool": tool, "config": tool_config(tool, scene), "warmup": 2, "steps": 60,
                                   "seed": 0})
 
@@ -476,7 +483,7 @@ def plot(summary: dict, path: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 8), sharex=True, sharey=True)
-    styles = {"spheres": ("C0", "o"), "liquid": ("C1", "s"), "readdy": ("C2", "^"), "readdy-ua": ("C4", "v"),
+    styles = {"spheres": ("C0", "o"), "spheres-before": ("C7", "x"), "liquid": ("C1", "s"), "readdy": ("C2", "^"), "readdy-ua": ("C4", "v"),
               "smoldyn": ("C3", "D")}
     for ax, sc in zip(axes.flat, SCENES):
         for t in TOOLS:
@@ -531,6 +538,9 @@ def main(argv=None) -> None:
     ap.add_argument("--smoldyn-python", default=None, help=f"default {DEFAULT_PYTHON['smoldyn']}")
     ap.add_argument("--lqa-commit", metavar="REV", help="import lqa from this commit (unpacked by git archive "
                     "into a temporary folder), so that edits in progress in the checkout are not measured")
+    ap.add_argument("--lqa-src", metavar="DIR", help="import lqa from this source tree (as --lqa-commit does)")
+    ap.add_argument("--before", metavar="REV", help="add lqa spheres from this commit (or source tree DIR) as the "
+                    "tool spheres-before, interleaved with the others: a before/after in one run")
     ap.add_argument("--no-prime", action="store_true", help="skip the untimed runs that fill numba's cache first")
     ap.add_argument("--json", help="write every measurement to this file")
     ap.add_argument("--from-json", nargs="+", help="no run: report (and plot) the measurements in these files")
@@ -544,6 +554,10 @@ def main(argv=None) -> None:
     else:
         paths = {"readdy": args.readdy_python, "smoldyn": args.smoldyn_python}
         tools = []
+        if args.before and "spheres-before" not in args.tools:
+            args.tools = [*args.tools, "spheres-before"]
+        if not args.before:
+            args.tools = [t for t in args.tools if t != "spheres-before"]
         for t in args.tools:
             py = tool_python(t, paths)
             if py is None:
@@ -554,14 +568,17 @@ def main(argv=None) -> None:
             PYTHONS[t] = py
             tools.append(t)
         print(f"# tools: {', '.join(f'{LABELS[t]} ({PYTHONS[t]})' for t in tools)}")
-        global LQA_SRC
-        LQA_SRC = snapshot(args.lqa_commit) if args.lqa_commit else ""
+        global LQA_SRC, BEFORE_SRC
+        LQA_SRC = args.lqa_src or (snapshot(args.lqa_commit) if args.lqa_commit else "")
+        if args.before:
+            BEFORE_SRC = args.before if Path(args.before).is_dir() else snapshot(args.before)
+            LABELS["spheres-before"] = f"lqa spheres before ({Path(BEFORE_SRC).name})"
         started = time.time()
         if not args.no_prime:
             prime(tools, args.dims)
         print(f"# primed numba's cache in {time.time() - started:.0f} s wall; lqa from {LQA_SRC or 'the installed lqa'}",
               flush=True)
-        meta = {"argv": sys.argv[1:], "git": _git_head(), "lqa_src": LQA_SRC,
+        meta = {"argv": sys.argv[1:], "git": _git_head(), "lqa_src": LQA_SRC, "before_src": BEFORE_SRC,
                 "scenes": [asdict(Scene(n, r, d)) for n in args.n for r in (False, True) for d in args.dims]}
 
         def save(records: list[dict]) -> None:

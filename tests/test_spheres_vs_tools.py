@@ -15,6 +15,8 @@ from benchmarks import spheres_vs_tools as svt
 from lqa import load_text
 from lqa.engines import make_engine
 
+ROOT = svt.ROOT
+
 SCENES = [svt.Scene(n, reactions, dims) for n in (1000, 100_000) for reactions in (False, True) for dims in (2, 3)]
 TOOLS = ("spheres", "liquid", "readdy", "readdy-ua", "smoldyn")
 
@@ -134,3 +136,23 @@ def test_a_snapshot_of_a_commit_imports_its_own_lqa_and_grammar(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], env={"PYTHONPATH": src, "PATH": "/usr/bin:/bin"},
                          cwd=tmp_path, capture_output=True, text=True, check=True).stdout.split()
     assert out == [f"{src}/lqa/__init__.py", f"{src}/lqa/grammars/lqa.lark"]
+
+
+def test_before_adds_lqa_spheres_from_another_tree_interleaved(tmp_path, capsys):
+    """--before DIR: the tool spheres-before runs lqa from that tree in the same rounds, and the table
+    gives its cost over the current lqa's (a before/after of one run)."""
+    before = tmp_path / "old"  # another tree: this lqa's files by links (numba's cache stays warm), its grammar
+    (before / "lqa").mkdir(parents=True)
+    for f in (ROOT / "lqa").iterdir():
+        (before / "lqa" / f.name).symlink_to(f)
+    if not (before / "lqa" / "grammars").exists():  # (a checkout keeps it at the top, as snapshot() knows)
+        (before / "lqa" / "grammars").symlink_to(ROOT / "grammars")
+    out = tmp_path / "r.json"
+    svt.main(["--n", "150", "--rounds", "1", "--steps", "3", "--dims", "3", "--tools", "spheres",
+              "--before", str(before), "--no-prime", "--json", str(out)])
+    text = capsys.readouterr().out
+    records = json.loads(out.read_text())["records"]
+    assert [r["tool"] for r in records] == ["spheres", "spheres-before"] * 2  # one round, two scenes
+    assert {r["lqa"] for r in records if r["tool"] == "spheres-before"} == {str(before / "lqa")}
+    assert {r["lqa"] for r in records if r["tool"] == "spheres"} != {str(before / "lqa")}
+    assert "lqa spheres before (old) / spheres" in text
