@@ -286,3 +286,23 @@ def test_gravity_in_3d_is_three_components():
     m = load_text("world spheres { dims 3; size 9 x 9 x 9; gravity 1 2 -3 }\ntype A { shape sphere 0.5; mass 2 }\n")
     with SpheresEngine(m) as sim:
         assert sim._gforce.tolist() == [[2.0, 4.0, -6.0]]
+
+
+def test_a_settled_column_keeps_its_foot_apart():
+    """The chosen repulsion under gravity (spheres._chosen_stiffness): a pile 10 bodies deep in a box 1.5
+    wide (one column: two side by side need 2) settles with its lowest pairs overlapping less than σ/20 (K ≥ 20 n m g / σ, n = H/σ = 30 the
+    tallest column the box holds, so a pile of 10 overlaps about 10/(20·30) σ at its foot). With the
+    thermal choice alone (K = 200 kT/σ², kT = 0.0007 here) the same pile would overlap by more than σ:
+    the weight above the foot, 9 m g = 90, over K = 0.14 per unit of overlap."""
+    m = load_text("world spheres { size 1.5 x 30; gravity 0 -10; damping 0.5; dt 0.05; seed 2 }\n"
+                  "type A { shape circle 0.5; diffusion 0.001 }\n"
+                  + "".join(f"place 1 A at (0, {-14 + 1.5 * k})\n" for k in range(10)))
+    with SpheresEngine(m) as sim:
+        assert sim.stiffness == pytest.approx(20 * 30 * 10.0)
+        for _ in range(200):
+            sim.step()
+        pos = sim.frame().positions
+    pos = pos[np.argsort(pos[:, 1])]
+    y, gaps = pos[:, 1], np.linalg.norm(np.diff(pos, axis=0), axis=1)  # (the pile may zigzag: distances)
+    assert y[0] < -14.4  # it has settled on the floor (a centre a radius above -15)
+    assert gaps.min() > 1 - 1 / 20, gaps

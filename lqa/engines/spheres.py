@@ -43,6 +43,7 @@ RELAX = 0.25  # the repulsion and bonds remove at most this fraction of a deviat
 LANGEVIN_OMEGA_DT = 0.3  # Langevin: the repulsion's frequency times the sub-step, at most this
 TETHER_RELAX = 0.05  # Brownian: μ F h of a tether at most this (its stationary variance then within 2.6 % of kT/F)
 STIFF_KT = 200.0  # the chosen repulsion: K σ² / kT for the smallest pair (overlaps of ~0.07 σ)
+WEIGHT_STIFF = 20.0  # under gravity the chosen K is at least this n m g / σ: a column of n sinks σ/20 at its foot
 MAX_SUBSTEPS = 4096
 RESORT_EVERY = 50  # steps between reorderings of the body arrays by cell (from RESORT_FROM bodies)
 RESORT_FROM = 2000
@@ -76,7 +77,8 @@ def substeps(model: Model, dt: float) -> tuple[int, float]:
 
     Brownian: 2 D_max h ≤ (0.1 r_min)², and the repulsion and every bond spring relax at most a
     quarter of a deviation per sub-step. Langevin: √(kT/m) h ≤ 0.1 r_min and √(2K/m) h ≤ 0.3.
-    The chosen repulsion is K = 200 kT_max/σ_min² in both (thermal overlaps near 0.07 σ).
+    The chosen repulsion is K = 200 kT_max/σ_min² in both (thermal overlaps near 0.07 σ), and at least
+    20 n m_max |g| / σ_min under gravity (n = H/σ_min, the tallest column: :func:`_chosen_stiffness`). Gravity and tethers add their own rules (:func:`field_substeps`).
 
     >>> from lqa import load_text
     >>> substeps(load_text("world spheres { }\\ntype A { diffusion 0.05 }\\n"), 1 / 60)[0]
@@ -96,7 +98,7 @@ def substeps(model: Model, dt: float) -> tuple[int, float]:
         speed = float(np.sqrt(kT / mass).max())  # thermal speed per axis
         if speed > 0:
             nsub = max(nsub, math.ceil(speed * dt / (STEP_FRACTION * r_min)))
-        stiffness = w.repulsion or STIFF_KT * max(float(kT.max()), 1e-12) / sigma_min**2
+        stiffness = w.repulsion or _chosen_stiffness(model, kT, mass, sigma_min)
         nsub = max(nsub, math.ceil(math.sqrt(2 * stiffness / float(mass.min())) * dt / LANGEVIN_OMEGA_DT))
     else:
         d_max = float(D.max())
@@ -105,7 +107,7 @@ def substeps(model: Model, dt: float) -> tuple[int, float]:
         mu = float(mobility.max())
         # The stiffness is physics (K σ²/kT), not numerics: a K that followed the sub-step would change how
         # long bodies overlap, so how long they are in contact, with dt. The sub-steps follow K instead.
-        stiffness = w.repulsion or STIFF_KT * max(float(kT.max()), 1e-12) / sigma_min**2
+        stiffness = w.repulsion or _chosen_stiffness(model, kT, mass, sigma_min)
         nsub = max(nsub, math.ceil(stiffness * mu * dt / RELAX))
     from lqa.engines.spheres_bonds import angle_substeps
 
@@ -146,6 +148,27 @@ def field_substeps(model: Model, dt: float, gamma: float, mobility: np.ndarray, 
             else:
                 nsub = max(nsub, math.ceil(float(mobility[k]) * t.tether * dt / TETHER_RELAX))
     return nsub
+
+
+def _chosen_stiffness(model: Model, kT: np.ndarray, mass: np.ndarray, sigma_min: float) -> float:
+    """The chosen repulsion: K = 200 kT_max/σ_min² (thermal overlaps near 0.07 σ), or stiffer under
+    gravity: the foot of the tallest column the box holds along g (n = H/σ_min bodies, H the box's extent
+    along g) carries n m_max |g|, and K ≥ 20 n m_max |g| / σ_min keeps its overlap within σ_min/20.
+
+    >>> from lqa import load_text
+    >>> m = load_text("world spheres { size 10 x 12; gravity 0 -10 }\\ntype A { shape circle 0.5; diffusion 0.01 }\\n")
+    >>> _chosen_stiffness(m, np.array([0.00693]), np.array([1.0]), 1.0)   # 20 * 12 columns * 10 / 1
+    2400.0
+    """
+    w = model.world
+    K = STIFF_KT * max(float(kT.max()), 1e-12) / sigma_min**2
+    g = np.array(w.gravity, dtype=float)
+    norm = float(np.linalg.norm(g))
+    if norm > 0 and len(w.gravity) == w.dims:
+        box = np.array([*w.size, w.depth][:w.dims], dtype=float)
+        height = float(np.abs(g / norm) @ box)
+        K = max(K, WEIGHT_STIFF * max(1.0, height / sigma_min) * float(mass.max()) * norm / sigma_min)
+    return K
 
 
 class SpheresEngine(ContactChemistry, Engine):
