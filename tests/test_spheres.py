@@ -167,6 +167,25 @@ def test_counts_are_byte_identical_for_a_seed(tmp_path):
     assert a == b and len(a.splitlines()) == 7
 
 
+def test_counts_do_not_depend_on_where_bodies_sit_in_memory():
+    """The same seed gives the same run wherever its bodies are allocated (other bodies kept alive in
+    between move them): the rule layer picks a hub's partners in the order the contacts began. (A set of
+    bodies, iterated in the order of their addresses, made Varela's runs on spheres differ from process
+    to process: this test failed with it, the three runs giving 10, 8 and 9 links.)"""
+    from lqa import load
+    from lqa.engines.spheres import Body
+
+    model = load(MODELS / "varela-spheres.lqa")
+    runs, keep = [], []
+    for trial in range(3):
+        keep.append([Body(0, 0, 0) for _ in range(1000 * trial + 357)])
+        with SpheresEngine(model) as sim:
+            for _ in range(240):  # 4 s
+                sim.step()
+            runs.append(dict(sim.counts()))
+    assert runs[0]["bonds"] > 0 and all(r == runs[0] for r in runs), runs
+
+
 @pytest.mark.parametrize("text,where,says", [
     ("world spheres { }\ntype A { shape square 1 }\n", ":2:10:", "belongs to the liquid engine"),
     ("world spheres { }\ntype A { elasticity 0.5 }\n", ":2:10:", "belongs to the liquid engine"),

@@ -4,7 +4,8 @@ space shares, whatever moves its bodies (pymunk in the liquid engine; a compiled
 :class:`ContactChemistry` is a mixin. It finds the partners a contact rule needs among a hub's
 ``touching`` bodies, walks bonded complexes for graph rules, draws exponential waiting times for
 rated rules (memoryless: redrawn when contacts change), and fires what is due. It knows bodies only
-as particles with ``uid``, ``kind``, ``alive``, ``version``, ``touching`` (a set) and ``bonds`` (a
+as particles with ``uid``, ``kind``, ``alive``, ``version``, ``touching`` (a dict of partners, in the order
+contacts began: never a set of objects, whose order is their addresses') and ``bonds`` (a
 dict: partner -> bond); it never touches a physics library.
 
 The host engine sets ``plan`` (lqa.chem.compile.Program), ``model``, ``types``, ``rng``, ``t``, ``dt`` and
@@ -29,7 +30,7 @@ class Particle(Protocol):
     kind: int
     alive: bool
     version: int  # bumped when it changes: schedule entries made before are stale
-    touching: set
+    touching: dict  # partner -> anything, in a reproducible order (not a set: see spheres.Body)
     bonds: dict
 
 

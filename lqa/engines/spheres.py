@@ -61,7 +61,9 @@ class Body:
     def __init__(self, uid: int, kind: int, row: int):
         self.uid, self.kind, self.row = uid, kind, row
         self.alive, self.version = True, 0
-        self.touching: set[Body] = set()
+        # a dict, not a set: the rule layer picks partners in its order, and a set of objects iterates in
+        # the order of their addresses, which differ from process to process (runs were not reproducible)
+        self.touching: dict[Body, None] = {}
         self.bonds: dict = {}  # partner -> (rest length, stiffness): harmonic springs (2D)
 
     def __repr__(self) -> str:
@@ -695,7 +697,7 @@ class SpheresEngine(ContactChemistry, Engine):
         if self.n_bonds:
             self._bonds_dirty = True  # a row moves
         for q in list(b.touching):
-            q.touching.discard(b)
+            q.touching.pop(b, None)
             if self._rate_armed:
                 self._rearm(q)
         b.touching.clear()
@@ -1091,8 +1093,8 @@ class SpheresEngine(ContactChemistry, Engine):
             a, b = by_uid.get(key >> 32), by_uid.get(key & 0xFFFFFFFF)
             if a is None or b is None:
                 continue  # one of them is gone: its contacts ended when it went
-            a.touching.discard(b)
-            b.touching.discard(a)
+            a.touching.pop(b, None)
+            b.touching.pop(a, None)
             if self._rate_armed:
                 self._rearm(a)
                 self._rearm(b)
@@ -1100,8 +1102,8 @@ class SpheresEngine(ContactChemistry, Engine):
             a, b = by_uid.get(key >> 32), by_uid.get(key & 0xFFFFFFFF)
             if a is None or b is None:
                 continue  # destroyed by a firing of this step, after the kernel saw the contact
-            a.touching.add(b)
-            b.touching.add(a)
+            a.touching[b] = None
+            b.touching[a] = None
             self._candidates.append((a, b))
 
     # ---- what a run reads ----------------------------------------------------------------------
