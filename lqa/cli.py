@@ -15,6 +15,10 @@ import sys
 _HELD_AT_START: list[int] = []
 
 
+def _hold(signum, frame) -> None:
+    _HELD_AT_START.append(signum)
+
+
 def _hold_start_signals() -> bool:
     main_file = getattr(sys.modules.get("__main__"), "__file__", None) or ""
     main_spec = getattr(sys.modules.get("__main__"), "__spec__", None)
@@ -26,7 +30,7 @@ def _hold_start_signals() -> bool:
         # a background job of a script ignores Ctrl-C. Every handler lqa sets below skips those too.
         if hasattr(signal, name) and signal.getsignal(getattr(signal, name)) != signal.SIG_IGN:
             try:
-                signal.signal(getattr(signal, name), lambda signum, frame: _HELD_AT_START.append(signum))
+                signal.signal(getattr(signal, name), _hold)
             except ValueError:  # not the main thread
                 return False
     return True
@@ -764,8 +768,8 @@ def _path_args_problem(args) -> str | None:
 def _end_if_signalled_at_start() -> None:
     """Give Ctrl-C back its usual handler, and end the command now if a signal came during start-up."""
     global _HOLDING_AT_START
-    if _HOLDING_AT_START:  # SIGTERM and SIGHUP have theirs already (_terminate_like_ctrl_c)
-        if signal.getsignal(signal.SIGINT) != signal.SIG_IGN:
+    if _HOLDING_AT_START:  # SIGTERM, SIGHUP and SIGINT have theirs already (_terminate_like_ctrl_c)
+        if signal.getsignal(signal.SIGINT) is _hold:  # (not taken by it: not the main thread)
             signal.signal(signal.SIGINT, signal.default_int_handler)
         _HOLDING_AT_START = False
     if _HELD_AT_START:
@@ -830,16 +834,34 @@ def _terminate_like_ctrl_c() -> None:
 
     from lqa.runtime.pending import note, quiet_lost_signals
 
+    owner = os.getpid()
+
+    def forked(signum: int) -> bool:
+        """A process forked from lqa's (a sweep's worker) before it set its own handlers: SIGTERM and SIGHUP
+        end it as by default, silently (the sweep stops its workers so), Ctrl-C is the sweep's to handle."""
+        if os.getpid() == owner:
+            return False
+        if signum != signal.SIGINT:
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+        return True
+
     def raise_it(signum, frame):
+        if forked(signum):
+            return
         note(signum)  # if this exception is lost (raised in a cffi callback), the run's handler still stops it
         raise _Terminated(signum)
 
     def interrupt(signum, frame):
+        if forked(signum):
+            return
         note(signum)  # Ctrl-C: the same, then Python's own KeyboardInterrupt
         signal.default_int_handler(signum, frame)
 
     quiet_lost_signals()
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not where SIGINT is ignored or taken
+    # Python's own handler, or the one that held Ctrl-C during start-up (_hold), whose place this takes
+    # (a sweep found Ctrl-C not noted: lost in a finalizer, it left the sweep waiting for its runs)
+    if signal.getsignal(signal.SIGINT) in (signal.default_int_handler, _hold):  # not where ignored or taken
         try:
             signal.signal(signal.SIGINT, interrupt)
         except ValueError:  # not the main thread

@@ -396,3 +396,93 @@ def test_ctrl_c_before_the_run_is_noted_so_a_dropped_one_still_stops_it():
         for s, h in old.items():
             signal.signal(s, h)
         sys.unraisablehook = hook
+
+
+# ---- the seed-9 fuzz run (docs/reliability.md) ----------------------------------------------------
+def test_a_signal_dropped_while_a_sweep_waits_for_its_runs_still_stops_it():
+    # before: SIGHUP (or Ctrl-C) 0.4 s into 'lqa sweep' landed in pymunk's ffi.gc callback in the sweep's
+    # own process; Python dropped it, and the sweep waited for its runs (5000 s each): a hang. It now
+    # waits in slices and raises a noted signal between them.
+    import threading
+    from concurrent.futures import Future
+
+    from lqa.experiments.sweep import _completed_or_signalled, _wait_dask, _wait_local
+    from lqa.runtime import pending
+
+    for wait_some in (_wait_local, _wait_dask):
+        done, never = Future(), Future()
+        done.set_result(1)
+        timer = threading.Timer(0.3, pending.note, args=(1,))  # as raise_it does, its raise then lost
+        timer.start()
+        got = []
+        try:
+            with pytest.raises(KeyboardInterrupt) as err:
+                for fut in _completed_or_signalled([done, never], wait_some):
+                    got.append(fut)
+            assert err.value.signum == 1 and got == [done]
+        finally:
+            timer.join()
+            assert pending.taken() == [1]
+
+
+def test_ctrl_c_held_at_start_is_then_noted():
+    # before: while 'lqa' held signals during start-up, SIGINT's handler was the holding one, so the noting
+    # handler was not installed and Python's own took its place: a Ctrl-C lost in a finalizer was not
+    # noted (the sweep hung, or ended with exit -2).
+    import os
+    import signal
+
+    import lqa.cli as cli
+    from lqa.runtime import pending
+
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    hook, holding = sys.unraisablehook, cli._HOLDING_AT_START
+    try:
+        signal.signal(signal.SIGINT, cli._hold)  # as at start-up, when lqa is the program
+        cli._HOLDING_AT_START = True
+        cli._terminate_like_ctrl_c()
+        cli._end_if_signalled_at_start()
+        assert signal.getsignal(signal.SIGINT) not in (cli._hold, signal.default_int_handler)
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(10 ** 6):
+                pass
+        assert pending.taken() == [signal.SIGINT]
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        sys.unraisablehook, cli._HOLDING_AT_START = hook, holding
+
+
+def test_a_worker_forked_before_it_set_its_handlers_ends_silently_on_sigterm():
+    # before: a sweep stopped just as its pool forked a worker sent it SIGTERM while the worker still had
+    # lqa.cli's handler (before _quiet_worker ran): 'Exception in initializer: ... lqa.cli._Terminated: 15'
+    import multiprocessing
+    import os
+    import signal
+
+    import lqa.cli as cli
+
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    hook = sys.unraisablehook
+    try:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        cli._terminate_like_ctrl_c()
+        child = multiprocessing.get_context("fork").Process(target=_kill_myself)
+        child.start()
+        child.join(20)
+        assert child.exitcode == -signal.SIGTERM, child.exitcode  # killed by it, as by default; not exit 1
+        assert os.getpid() != child.pid
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        sys.unraisablehook = hook
+
+
+def _kill_myself() -> None:
+    import os
+    import signal
+    import time
+
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(5)

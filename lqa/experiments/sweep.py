@@ -411,12 +411,11 @@ class LocalBackend:
 
     def _round(self, pool, specs: dict[int, RunSpec], done: dict) -> Iterator[tuple[int, dict]]:
         """Run specs on a pool; yields results; leaves in ``done['broken']`` whether the pool broke."""
-        from concurrent.futures import as_completed
         from concurrent.futures.process import BrokenProcessPool
 
         futures = {pool.submit(_started_task, spec, str(self.markers / f"{i}.started")): i for i, spec in specs.items()}
         done["broken"] = False
-        for fut in as_completed(futures):
+        for fut in _completed_or_signalled(futures, _wait_local):
             i = futures[fut]
             try:
                 result = fut.result()
@@ -461,6 +460,42 @@ class LocalBackend:
         shutil.rmtree(self.markers, ignore_errors=True)
 
 
+WAIT_SLICE = 0.25  # s: how long a sweep waits for its runs between looks at the signals noted
+
+
+def _completed_or_signalled(futures, wait_some) -> Iterator:
+    """The futures as they complete, as ``as_completed`` gives them, but waited for in slices
+    (``wait_some(left)``: those done within about WAIT_SLICE): between slices, a Ctrl-C, SIGTERM or SIGHUP
+    whose exception Python lost (one raised in a finalizer such as pymunk's ffi.gc callback is dropped)
+    is raised again (lqa.runtime.pending), so the sweep stops as asked instead of waiting for every run
+    (a fuzzing finding: it hung). Done futures come in the order they were given."""
+    from lqa.runtime.pending import raise_if_noted
+
+    left = dict.fromkeys(futures)
+    while left:
+        raise_if_noted()
+        done = set(wait_some(list(left)))
+        for fut in [f for f in left if f in done]:
+            del left[fut]
+            yield fut
+            raise_if_noted()
+
+
+def _wait_local(futures: list) -> set:
+    """concurrent.futures: those done within WAIT_SLICE (at once if one is)."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    return wait(futures, timeout=WAIT_SLICE, return_when=FIRST_COMPLETED).done
+
+
+def _wait_dask(futures: list) -> list:
+    """Dask: those done now, else after a short sleep (a future's done() is the client's own state)."""
+    done = [f for f in futures if f.done()]
+    if not done:
+        clock.sleep(WAIT_SLICE / 5)
+    return done
+
+
 class DaskBackend:
     """An existing Dask distributed cluster: ``distributed.Client(ADDRESS)``, one run per task."""
 
@@ -477,11 +512,9 @@ class DaskBackend:
         self.futures: dict = {}
 
     def run(self, specs: dict[int, RunSpec]) -> Iterator[tuple[int, dict]]:
-        from distributed import as_completed
-
         self.futures = {self.client.submit(execute, spec, pure=False, key=f"lqa-run-{i}-{spec.key}"): i
                         for i, spec in specs.items()}
-        for fut in as_completed(list(self.futures)):
+        for fut in _completed_or_signalled(list(self.futures), _wait_dask):
             try:
                 yield self.futures[fut], fut.result()
             except Exception as err:  # a worker that died (KilledWorker), a lost connection
@@ -642,6 +675,9 @@ def run_sweep(source: str | Path | dict, workers: int | None = None, scheduler: 
                 flush()
             backend.close()
     except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM and SIGHUP raised as it (lqa.cli)
+        from lqa.runtime.pending import taken
+
+        taken()  # delivered: a later sweep in this process must not stop on it
         outcome.interrupted = True
         outcome.signum = int(getattr(err, "signum", signal.SIGINT))
         if backend is not None:

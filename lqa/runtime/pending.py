@@ -7,6 +7,10 @@ signal that lands there would be lost and the run would go on. The handler notes
 first; StopOnSignal reads it when it takes over, and the run stops at its first step. Ctrl-C is noted
 too (Python's own KeyboardInterrupt is lost there the same way).
 
+A command that waits rather than steps (``lqa sweep`` waiting for its workers) asks
+:func:`raise_if_noted` between short waits: a signal whose exception was lost then ends it as it
+would have.
+
 Python then prints the dropped exception as "Exception ignored ..." with a traceback, which reads as
 a crash although the run stops as asked; :func:`quiet_lost_signals` keeps that print for every other
 exception and drops it for these, which were noted.
@@ -33,6 +37,30 @@ def taken() -> list[int]:
     out = list(_PENDING)
     _PENDING.clear()
     return out
+
+
+class Signalled(KeyboardInterrupt):
+    """A noted signal raised again, where its own exception was lost: ``signum`` says which."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def raise_if_noted() -> None:
+    """Raise :class:`Signalled` for the first signal noted and not yet taken (it stays noted, so the
+    command's own handler, which takes them, ends as for that signal).
+
+    >>> note(1)
+    >>> try:
+    ...     raise_if_noted()
+    ... except KeyboardInterrupt as err:
+    ...     print(err.signum, taken())
+    1 [1]
+    >>> raise_if_noted()   # nothing noted: nothing raised
+    """
+    if _PENDING:
+        raise Signalled(_PENDING[0])
 
 
 def quiet_lost_signals() -> None:
