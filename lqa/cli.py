@@ -757,6 +757,8 @@ def _path_args_problem(args) -> str | None:
         for path in value if isinstance(value, list) else [value]:
             if path == "" and dest in _NAMED_FILES:  # the system reads '' as '.': the message would name nothing
                 return "an empty path names no file; give the file or folder"
+            if path == "":  # (an option given as '' is not the option left out: its default would be a surprise)
+                return f"--{dest.replace('_', '-')} '': an empty path names no file or folder; give one, or leave the option out"
             problem = path_problem(path) if path else None
             if problem:
                 flag = f"--{dest.replace('_', '-')} " if dest not in ("run_dir", "run_dirs") else ""

@@ -58,6 +58,19 @@ def test_an_empty_path_is_refused_by_name(here, capsys, argv):
     assert not (here / "runs").exists()
 
 
+@pytest.mark.parametrize("argv", [["run", "m.lqa", "--out", "", "--time", "1"],
+                                  ["run", "m.lqa", "--observe", "clusters", "--out", "", "--time", "1"],
+                                  ["run", "m.lqa", "--snapshot", "", "--time", "1"], ["sweep", "exp.yaml", "--out", ""]])
+def test_an_empty_path_option_is_refused_not_taken_as_its_default(here, capsys, argv):
+    # before (the seed-9 fuzz run): 'lqa run m.lqa --out ""' wrote the run to runs/m, its default, and
+    # exited 0: a run not where it was asked for
+    (here / "exp.yaml").write_text("model: m.lqa\ntime: 1\nseeds: 1\n")
+    assert main(argv) == 2
+    err = _err(capsys)
+    assert "'': an empty path names no file or folder" in err, err
+    assert not (here / "runs").exists() and not (here / "sw").exists()
+
+
 def test_a_sweep_imports_its_modules_with_signals_held(here, monkeypatch):
     # before: a Ctrl-C that landed in the sweep's imports printed 'interrupted' and then the process killed
     # itself with SIGINT at exit (exit -2, not 130; strace shows Python's own kill(self, SIGINT)), 5 in 30
