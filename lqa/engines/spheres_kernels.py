@@ -100,6 +100,22 @@ _M_UID = np.uint64(0xD1B54A32D192ED03)  # odd: spreads body uids over the 64-bit
 
 
 @njit(cache=True, inline="always")
+def _note_contact(keys, base, found, kcap, order, uid, by_row, s, t):
+    """Record the watched contact of sorted bodies s and t as one key, (smaller << 32) + larger, of their
+    rows (``by_row``) or uids, while the buffer has room; return the count, which goes on past ``kcap``
+    (the caller then grows the buffer and runs again)."""
+    if by_row:
+        u, v = np.int64(order[s]), np.int64(order[t])
+    else:
+        u, v = np.int64(uid[order[s]]), np.int64(uid[order[t]])
+    if u > v:
+        u, v = v, u
+    if found < kcap:
+        keys[base + found] = (u << 32) + v
+    return found + 1
+
+
+@njit(cache=True, inline="always")
 def _mix(z):
     """splitmix64's finalizer (Stafford's variant 13): 64 well-mixed bits from a counter."""
     z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
@@ -403,15 +419,7 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
                             force[j, 0] += f * -dx
                             force[j, 1] += f * -dy
                 if want and s < t and r2 < touch2[ks, kt] and watched[ks, kt]:
-                    if by_row:
-                        u, v = np.int64(order[s]), np.int64(order[t])
-                    else:
-                        u, v = np.int64(uid[order[s]]), np.int64(uid[order[t]])
-                    if u > v:
-                        u, v = v, u
-                    if found < kcap:
-                        keys[base + found] = (u << 32) + v
-                    found += 1
+                    found = _note_contact(keys, base, found, kcap, order, uid, by_row, s, t)
         force[i, 0] = fx
         force[i, 1] = fy
     kcount[q] = found
@@ -560,15 +568,7 @@ def _forces3(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
                             force[j, 1] += f * -dy
                             force[j, 2] += f * -dz
                 if want and s < t and r2 < touch2[ks, kt] and watched[ks, kt]:
-                    if by_row:
-                        u, v = np.int64(order[s]), np.int64(order[t])
-                    else:
-                        u, v = np.int64(uid[order[s]]), np.int64(uid[order[t]])
-                    if u > v:
-                        u, v = v, u
-                    if found < kcap:
-                        keys[base + found] = (u << 32) + v
-                    found += 1
+                    found = _note_contact(keys, base, found, kcap, order, uid, by_row, s, t)
         force[i, 0] = fx
         force[i, 1] = fy
         force[i, 2] = fz
@@ -711,15 +711,7 @@ def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch
                             fy += f * dy
                             fz += f * dz
                     if want and s < t and r2 < touch2[ks, kt] and watched[ks, kt]:
-                        if by_row:
-                            u, v = np.int64(order[s]), np.int64(order[t])
-                        else:
-                            u, v = np.int64(uid[order[s]]), np.int64(uid[order[t]])
-                        if u > v:
-                            u, v = v, u
-                        if found < kcap:
-                            keys[base + found] = (u << 32) + v
-                        found += 1
+                        found = _note_contact(keys, base, found, kcap, order, uid, by_row, s, t)
         i = order[s]
         force[i, 0] = fx
         force[i, 1] = fy
