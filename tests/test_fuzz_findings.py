@@ -22,6 +22,25 @@ def here(tmp_path, monkeypatch):
     return tmp_path
 
 
+@pytest.fixture
+def lqa_handlers():
+    """Give the test SIGINT's, SIGTERM's and SIGHUP's handlers, sys.unraisablehook and lqa.cli's start-up
+    state to change as lqa.cli does (SIGINT set to Python's own first), and put them all back after."""
+    import signal
+
+    import lqa.cli as cli
+
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    hook, holding = sys.unraisablehook, cli._HOLDING_AT_START
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield cli
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        sys.unraisablehook, cli._HOLDING_AT_START = hook, holding
+
+
 def _err(capsys) -> str:
     err = capsys.readouterr().err
     assert "Traceback" not in err, err
@@ -386,29 +405,20 @@ def test_a_signal_python_dropped_in_a_finalizer_is_not_printed_as_a_traceback():
         pending.taken()
 
 
-def test_ctrl_c_before_the_run_is_noted_so_a_dropped_one_still_stops_it():
+def test_ctrl_c_before_the_run_is_noted_so_a_dropped_one_still_stops_it(lqa_handlers):
     # Python's own KeyboardInterrupt is dropped in a callback as lqa's SIGTERM was: lqa's early SIGINT
     # handler notes it first (then raises as Python's does), and a delivered one is forgotten.
     import os
     import signal
 
-    import lqa.cli as cli
     from lqa.runtime import pending
 
-    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
-    hook = sys.unraisablehook
-    try:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        cli._terminate_like_ctrl_c()
-        with pytest.raises(KeyboardInterrupt):
-            os.kill(os.getpid(), signal.SIGINT)
-            for _ in range(10 ** 6):  # Python runs the handler between bytecodes: at once, in practice
-                pass
-        assert pending.taken() == [signal.SIGINT]
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        sys.unraisablehook = hook
+    lqa_handlers._terminate_like_ctrl_c()
+    with pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(10 ** 6):  # Python runs the handler between bytecodes: at once, in practice
+            pass
+    assert pending.taken() == [signal.SIGINT]
 
 
 # ---- the seed-9 fuzz run (docs/reliability.md) ----------------------------------------------------
@@ -438,58 +448,39 @@ def test_a_signal_dropped_while_a_sweep_waits_for_its_runs_still_stops_it():
             assert pending.taken() == [1]
 
 
-def test_ctrl_c_held_at_start_is_then_noted():
+def test_ctrl_c_held_at_start_is_then_noted(lqa_handlers):
     # before: while 'lqa' held signals during start-up, SIGINT's handler was the holding one, so the noting
     # handler was not installed and Python's own took its place: a Ctrl-C lost in a finalizer was not
     # noted (the sweep hung, or ended with exit -2).
     import os
     import signal
 
-    import lqa.cli as cli
     from lqa.runtime import pending
 
-    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
-    hook, holding = sys.unraisablehook, cli._HOLDING_AT_START
-    try:
-        signal.signal(signal.SIGINT, cli._hold)  # as at start-up, when lqa is the program
-        cli._HOLDING_AT_START = True
-        cli._terminate_like_ctrl_c()
-        cli._end_if_signalled_at_start()
-        assert signal.getsignal(signal.SIGINT) not in (cli._hold, signal.default_int_handler)
-        with pytest.raises(KeyboardInterrupt):
-            os.kill(os.getpid(), signal.SIGINT)
-            for _ in range(10 ** 6):
-                pass
-        assert pending.taken() == [signal.SIGINT]
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        sys.unraisablehook, cli._HOLDING_AT_START = hook, holding
+    cli = lqa_handlers
+    signal.signal(signal.SIGINT, cli._hold)  # as at start-up, when lqa is the program
+    cli._HOLDING_AT_START = True
+    cli._terminate_like_ctrl_c()
+    cli._end_if_signalled_at_start()
+    assert signal.getsignal(signal.SIGINT) not in (cli._hold, signal.default_int_handler)
+    with pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(10 ** 6):
+            pass
+    assert pending.taken() == [signal.SIGINT]
 
 
-def test_a_worker_forked_before_it_set_its_handlers_ends_silently_on_sigterm():
+def test_a_worker_forked_before_it_set_its_handlers_ends_silently_on_sigterm(lqa_handlers):
     # before: a sweep stopped just as its pool forked a worker sent it SIGTERM while the worker still had
     # lqa.cli's handler (before _quiet_worker ran): 'Exception in initializer: ... lqa.cli._Terminated: 15'
     import multiprocessing
-    import os
     import signal
 
-    import lqa.cli as cli
-
-    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
-    hook = sys.unraisablehook
-    try:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        cli._terminate_like_ctrl_c()
-        child = multiprocessing.get_context("fork").Process(target=_kill_myself)
-        child.start()
-        child.join(20)
-        assert child.exitcode == -signal.SIGTERM, child.exitcode  # killed by it, as by default; not exit 1
-        assert os.getpid() != child.pid
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        sys.unraisablehook = hook
+    lqa_handlers._terminate_like_ctrl_c()
+    child = multiprocessing.get_context("fork").Process(target=_kill_myself)
+    child.start()
+    child.join(20)
+    assert child.exitcode == -signal.SIGTERM, child.exitcode  # killed by it, as by default; not exit 1
 
 
 def _kill_myself() -> None:
