@@ -1216,6 +1216,16 @@ class LiquidEngine(ContactChemistry, Engine):
             arbiters, callback = self._arbiters
             arbiters.clear()
             _cp.cpBodyEachArbiter(p.cp, callback, self._c_query[1])
+            if not self._any_sensor:  # a body has one shape, whose collision type is its kind's + 1
+                out_a, out_b = self._out_bodies
+                bodies_of, by_ptr = _cp.cpArbiterGetBodies, self._by_ptr
+                for arb in arbiters:
+                    bodies_of(arb, out_a, out_b)
+                    a, b = by_ptr.get(out_a[0]), by_ptr.get(out_b[0])
+                    # (a wall's or a parked body's shape has a type no callback watches: no particle here)
+                    if a is not None and b is not None and (a.kind + 1, b.kind + 1) in handled:
+                        out.append(b if a is p else a)
+                return out
             out_a, out_b = self._out_shapes
             shapes_of, type_of, body_of, by_ptr = (_cp.cpArbiterGetShapes, _cp.cpShapeGetCollisionType,
                                                    _cp.cpShapeGetBody, self._by_ptr)
