@@ -1064,43 +1064,54 @@ def random_addition(box, radius_of, kinds, tries, state, out, nc):
                 out[i, a] = (2.0 * uniform(state) - 1.0) * lim
                 k = int((out[i, a] / box[a] + 0.5) * nc[a])
                 cc[a] = min(max(k, 0), nc[a] - 1)
-            ok = True
-            for off in range(3 ** d):  # the 3^d cells around the spot
-                o = off
-                c = 0
-                inside = True
-                for a in range(d):
-                    k = cc[a] + (o % 3) - 1
-                    o //= 3
-                    if k < 0 or k >= nc[a]:
-                        inside = False
-                        break
-                    c = c * nc[a] + k
-                if not inside:
-                    continue
-                j = head[c]
-                while j >= 0:
-                    sigma = r + radius_of[kinds[j]]
-                    r2 = 0.0
-                    for a in range(d):
-                        x = out[i, a] - out[j, a]
-                        r2 += x * x
-                    if r2 < sigma * sigma:
-                        ok = False
-                        break
-                    j = nxt[j]
-                if not ok:
-                    break
+            ok = spot_is_clear(out, i, r, cc, nc, head, nxt, kinds, radius_of)
             if ok:
                 break
         if not ok:
             return i
-        c = 0
-        for a in range(d):
-            c = c * nc[a] + cc[a]
-        nxt[i] = head[c]
-        head[c] = i
+        file_placed(i, cc, nc, head, nxt)
     return n
+
+
+@njit(cache=True, inline="always")
+def spot_is_clear(out, i, r, cc, nc, head, nxt, kinds, radius_of) -> bool:
+    """Whether body ``i`` at ``out[i]`` (radius r, in cell ``cc``) overlaps none placed so far: those filed
+    in the 3^d cells around it (the grid's ``head`` and ``nxt`` lists, :func:`file_placed`)."""
+    d = cc.size
+    for off in range(3 ** d):
+        o = off
+        c = 0
+        inside = True
+        for a in range(d):
+            k = cc[a] + (o % 3) - 1
+            o //= 3
+            if k < 0 or k >= nc[a]:
+                inside = False
+                break
+            c = c * nc[a] + k
+        if not inside:
+            continue
+        j = head[c]
+        while j >= 0:
+            sigma = r + radius_of[kinds[j]]
+            r2 = 0.0
+            for a in range(d):
+                x = out[i, a] - out[j, a]
+                r2 += x * x
+            if r2 < sigma * sigma:
+                return False
+            j = nxt[j]
+    return True
+
+
+@njit(cache=True, inline="always")
+def file_placed(i, cc, nc, head, nxt) -> None:
+    """File body ``i`` in its cell ``cc`` of the placement grid (a linked list per cell)."""
+    c = 0
+    for a in range(cc.size):
+        c = c * nc[a] + cc[a]
+    nxt[i] = head[c]
+    head[c] = i
 
 
 # ---- the compiled chemistry: rated rules of one or two bodies, without a Python call per firing ----

@@ -296,41 +296,12 @@ def _place(box, radius_of, kinds, tries, state, out, nc, obs, poly, periodic):
                     break
             if not ok:
                 continue
-            for off in range(3 ** d):  # the 3^d cells around the spot
-                o = off
-                c = 0
-                inside = True
-                for a in range(d):
-                    k = cc[a] + (o % 3) - 1
-                    o //= 3
-                    if k < 0 or k >= nc[a]:
-                        inside = False
-                        break
-                    c = c * nc[a] + k
-                if not inside:
-                    continue
-                j = head[c]
-                while j >= 0:
-                    sigma = r + radius_of[kinds[j]]
-                    r2 = 0.0
-                    for a in range(d):
-                        y = out[i, a] - out[j, a]
-                        r2 += y * y
-                    if r2 < sigma * sigma:
-                        ok = False
-                        break
-                    j = nxt[j]
-                if not ok:
-                    break
+            ok = _kernels.spot_is_clear(out, i, r, cc, nc, head, nxt, kinds, radius_of)
             if ok:
                 break
         if not ok:
             return i
-        c = 0
-        for a in range(d):
-            c = c * nc[a] + cc[a]
-        nxt[i] = head[c]
-        head[c] = i
+        _kernels.file_placed(i, cc, nc, head, nxt)
     return n
 
 
