@@ -429,23 +429,22 @@ def test_a_signal_dropped_while_a_sweep_waits_for_its_runs_still_stops_it():
     import threading
     from concurrent.futures import Future
 
-    from lqa.experiments.sweep import _completed_or_signalled, _wait_dask, _wait_local
+    from lqa.experiments.sweep import _completed_or_signalled
     from lqa.runtime import pending
 
-    for wait_some in (_wait_local, _wait_dask):
-        done, never = Future(), Future()
-        done.set_result(1)
-        timer = threading.Timer(0.3, pending.note, args=(1,))  # as raise_it does, its raise then lost
-        timer.start()
-        got = []
-        try:
-            with pytest.raises(KeyboardInterrupt) as err:
-                for fut in _completed_or_signalled([done, never], wait_some):
-                    got.append(fut)
-            assert err.value.signum == 1 and got == [done]
-        finally:
-            timer.join()
-            assert pending.taken() == [1]
+    done, never = Future(), Future()
+    done.set_result(1)
+    timer = threading.Timer(0.3, pending.note, args=(1,))  # as raise_it does, its raise then lost
+    timer.start()
+    got = []
+    try:
+        with pytest.raises(KeyboardInterrupt) as err:
+            for fut in _completed_or_signalled([never, done]):
+                got.append(fut)
+        assert err.value.signum == 1 and got == [done]
+    finally:
+        timer.join()
+        assert pending.taken() == [1]
 
 
 def test_ctrl_c_held_at_start_is_then_noted(lqa_handlers):

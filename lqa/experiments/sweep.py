@@ -415,7 +415,7 @@ class LocalBackend:
 
         futures = {pool.submit(_started_task, spec, str(self.markers / f"{i}.started")): i for i, spec in specs.items()}
         done["broken"] = False
-        for fut in _completed_or_signalled(futures, _wait_local):
+        for fut in _completed_or_signalled(futures):
             i = futures[fut]
             try:
                 result = fut.result()
@@ -463,37 +463,29 @@ class LocalBackend:
 WAIT_SLICE = 0.25  # s: how long a sweep waits for its runs between looks at the signals noted
 
 
-def _completed_or_signalled(futures, wait_some) -> Iterator:
-    """The futures as they complete, as ``as_completed`` gives them, but waited for in slices
-    (``wait_some(left)``: those done within about WAIT_SLICE): between slices, a Ctrl-C, SIGTERM or SIGHUP
-    whose exception Python lost (one raised in a finalizer such as pymunk's ffi.gc callback is dropped)
-    is raised again (lqa.runtime.pending), so the sweep stops as asked instead of waiting for every run
-    (a fuzzing finding: it hung). Done futures come in the order they were given."""
+def _completed_or_signalled(futures) -> Iterator:
+    """The futures as they complete (concurrent.futures' or distributed's: each tells a queue when it is
+    done), as ``as_completed`` gives them, but waited for in slices of WAIT_SLICE: between slices, a
+    Ctrl-C, SIGTERM or SIGHUP whose exception Python lost (one raised in a finalizer such as pymunk's
+    ffi.gc callback is dropped) is raised again (lqa.runtime.pending), so the sweep stops as asked
+    instead of waiting for every run (a fuzzing finding: it hung)."""
+    import queue
+
     from lqa.runtime.pending import raise_if_noted
 
-    left = dict.fromkeys(futures)
-    while left:
-        raise_if_noted()
-        done = set(wait_some(list(left)))
-        for fut in [f for f in left if f in done]:
-            del left[fut]
-            yield fut
+    done: queue.SimpleQueue = queue.SimpleQueue()
+    futures = list(futures)
+    for fut in futures:
+        fut.add_done_callback(done.put)  # (at once, in this thread, for one already done)
+    for _ in range(len(futures)):
+        while True:
             raise_if_noted()
-
-
-def _wait_local(futures: list) -> set:
-    """concurrent.futures: those done within WAIT_SLICE (at once if one is)."""
-    from concurrent.futures import FIRST_COMPLETED, wait
-
-    return wait(futures, timeout=WAIT_SLICE, return_when=FIRST_COMPLETED).done
-
-
-def _wait_dask(futures: list) -> list:
-    """Dask: those done now, else after a short sleep (a future's done() is the client's own state)."""
-    done = [f for f in futures if f.done()]
-    if not done:
-        clock.sleep(WAIT_SLICE / 5)
-    return done
+            try:
+                fut = done.get(timeout=WAIT_SLICE)
+                break
+            except queue.Empty:
+                continue
+        yield fut
 
 
 class DaskBackend:
@@ -514,7 +506,7 @@ class DaskBackend:
     def run(self, specs: dict[int, RunSpec]) -> Iterator[tuple[int, dict]]:
         self.futures = {self.client.submit(execute, spec, pure=False, key=f"lqa-run-{i}-{spec.key}"): i
                         for i, spec in specs.items()}
-        for fut in _completed_or_signalled(list(self.futures), _wait_dask):
+        for fut in _completed_or_signalled(self.futures):
             try:
                 yield self.futures[fut], fut.result()
             except Exception as err:  # a worker that died (KilledWorker), a lost connection
