@@ -721,13 +721,17 @@ def main(argv: list[str] | None = None) -> int:
                                    "sweep": ("lqa.experiments", "lqa.lang.loader", "lqa.lang.overrides",
                                              "lqa.runtime.runner")}.get(args.command, ()))
         code = handler(args)
-        leaving = argv is None and args.command == "run"
+        # A command that a signal ended leaves at once too: a KeyboardInterrupt that escaped code run by
+        # eval() or exec() (namedtuple's, inside an import) makes CPython end the process by SIGINT at
+        # exit (exit -2) even when lqa caught it, which the seed-10 fuzz run found.
+        leaving = argv is None and (args.command == "run" or code > 128)
     except KeyboardInterrupt as err:
         from lqa.runtime.pending import taken
 
         taken()  # delivered, not lost: no later run in this process should stop on it
         print("interrupted", file=sys.stderr)
-        return 128 + getattr(err, "signum", 2)
+        code = 128 + getattr(err, "signum", 2)
+        leaving = argv is None
     except BrokenPipeError:
         return 0
     finally:
@@ -785,7 +789,8 @@ _KEPT: list = []
 
 def _leave(code: int) -> None:
     """End the ``lqa run`` process now that its outputs are closed, its engine (``_KEPT``) still alive:
-    nothing is left to do, and the operating system reclaims the memory at no cost (issue 19)."""
+    nothing is left to do, and the operating system reclaims the memory at no cost (issue 19). A command
+    a signal ended leaves so too (its outputs are closed; a sweep's workers are already stopped)."""
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()

@@ -489,3 +489,32 @@ def _kill_myself() -> None:
 
     os.kill(os.getpid(), signal.SIGTERM)
     time.sleep(5)
+
+
+def test_an_engine_module_is_imported_with_signals_held(monkeypatch):
+    # before (the seed-10 fuzz run): Ctrl-C 0.4 s into 'lqa sweep' landed inside pymunk's import (in
+    # namedtuple's eval, as the check first asked for the liquid engine): the sweep ended with exit -2.
+    # The registry imports an engine's module with signals held, and delivers them once it is made.
+    import os
+    import signal
+
+    import lqa.engines as engines
+
+    seen, during = [], []
+
+    def importing(name):
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(10 ** 5):  # time for a handler to run, if one would
+            pass
+        during.extend(seen)
+        import importlib
+        return importlib.import_module(name)
+
+    old = signal.signal(signal.SIGTERM, lambda signum, frame: seen.append(signum))
+    try:
+        monkeypatch.setattr(engines, "import_module", importing)
+        registry = engines._Engines({"liquid": "lqa.engines.liquid:LiquidEngine"})
+        assert registry["liquid"].__name__ == "LiquidEngine"
+        assert during == [] and seen == [signal.SIGTERM]  # held through the import, then delivered
+    finally:
+        signal.signal(signal.SIGTERM, old)

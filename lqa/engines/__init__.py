@@ -41,8 +41,11 @@ class _Engines(Mapping):
 
     def __getitem__(self, kind: str) -> type[Engine]:
         if kind not in self._loaded:
+            from lqa.runtime.pending import signals_held
+
             module, name = self._where[kind].split(":")
-            self._loaded[kind] = getattr(import_module(module), name)
+            with signals_held():  # (a Ctrl-C inside pymunk's or numba's import would leave it half made)
+                self._loaded[kind] = getattr(import_module(module), name)
         return self._loaded[kind]
 
     def __contains__(self, kind: object) -> bool:  # without importing the engine

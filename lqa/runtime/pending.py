@@ -22,6 +22,8 @@ exception and drops it for these, which were noted.
 """
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
 
 _PENDING: list[int] = []
@@ -78,3 +80,42 @@ def quiet_lost_signals() -> None:
 
     hook._lqa_quiet = True  # type: ignore[attr-defined]
     sys.unraisablehook = hook
+
+
+HELD_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+@contextlib.contextmanager
+def signals_held():
+    """Hold Ctrl-C, SIGTERM and SIGHUP for the block, then deliver each that came, in order, to the
+    handler that was in place (a signal ignored stays ignored; off the main thread nothing is held).
+
+    For imports of extension modules: an exception raised inside one leaves it half initialized, and a
+    KeyboardInterrupt that escapes code run by eval() (as namedtuple's is) makes CPython end the
+    process by SIGINT at exit whatever caught it.
+
+    >>> import os, signal
+    >>> seen = []
+    >>> old = signal.signal(signal.SIGTERM, lambda signum, frame: seen.append(signum))
+    >>> with signals_held():
+    ...     os.kill(os.getpid(), signal.SIGTERM)
+    ...     held_until_here = list(seen)
+    >>> held_until_here, seen
+    ([], [15])
+    >>> _ = signal.signal(signal.SIGTERM, old)
+    """
+    held: list[int] = []
+    old: dict[int, object] = {}
+    try:
+        for s in HELD_SIGNALS:
+            if signal.getsignal(s) not in (signal.SIG_IGN, None):
+                old[s] = signal.signal(s, lambda signum, frame: held.append(signum))
+    except ValueError:  # not the main thread: its signals are not this thread's to hold
+        old = {}
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        for s in held:
+            signal.raise_signal(s)
