@@ -518,3 +518,27 @@ def test_an_engine_module_is_imported_with_signals_held(monkeypatch):
         assert during == [] and seen == [signal.SIGTERM]  # held through the import, then delivered
     finally:
         signal.signal(signal.SIGTERM, old)
+
+
+@pytest.mark.parametrize("ending", ["returned", "raised"])
+def test_a_command_a_signal_ended_leaves_without_the_interpreters_exit(here, monkeypatch, ending):
+    # before (the seed-10 fuzz run): a sweep stopped by Ctrl-C 2.6 s in exited 130, but Python's exit then
+    # ran concurrent.futures' atexit hook on the stopped pool, which printed 'Exception ignored in:
+    # <module threading> ... OSError: [Errno 9] Bad file descriptor'. The command now leaves by os._exit
+    # (lqa.cli._leave) once its outputs are closed, as lqa run does, whether it returned 128 + the
+    # signal or the signal's KeyboardInterrupt reached main.
+    import lqa.cli as cli
+
+    left = []
+
+    def handler(args):
+        if ending == "raised":
+            raise KeyboardInterrupt
+        return 130
+
+    monkeypatch.setattr(cli, "cmd_check", handler)
+    monkeypatch.setattr(cli, "_leave", left.append)
+    monkeypatch.setattr(sys, "argv", ["lqa", "check", "m.lqa"])
+    assert cli.main() == 130 and left == [130]
+    monkeypatch.setattr(cli, "cmd_check", lambda args: 0)  # an ordinary end: Python's own exit
+    assert cli.main() == 0 and left == [130]
