@@ -293,7 +293,7 @@ def test_obstacles_keep_bodies_out(text):
      "obstacle sphere R"),
     ("world spheres { dims 3; size 9 x 9 x 9; boundary periodic }\ntype A { shape sphere 0.5 }\n"
      "obstacle plane (0, 0, 0) normal (0, 0, 1)\n", ":3:1:", "periodic"),
-    ("world spheres { }\ntype A\nobstacle circle 1 at (0, 0) friction 0.1\n", ":3:1:", "friction"),
+    ("world spheres { }\ntype A\nobstacle circle 1 at (0, 0) friction 0.1\n", ":3:29:", "friction"),
     ("world spheres { dims 3; size 9 x 9 x 9 }\ntype A { shape sphere 0.5 }\n"
      "obstacle plane (0, 0, 5) normal (0, 0, 1)\n", ":3:1:", "no room"),
 ])

@@ -273,6 +273,10 @@ def test_fields_and_constraints_are_byte_identical_for_any_thread_count(tmp_path
     ("world spheres { gravity 0 -1 -2 }\ntype A\n", ":1:17:", "3D world's"),
     ("world { gravity 0 -1 -2 }\ntype A\n", ":1:9:", "3D world's"),
     ("world spheres { }\ntype A { friction 0.3 }\n", ":2:10:", "belongs to the liquid engine"),
+    # an obstacle's elasticity or friction is refused at the option, not at the statement's start
+    ("world spheres { }\ntype A\nobstacle circle 1 at (0, 0) (3, 0) elasticity 0.3\n", ":3:36:",
+     "soft surfaces without friction or elasticity"),
+    ("world spheres { }\ntype A\nwall (0, 0) (4, 0) friction 0.1\n", ":3:20:", "without friction"),
 ])
 def test_what_the_fields_refuse(tmp_path, capsys, text, where, says):
     p = tmp_path / "m.lqa"

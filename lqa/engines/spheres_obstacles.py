@@ -211,7 +211,8 @@ def check_obstacles(model) -> list[LqaError]:
             continue
         if (ob.friction != Obstacle.friction or ob.elasticity != Obstacle.elasticity) and ob.span not in unbouncy:
             unbouncy.append(ob.span)  # once a line: 'obstacle circle R at P Q ...' is an obstacle per point
-            errs.append(LqaError("world spheres' obstacles are soft surfaces without friction or elasticity", ob.span,
+            where = ob.spans.get("elasticity") or ob.spans.get("friction") or ob.span  # (at the option itself)
+            errs.append(LqaError("world spheres' obstacles are soft surfaces without friction or elasticity", where,
                                  "remove 'friction' and 'elasticity', or use the liquid engine ('world { ... }')"))
         if ob.kind in ("circle", "sphere", "segment") and not ob.radius > 0:
             errs.append(LqaError(f"{ob.describe()} needs a positive size", ob.span))

@@ -15,7 +15,7 @@ shapes from these.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -93,6 +93,7 @@ class Obstacle:
     friction: float = 0.5
     elasticity: float = 0.0
     span: Span = _NO_SPAN
+    spans: dict = field(default_factory=dict, compare=False, hash=False, repr=False)  # option -> where written
 
     @property
     def vertices(self) -> tuple[tuple[float, float], ...]:

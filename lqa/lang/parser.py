@@ -343,7 +343,10 @@ class _Build(Transformer):
         return ("elasticity", items[0][0], _span(meta))
 
     def _obstacle_options(self, options: list, allowed: tuple[str, ...]) -> dict:
+        """The options' values by key, and under ``spans`` where the friction and elasticity were written
+        (an engine without them refuses them there)."""
         values: dict = {}
+        spans: dict = {}
         for key, value, span in options:
             if key not in allowed:
                 self.errors.append(LqaError(f"'{key}' is for walls only: an obstacle's shape gives its size", span,
@@ -352,6 +355,10 @@ class _Build(Transformer):
             if key in values:
                 self.errors.append(LqaError(f"'{key}' is given twice for this obstacle", span))
             values[key] = value
+            if key in ("friction", "elasticity"):
+                spans[key] = span
+        if spans:
+            values["spans"] = spans
         return values
 
     @staticmethod
@@ -365,7 +372,7 @@ class _Build(Transformer):
         points, options = self._split(items)
         o = self._obstacle_options(options, ("thickness", "friction", "elasticity"))
         half = o.get("thickness", DEFAULT_WALL_THICKNESS) / 2
-        extra = {k: o[k] for k in ("friction", "elasticity") if k in o}
+        extra = {k: o[k] for k in ("friction", "elasticity", "spans") if k in o}
         return ("obstacles", [Obstacle("segment", (a, b), radius=half, span=_span(meta), **extra)
                               for a, b in zip(points, points[1:])], o.get("thickness"), _span(meta))
 
