@@ -803,27 +803,17 @@ def _import_deferring_signals(modules: tuple[str, ...]) -> None:
     """Import the heavy modules a command needs with Ctrl-C, SIGTERM and SIGHUP held back.
 
     A KeyboardInterrupt raised inside an extension's import (numpy's, pymunk's)
-    comes out as an ImportError with a traceback; held back, it is raised here,
-    between imports, and ends the command cleanly.
+    comes out as an ImportError with a traceback; held back (lqa.runtime.pending's
+    ``signals_held``, as the engine registry imports too), it reaches lqa's own
+    handlers after the imports and ends the command cleanly.
     """
     import importlib
-    import signal
 
-    held: list[int] = []
-    names = [n for n in ("SIGINT", "SIGTERM", "SIGHUP")
-             if hasattr(signal, n) and signal.getsignal(getattr(signal, n)) != signal.SIG_IGN]  # nohup: ignored
-    try:
-        old = {n: signal.signal(getattr(signal, n), lambda signum, frame: held.append(signum)) for n in names}
-    except ValueError:  # not the main thread: signals are not ours to handle
-        old = {}
-    try:
+    from lqa.runtime.pending import signals_held
+
+    with signals_held():
         for name in modules:
             importlib.import_module(name)
-    finally:
-        for n, handler in old.items():
-            signal.signal(getattr(signal, n), handler)
-    if held:
-        raise _Terminated(held[0])
 
 
 class _Terminated(KeyboardInterrupt):
