@@ -31,6 +31,7 @@ import math
 import numpy as np
 from numba import njit
 
+from lqa.engines import spheres_kernels as _kernels  # (separation: the minimum-image vector of a pair)
 from lqa.engines import spheres_obstacles as _obstacles  # a module, not a name: the three spheres modules import each other, in any order
 
 __all__ = ["angle_forces", "more_forces", "field_forces", "constrain_positions", "constrain_velocities", "AngleTriples",
@@ -131,14 +132,8 @@ CONSTRAINT_SWEEPS = 1000  # at most this many Gauss–Seidel sweeps over the con
 @njit(cache=True)
 def bond_directions(pos, ci, cj, box, periodic, old):
     """The constrained bonds' vectors x_i − x_j (minimum image) before a sub-step's move: SHAKE's directions."""
-    d = pos.shape[1]
     for c in range(ci.size):
-        i, j = ci[c], cj[c]
-        for a in range(d):
-            x = pos[i, a] - pos[j, a]
-            if periodic:
-                x -= box[a] * np.rint(x / box[a])
-            old[c, a] = x
+        _kernels.separation(pos, ci[c], cj[c], box, periodic, old[c])
 
 
 @njit(cache=True)
@@ -167,16 +162,11 @@ def constrain_positions(pos, vel, image, kind, radius, ci, cj, clo, chi, old, w,
         worst = 0.0
         for c in range(nc):
             i, j = ci[c], cj[c]
-            s2 = 0.0
+            s2 = _kernels.separation(pos, i, j, box, periodic, r)
             rd = 0.0
             dd = 0.0
             for a in range(d):
-                x = pos[i, a] - pos[j, a]
-                if periodic:
-                    x -= box[a] * np.rint(x / box[a])
-                r[a] = x
-                s2 += x * x
-                rd += x * old[c, a]
+                rd += r[a] * old[c, a]
                 dd += old[c, a] * old[c, a]
             lo, hi = clo[c], chi[c]
             if s2 < lo * lo:
@@ -242,14 +232,8 @@ def constrain_velocities(vel, pos, kind, ci, cj, clo, chi, inv_mass, box, period
         worst = 0.0
         for c in range(ci.size):
             i, j = ci[c], cj[c]
-            s2 = 0.0
+            s2 = _kernels.separation(pos, i, j, box, periodic, r)
             u = 0.0
-            for a in range(d):
-                x = pos[i, a] - pos[j, a]
-                if periodic:
-                    x -= box[a] * np.rint(x / box[a])
-                r[a] = x
-                s2 += x * x
             if s2 <= 0.0:
                 continue
             length = np.sqrt(s2)

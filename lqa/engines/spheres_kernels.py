@@ -100,6 +100,20 @@ _M_UID = np.uint64(0xD1B54A32D192ED03)  # odd: spreads body uids over the 64-bit
 
 
 @njit(cache=True, inline="always")
+def separation(pos, i, j, box, periodic, out) -> float:
+    """x_i − x_j of rows i and j (by the minimum image across periodic sides) into ``out``; returns its
+    squared length. The bonds' and constraints' kernels share it."""
+    s2 = 0.0
+    for a in range(out.size):
+        x = pos[i, a] - pos[j, a]
+        if periodic:
+            x -= box[a] * np.rint(x / box[a])
+        out[a] = x
+        s2 += x * x
+    return s2
+
+
+@njit(cache=True, inline="always")
 def _note_contact(keys, base, found, kcap, order, uid, by_row, s, t):
     """Record the watched contact of sorted bodies s and t as one key, (smaller << 32) + larger, of their
     rows (``by_row``) or uids, while the buffer has room; return the count, which goes on past ``kcap``
@@ -895,15 +909,8 @@ def _bond_forces(pos, force, bi, bj, rest, kb, box, periodic):
     d = pos.shape[1]
     for m in range(bi.size):
         i, j = bi[m], bj[m]
-        r2 = 0.0
         dx = np.empty(d)
-        for a in range(d):
-            x = pos[i, a] - pos[j, a]
-            if periodic:
-                x -= box[a] * np.rint(x / box[a])
-            dx[a] = x
-            r2 += x * x
-        r = np.sqrt(r2)
+        r = np.sqrt(separation(pos, i, j, box, periodic, dx))
         if r <= 0.0:
             continue
         f = -kb[m] * (r - rest[m]) / r
