@@ -49,7 +49,7 @@ DT = 1 / 60
 K_BIND = 1.0  # A + B -> C, per contact per second (contact: centre distance <= 2 * RADIUS)
 K_UNBIND = 0.1  # C -> A + B, per second
 DAMPING = 0.5  # lqa's world damping in spheres_speed.scene: gamma = -ln(0.5)
-STIFFNESS = 200.0  # lqa's chosen repulsion: K = 200 kT_max / sigma^2 (docs/spheres.md, "Soft repulsion")
+STIFFNESS = 200.0  # lqa's chosen repulsion: K_ij = 200 kT_ij / sigma_ij^2 per pair (docs/spheres.md, "Soft repulsion")
 SLAB = 1.5  # ReaDDy's 2D scene: the box's thickness in z (one cell layer; the particles are held at z = 0)
 
 TOOLS = ("spheres", "spheres-before", "liquid", "readdy", "readdy-ua", "smoldyn")
@@ -97,9 +97,11 @@ class Scene:
         """lqa's temperature of a type of this mass with ``diffusion 0.05``: kT = m gamma D."""
         return mass * -math.log(DAMPING) * DIFFUSION
 
-    def lqa_stiffness(self) -> float:
-        """lqa's repulsion K (force per unit overlap); C has mass 2, so the reaction scene's hottest type is C."""
-        return STIFFNESS * self.kT(2.0 if self.reactions else 1.0) / (2 * RADIUS) ** 2
+    def lqa_stiffness(self, mass_i: float = 1.0, mass_j: float = 1.0) -> float:
+        """lqa's repulsion K_ij (force per unit overlap) of a pair of these masses at D = DIFFUSION: 200 kT_ij /
+        sigma^2 with kT_ij = (D_i + D_j) / (mu_i + mu_j), the pair's relative coordinate's temperature."""
+        mu_i, mu_j = 1 / (mass_i * -math.log(DAMPING)), 1 / (mass_j * -math.log(DAMPING))
+        return STIFFNESS * 2 * DIFFUSION / (mu_i + mu_j) / (2 * RADIUS) ** 2
 
 
 def tool_config(tool: str, scene: Scene) -> dict:
@@ -124,8 +126,10 @@ def tool_config(tool: str, scene: Scene) -> dict:
                     low=[r] * scene.dims, high=[L - r] * scene.dims)
     if tool in ("readdy", "readdy-ua"):
         # ReaDDy's box is centred on 0; walls are its box potential (harmonic outside the centres' region).
-        # Its drift per unit force is D/kT (kT = 1 here); lqa's is 1/(m gamma) for A and B; the force
-        # constant k = K_lqa / kT_A makes the two drifts per overlap equal (C's is half in lqa: mass 2).
+        # Its drift per unit force is D/kT (kT = 1 here) for every type, lqa's mu_i = 1/(m_i gamma). A pair's
+        # relative coordinate relaxes at K_ij (mu_i + mu_j) in lqa and at k 2 D in ReaDDy; lqa's K_ij makes
+        # that 200 (D_i + D_j) / sigma^2 for every pair, so one k = K_AA / kT_A (= 200 / sigma^2 in ReaDDy's
+        # kT = 1) gives every pair, and the box, the same relaxation in both.
         k = scene.lqa_stiffness() / scene.kT(1.0)
         lo, hi = [-L / 2 + r] * scene.dims, [L / 2 - r] * scene.dims
         box = [L + 2.0] * scene.dims

@@ -293,7 +293,7 @@ def test_gravity_in_3d_is_three_components():
 
 
 def test_a_settled_column_keeps_its_foot_apart():
-    """The chosen repulsion under gravity (spheres._chosen_stiffness): a pile 10 bodies deep in a box 1.5
+    """The chosen repulsion under gravity (spheres.pair_stiffness): a pile 10 bodies deep in a box 1.5
     wide (one column: two side by side need 2) settles with its lowest pairs overlapping less than σ/20 (K ≥ 20 n m g / σ, n = H/σ = 30 the
     tallest column the box holds, so a pile of 10 overlaps about 10/(20·30) σ at its foot). With the
     thermal choice alone (K = 200 kT/σ², kT = 0.0007 here) the same pile would overlap by more than σ:
@@ -302,7 +302,7 @@ def test_a_settled_column_keeps_its_foot_apart():
                   "type A { shape circle 0.5; diffusion 0.001 }\n"
                   + "".join(f"place 1 A at (0, {-14 + 1.5 * k})\n" for k in range(10)))
     with SpheresEngine(m) as sim:
-        assert sim.stiffness == pytest.approx(20 * 30 * 10.0)
+        assert sim.stiffness[0, 0] == pytest.approx(20 * 30 * 10.0)
         for _ in range(200):
             sim.step()
         pos = sim.frame().positions

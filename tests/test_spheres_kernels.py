@@ -28,7 +28,8 @@ def _brute(pos, kind, uid, sig2, touch2, watched, box, periodic, stiffness):
         s2 = sig2[kind[i], kind]
         hit = (r2 < s2) & (np.arange(n) != i)
         rr = np.sqrt(r2[hit])
-        force[i] = ((stiffness * (np.sqrt(s2[hit]) - rr) / rr)[:, None] * d[hit]).sum(0)
+        k = stiffness[kind[i], kind[hit]]
+        force[i] = ((k * (np.sqrt(s2[hit]) - rr) / rr)[:, None] * d[hit]).sum(0)
         near = (r2 < touch2[kind[i], kind]) & watched[kind[i], kind] & (uid > uid[i])
         keys += [(int(uid[i]) << 32) + int(u) for u in uid[near]]
     return force, np.array(sorted(keys), dtype=np.int64)

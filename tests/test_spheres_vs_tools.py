@@ -56,17 +56,23 @@ def test_lqa_model_text_is_that_scene(scene):
 
 @pytest.mark.parametrize("reactions", [False, True])
 def test_readdy_force_constant_matches_lqa_drift_per_overlap(reactions):
-    """ReaDDy's k is lqa's chosen K over kT_A, so that D k / kT = mu_A K: both push an A off an overlap alike.
-    This checks the benchmark's copy of lqa's rule (K = 200 kT_max / sigma^2) against the engine itself."""
+    """ReaDDy's one k relaxes every pair as lqa's K_ij does: k (D_i + D_j) / kT = K_ij (mu_i + mu_j) for
+    each pair of kinds (A, B of mass 1 and C of mass 2 at the same D). This checks the benchmark's copy of
+    lqa's rule (K_ij = 200 kT_ij / sigma^2) against the engine itself."""
     scene = svt.Scene(200, reactions, 2)
     engine = make_engine(load_text(svt.tool_config("spheres", scene)["model"]))
     try:
-        assert engine.stiffness == pytest.approx(scene.lqa_stiffness())
+        K = engine.stiffness
+        mass = [t.mass for t in engine.types]
     finally:
         engine.close()
     cfg = svt.tool_config("readdy", scene)
-    mu_a = 1 / (1.0 * -math.log(svt.DAMPING))
-    assert cfg["diffusion"] / cfg["kbt"] * cfg["force_constant"] == pytest.approx(mu_a * engine.stiffness)
+    gamma = -math.log(svt.DAMPING)
+    for i, mi in enumerate(mass):
+        for j, mj in enumerate(mass):
+            assert K[i, j] == pytest.approx(scene.lqa_stiffness(mi, mj))
+            relax_lqa = K[i, j] * (1 / (mi * gamma) + 1 / (mj * gamma))
+            assert 2 * cfg["diffusion"] / cfg["kbt"] * cfg["force_constant"] == pytest.approx(relax_lqa)
     assert cfg["educt_distance"] == cfg["product_distance"] == 2 * svt.RADIUS
 
 

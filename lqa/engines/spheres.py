@@ -42,7 +42,7 @@ STEP_FRACTION = 0.1  # the rms move of a body per sub-step, at most this many of
 RELAX = 0.25  # the repulsion and bonds remove at most this fraction of a deviation per sub-step (and body)
 LANGEVIN_OMEGA_DT = 0.3  # Langevin: the repulsion's frequency times the sub-step, at most this
 TETHER_RELAX = 0.05  # Brownian: μ F h of a tether at most this (its stationary variance then within 2.6 % of kT/F)
-STIFF_KT = 200.0  # the chosen repulsion: K σ² / kT for the smallest pair (overlaps of ~0.07 σ)
+STIFF_KT = 200.0  # the chosen repulsion: K σ² / kT for every pair of kinds (overlaps of ~0.07 σ)
 WEIGHT_STIFF = 20.0  # under gravity the chosen K is at least this n m g / σ: a column of n sinks σ/20 at its foot
 MAX_SUBSTEPS = 4096
 RESORT_EVERY = 50  # steps between reorderings of the body arrays by cell (from RESORT_FROM bodies)
@@ -74,17 +74,19 @@ def _liquid_header() -> str:
     return "world { ... }"
 
 
-def substeps(model: Model, dt: float) -> tuple[int, float]:
-    """The sub-steps a step of ``dt`` needs and the repulsion's stiffness (docs/spheres.md, "Sub-steps").
+def substeps(model: Model, dt: float) -> tuple[int, np.ndarray]:
+    """The sub-steps a step of ``dt`` needs and the repulsion's stiffness per pair of kinds
+    (docs/spheres.md, "Soft repulsion" and "Sub-steps").
 
-    Brownian: 2 D_max h ≤ (0.1 r_min)², and the repulsion and every bond spring relax at most a
-    quarter of a deviation per sub-step. Langevin: √(kT/m) h ≤ 0.1 r_min and √(2K/m) h ≤ 0.3.
-    The chosen repulsion is K = 200 kT_max/σ_min² in both (thermal overlaps near 0.07 σ), and at least
-    20 n m_max |g| / σ_min under gravity (n = H/σ_min, the tallest column: :func:`_chosen_stiffness`). Gravity and tethers add their own rules (:func:`field_substeps`).
+    Brownian: 2 D_max h ≤ (0.1 r_min)², and every repelling pair's relative coordinate relaxes at
+    most half a deviation per sub-step, K_ij (μ_i + μ_j) h ≤ 2 RELAX (and every bond spring likewise).
+    Langevin: √(kT/m) h ≤ 0.1 r_min and √(K_ij (1/m_i + 1/m_j)) h ≤ 0.3. The stiffnesses are
+    :func:`pair_stiffness`. Gravity and tethers add their own rules (:func:`field_substeps`).
 
     >>> from lqa import load_text
-    >>> substeps(load_text("world spheres { }\\ntype A { diffusion 0.05 }\\n"), 1 / 60)[0]
-    1
+    >>> n, K = substeps(load_text("world spheres { }\\ntype A { diffusion 0.05 }\\n"), 1 / 60)
+    >>> n, K.shape
+    (1, (1, 1))
     """
     w = model.world
     gamma = float(w.gamma)
@@ -94,23 +96,23 @@ def substeps(model: Model, dt: float) -> tuple[int, float]:
     mobility = 1.0 / (mass * gamma)
     kT = mass * gamma * D
     r_min = float(min((t.shape.size for t in types), default=0.5))
-    sigma_min = 2 * r_min
+    stiffness = pair_stiffness(model)
+    pairs = _repelling_pairs(model, len(D))  # and every kind with itself: an obstacle pushes with K_kk
     nsub = max(1, int(w.substeps))
     if w.dynamics == "langevin":
         speed = float(np.sqrt(kT / mass).max())  # thermal speed per axis
         if speed > 0:
             nsub = max(nsub, math.ceil(speed * dt / (STEP_FRACTION * r_min)))
-        stiffness = w.repulsion or _chosen_stiffness(model, kT, mass, sigma_min)
-        nsub = max(nsub, math.ceil(math.sqrt(2 * stiffness / float(mass.min())) * dt / LANGEVIN_OMEGA_DT))
+        omega2 = stiffness * np.add.outer(1 / mass, 1 / mass)  # the pair's K over its reduced mass
+        nsub = max(nsub, math.ceil(math.sqrt(float(omega2[pairs].max())) * dt / LANGEVIN_OMEGA_DT))
     else:
         d_max = float(D.max())
         if d_max > 0:
             nsub = max(nsub, math.ceil(2 * d_max * dt / (STEP_FRACTION * r_min) ** 2))
-        mu = float(mobility.max())
         # The stiffness is physics (K σ²/kT), not numerics: a K that followed the sub-step would change how
         # long bodies overlap, so how long they are in contact, with dt. The sub-steps follow K instead.
-        stiffness = w.repulsion or _chosen_stiffness(model, kT, mass, sigma_min)
-        nsub = max(nsub, math.ceil(stiffness * mu * dt / RELAX))
+        relax = stiffness * np.add.outer(mobility, mobility) / 2  # (the pair's relaxation rate) / 2
+        nsub = max(nsub, math.ceil(float(relax[pairs].max()) * dt / RELAX))
     from lqa.engines.spheres_bonds import angle_substeps
 
     nsub = max(nsub, angle_substeps(model, dt, mobility, w.dynamics == "langevin", LANGEVIN_OMEGA_DT))
@@ -122,7 +124,20 @@ def substeps(model: Model, dt: float) -> tuple[int, float]:
                 nsub = max(nsub, math.ceil(math.sqrt(2 * spring / (t.mass / 2)) * dt / LANGEVIN_OMEGA_DT))
             else:
                 nsub = max(nsub, math.ceil(2 * mobility[k] * spring * dt / (2 * RELAX)))
-    return nsub, float(stiffness)
+    return nsub, stiffness
+
+
+def _repelling_pairs(model: Model, nk: int) -> np.ndarray:
+    """Which pairs of kinds the sub-steps must keep stable: every pair that repels (not the reactants of
+    a mass-action rule) and every kind with itself (its bodies against an obstacle)."""
+    pairs = np.ones((nk, nk), dtype=bool)
+    index = model.type_index
+    for pair in SpheresEngine._unrepelled(model):
+        names = sorted(pair)
+        a, b = index(names[0]), index(names[-1])
+        if a != b:
+            pairs[a, b] = pairs[b, a] = False
+    return pairs
 
 
 def field_substeps(model: Model, dt: float, gamma: float, mobility: np.ndarray, mass: np.ndarray, r_min: float) -> int:
@@ -152,24 +167,47 @@ def field_substeps(model: Model, dt: float, gamma: float, mobility: np.ndarray, 
     return nsub
 
 
-def _chosen_stiffness(model: Model, kT: np.ndarray, mass: np.ndarray, sigma_min: float) -> float:
-    """The chosen repulsion: K = 200 kT_max/σ_min² (thermal overlaps near 0.07 σ), or stiffer under
-    gravity: the foot of the tallest column the box holds along g (n = H/σ_min bodies, H the box's extent
-    along g) carries n m_max |g|, and K ≥ 20 n m_max |g| / σ_min keeps its overlap within σ_min/20.
+def pair_stiffness(model: Model) -> np.ndarray:
+    """The repulsion's stiffness K_ij for each pair of kinds: the world's ``repulsion K`` for every pair,
+    or the chosen one, K_ij = 200 kT_ij/σ_ij² (thermal overlaps near 0.07 σ_ij for every pair).
+
+    σ_ij = r_i + r_j, and kT_ij = (D_i + D_j)/(μ_i + μ_j) is the temperature of the pair's relative
+    coordinate (it diffuses with D_i + D_j and drifts by (μ_i + μ_j) F), kT_i for two bodies of one
+    kind. A pair of bodies with no motion of their own (D = 0) takes the hottest pair's kT. Under
+    gravity every K is at least 20 n m_max |g| / σ_min: the foot of the tallest column the box holds
+    along g (n = H/σ_min bodies, H the box's extent along g) carries n m_max |g|, and that K keeps its
+    overlap within σ_min/20.
 
     >>> from lqa import load_text
     >>> m = load_text("world spheres { size 10 x 12; gravity 0 -10 }\\ntype A { shape circle 0.5; diffusion 0.01 }\\n")
-    >>> _chosen_stiffness(m, np.array([0.00693]), np.array([1.0]), 1.0)   # 20 * 12 columns * 10 / 1
+    >>> float(pair_stiffness(m)[0, 0])   # 20 * 12 columns * 10 / 1
     2400.0
+    >>> m = load_text("world spheres { }\\ntype A { diffusion 0.05 }\\ntype C { mass 2; diffusion 0.05 }\\n")
+    >>> K = pair_stiffness(m); [round(float(K[i, j] / K[0, 0]), 3) for i, j in ((0, 1), (1, 1))]
+    [1.333, 2.0]
     """
     w = model.world
-    K = STIFF_KT * max(float(kT.max()), 1e-12) / sigma_min**2
+    types = model.types
+    nk = max(len(types), 1)
+    if w.repulsion:
+        return np.full((nk, nk), float(w.repulsion))
+    gamma = float(w.gamma)
+    D = np.array([t.diffusion_coefficient(w) for t in types] or [0.0], dtype=float)
+    mass = np.array([t.mass for t in types] or [1.0], dtype=float)
+    mobility = 1.0 / (mass * gamma)
+    r = np.array([t.shape.size for t in types] or [0.5], dtype=float)
+    own = mass * gamma * D  # each kind's kT; a pair of one temperature is at it (to the bit, as before pairs)
+    kT = np.where(own[:, None] == own[None, :], own[:, None],
+                  np.add.outer(D, D) / np.add.outer(mobility, mobility))
+    kT = np.where(kT > 0, kT, max(float(kT.max()), 1e-12))
+    K = STIFF_KT * kT / np.add.outer(r, r) ** 2
     g = np.array(w.gravity, dtype=float)
     norm = float(np.linalg.norm(g))
     if norm > 0 and len(w.gravity) == w.dims:
         box = np.array([*w.size, w.depth][:w.dims], dtype=float)
         height = float(np.abs(g / norm) @ box)
-        K = max(K, WEIGHT_STIFF * max(1.0, height / sigma_min) * float(mass.max()) * norm / sigma_min)
+        sigma_min = 2 * float(r.min())
+        K = np.maximum(K, WEIGHT_STIFF * max(1.0, height / sigma_min) * float(mass.max()) * norm / sigma_min)
     return K
 
 
@@ -568,7 +606,7 @@ class SpheresEngine(ContactChemistry, Engine):
                              f"(at most {MAX_SUBSTEPS}): use a smaller dt, smaller D or a softer repulsion")
         self.nsub = nsub
         self.dt_sub = self.dt / nsub
-        self.stiffness = float(stiffness)
+        self.stiffness = stiffness  # K_ij per pair of kinds (pair_stiffness)
         self._noise_amp = np.sqrt(2 * self._D * self.dt_sub)
         c1 = np.exp(-self.gamma * self.dt_sub) * np.ones_like(self._D)
         self._c1 = c1
@@ -1224,10 +1262,21 @@ class SpheresEngine(ContactChemistry, Engine):
 
     def meta(self) -> dict:
         return {"dims": self.dims, "boundary": self.model.world.boundary, "dynamics": self.model.world.dynamics,
-                "substeps": self.nsub, "repulsion": self.stiffness, "cells": self._nc.tolist(),
+                "substeps": self.nsub, "repulsion": self._repulsion_by_pair(), "cells": self._nc.tolist(),
                 "diffusion": diffusion_table(self.model),
                 **({"mass_action": [c.as_json(self.model) for c in self._mass_action.values()]}
                    if self._mass_action else {})}
+
+    def _repulsion_by_pair(self) -> dict[str, float]:
+        """The stiffness of each pair of kinds, keyed "A+B" (run.json's ``repulsion``).
+
+        >>> from lqa import load_text
+        >>> SpheresEngine(load_text("world spheres { }\\ntype A { diffusion 0.05 }\\n"))._repulsion_by_pair()
+        {'A+A': 6.931471805599452}
+        """
+        names = [t.name for t in self.types]
+        return {f"{a}+{b}": float(self.stiffness[i, j]) for i, a in enumerate(names)
+                for j, b in enumerate(names) if j >= i}
 
     # ---- perturbations -------------------------------------------------------------------------
     def add_bodies(self, type_name: str, count: int, within: float | None = None,

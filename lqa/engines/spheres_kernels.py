@@ -425,7 +425,7 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
                     if over > deepest:
                         deepest = over
                     if rr > 0.0:
-                        f = stiffness * over / rr
+                        f = stiffness[ks, kt] * over / rr
                         fx += f * dx
                         fy += f * dy
                         if half:
@@ -572,7 +572,7 @@ def _forces3(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
                     if over > deepest:
                         deepest = over
                     if rr > 0.0:
-                        f = stiffness * over / rr
+                        f = stiffness[ks, kt] * over / rr
                         fx += f * dx
                         fy += f * dy
                         fz += f * dz
@@ -720,7 +720,7 @@ def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch
                         if over > deepest:
                             deepest = over
                         if rr > 0.0:
-                            f = stiffness * over / rr
+                            f = stiffness[ks, kt] * over / rr
                             fx += f * dx
                             fy += f * dy
                             fz += f * dz
@@ -1016,7 +1016,7 @@ def contacts_now(pos, kind, uid, n, sig2, touch2, box, periodic, nc, watched, ke
     """The watched contacts (found, overflowed) and the deepest overlap at the positions as they are
     (no motion; ``force`` is left holding the repulsion alone)."""
     pairs = _pairs_p if par else _pairs_s
-    return pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, 0.0, force, watched, True, by_row,
+    return pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, np.zeros_like(sig2), force, watched, True, by_row,
                  keys, kcap, kcount, deep, cell_of, start, order, spos, skind)
 
 

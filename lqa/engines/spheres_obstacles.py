@@ -7,7 +7,7 @@ In 2D the liquid's obstacles (``obstacle circle R at P``, ``obstacle box``, ``ob
     obstacle plane (0, 0, -3) normal (0, 0, 1)   # solid below z = -3: bodies stay above it
 
 Each is a surface with a signed distance s (negative inside) and an outward normal n̂; a body of
-radius r closer than r to it is pushed out by F = K (r − s) n̂, K the pair repulsion's stiffness:
+radius r closer than r to it is pushed out by F = K (r − s) n̂, K the repulsion's stiffness of two bodies of its kind:
 an obstacle acts as a body of infinite mass would. Soft, not reflecting, because the forces stay
 continuous (the Langevin splitting and the overdamped step both take them as they take the pair
 repulsion, under the same sub-step rule), a body pressed between an obstacle and others is
@@ -160,7 +160,7 @@ def obstacle_forces(pos, force, kind, radius, n, box, periodic, stiffness, obs, 
         for m in range(obs.shape[0]):
             s = _surface(x, obs[m], poly, box, periodic, d, nv)
             if s < r:
-                f = stiffness * (r - s)
+                f = stiffness[kind[i], kind[i]] * (r - s)
                 for a in range(d):
                     force[i, a] += f * nv[a]
 
