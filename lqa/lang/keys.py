@@ -51,7 +51,7 @@ KEYS: tuple[Key, ...] = (
     Key("world", "dims", "whole number", 2, "dims", False, "2 (discs) or 3 (spheres)"),
     Key("world", "dynamics", "word", "brownian", None, False, "brownian (overdamped) or langevin (with inertia)"),
     Key("world", "repulsion", "number", "chosen stable", "repulsion", False,
-        "stiffness of the soft repulsion (force per overlap)"),
+        "stiffness of the soft repulsion (force per overlap), one for every pair; chosen per pair when absent"),
     Key("type", "shape", "circle R, square S, triangle R, sphere R", "circle 0.5", "shape", True, "the body's outline ('T.size')"),
     Key("type", "mass", "number", 1.0, "mass", True, "the body's mass"),
     Key("type", "valence", "whole number", 0, "valence", True, "the most bonds a body may hold"),
