@@ -154,6 +154,31 @@ def test_reversible_binding_conserves_mass_and_settles(tmp_path):
     assert 0 < np.mean(cs[-10:]) < 200 and sim.events[0] > 100 and sim.events[1] > 50
 
 
+@pytest.mark.parametrize("dims", [2, 3])
+def test_compiled_chemistry_keeps_its_counts_and_bodies_whole(dims):
+    """The compiled chemistry's bookkeeping: each kind's count follows the firings (a table of each rule's
+    change, not a recount) and equals the rows' kinds after every step; dead rows are filled (no uid twice,
+    none lost but the dead), with conversions, deaths, births and splits firing, and with tethers, whose
+    anchors must move with their rows."""
+    size = "14 x 14" if dims == 2 else "9 x 9 x 9"
+    shape = "circle" if dims == 2 else "sphere"
+    m = load_text(f"world spheres {{ dims {dims}; size {size}; boundary walls; seed 5 }}\n"
+                  f"type A {{ shape {shape} 0.5; diffusion 0.1 }}\ntype B {{ shape {shape} 0.5; diffusion 0.1 }}\n"
+                  f"type C {{ shape {shape} 0.6; mass 2; diffusion 0.05; tether 1 }}\n"
+                  "place 60 A random\nplace 60 B random\nA + B -> C @ 3\nC -> A + B @ 0.3\nA -> 0 @ 0.02\n"
+                  "B -> 0 @ 0.02\nfeed: 0 -> A @ 0.01\nfeed2: 0 -> B @ 0.01\n")
+    with make_engine(m) as sim:
+        assert sim._fast  # the compiled chemistry, not the rule layer
+        for _ in range(400):
+            sim.step()
+            n = sim._n
+            assert sim.count_by_kind.tolist() == np.bincount(sim._kind[:n], minlength=3).tolist()
+            assert len(set(sim._uid[:n].tolist())) == n
+            tethered = sim._kind[:n] == 2
+            assert np.all(np.abs(sim._pos[:n][tethered] - sim._anchor[:n][tethered]) < 3.0)
+        assert sim.events.min() > 0  # every rule fired
+
+
 def test_counts_are_byte_identical_for_a_seed(tmp_path):
     p = tmp_path / "m.lqa"
     p.write_text("world spheres { size 20 x 20; boundary walls; seed 4 }\n"

@@ -107,3 +107,32 @@ def test_the_3d_half_shell_visits_each_pair_once_from_its_lower_index():
                     d = np.minimum(d, nc - d)
                 full[a, b] = int(np.all(d <= 1))
         assert np.array_equal(seen, full)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_dead_rows_are_filled_by_the_last_living_ones(seed):
+    """react()'s compaction (K._fill_dead_rows): the living rows are kept whole (every array of a row moves
+    together), none is lost or doubled, only rows from the tail move (at most one per death), and a body
+    that did not move keeps its row. Masks from none to all dead, runs of dead rows at either end."""
+    rng = np.random.default_rng(seed)
+    for m in (0, 1, 2, 7, 50):
+        for p in (0.0, 0.1, 0.5, 0.9, 1.0):
+            dead = rng.random(m + 3) < p
+            dead[m:] = False  # rows past m are not in use
+            if seed % 2 and m:
+                dead[:min(3, m)] = True  # a run of holes at the start
+            pos = rng.random((m + 3, 2)); vel = rng.random((m + 3, 2)); force = rng.random((m + 3, 2))
+            image = rng.integers(-5, 5, (m + 3, 2)); kind = rng.integers(0, 3, m + 3).astype(np.int32)
+            uid = np.arange(m + 3, dtype=np.int64) + 100
+            anchors = rng.random((m + 3, 2))
+            before = {int(uid[i]): (tuple(pos[i]), tuple(vel[i]), tuple(force[i]), tuple(image[i]), int(kind[i]),
+                                    tuple(anchors[i])) for i in range(m) if not dead[i]}
+            rows = {int(uid[i]): i for i in range(m)}
+            left = K._fill_dead_rows(pos, vel, force, image, kind, uid, anchors, dead.copy(), m)
+            assert left == len(before)
+            after = {int(uid[i]): (tuple(pos[i]), tuple(vel[i]), tuple(force[i]), tuple(image[i]), int(kind[i]),
+                                   tuple(anchors[i])) for i in range(left)}
+            assert after == before
+            moved = [u for u in after if rows[u] != list(uid[:left]).index(u)]
+            assert len(moved) <= int(dead[:m].sum())
+            assert all(rows[u] >= left for u in moved)  # only tail rows move, into holes below

@@ -544,16 +544,21 @@ class SpheresEngine(ContactChemistry, Engine):
         self._r_create = np.full((max(nr, 1), 2), -1, dtype=np.int64)
         self._r_dm = np.zeros(max(nr, 1))
         self._r_spread = np.array([self._spread.get(p.index, 0.0) for p in rules] or [0.0])  # 0: touching
+        self._r_dcount = np.zeros((max(nr, 1), nk), dtype=np.int64)  # a firing's change of each kind's count
         for r, p in enumerate(rules):
             tr = p.transform
             for s, k in enumerate(tr.slots):
                 self._r_slots[r, s] = k
             for s, k in tr.convert:
                 self._r_after[r, s] = k
+                self._r_dcount[r, tr.slots[s]] -= 1
+                self._r_dcount[r, k] += 1
             for s in tr.destroy:
                 self._r_after[r, s] = -2
+                self._r_dcount[r, tr.slots[s]] -= 1
             for q, k in enumerate(tr.create):
                 self._r_create[r, q] = k
+                self._r_dcount[r, k] += 1
             if p.index in self._open_rules:
                 before = sum(self.types[k].mass for s, k in enumerate(tr.slots) if s not in tr.keep)
                 after = sum(self.types[k].mass for _, k in tr.convert) + sum(self.types[k].mass for k in tr.create)
@@ -1097,7 +1102,7 @@ class SpheresEngine(ContactChemistry, Engine):
                 dm = float(fired[:self._r_index.size] @ self._r_dm[:self._r_index.size])
                 if dm:
                     self.invariants.account(dm)
-                self.count_by_kind = np.bincount(self._kind[:self._n], minlength=len(self.types)).astype(np.int64)
+                self.count_by_kind = self.count_by_kind + fired @ self._r_dcount  # (not a count of 10^5 kinds)
                 # Forces are not computed again for the firings: react() moved every row's force with its
                 # body, new bodies start at 0, and the first sub-step of the next step computes them all
                 # (an O(h) lag for the bodies a firing changed, and a pass a step saved).

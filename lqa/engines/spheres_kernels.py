@@ -1159,8 +1159,8 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
     then fires its kind's spontaneous rules the same way. A body reacts at most once a step.
     ``r_after[r, s]``: the kind slot s becomes (−1 kept, −2 destroyed); ``r_create[r]``: kinds made
     (−1 none), placed touching the site in a random direction, or uniformly within ``r_spread[r]`` of
-    it where that is above 0 (a mass-action split, lqa/engines/doi.py). Destroyed rows are compacted away
-    at the end, keeping the others' order. The arrays must have room for 2 n more bodies.
+    it where that is above 0 (a mass-action split, lqa/engines/doi.py). Destroyed rows are filled at the
+    end by the last living rows (:func:`_fill_dead_rows`). The arrays must have room for 2 n more bodies.
     ``anchors`` (rows, or 0 rows without tethers): a converted or made body's tether point is where it is.
     """
     d = pos.shape[1]
@@ -1224,23 +1224,42 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
                        langevin, r_after, r_create, done, dead, site, mom, state, r_spread, anchors)
             next_uid += (r_create[r, 0] >= 0) + (r_create[r, 1] >= 0)
             fired[r] += 1
-    # compact: the living rows in their order
-    w = 0
-    for i in range(m):
-        if dead[i]:
+    return _fill_dead_rows(pos, vel, force, image, kind, uid, anchors, dead, m), next_uid
+
+
+@njit(cache=True)
+def _fill_dead_rows(pos, vel, force, image, kind, uid, anchors, dead, m):
+    """Compact rows 0..m-1: each dead row, lowest first, takes the last living row; returns the rows left.
+
+    O(deaths) rows moved, not every row after the first death: shifting them all to keep their order
+    moved some 76 bytes a body through memory each step a body died (12 ns a body at 10^5, more than a
+    sub-step's forces). The order changes only by these moves (deterministic: the same firings give the
+    same rows), and the reorder by cell every RESORT_EVERY steps restores the memory locality.
+    """
+    d = pos.shape[1]
+    w = m  # rows w.. are gone (dead, or moved into a hole)
+    i = 0
+    while i < w:
+        if not dead[i]:
+            i += 1
             continue
-        if w != i:
-            for a in range(d):
-                pos[w, a] = pos[i, a]
-                vel[w, a] = vel[i, a]
-                force[w, a] = force[i, a]
-                image[w, a] = image[i, a]
-                if anchors.shape[0]:
-                    anchors[w, a] = anchors[i, a]
-            kind[w] = kind[i]
-            uid[w] = uid[i]
-        w += 1
-    return w, next_uid
+        while w > i + 1 and dead[w - 1]:
+            w -= 1
+        if w == i + 1:  # no living row after hole i
+            return i
+        j = w - 1  # the last living row: into hole i
+        for a in range(d):
+            pos[i, a] = pos[j, a]
+            vel[i, a] = vel[j, a]
+            force[i, a] = force[j, a]
+            image[i, a] = image[j, a]
+            if anchors.shape[0]:
+                anchors[i, a] = anchors[j, a]
+        kind[i] = kind[j]
+        uid[i] = uid[j]
+        w = j
+        i += 1
+    return w
 
 
 @njit(cache=True)
