@@ -1160,12 +1160,13 @@ def react(pos, vel, force, image, kind, uid, n, next_uid, keys, found, dt, radiu
     ``r_after[r, s]``: the kind slot s becomes (−1 kept, −2 destroyed); ``r_create[r]``: kinds made
     (−1 none), placed touching the site in a random direction, or uniformly within ``r_spread[r]`` of
     it where that is above 0 (a mass-action split, lqa/engines/doi.py). Destroyed rows are filled at the
-    end by the last living rows (:func:`_fill_dead_rows`). The arrays must have room for 2 n more bodies.
+    end by the last living rows (:func:`_fill_dead_rows`). The arrays must have room for the bodies made:
+    two a pair firing and two a spontaneous one that makes some (the engine's ``room``).
     ``anchors`` (rows, or 0 rows without tethers): a converted or made body's tether point is where it is.
     """
     d = pos.shape[1]
-    done = np.zeros(n + 2 * n + 2, dtype=np.bool_)
-    dead = np.zeros(n + 2 * n + 2, dtype=np.bool_)
+    done = np.zeros(pos.shape[0], dtype=np.bool_)  # (a firing writes its new bodies' rows below the room)
+    dead = np.zeros(pos.shape[0], dtype=np.bool_)
     m = n
     rows = np.empty(2, dtype=np.int64)
     site = np.empty(d)
