@@ -261,7 +261,8 @@ def cmd_check(args) -> int:
 
 def _explain(path: str, m) -> None:
     """``lqa check --explain``: each type's free-particle D and where it comes from (engines that move bodies),
-    and what each mass-action rule fires (its Doi λ and ρ, or k / V in a well-mixed reactor)."""
+    and what each mass-action rule fires (its Doi λ and ρ, or k / V in a well-mixed reactor), then what the
+    engine chose (world spheres: its sub-steps and each pair's repulsion)."""
     from lqa.engines.doi import conversions
     from lqa.lang.model import diffusion_table
 
@@ -271,6 +272,8 @@ def _explain(path: str, m) -> None:
             print(f"{path}: type {name}: D = {row['D']:.6g} length^2/s (from {row['from']})")
     for c in conversions(m).values():
         print(f"{path}: {c.explain(m)}")
+    for line in _engine(m).explain(m):
+        print(f"{path}: {line}")
 
 
 def cmd_run(args) -> int:

@@ -179,6 +179,26 @@ def test_compiled_chemistry_keeps_its_counts_and_bodies_whole(dims):
         assert sim.events.min() > 0  # every rule fired
 
 
+def test_check_explain_states_the_substeps_and_each_pairs_repulsion(tmp_path, capsys):
+    """lqa check --explain says what world spheres chose, and run.json records the same per pair: C of
+    mass 2 at A's D is twice as hot, so C+C is twice A+A's K and A+C 4/3 of it (kT of the pair's
+    relative coordinate, (D_A + D_C)/(mu_A + mu_C)); one sub-step holds all three."""
+    p = tmp_path / "m.lqa"
+    p.write_text("world spheres { size 20 x 20; seed 1 }\ntype A { shape circle 0.5; diffusion 0.05 }\n"
+                 "type C { shape circle 0.5; mass 2; diffusion 0.05 }\nplace 20 A random\nplace 20 C random\n")
+    assert main(["check", "--explain", str(p)]) == 0
+    out = capsys.readouterr().out
+    assert "world spheres: 1 sub-step a step" in out
+    k = {m.group(1): float(m.group(2)) for m in re.finditer(r"(\w\+\w) ([0-9.e+]+)", out)}
+    assert k["C+C"] == pytest.approx(2 * k["A+A"], rel=1e-3) and k["A+C"] == pytest.approx(4 / 3 * k["A+A"], rel=1e-3)
+    assert main(["run", str(p), "--time", "1", "--out", str(tmp_path / "r")]) == 0
+    import json
+
+    meta = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert meta["substeps"] == 1 and set(meta["repulsion"]) == {"A+A", "A+C", "C+C"}
+    assert meta["repulsion"]["C+C"] == pytest.approx(2 * meta["repulsion"]["A+A"])
+
+
 def test_counts_are_byte_identical_for_a_seed(tmp_path):
     p = tmp_path / "m.lqa"
     p.write_text("world spheres { size 20 x 20; boundary walls; seed 4 }\n"

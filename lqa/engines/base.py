@@ -154,6 +154,11 @@ class Engine(ABC):
         """What to try when an invariant fails on this engine (the run's message ends with it)."""
         return ""
 
+    @classmethod
+    def explain(cls, model: Model) -> list[str]:
+        """Lines of ``lqa check --explain`` about what this engine chose for the model (its numerics)."""
+        return []
+
     @abstractmethod
     def step(self) -> None:
         """Advance one step."""

@@ -343,6 +343,21 @@ class SpheresEngine(ContactChemistry, Engine):
                 if r.mass_action and r.mass_action_form == "pair"}
 
     @classmethod
+    def explain(cls, model: Model) -> list[str]:
+        """The sub-steps a step takes and the repulsion of each pair of kinds (docs/spheres.md, "Soft repulsion").
+
+        >>> from lqa import load_text
+        >>> SpheresEngine.explain(load_text("world spheres { }\\ntype A { diffusion 0.05 }\\ntype C { mass 2; diffusion 0.05 }\\n"))
+        ['world spheres: 1 sub-step a step of 0.0166667 s', 'repulsion (force per unit overlap): A+A 6.931, A+C 9.242, C+C 13.86 (chosen: 200 kT/sigma^2 of each pair)']
+        """
+        nsub, K = substeps(model, model.world.dt)
+        names = [t.name for t in model.types]
+        pairs = ", ".join(f"{a}+{b} {K[i, j]:.4g}" for i, a in enumerate(names) for j, b in enumerate(names) if j >= i)
+        how = "the world's repulsion" if model.world.repulsion else "chosen: 200 kT/sigma^2 of each pair"
+        return [f"world spheres: {nsub} sub-step{'s' if nsub != 1 else ''} a step of {model.world.dt:g} s",
+                f"repulsion (force per unit overlap): {pairs} ({how})"]
+
+    @classmethod
     def placement_problem(cls, model: Model):
         """2D: the area compiled random addition fills, or else the liquid engine's placement (the same
         spots for the same seed); 3D: a volume it can fill."""
