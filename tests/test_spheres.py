@@ -179,6 +179,40 @@ def test_compiled_chemistry_keeps_its_counts_and_bodies_whole(dims):
         assert sim.events.min() > 0  # every rule fired
 
 
+def test_every_pair_of_kinds_overlaps_as_its_own_temperature_says():
+    """The per-pair repulsion (spheres.pair_stiffness): A (mass 1) and a larger, twice as hot C (mass 4 at
+    A's D) in a dilute periodic box. A pair's relative coordinate is at kT_ij = (D_i + D_j)/(mu_i + mu_j)
+    and K_ij = 200 kT_ij / sigma_ij^2, so the mean overlap of pairs in contact, over sigma_ij, is the
+    same for AA, AC and CC: the half-Gaussian's sqrt(2 kT/(pi K)) / sigma = sqrt(2/(200 pi)) = 0.0564,
+    widened by Euler's stationary variance 1/(1 - lambda/2), lambda = K_ij (mu_i + mu_j) h (+3 to +7 %
+    here). Measured (seed 3): within 3-6 % below that, 1.5-2.3 % standard errors from 1 200-3 200
+    contacts; 10 % allowed. One K for every pair (C's) would put AA at 0.70 of it."""
+    from scipy.spatial import cKDTree
+
+    m = load_text("world spheres { size 80 x 80; boundary periodic; seed 3 }\n"
+                  "type A { shape circle 0.5; diffusion 0.05 }\ntype C { shape circle 0.7; mass 4; diffusion 0.05 }\n"
+                  "place 250 A random\nplace 150 C random\n")
+    with make_engine(m) as sim:
+        r, K, mu, h = sim._radius, sim.stiffness, sim._mobility, sim.dt_sub
+        over = {(0, 0): [], (0, 1): [], (1, 1): []}
+        for step in range(1500):
+            sim.step()
+            if step < 50 or step % 2:
+                continue
+            n = sim._n
+            pos, kind = sim._pos[:n], sim._kind[:n]
+            for i, j in cKDTree(pos + sim.box / 2, boxsize=sim.box).query_pairs(1.4):
+                d = pos[i] - pos[j]
+                d -= sim.box * np.rint(d / sim.box)
+                sigma = r[kind[i]] + r[kind[j]]
+                if np.hypot(*d) < sigma:
+                    over[tuple(sorted((int(kind[i]), int(kind[j]))))].append((sigma - np.hypot(*d)) / sigma)
+    for (a, b), x in over.items():
+        lam = K[a, b] * (mu[a] + mu[b]) * h
+        expected = math.sqrt(2 / (200 * math.pi)) / math.sqrt(1 - lam / 2)
+        assert len(x) > 1000 and np.mean(x) == pytest.approx(expected, rel=0.10), (a, b, np.mean(x), expected)
+
+
 def test_check_explain_states_the_substeps_and_each_pairs_repulsion(tmp_path, capsys):
     """lqa check --explain says what world spheres chose, and run.json records the same per pair: C of
     mass 2 at A's D is twice as hot, so C+C is twice A+A's K and A+C 4/3 of it (kT of the pair's
