@@ -542,3 +542,22 @@ def test_a_command_a_signal_ended_leaves_without_the_interpreters_exit(here, mon
     assert cli.main() == 130 and left == [130]
     monkeypatch.setattr(cli, "cmd_check", lambda args: 0)  # an ordinary end: Python's own exit
     assert cli.main() == 0 and left == [130]
+
+
+@pytest.mark.parametrize("column,cell", [("world.brownian", "nan"), ("world.brownian", ""), ("seed", "inf")])
+def test_a_summary_whose_swept_value_is_not_a_number_is_located(here, capsys, column, cell):
+    # before (the fuzz run on the final code of 22 Dec, seed 14): a summary.csv whose swept value read 'nan'
+    # made a point named None, and lqa plot's time-course legend raised a TypeError formatting it
+    (here / "exp.yaml").write_text("model: m.lqa\ntime: 1\nseeds: 2\ngrid:\n  world.brownian: [1, 2]\nout: sw\n")
+    assert main(["sweep", "exp.yaml", "--workers", "1", "--quiet"]) == 0
+    summary = here / "sw" / "summary.csv"
+    rows = summary.read_text().splitlines()
+    cells = rows[3].split(",")
+    cells[rows[0].split(",").index(column)] = cell
+    rows[3] = ",".join(cells)
+    summary.write_text("\n".join(rows) + "\n")
+    capsys.readouterr()
+    for argv in (["plot", "sw"], ["stats", "sw"]):
+        assert main(argv) == 1
+        err = _err(capsys)
+        assert f"sw/summary.csv:4: column '{column}' holds {cell!r}, not a finite number" in err, err

@@ -329,8 +329,17 @@ def read_sweep(folder: Path | str) -> tuple[dict, list[dict]]:
                 r[k] = float(v) if v != "" else math.nan
             except ValueError:
                 raise SweepFolderError(f"{path}:{line}: column '{k}' holds {v[:40]!r}, not a number") from None
+        for k in (*meta["swept"], "seed"):  # the sweep always writes these: a point is named by them
+            if not math.isfinite(r[k]):
+                raise SweepFolderError(f"{path}:{line}: column '{k}' holds {r_cell(cells, header, k)!r}, "
+                                       f"not a finite number (the swept values and the seed name a run)")
         rows.append(r)
     return meta, rows
+
+
+def r_cell(cells: list[str], header: list[str], column: str) -> str:
+    """The cell of ``column`` as the file holds it (for a message), at most 40 characters."""
+    return cells[header.index(column)][:40]
 
 
 CLOSURE_QUANTITIES = ("enclosed_fraction", "first_closure", "mean_repair_time", "mean_recovery_time")
