@@ -136,3 +136,48 @@ def test_dead_rows_are_filled_by_the_last_living_ones(seed):
             moved = [u for u in after if rows[u] != list(uid[:left]).index(u)]
             assert len(moved) <= int(dead[:m].sum())
             assert all(rows[u] >= left for u in moved)  # only tail rows move, into holes below
+
+
+@pytest.mark.parametrize("dims,boundary", [(2, "walls"), (2, "periodic"), (3, "walls"), (3, "periodic")])
+def test_threads_run_the_half_shell_to_the_same_bits_and_conserve_momentum(dims, boundary):
+    """Threads run the half shell in phases of chunks that write no row in common (a periodic box's first
+    rows last, alone), summing in fixed point: forces, contacts and the deepest overlap equal to the bit
+    to one thread's, over several chunks of 2048; each pair's two terms are exactly opposite, so the
+    repulsion's integer sum over all bodies is zero to the unit."""
+    n_a = 9000 if dims == 2 else 7000
+    size = "200 x 180" if dims == 2 else "40 x 36 x 34"
+    with _engine(dims, boundary, size, n_a, 2000) as sim:
+        n = sim._n
+        assert n > 4 * K.CHUNK
+        got = []
+        for pairs in (K._pairs_s, K._pairs_p):
+            force = np.full_like(sim._force, 7.0)
+            found, over, deepest = pairs(sim._pos, sim._kind, sim._uid, n, sim.box, sim.periodic, sim._nc,
+                                         sim._sig2, sim._touch2, sim.stiffness, force, sim._watched, True, False,
+                                         sim._keys, sim._kcap, sim._kcount, sim._deep, *sim._ws)
+            assert not over
+            ifrc = sim._ws[-1]
+            assert np.count_nonzero(ifrc[:n]) > n // 10 and not ifrc[:n].sum(axis=0).any()
+            got.append((force[:n].copy(), sim._keys[:found].copy(), deepest))
+        (fa, ka, da), (fb, kb, db) = got
+        assert np.array_equal(fa, fb) and np.array_equal(ka, kb) and da == db > 0.0
+        cell_of, start, order = sim._ws[0], sim._ws[1], sim._ws[2]
+        colours, wrap = K._half_shell_phases(start, n, sim._nc, sim.periodic, cell_of, order)
+        assert colours >= 2 and (wrap >= 1) == sim.periodic
+        # no chunk outside the wrap writes a row `colours` chunks ahead: each body's half-shell ranges
+        nc, box = sim._nc, sim.box
+        g0, g1 = np.empty(18, dtype=np.int64), np.empty(18, dtype=np.int64)
+        gx, gy, gz = np.empty(18), np.empty(18), np.empty(18)
+        far = 0
+        for c in np.unique(cell_of[order[wrap * K.CHUNK:n]]):
+            if dims == 2:
+                ng = K._ranges2(c // nc[1], c % nc[1], nc[0], nc[1], box[0], box[1], sim.periodic, True, start,
+                                g0, g1, gx, gy)
+            else:
+                cz, cy, cx = np.unravel_index(c, nc)
+                ng = K._ranges3(cz, cy, cx, *nc, *box, sim.periodic, True, start, g0, g1, gx, gy, gz)
+            first = start[c]
+            ends = [g1[g] - 1 for g in range(ng) if g1[g] > max(g0[g], first + 1)]
+            if ends and first >= wrap * K.CHUNK:
+                far = max(far, max(ends) // K.CHUNK - first // K.CHUNK)
+        assert far < colours

@@ -648,12 +648,14 @@ class SpheresEngine(ContactChemistry, Engine):
 
     def _workspace(self) -> None:
         """Arrays the kernels sort bodies into (as large as the body arrays, grown with them): each row's
-        cell, the cells' starts, the rows in cell order, positions and kinds in that order; and the
-        contact keys, ``kcap`` for each chunk of bodies."""
+        cell, the cells' starts, the rows in cell order, positions and kinds in that order, each row's
+        repulsion in fixed point (spheres_kernels._fixed_scale); and the contact keys, ``kcap`` for each
+        chunk of bodies."""
         cap = self._pos.shape[0]
         ncells = int(np.prod(self._nc))
         self._ws = (np.zeros(cap, dtype=np.int32), np.zeros(ncells + 1, dtype=np.int32),
-                    np.zeros(cap, dtype=np.int32), np.zeros((cap, self.dims)), np.zeros(cap, dtype=np.int32))
+                    np.zeros(cap, dtype=np.int32), np.zeros((cap, self.dims)), np.zeros(cap, dtype=np.int32),
+                    np.zeros((cap, self.dims), dtype=np.int64))
         chunks = cap // self._K.CHUNK + 2
         if not hasattr(self, "_kcap"):
             self._kcap = 256 if self._watched.size else 1

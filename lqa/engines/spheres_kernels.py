@@ -7,15 +7,18 @@ returns the contacts that rules watch; nothing per body runs in Python. Per sub-
   sort, and copied into cell order (positions, kinds, radii), so that neighbours lie
   close in memory;
 - each body's neighbours are the bodies of the 3^d cells around its own, with the image
-  shift of each cell across periodic sides; on one thread each pair is visited once (a half
-  shell: the neighbours after it in cell order) and its force added to both rows, on numba's
-  threads each body sums its own (the full stencil): both sum the same terms in the same
-  order, so the forces are the same to the last bit (:func:`_forces2`, :func:`_forces3`; a
-  periodic side of fewer than three cells takes the general loop of :func:`_forces`);
-- a soft harmonic repulsion F = K (σ − r) n̂ acts between bodies closer than σ, the sum
+  shift of each cell across periodic sides; each pair is visited once (a half shell: the
+  neighbours after it in cell order) and its force added to both rows, on one thread or on
+  numba's threads in phases of chunks that write no row in common (:func:`_half_shell_phases`);
+  the sums are in fixed point (:func:`_fixed_scale`), so their order does not matter and any
+  thread count gives the same forces to the last bit (:func:`_forces2`, :func:`_forces3`; a
+  periodic side of fewer than three cells takes the full stencil of :func:`_forces`);
+- a soft harmonic repulsion F = K_ij (σ − r) n̂ acts between bodies closer than σ, the sum
   of their radii;
-- the noise is drawn here, from a xoshiro256** stream per engine (seeded from the
-  run's seed), by Box–Muller: the same seed gives the same run on every machine.
+- the noise is drawn here, a ziggurat over splitmix64 keyed by the run's seed, the body's uid
+  and the sub-step's number (so a body's noise does not depend on its row or its thread); the
+  chemistry's draws come from a xoshiro256** stream: the same seed gives the same run on every
+  machine.
 
 Dynamics (docs/spheres.md): overdamped Euler–Maruyama, x' = x + μF dt + √(2D dt) ξ, with
 mobility μ = 1/(mγ), exact for a free body at any dt; or Langevin BAOAB, whose O part
@@ -361,18 +364,20 @@ def _ranges2(cy, cx, ny, nx, by, bx, periodic, half, start, g0, g1, gx, gy):
 
 
 @njit(cache=True)
-def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, fscale, force,
              watched, want, by_row, keys, kcap, kcount, deep, half, cell_of):
     """:func:`_forces` in 2D with at least three cells a side where the sides are periodic: the 3 x 3
     cells around a body are three rows of consecutive cells (two ranges where a periodic side wraps),
     each with the shift of its image; one loop visits them (a loop per range, inlined, was 2.5x slower).
 
     The ranges are visited in the order of their first body, so a body's neighbours come in
-    ascending sorted index. ``half`` (one thread only: it writes other bodies' rows): each pair once,
-    from its lower index, its force added to both rows (``force`` zeroed before). A body's sum then
-    takes its lower neighbours' terms as they come (ascending) and then its higher ones (ascending):
-    the full stencil's order, term by term, and each term is the same bits negated (a − b = −(b − a)),
-    so both give the same forces to the last bit, and the contacts in the same order."""
+    ascending sorted index and the contacts in one order. ``force`` is the fixed-point sum (int64,
+    ``fscale`` units a force unit: :func:`_fixed_scale`). ``half``: each pair once, from its lower
+    index, its term added to one row and subtracted from the other (``force`` zeroed before; other
+    chunks may write this chunk's rows, never at the same time: :func:`_half_shell_phases`). The full
+    stencil's term of the pair, seen from the other body, is the same bits negated (a − b = −(b − a),
+    and truncation toward zero is odd), and integer sums do not depend on their order: both give the
+    same forces to the last bit."""
     CH = CHUNK
     ny, nx = nc[0], nc[1]
     by, bx = box[0], box[1]
@@ -403,9 +408,9 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
             pc = c
         ks = skind[s]
         if half:
-            fx, fy = force[i, 0], force[i, 1]  # the lower neighbours' terms, in ascending order
+            fx, fy = force[i, 0], force[i, 1]  # the lower neighbours' terms (fixed point)
         else:
-            fx = fy = 0.0
+            fx = fy = 0
         for g in range(ng):
             sx, sy = gy[g], gx[g]  # spos axis 0 is the rows of cells (gy), axis 1 along them (gx)
             t0 = g0[g]
@@ -425,13 +430,15 @@ def _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
                     if over > deepest:
                         deepest = over
                     if rr > 0.0:
-                        f = stiffness[ks, kt] * over / rr
-                        fx += f * dx
-                        fy += f * dy
+                        f = stiffness[ks, kt] * over / rr * fscale
+                        qx = np.int64(f * dx)  # truncated: the pair's other term is exactly −q
+                        qy = np.int64(f * dy)
+                        fx += qx
+                        fy += qy
                         if half:
                             j = order[t]
-                            force[j, 0] += f * -dx
-                            force[j, 1] += f * -dy
+                            force[j, 0] -= qx
+                            force[j, 1] -= qy
                 if want and s < t and r2 < touch2[ks, kt] and watched[ks, kt]:
                     found = _note_contact(keys, base, found, kcap, order, uid, by_row, s, t)
         force[i, 0] = fx
@@ -511,12 +518,12 @@ def _ranges3(cz, cy, cx, nz, ny, nx, bz, by, bx, periodic, half, start, g0, g1, 
 
 
 @njit(cache=True)
-def _forces3(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+def _forces3(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, fscale, force,
              watched, want, by_row, keys, kcap, kcount, deep, half, cell_of):
     """:func:`_forces2` in 3D (at least three cells a side where the sides are periodic): the 27 cells
     around a body are nine rows of consecutive cells (:func:`_ranges3`), visited in ascending order of
-    their bodies, so ``half`` (one thread) and the full stencil (threads) give the same forces to the last
-    bit and the same contacts in the same order, for the reason :func:`_forces2` gives."""
+    their bodies, so ``half`` and the full stencil give the same forces to the last bit and the same
+    contacts in the same order, for the reason :func:`_forces2` gives."""
     CH = CHUNK
     nz, ny, nx = nc[0], nc[1], nc[2]
     bz, by, bx = box[0], box[1], box[2]
@@ -549,9 +556,9 @@ def _forces3(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
             pc = c
         ks = skind[s]
         if half:
-            fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]  # the lower neighbours' terms, in ascending order
+            fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]  # the lower neighbours' terms (fixed point)
         else:
-            fx = fy = fz = 0.0
+            fx = fy = fz = 0
         for g in range(ng):
             sx, sy, sz = gz[g], gy[g], gx[g]  # box order: axis 0, 1, 2 = z, y, x of the cells
             t0 = g0[g]
@@ -572,15 +579,18 @@ def _forces3(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
                     if over > deepest:
                         deepest = over
                     if rr > 0.0:
-                        f = stiffness[ks, kt] * over / rr
-                        fx += f * dx
-                        fy += f * dy
-                        fz += f * dz
+                        f = stiffness[ks, kt] * over / rr * fscale
+                        qx = np.int64(f * dx)  # truncated: the pair's other term is exactly −q
+                        qy = np.int64(f * dy)
+                        qz = np.int64(f * dz)
+                        fx += qx
+                        fy += qy
+                        fz += qz
                         if half:
                             j = order[t]
-                            force[j, 0] += f * -dx
-                            force[j, 1] += f * -dy
-                            force[j, 2] += f * -dz
+                            force[j, 0] -= qx
+                            force[j, 1] -= qy
+                            force[j, 2] -= qz
                 if want and s < t and r2 < touch2[ks, kt] and watched[ks, kt]:
                     found = _note_contact(keys, base, found, kcap, order, uid, by_row, s, t)
         force[i, 0] = fx
@@ -591,15 +601,16 @@ def _forces3(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touc
 
 
 @njit(cache=True)
-def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, fscale, force,
             watched, want, by_row, keys, kcap, kcount, deep, half, cell_of):
-    """Repulsion on every body from its neighbours (each body sums its own: no two threads write one
-    row, and the sum's order is the cells', so it is the same for any thread count), the deepest
-    overlap and, if ``want``, the watched contacts' keys: for the bodies of chunk q.
+    """Repulsion on every body from its neighbours, in fixed point into ``force`` (int64, ``fscale`` units
+    a force unit), the deepest overlap and, if ``want``, the watched contacts' keys: for the bodies of
+    chunk q.
 
-    ``half``: each pair once (one thread; :func:`_forces2`, :func:`_forces3`), the forces the same to the
-    last bit. Where a periodic side has fewer than three cells (``_stencil_ok`` false) the general loop
-    below runs, on the full stencil only, each neighbour's image the nearest one there.
+    ``half``: each pair once (:func:`_forces2`, :func:`_forces3`), else each body sums its own row; the
+    forces are the same to the last bit. Where a periodic side has fewer than three cells
+    (``_stencil_ok`` false) the general loop below runs, on the full stencil only, each neighbour's
+    image the nearest one there.
 
     Bodies repel closer than σ (``sig2``, per pair of kinds); a contact is a pair of watched kinds
     closer than ``touch2`` (the reach plus the radius, or a rule's ``within``), keyed
@@ -609,10 +620,10 @@ def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch
     d = spos.shape[1]
     if _stencil_ok(nc, periodic):
         if d == 2:
-            _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+            _forces2(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, fscale, force,
                      watched, want, by_row, keys, kcap, kcount, deep, half, cell_of)
         else:
-            _forces3(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+            _forces3(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, fscale, force,
                      watched, want, by_row, keys, kcap, kcount, deep, half, cell_of)
         return
     la = d - 1  # the last axis: cells along it hold consecutive bodies
@@ -684,7 +695,7 @@ def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch
         x0 = spos[s, 0]
         x1 = spos[s, 1]
         x2 = spos[s, 2] if d == 3 else 0.0
-        fx = fy = fz = 0.0
+        fx = fy = fz = 0
         for r in range(nrow):
             for g in range(nr):
                 c0 = rows_c[r] * nc[la] + rng_lo[g]
@@ -720,10 +731,10 @@ def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch
                         if over > deepest:
                             deepest = over
                         if rr > 0.0:
-                            f = stiffness[ks, kt] * over / rr
-                            fx += f * dx
-                            fy += f * dy
-                            fz += f * dz
+                            f = stiffness[ks, kt] * over / rr * fscale
+                            fx += np.int64(f * dx)
+                            fy += np.int64(f * dy)
+                            fz += np.int64(f * dz)
                     if want and s < t and r2 < touch2[ks, kt] and watched[ks, kt]:
                         found = _note_contact(keys, base, found, kcap, order, uid, by_row, s, t)
         i = order[s]
@@ -736,11 +747,96 @@ def _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch
 
 
 @njit(cache=True, parallel=True)
-def _forces_par(spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+def _forces_par(spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, fscale, force,
                 watched, want, by_row, keys, kcap, kcount, deep, cell_of):
+    """The full stencil on numba's threads (where the half shell cannot run: a periodic side of fewer than
+    three cells): each body sums its own row."""
     for q in prange((n + CHUNK - 1) // CHUNK):
-        _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+        _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, fscale, force,
                 watched, want, by_row, keys, kcap, kcount, deep, False, cell_of)
+
+
+@njit(cache=True, parallel=True)
+def _forces_phase(qs, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, fscale,
+                  force, watched, want, by_row, keys, kcap, kcount, deep, cell_of):
+    """The half shell of the chunks ``qs`` on numba's threads: no two of them write one row."""
+    for k in prange(qs.size):
+        _forces(qs[k], spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, fscale,
+                force, watched, want, by_row, keys, kcap, kcount, deep, True, cell_of)
+
+
+@njit(cache=True)
+def _half_shell_phases(start, n, nc, periodic, cell_of, order):
+    """How the threads run the half shell: (colours, wrap). A chunk's half shell writes its own rows and
+    rows ahead of it, at most two rows of cells (2D) or layers (3D) and a cell further (``reach`` chunks:
+    from each chunk's last cell); chunks ``colours`` apart never write one row, so each colour's chunks
+    run at once. The first ``wrap`` chunks hold bodies of the first row (layer) of a periodic box, whose
+    half shell reaches across the side into the last ones: they run last, on one thread.
+
+    The sums are in fixed point (:func:`_fixed_scale`), so the order in which chunks add to a row does
+    not change a bit of it: any thread count gives the one thread's forces."""
+    d = nc.size
+    ncells = start.size - 1
+    stride = nc[d - 1] if d == 2 else nc[1] * nc[2]  # cells in a row (2D) or a layer (3D)
+    span = 2 * stride + 2
+    nch = (n + CHUNK - 1) // CHUNK
+    reach = 0
+    for q in range(nch):
+        last = min(n, (q + 1) * CHUNK) - 1
+        c = np.int64(cell_of[order[last]])
+        far = start[min(c + span + 1, ncells)] - 1  # the furthest sorted body its half shell can write
+        reach = max(reach, far // CHUNK - q)
+    wrap = (start[min(stride, ncells)] + CHUNK - 1) // CHUNK if periodic else 0
+    return reach + 1, min(wrap, nch)
+
+
+FORCE_HEADROOM = 1024.0  # full-overlap pair forces a body's repulsion may sum to before the fixed point overflows
+
+
+@njit(cache=True)
+def _fixed_scale(stiffness, sig2):
+    """Units per force unit of the repulsion's fixed-point sums: 2^62 over FORCE_HEADROOM times the largest
+    pair force, K_ij σ_ij (|K (σ − r) d/r| ≤ K σ), so no sum can overflow an int64.
+
+    Integer addition is associative: a body's force is the same bits whatever the order its terms arrive
+    in, so one thread's half shell, threads writing other rows' terms, and the full stencil agree exactly,
+    and a pair's two terms are exactly opposite (q and −q: momentum is conserved to the bit). The
+    resolution is K σ · FORCE_HEADROOM / 2^62, about 2·10^-16 of K σ, below a double's rounding of a
+    typical force (K σ / 14).
+    """
+    fmax = 0.0
+    for a in range(sig2.shape[0]):
+        for b in range(sig2.shape[1]):
+            fmax = max(fmax, stiffness[a, b] * np.sqrt(sig2[a, b]))
+    if fmax <= 0.0:
+        return 1.0
+    return 4.611686018427388e18 / (FORCE_HEADROOM * fmax)
+
+
+@njit(cache=True)
+def _to_float(force, ifrc, lo, hi, inv):
+    for i in range(lo, hi):
+        for a in range(force.shape[1]):
+            force[i, a] = ifrc[i, a] * inv
+
+
+@njit(cache=True, parallel=True)
+def _to_float_par(force, ifrc, n, inv):
+    for q in prange((n + CHUNK - 1) // CHUNK):
+        _to_float(force, ifrc, q * CHUNK, min(n, (q + 1) * CHUNK), inv)
+
+
+@njit(cache=True)
+def _zero(ifrc, lo, hi):
+    for i in range(lo, hi):
+        for a in range(ifrc.shape[1]):
+            ifrc[i, a] = 0
+
+
+@njit(cache=True, parallel=True)
+def _zero_par(ifrc, n):
+    for q in prange((n + CHUNK - 1) // CHUNK):
+        _zero(ifrc, q * CHUNK, min(n, (q + 1) * CHUNK))
 
 
 @njit(cache=True)
@@ -765,7 +861,7 @@ def _collect(n, keys, kcap, kcount, deep):
 
 @njit(cache=True)
 def _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, want, by_row,
-             keys, kcap, kcount, deep, cell_of, start, order, spos, skind):
+             keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc):
     """Sort by cell, gather, and the forces and contacts (:func:`_forces`) at the positions as they are,
     on this thread. :func:`_pairs_p` is the same on numba's threads; they are two functions, not a flag,
     so that a run on one thread never compiles the parallel kernels (they cost most of the compile)."""
@@ -774,29 +870,43 @@ def _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, forc
     _gather(pos, kind, 0, n, order, spos, skind)
     cut2 = _cutoff2(sig2, touch2)
     want = want and watched.shape[0] > 0
-    # the half shell (each pair once; the same forces to the bit as the threads' full stencil)
+    fscale = _fixed_scale(stiffness, sig2)
+    # the half shell (each pair once; the same forces to the bit as the threads': fixed-point sums)
     half = _stencil_ok(nc, periodic)
     if half:
-        for i in range(n):
-            for a in range(pos.shape[1]):
-                force[i, a] = 0.0
+        _zero(ifrc, 0, n)
     for q in range((n + CHUNK - 1) // CHUNK):
-        _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
+        _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, fscale, ifrc,
                 watched, want, by_row, keys, kcap, kcount, deep, half, cell_of)
+    _to_float(force, ifrc, 0, n, 1.0 / fscale)
     return _collect(n, keys, kcap, kcount, deep)
 
 
 @njit(cache=True)
 def _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, want, by_row,
-             keys, kcap, kcount, deep, cell_of, start, order, spos, skind):
+             keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc):
     """:func:`_pairs_s` on numba's threads (the same results)."""
     _cells_par(pos, n, box, nc, cell_of)
     _sort(cell_of, n, start, order)
     _gather_par(pos, kind, n, order, spos, skind)
     cut2 = _cutoff2(sig2, touch2)
     want = want and watched.shape[0] > 0
-    _forces_par(spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, force,
-                watched, want, by_row, keys, kcap, kcount, deep, cell_of)
+    fscale = _fixed_scale(stiffness, sig2)
+    if _stencil_ok(nc, periodic):  # the half shell, in phases of chunks that write no row in common
+        _zero_par(ifrc, n)
+        colours, wrap = _half_shell_phases(start, n, nc, periodic, cell_of, order)
+        nch = (n + CHUNK - 1) // CHUNK
+        for c in range(colours):
+            qs = np.arange(wrap + (c - wrap) % colours, nch, colours)
+            _forces_phase(qs, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness,
+                          fscale, ifrc, watched, want, by_row, keys, kcap, kcount, deep, cell_of)
+        for q in range(wrap):
+            _forces(q, spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, fscale,
+                    ifrc, watched, want, by_row, keys, kcap, kcount, deep, True, cell_of)
+    else:
+        _forces_par(spos, skind, order, uid, start, n, nc, box, periodic, sig2, touch2, cut2, stiffness, fscale, ifrc,
+                    watched, want, by_row, keys, kcap, kcount, deep, cell_of)
+    _to_float_par(force, ifrc, n, 1.0 / fscale)
     return _collect(n, keys, kcap, kcount, deep)
 
 
@@ -922,13 +1032,13 @@ def _bond_forces(pos, force, bi, bj, rest, kb, box, periodic):
 @njit(cache=True)
 def _advance_s(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
             langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
-            cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
+            cell_of, start, order, spos, skind, ifrc, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
             ci, cj, clo, chi, cold, cstat, by_row):
     """:func:`advance` on this thread."""
     found, over, deepest = 0, False, 0.0
     if fresh:
         _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, False, by_row,
-               keys, kcap, kcount, deep, cell_of, start, order, spos, skind)
+               keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
         _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly, anchor,
                            tether, gforce)
@@ -943,7 +1053,7 @@ def _advance_s(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobil
                                        inv_mass if langevin else mobility, box, periodic, langevin, dt_sub, cstat)
         found, over, deepest = _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched,
                                       step == nsub - 1, by_row, keys, kcap, kcount, deep, cell_of, start, order,
-                                      spos, skind)
+                                      spos, skind, ifrc)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
         _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly, anchor,
                            tether, gforce)
@@ -957,13 +1067,13 @@ def _advance_s(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobil
 @njit(cache=True)
 def _advance_p(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
             langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
-            cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
+            cell_of, start, order, spos, skind, ifrc, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
             ci, cj, clo, chi, cold, cstat, by_row):
     """:func:`advance` on numba's threads."""
     found, over, deepest = 0, False, 0.0
     if fresh:
         _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, False, by_row,
-               keys, kcap, kcount, deep, cell_of, start, order, spos, skind)
+               keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
         _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly, anchor,
                            tether, gforce)
@@ -978,7 +1088,7 @@ def _advance_p(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobil
                                        inv_mass if langevin else mobility, box, periodic, langevin, dt_sub, cstat)
         found, over, deepest = _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched,
                                       step == nsub - 1, by_row, keys, kcap, kcount, deep, cell_of, start, order,
-                                      spos, skind)
+                                      spos, skind, ifrc)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
         _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly, anchor,
                            tether, gforce)
@@ -991,7 +1101,7 @@ def _advance_p(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobil
 
 def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
             langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
-            cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
+            cell_of, start, order, spos, skind, ifrc, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
             ci, cj, clo, chi, cold, cstat, by_row=False, par=False):
     """One step of ``nsub`` sub-steps for rows 0..n-1, from sub-step number ``tick`` (the noise's counter);
     returns (watched contacts at its end, whether the key buffer overflowed, deepest overlap).
@@ -1007,17 +1117,17 @@ def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility
     step = _advance_p if par else _advance_s  # two compiled functions: one thread never compiles the other
     return step(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box,
                 periodic, langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
-                cell_of, start, order, spos, skind, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
+                cell_of, start, order, spos, skind, ifrc, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
                 ci, cj, clo, chi, cold, cstat, by_row)
 
 
 def contacts_now(pos, kind, uid, n, sig2, touch2, box, periodic, nc, watched, keys, kcap, kcount, deep, force,
-                 cell_of, start, order, spos, skind, by_row=False, par=False):
+                 cell_of, start, order, spos, skind, ifrc, by_row=False, par=False):
     """The watched contacts (found, overflowed) and the deepest overlap at the positions as they are
     (no motion; ``force`` is left holding the repulsion alone)."""
     pairs = _pairs_p if par else _pairs_s
     return pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, np.zeros_like(sig2), force, watched, True, by_row,
-                 keys, kcap, kcount, deep, cell_of, start, order, spos, skind)
+                 keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc)
 
 
 @njit(cache=True)
