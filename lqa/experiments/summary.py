@@ -321,8 +321,9 @@ def read_sweep(folder: Path | str) -> tuple[dict, list[dict]]:
         if len(cells) != len(header):
             raise SweepFolderError(f"{path}:{line}: {len(cells)} cells where the header has {len(header)}; "
                                    f"the file may have been cut short")
-        r: dict[str, Any] = dict(zip(header, cells))
-        for k, v in r.items():
+        raw = dict(zip(header, cells))
+        r: dict[str, Any] = dict(raw)
+        for k, v in raw.items():
             if k in TEXT_COLUMNS:
                 continue
             try:
@@ -331,15 +332,10 @@ def read_sweep(folder: Path | str) -> tuple[dict, list[dict]]:
                 raise SweepFolderError(f"{path}:{line}: column '{k}' holds {v[:40]!r}, not a number") from None
         for k in (*meta["swept"], "seed"):  # the sweep always writes these: a point is named by them
             if not math.isfinite(r[k]):
-                raise SweepFolderError(f"{path}:{line}: column '{k}' holds {r_cell(cells, header, k)!r}, "
+                raise SweepFolderError(f"{path}:{line}: column '{k}' holds {raw[k][:40]!r}, "
                                        f"not a finite number (the swept values and the seed name a run)")
         rows.append(r)
     return meta, rows
-
-
-def r_cell(cells: list[str], header: list[str], column: str) -> str:
-    """The cell of ``column`` as the file holds it (for a message), at most 40 characters."""
-    return cells[header.index(column)][:40]
 
 
 CLOSURE_QUANTITIES = ("enclosed_fraction", "first_closure", "mean_repair_time", "mean_recovery_time")
