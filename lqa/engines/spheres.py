@@ -74,6 +74,20 @@ def _liquid_header() -> str:
     return "world { ... }"
 
 
+def per_kind(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each kind's D, mass and mobility μ = 1/(m γ) (a model without types: one of D 0 and mass 1).
+
+    >>> from lqa import load_text
+    >>> D, mass, mu = per_kind(load_text("world spheres { damping 0.5 }\\ntype A { mass 2; diffusion 0.05 }\\n"))
+    >>> float(D[0]), float(mass[0]), round(float(mu[0]), 4)
+    (0.05, 2.0, 0.7213)
+    """
+    w = model.world
+    D = np.array([t.diffusion_coefficient(w) for t in model.types] or [0.0], dtype=float)
+    mass = np.array([t.mass for t in model.types] or [1.0], dtype=float)
+    return D, mass, 1.0 / (mass * float(w.gamma))
+
+
 def substeps(model: Model, dt: float) -> tuple[int, np.ndarray]:
     """The sub-steps a step of ``dt`` needs and the repulsion's stiffness per pair of kinds
     (docs/spheres.md, "Soft repulsion" and "Sub-steps").
@@ -91,13 +105,15 @@ def substeps(model: Model, dt: float) -> tuple[int, np.ndarray]:
     w = model.world
     gamma = float(w.gamma)
     types = model.types
-    D = np.array([t.diffusion_coefficient(w) for t in types] or [0.0], dtype=float)
-    mass = np.array([t.mass for t in types] or [1.0], dtype=float)
-    mobility = 1.0 / (mass * gamma)
+    D, mass, mobility = per_kind(model)
     kT = mass * gamma * D
     r_min = float(min((t.shape.size for t in types), default=0.5))
     stiffness = pair_stiffness(model)
-    pairs = _repelling_pairs(model, len(D))  # and every kind with itself: an obstacle pushes with K_kk
+    # the pairs the sub-steps keep stable: those that repel, and every kind with itself (against an obstacle)
+    pairs = np.ones(stiffness.shape, dtype=bool)
+    for a, b in unrepelled_kinds(model):
+        if a != b:
+            pairs[a, b] = pairs[b, a] = False
     nsub = max(1, int(w.substeps))
     if w.dynamics == "langevin":
         speed = float(np.sqrt(kT / mass).max())  # thermal speed per axis
@@ -127,17 +143,23 @@ def substeps(model: Model, dt: float) -> tuple[int, np.ndarray]:
     return nsub, stiffness
 
 
-def _repelling_pairs(model: Model, nk: int) -> np.ndarray:
-    """Which pairs of kinds the sub-steps must keep stable: every pair that repels (not the reactants of
-    a mass-action rule) and every kind with itself (its bodies against an obstacle)."""
-    pairs = np.ones((nk, nk), dtype=bool)
+def unrepelled_kinds(model: Model) -> list[tuple[int, int]]:
+    """The kinds (a, b) of each pair that does not repel (:meth:`SpheresEngine._unrepelled`; one kind twice
+    for '2A')."""
     index = model.type_index
-    for pair in SpheresEngine._unrepelled(model):
-        names = sorted(pair)
-        a, b = index(names[0]), index(names[-1])
-        if a != b:
-            pairs[a, b] = pairs[b, a] = False
-    return pairs
+    return [(index(min(pair)), index(max(pair))) for pair in SpheresEngine._unrepelled(model)]
+
+
+def repulsion_by_pair(model: Model, stiffness: np.ndarray) -> dict[str, float]:
+    """The stiffness of each pair of kinds, keyed "A+B" (run.json's ``repulsion``, ``lqa check --explain``).
+
+    >>> from lqa import load_text
+    >>> m = load_text("world spheres { }\\ntype A { diffusion 0.05 }\\n")
+    >>> repulsion_by_pair(m, pair_stiffness(m))
+    {'A+A': 6.931471805599452}
+    """
+    names = [t.name for t in model.types]
+    return {f"{a}+{b}": float(stiffness[i, j]) for i, a in enumerate(names) for j, b in enumerate(names) if j >= i}
 
 
 def field_substeps(model: Model, dt: float, gamma: float, mobility: np.ndarray, mass: np.ndarray, r_min: float) -> int:
@@ -192,9 +214,7 @@ def pair_stiffness(model: Model) -> np.ndarray:
     if w.repulsion:
         return np.full((nk, nk), float(w.repulsion))
     gamma = float(w.gamma)
-    D = np.array([t.diffusion_coefficient(w) for t in types] or [0.0], dtype=float)
-    mass = np.array([t.mass for t in types] or [1.0], dtype=float)
-    mobility = 1.0 / (mass * gamma)
+    D, mass, mobility = per_kind(model)
     r = np.array([t.shape.size for t in types] or [0.5], dtype=float)
     own = mass * gamma * D  # each kind's kT; a pair of one temperature is at it (to the bit, as before pairs)
     kT = np.where(own[:, None] == own[None, :], own[:, None],
@@ -351,8 +371,7 @@ class SpheresEngine(ContactChemistry, Engine):
         ['world spheres: 1 sub-step a step of 0.0166667 s', 'repulsion (force per unit overlap): A+A 6.931, A+C 9.242, C+C 13.86 (chosen: 200 kT/sigma^2 of each pair)']
         """
         nsub, K = substeps(model, model.world.dt)
-        names = [t.name for t in model.types]
-        pairs = ", ".join(f"{a}+{b} {K[i, j]:.4g}" for i, a in enumerate(names) for j, b in enumerate(names) if j >= i)
+        pairs = ", ".join(f"{pair} {k:.4g}" for pair, k in repulsion_by_pair(model, K).items())
         how = "the world's repulsion" if model.world.repulsion else "chosen: 200 kT/sigma^2 of each pair"
         return [f"world spheres: {nsub} sub-step{'s' if nsub != 1 else ''} a step of {model.world.dt:g} s",
                 f"repulsion (force per unit overlap): {pairs} ({how})"]
@@ -531,9 +550,7 @@ class SpheresEngine(ContactChemistry, Engine):
                 names = [t.type for t in rule.reactants] * (2 if len(rule.reactants) == 1 else 1)
                 a, b = index(names[0]), index(names[1])
                 self._touch2[a, b] = self._touch2[b, a] = float(rule.within) ** 2
-        for pair in self._unrepelled(self.model):
-            names = sorted(pair)  # one name for '2A': the pair of an A with an A
-            a, b = index(names[0]), index(names[-1])
+        for a, b in unrepelled_kinds(self.model):
             self._sig2[a, b] = self._sig2[b, a] = 0.0
 
     def _compiled_chemistry(self) -> bool:
@@ -616,9 +633,7 @@ class SpheresEngine(ContactChemistry, Engine):
         """Per kind: D, mobility, noise, mass, Langevin coefficients; the sub-steps and the stiffness."""
         w = self.model.world
         self.gamma = float(w.gamma)
-        self._D = np.array([t.diffusion_coefficient(w) for t in self.types] or [0.0], dtype=float)
-        self._mass = np.array([t.mass for t in self.types] or [1.0], dtype=float)
-        self._mobility = 1.0 / (self._mass * self.gamma)  # μ = D / kT with kT = m γ D: the liquid's temperature
+        self._D, self._mass, self._mobility = per_kind(self.model)  # μ = D / kT with kT = m γ D: the liquid's temperature
         self._kT = self._mass * self.gamma * self._D
         nsub, stiffness = substeps(self.model, self.dt)
         if nsub > MAX_SUBSTEPS:
@@ -1284,21 +1299,10 @@ class SpheresEngine(ContactChemistry, Engine):
 
     def meta(self) -> dict:
         return {"dims": self.dims, "boundary": self.model.world.boundary, "dynamics": self.model.world.dynamics,
-                "substeps": self.nsub, "repulsion": self._repulsion_by_pair(), "cells": self._nc.tolist(),
+                "substeps": self.nsub, "repulsion": repulsion_by_pair(self.model, self.stiffness), "cells": self._nc.tolist(),
                 "diffusion": diffusion_table(self.model),
                 **({"mass_action": [c.as_json(self.model) for c in self._mass_action.values()]}
                    if self._mass_action else {})}
-
-    def _repulsion_by_pair(self) -> dict[str, float]:
-        """The stiffness of each pair of kinds, keyed "A+B" (run.json's ``repulsion``).
-
-        >>> from lqa import load_text
-        >>> SpheresEngine(load_text("world spheres { }\\ntype A { diffusion 0.05 }\\n"))._repulsion_by_pair()
-        {'A+A': 6.931471805599452}
-        """
-        names = [t.name for t in self.types]
-        return {f"{a}+{b}": float(self.stiffness[i, j]) for i, a in enumerate(names)
-                for j, b in enumerate(names) if j >= i}
 
     # ---- perturbations -------------------------------------------------------------------------
     def add_bodies(self, type_name: str, count: int, within: float | None = None,
