@@ -114,6 +114,23 @@ def _live_contacts(sim: SpheresEngine, kinds: set[int]) -> int:
 
 
 @pytest.mark.parametrize("compiled", [False, None])
+def test_a_body_that_grows_at_a_wall_is_inside_it_at_once(compiled):
+    """A body turned in place into a larger type keeps its centre a new radius from the walls (the walls
+    hold centres a radius in, and a run's observation between steps counts any further out as escaped):
+    found by michaelis-menten.lqa on spheres, whose S (0.35) binds into ES (0.6) beside a wall."""
+    m = load_text("world spheres { size 10 x 10; boundary walls; seed 2 }\n"
+                  "type S { shape circle 0.3; diffusion 0.01 }\ntype G { shape circle 1.2; diffusion 0.01 }\n"
+                  "place 1 S at (4.69, -4.69)\nplace 1 S at (-4.69, 0)\ngrow: S -> G @ 1000\n")
+    with SpheresEngine(m, compiled=compiled) as sim:
+        assert sim._fast is (compiled is None)
+        sim.step()
+        assert sim.counts()["G"] == 2
+        pos = sim._pos[:sim._n]
+        assert np.all(np.abs(pos) <= 5.0 - 1.2 + 1e-12), pos
+        assert sim.observe() is not None and sim.invariants.first_failure is None
+
+
+@pytest.mark.parametrize("compiled", [False, None])
 def test_a_contact_rule_fires_at_its_rate_per_contact_per_second(compiled):
     """'A + B -> C @ k' fires at k per second for each A-B contact: the firings are k times the
     contact-seconds (A-B contacts at each step's end, times dt), in the rule layer (ContactChemistry)

@@ -804,6 +804,9 @@ class SpheresEngine(ContactChemistry, Engine):
         b.kind = kind
         b.version += 1
         self._kind[b.row] = kind
+        if not self.periodic:  # a larger type inside the walls from the start (the walls hold centres a radius in)
+            lim = np.maximum(self.box / 2 - self._radius[kind], 0.0)
+            self._pos[b.row] = np.clip(self._pos[b.row], -lim, lim)
         if self._anchor.shape[0]:  # a new type: a new tether, to where it is now (the liquid's meaning)
             self._anchor[b.row] = self._pos[b.row]
         self._fresh = True

@@ -1413,6 +1413,10 @@ def _apply(pos, vel, force, image, kind, uid, r, rows, nslots, m, next_uid, radi
             dead[b] = True
         elif after >= 0:
             kind[b] = after
+            if not periodic:  # a larger type inside the walls from the start, as a made body is (_place_near)
+                for a in range(d):
+                    lim = max(0.5 * box[a] - radius[after], 0.0)
+                    pos[b, a] = min(max(pos[b, a], -lim), lim)
             if new_mass > 0.0:
                 for a in range(d):
                     vel[b, a] = mom[a] / new_mass
