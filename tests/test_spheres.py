@@ -580,7 +580,8 @@ def test_half_shell_and_full_stencil_give_the_same_bits(boundary):
             force = np.full_like(sim._force, 7.0)  # the half shell zeroes what it adds to
             found, over, deepest = pairs(sim._pos, sim._kind, sim._uid, sim._n, sim.box, sim.periodic, sim._nc,
                                          sim._sig2, sim._touch2, sim.stiffness, force, sim._watched, True, False,
-                                         sim._keys, sim._kcap, sim._kcount, sim._deep, *sim._ws)
+                                         sim._keys, sim._kcap, sim._kcount, sim._deep, *sim._ws,
+                                         *K.pair_list_workspace(sim._pos.shape[0], sim.dims, False))  # the cell search
             got.append((force[:sim._n].copy(), sim._keys[:found].copy(), over, deepest))
         (fa, ka, oa, da), (fb, kb, ob, db) = got
         assert np.count_nonzero(fa) > 100 and ka.size > 10 and not oa  # the case is not empty

@@ -67,7 +67,8 @@ def test_cell_forces_and_contacts_are_the_brute_force_sums(dims, boundary, size,
             force = np.full_like(sim._force, 7.0)  # the half shell zeroes what it adds to
             found, over, deepest = pairs(sim._pos, sim._kind, sim._uid, n, sim.box, sim.periodic, sim._nc,
                                          sim._sig2, sim._touch2, sim.stiffness, force, sim._watched, True, False,
-                                         sim._keys, sim._kcap, sim._kcount, sim._deep, *sim._ws)
+                                         sim._keys, sim._kcap, sim._kcount, sim._deep, *sim._ws,
+                                         *K.pair_list_workspace(sim._pos.shape[0], sim.dims, False))  # the cell search
             assert not over
             keys = sim._keys[:found].copy()
             np.testing.assert_allclose(force[:n], want_f, rtol=0, atol=1e-12)
@@ -154,7 +155,8 @@ def test_threads_run_the_half_shell_to_the_same_bits_and_conserve_momentum(dims,
             force = np.full_like(sim._force, 7.0)
             found, over, deepest = pairs(sim._pos, sim._kind, sim._uid, n, sim.box, sim.periodic, sim._nc,
                                          sim._sig2, sim._touch2, sim.stiffness, force, sim._watched, True, False,
-                                         sim._keys, sim._kcap, sim._kcount, sim._deep, *sim._ws)
+                                         sim._keys, sim._kcap, sim._kcount, sim._deep, *sim._ws,
+                                         *K.pair_list_workspace(sim._pos.shape[0], sim.dims, False))  # the cell search
             assert not over
             ifrc = sim._ws[-1]
             assert np.count_nonzero(ifrc[:n]) > n // 10 and not ifrc[:n].sum(axis=0).any()

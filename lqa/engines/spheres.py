@@ -677,6 +677,8 @@ class SpheresEngine(ContactChemistry, Engine):
         self._keys = np.zeros(chunks * self._kcap, dtype=np.int64)
         self._kcount = np.zeros(chunks, dtype=np.int64)
         self._deep = np.zeros(chunks)
+        # the pair list (spheres_verlet): its arrays follow the rows' (its state and room kept)
+        self._vl = self._K.pair_list_workspace(cap, self.dims, True, getattr(self, "_vl", None))
 
     def _initial_positions(self) -> tuple[np.ndarray, np.ndarray]:
         """Random sequential addition in compiled code (3D, and 2D bodies placed 'random' in the box at up
@@ -1054,7 +1056,7 @@ class SpheresEngine(ContactChemistry, Engine):
         ci = self._cons_arrays[0]
         if self._cons_old.shape[0] != ci.size:
             self._cons_old = np.zeros((ci.size, self.dims))
-        return (*self._ws, *self._bond_arrays, *self._triples, *self._obstacles, self._anchor, self._tether,
+        return (*self._ws, *self._vl, *self._bond_arrays, *self._triples, *self._obstacles, self._anchor, self._tether,
                 self._gforce, *self._cons_arrays, self._cons_old, self.constraint_stat)
 
     def _advance(self, by_row: bool) -> int:
@@ -1080,9 +1082,10 @@ class SpheresEngine(ContactChemistry, Engine):
             self._workspace()
             found, over, _ = K.contacts_now(self._pos, self._kind, self._uid, n, self._sig2, self._touch2, self.box,
                                             self.periodic, self._nc, self._watched, self._keys, self._kcap,
-                                            self._kcount, self._deep, self._force, *self._ws, by_row, par)
+                                            self._kcount, self._deep, self._force, *self._ws, *self._vl, by_row, par)
             self._fresh = True  # contacts_now left the forces without bonds and obstacles
         self._deepest = max(self._deepest, float(deepest))
+        self._vl = K.grow_pair_list(self._vl)  # room for the pairs a build found it lacked (built next sub-step)
         return int(found)
 
     def step(self) -> None:
@@ -1278,7 +1281,7 @@ class SpheresEngine(ContactChemistry, Engine):
         n = self._n
         _, _, deepest = self._K.contacts_now(self._pos, self._kind, self._uid, n, self._sig2, self._touch2, self.box,
                                              self.periodic, self._nc, np.zeros((0, 0), dtype=np.bool_), self._keys,
-                                             self._kcap, self._kcount, self._deep, self._force, *self._ws)
+                                             self._kcap, self._kcount, self._deep, self._force, *self._ws, *self._vl)
         self._fresh = True
         return float(deepest)
 

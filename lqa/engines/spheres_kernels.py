@@ -32,8 +32,10 @@ import numpy as np
 from numba import njit, prange
 
 # Angle springs and obstacles (2D and 3D). numba's disk cache does not see a change in another module,
-# so a change to spheres_bonds.py or spheres_obstacles.py must come with one here (or a cleared cache).
+# so a change to spheres_bonds.py, spheres_obstacles.py or spheres_verlet.py must come with one here (or a
+# cleared cache).
 from lqa.engines import spheres_bonds as _bonds  # a module, read when advance compiles: the two import each other
+from lqa.engines import spheres_verlet as _verlet  # (the pair lists: a module, as _bonds is)
 
 _U = np.uint64
 
@@ -241,6 +243,40 @@ def cell_grid(box: np.ndarray, cutoff: float, periodic: bool, bodies: int = 0) -
     while int(np.prod(nc)) > limit and np.any(nc > 1):
         nc = np.maximum(1, (nc * 0.8).astype(np.int64))
     return nc, np.zeros((0, 0, 2), dtype=np.int64)
+
+
+def pair_list_workspace(cap: int, dims: int, enabled: bool = True, old: tuple | None = None) -> tuple[np.ndarray, ...]:
+    """The pair list's arrays for ``cap`` rows (:mod:`lqa.engines.spheres_verlet`): its state (int and
+    float slots), each row's position at the build, the pairs' rows (room for 16 a chunk until the first
+    build says what it needs: :func:`grow_pair_list`), each chunk's first pair and count. From ``old``
+    (the arrays before the body arrays grew): its state, counts and room, without its list.
+
+    >>> vsi, vsf, vref, vpi, vpj, voff, vcnt = pair_list_workspace(10, 2)
+    >>> vref.shape, int(vsi[_verlet.I_ENABLED])
+    ((10, 2), 1)
+    """
+    chunks = cap // CHUNK + 2
+    if old is None:
+        vsi, vsf = _verlet.new_state(enabled)
+        return (vsi, vsf, np.zeros((cap, dims)), np.zeros(16 * chunks, dtype=np.int32),
+                np.zeros(16 * chunks, dtype=np.int32), np.zeros(chunks + 1, dtype=np.int64),
+                np.zeros(chunks, dtype=np.int64))
+    vsi, vsf, _, vpi, vpj, _, ocnt = old
+    vsi[_verlet.I_ACTIVE] = 0  # its rows may have moved: the next build starts afresh
+    vsi[_verlet.I_LASTN] = -1
+    vcnt = np.zeros(chunks, dtype=np.int64)
+    vcnt[:min(chunks, ocnt.size)] = ocnt[:min(chunks, ocnt.size)]  # the chunks' room as before
+    return vsi, vsf, np.zeros((cap, dims)), vpi, vpj, np.zeros(chunks + 1, dtype=np.int64), vcnt
+
+
+def grow_pair_list(vl: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """``vl`` with room for the pairs its last build needed (the same state), or ``vl`` if it has it."""
+    vsi, vsf, vref, vpi, vpj, voff, vcnt = vl
+    need = int(vsi[_verlet.I_NEED])
+    if need <= vpi.size:
+        return vl
+    size = need + need // 8
+    return vsi, vsf, vref, np.zeros(size, dtype=np.int32), np.zeros(size, dtype=np.int32), voff, vcnt
 
 
 @njit(cache=True, inline="always")
@@ -861,14 +897,27 @@ def _collect(n, keys, kcap, kcount, deep):
 
 @njit(cache=True)
 def _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, want, by_row,
-             keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc):
-    """Sort by cell, gather, and the forces and contacts (:func:`_forces`) at the positions as they are,
-    on this thread. :func:`_pairs_p` is the same on numba's threads; they are two functions, not a flag,
-    so that a run on one thread never compiles the parallel kernels (they cost most of the compile)."""
+             keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc, vsi, vsf, vref, vpi, vpj, voff, vcnt):
+    """The forces and contacts at the positions as they are, on this thread: from the pair list while it
+    holds (:mod:`lqa.engines.spheres_verlet`, the same forces to the bit), else by the cell search: sort by
+    cell, gather, and :func:`_forces`. :func:`_pairs_p` is the same on numba's threads; they are two
+    functions, not a flag, so that a run on one thread never compiles the parallel kernels (they cost most
+    of the compile)."""
+    cut2 = _cutoff2(sig2, touch2)
+    if vsi[_verlet.I_ENABLED] == 1 and (
+            _verlet.check_s(pos, n, box, periodic, vref, vsi, vsf, cut2)
+            or _verlet.build_s(pos, kind, n, box, periodic, cut2, cell_of, start, order, spos, skind, vsi, vsf,
+                               vref, vpi, vpj, voff, vcnt)):
+        fscale = _fixed_scale(stiffness, sig2)
+        _zero(ifrc, 0, n)
+        _verlet.forces_s(pos, kind, uid, box, periodic, sig2, touch2, stiffness, fscale, ifrc, watched,
+                         want and watched.shape[0] > 0, by_row, keys, kcap, kcount, deep, vsi, vpi, vpj, voff, vcnt)
+        _to_float(force, ifrc, 0, n, 1.0 / fscale)
+        return _collect(n, keys, kcap, kcount, deep)
+    vsi[_verlet.I_DIRECT] += 1
     _cells(pos, 0, n, box, nc, cell_of)
     _sort(cell_of, n, start, order)
     _gather(pos, kind, 0, n, order, spos, skind)
-    cut2 = _cutoff2(sig2, touch2)
     want = want and watched.shape[0] > 0
     fscale = _fixed_scale(stiffness, sig2)
     # the half shell (each pair once; the same forces to the bit as the threads': fixed-point sums)
@@ -884,12 +933,23 @@ def _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, forc
 
 @njit(cache=True)
 def _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, want, by_row,
-             keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc):
+             keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc, vsi, vsf, vref, vpi, vpj, voff, vcnt):
     """:func:`_pairs_s` on numba's threads (the same results)."""
+    cut2 = _cutoff2(sig2, touch2)
+    if vsi[_verlet.I_ENABLED] == 1 and (
+            _verlet.check_p(pos, n, box, periodic, vref, vsi, vsf, cut2)
+            or _verlet.build_p(pos, kind, n, box, periodic, cut2, cell_of, start, order, spos, skind, vsi, vsf,
+                               vref, vpi, vpj, voff, vcnt)):
+        fscale = _fixed_scale(stiffness, sig2)
+        _zero_par(ifrc, n)
+        _verlet.forces_p(pos, kind, uid, box, periodic, sig2, touch2, stiffness, fscale, ifrc, watched,
+                         want and watched.shape[0] > 0, by_row, keys, kcap, kcount, deep, vsi, vpi, vpj, voff, vcnt)
+        _to_float_par(force, ifrc, n, 1.0 / fscale)
+        return _collect(n, keys, kcap, kcount, deep)
+    vsi[_verlet.I_DIRECT] += 1
     _cells_par(pos, n, box, nc, cell_of)
     _sort(cell_of, n, start, order)
     _gather_par(pos, kind, n, order, spos, skind)
-    cut2 = _cutoff2(sig2, touch2)
     want = want and watched.shape[0] > 0
     fscale = _fixed_scale(stiffness, sig2)
     if _stencil_ok(nc, periodic):  # the half shell, in phases of chunks that write no row in common
@@ -1032,13 +1092,13 @@ def _bond_forces(pos, force, bi, bj, rest, kb, box, periodic):
 @njit(cache=True)
 def _advance_s(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
             langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
-            cell_of, start, order, spos, skind, ifrc, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
+            cell_of, start, order, spos, skind, ifrc, vsi, vsf, vref, vpi, vpj, voff, vcnt, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
             ci, cj, clo, chi, cold, cstat, by_row):
     """:func:`advance` on this thread."""
     found, over, deepest = 0, False, 0.0
     if fresh:
         _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, False, by_row,
-               keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc)
+               keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc, vsi, vsf, vref, vpi, vpj, voff, vcnt)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
         _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly, anchor,
                            tether, gforce)
@@ -1053,7 +1113,7 @@ def _advance_s(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobil
                                        inv_mass if langevin else mobility, box, periodic, langevin, dt_sub, cstat)
         found, over, deepest = _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched,
                                       step == nsub - 1, by_row, keys, kcap, kcount, deep, cell_of, start, order,
-                                      spos, skind, ifrc)
+                                      spos, skind, ifrc, vsi, vsf, vref, vpi, vpj, voff, vcnt)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
         _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly, anchor,
                            tether, gforce)
@@ -1067,13 +1127,13 @@ def _advance_s(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobil
 @njit(cache=True)
 def _advance_p(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
             langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
-            cell_of, start, order, spos, skind, ifrc, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
+            cell_of, start, order, spos, skind, ifrc, vsi, vsf, vref, vpi, vpj, voff, vcnt, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
             ci, cj, clo, chi, cold, cstat, by_row):
     """:func:`advance` on numba's threads."""
     found, over, deepest = 0, False, 0.0
     if fresh:
         _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched, False, by_row,
-               keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc)
+               keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc, vsi, vsf, vref, vpi, vpj, voff, vcnt)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
         _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly, anchor,
                            tether, gforce)
@@ -1088,7 +1148,7 @@ def _advance_p(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobil
                                        inv_mass if langevin else mobility, box, periodic, langevin, dt_sub, cstat)
         found, over, deepest = _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, force, watched,
                                       step == nsub - 1, by_row, keys, kcap, kcount, deep, cell_of, start, order,
-                                      spos, skind, ifrc)
+                                      spos, skind, ifrc, vsi, vsf, vref, vpi, vpj, voff, vcnt)
         _bond_forces(pos, force, bi, bj, rest, kb, box, periodic)
         _bonds.more_forces(pos, force, kind, radius, n, box, periodic, stiffness, triples, tpar, obs, poly, anchor,
                            tether, gforce)
@@ -1101,7 +1161,7 @@ def _advance_p(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobil
 
 def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box, periodic,
             langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
-            cell_of, start, order, spos, skind, ifrc, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
+            cell_of, start, order, spos, skind, ifrc, vsi, vsf, vref, vpi, vpj, voff, vcnt, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
             ci, cj, clo, chi, cold, cstat, by_row=False, par=False):
     """One step of ``nsub`` sub-steps for rows 0..n-1, from sub-step number ``tick`` (the noise's counter);
     returns (watched contacts at its end, whether the key buffer overflowed, deepest overlap).
@@ -1117,17 +1177,17 @@ def advance(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility
     step = _advance_p if par else _advance_s  # two compiled functions: one thread never compiles the other
     return step(pos, vel, force, image, kind, uid, n, radius, sig2, touch2, mobility, noise_amp, inv_mass, c1, c2, box,
                 periodic, langevin, nsub, dt_sub, stiffness, nc, watched, keys, kcap, kcount, deep, fresh, key, tick,
-                cell_of, start, order, spos, skind, ifrc, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
+                cell_of, start, order, spos, skind, ifrc, vsi, vsf, vref, vpi, vpj, voff, vcnt, bi, bj, rest, kb, triples, tpar, obs, poly, anchor, tether, gforce,
                 ci, cj, clo, chi, cold, cstat, by_row)
 
 
 def contacts_now(pos, kind, uid, n, sig2, touch2, box, periodic, nc, watched, keys, kcap, kcount, deep, force,
-                 cell_of, start, order, spos, skind, ifrc, by_row=False, par=False):
+                 cell_of, start, order, spos, skind, ifrc, vsi, vsf, vref, vpi, vpj, voff, vcnt, by_row=False, par=False):
     """The watched contacts (found, overflowed) and the deepest overlap at the positions as they are
     (no motion; ``force`` is left holding the repulsion alone)."""
     pairs = _pairs_p if par else _pairs_s
     return pairs(pos, kind, uid, n, box, periodic, nc, sig2, touch2, np.zeros_like(sig2), force, watched, True, by_row,
-                 keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc)
+                 keys, kcap, kcount, deep, cell_of, start, order, spos, skind, ifrc, vsi, vsf, vref, vpi, vpj, voff, vcnt)
 
 
 @njit(cache=True)
