@@ -850,16 +850,19 @@ def _fixed_scale(stiffness, sig2):
 
 
 @njit(cache=True)
-def _to_float(force, ifrc, lo, hi, inv):
+def _to_float(force, ifrc, lo, hi, inv, zero=False):
+    """The fixed-point sums of rows lo..hi-1 as forces; ``zero``: each sum then set to 0."""
     for i in range(lo, hi):
         for a in range(force.shape[1]):
             force[i, a] = ifrc[i, a] * inv
+            if zero:
+                ifrc[i, a] = 0
 
 
 @njit(cache=True, parallel=True)
-def _to_float_par(force, ifrc, n, inv):
+def _to_float_par(force, ifrc, n, inv, zero=False):
     for q in prange((n + CHUNK - 1) // CHUNK):
-        _to_float(force, ifrc, q * CHUNK, min(n, (q + 1) * CHUNK), inv)
+        _to_float(force, ifrc, q * CHUNK, min(n, (q + 1) * CHUNK), inv, zero)
 
 
 @njit(cache=True)
@@ -909,12 +912,15 @@ def _pairs_s(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, forc
             or _verlet.build_s(pos, kind, n, box, periodic, cut2, cell_of, start, order, spos, skind, vsi, vsf,
                                vref, vpi, vpj, voff, vcnt)):
         fscale = _fixed_scale(stiffness, sig2)
-        _zero(ifrc, 0, n)
+        if vsi[_verlet.I_ZEROED] == 0:  # after the cell search: once, every row (those past n too)
+            _zero(ifrc, 0, ifrc.shape[0])
         _verlet.forces_s(pos, kind, uid, box, periodic, sig2, touch2, stiffness, fscale, ifrc, watched,
                          want and watched.shape[0] > 0, by_row, keys, kcap, kcount, deep, vsi, vpi, vpj, voff, vcnt)
-        _to_float(force, ifrc, 0, n, 1.0 / fscale)
+        _to_float(force, ifrc, 0, n, 1.0 / fscale, True)  # and zeroed for the next sub-step: a pass saved
+        vsi[_verlet.I_ZEROED] = 1
         return _collect(n, keys, kcap, kcount, deep)
     vsi[_verlet.I_DIRECT] += 1
+    vsi[_verlet.I_ZEROED] = 0
     _cells(pos, 0, n, box, nc, cell_of)
     _sort(cell_of, n, start, order)
     _gather(pos, kind, 0, n, order, spos, skind)
@@ -941,12 +947,15 @@ def _pairs_p(pos, kind, uid, n, box, periodic, nc, sig2, touch2, stiffness, forc
             or _verlet.build_p(pos, kind, n, box, periodic, cut2, cell_of, start, order, spos, skind, vsi, vsf,
                                vref, vpi, vpj, voff, vcnt)):
         fscale = _fixed_scale(stiffness, sig2)
-        _zero_par(ifrc, n)
+        if vsi[_verlet.I_ZEROED] == 0:
+            _zero_par(ifrc, ifrc.shape[0])
         _verlet.forces_p(pos, kind, uid, box, periodic, sig2, touch2, stiffness, fscale, ifrc, watched,
                          want and watched.shape[0] > 0, by_row, keys, kcap, kcount, deep, vsi, vpi, vpj, voff, vcnt)
-        _to_float_par(force, ifrc, n, 1.0 / fscale)
+        _to_float_par(force, ifrc, n, 1.0 / fscale, True)
+        vsi[_verlet.I_ZEROED] = 1
         return _collect(n, keys, kcap, kcount, deep)
     vsi[_verlet.I_DIRECT] += 1
+    vsi[_verlet.I_ZEROED] = 0
     _cells_par(pos, n, box, nc, cell_of)
     _sort(cell_of, n, start, order)
     _gather_par(pos, kind, n, order, spos, skind)

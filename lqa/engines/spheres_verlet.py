@@ -53,6 +53,7 @@ I_BUILDS = 10  # lists built (for tests and --explain)
 I_USED = 11  # sub-steps served by a list
 I_DIRECT = 12  # sub-steps the cell search served
 I_NCH = 13  # chunks at the build
+I_ZEROED = 14  # 1: every row of the fixed-point forces is 0 (a list's sub-step left them so)
 NI = 16
 # float slots of vsf
 F_SKIN = 0  # the next build's skin, in units of the cut-off c
@@ -66,13 +67,14 @@ HOLD = 32  # sub-steps of the cell search after a list that a change of rows end
 SKINS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.25, 1.5)  # candidate skins, units of c
 FIRST_SKIN = 0.3
 
-# The cost model (ns a body, measured at 10^5 bodies on the benchmark machine, docs/spheres.md): only
-# the ratios matter, and only for speed; every choice gives the same forces. Index 0: 2D, 1: 3D.
-COST_DIRECT = np.array([42.0, 100.0])  # the cell search: bin, sort, copy, visit the stencil
-COST_BUILD = np.array([40.0, 80.0])  # a build's fixed part (bin, sort, copy, visit at radius R)
-COST_BUILD_PAIR = np.array([17.0, 14.0])  # a build's part per listed pair a body
-COST_USE = np.array([4.0, 5.0])  # a sub-step of the list: the check, zeroing, fixed part
-COST_USE_PAIR = np.array([3.6, 4.0])  # a sub-step's part per listed pair a body
+# The cost model, ns a body, index 0 for 2D and 1 for 3D: the kernels timed one at a time in one process
+# at 10^5 bodies of benchmarks/spheres_speed.py's diffusion scene (docs/spheres.md, "The pair list").
+# Only the ratios matter, and only for speed: every choice gives the same forces.
+COST_DIRECT = np.array([44.0, 100.0])  # the cell search: bin, sort, copy, visit the stencil
+COST_BUILD = np.array([40.0, 40.0])  # a build's fixed part (bin, sort, copy, the positions kept)
+COST_BUILD_PAIR = np.array([17.0, 50.0])  # a build's part per listed pair a body (3.3, 7 candidates each)
+COST_USE = np.array([6.6, 7.0])  # a sub-step of the list: the check, zeroing and converting the sums
+COST_USE_PAIR = np.array([5.7, 6.4])  # a sub-step's part per listed pair a body
 
 
 def new_state(enabled: bool) -> tuple[np.ndarray, np.ndarray]:
