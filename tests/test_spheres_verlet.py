@@ -157,3 +157,38 @@ def test_contacts_from_the_list_are_the_cell_searchs():
         assert vl_on[0][V.I_ACTIVE] == 1  # the first call was served by the list
         assert got[0][0].size > 20 and np.array_equal(got[0][0], got[1][0])
         assert np.array_equal(got[0][1], got[1][1])
+
+
+def test_a_list_that_does_not_pay_holds_the_cell_search():
+    """When the cost model finds no skin that beats the cell search, no list is built for HOLD-scale
+    sub-steps (the build after a list's end honours the hold)."""
+    with SpheresEngine(load_text(SCENES["2d walls"])) as sim:
+        for _ in range(5):
+            sim.step()
+        vsi, vsf = sim._vl[0], sim._vl[1]
+        assert vsi[V.I_ACTIVE] == 1
+        vsi[V.I_AGE] = 0
+        vsf[V.F_HALF2] = -1.0  # every body has moved too far: the list ends by motion at the next check
+        vsf[V.F_PAIRS] = 1e4  # and no skin pays
+        builds, direct = int(vsi[V.I_BUILDS]), int(vsi[V.I_DIRECT])
+        sim.step()
+        assert vsi[V.I_HOLD] > 0 and vsi[V.I_BUILDS] == builds
+        for _ in range(3):
+            sim.step()
+        assert vsi[V.I_BUILDS] == builds and vsi[V.I_DIRECT] >= direct + 3 * sim.nsub
+
+
+def test_the_engines_reordering_of_rows_is_not_read_as_motion():
+    """The reorder by cell every RESORT_EVERY steps ends the list without a hold: a new list at once."""
+    from lqa.engines import spheres as S
+    text = ("world spheres { size 80 x 80; boundary walls; seed 2 }\n"
+            f"type A {{ shape circle 0.5; diffusion 0.05 }}\nplace {2 * S.RESORT_FROM} A random\n")
+    with SpheresEngine(load_text(text)) as sim:
+        vsi = sim._vl[0]
+        for _ in range(S.RESORT_EVERY - 5):
+            sim.step()
+        direct, builds = int(vsi[V.I_DIRECT]), int(vsi[V.I_BUILDS])
+        for _ in range(8):  # across the reorder after step RESORT_EVERY
+            sim.step()
+            assert vsi[V.I_HOLD] == 0
+        assert vsi[V.I_ACTIVE] == 1 and vsi[V.I_DIRECT] == direct and vsi[V.I_BUILDS] > builds

@@ -1155,6 +1155,7 @@ class SpheresEngine(ContactChemistry, Engine):
         """Bodies reordered by cell in memory (the kernels' copy into cell order then reads in sequence)."""
         order = self._K.sort_by_cell(self._pos, self._vel, self._force, self._image, self._kind, self._uid, n,
                                      self.box, self._nc, self._ws[0], self._ws[1], self._ws[2]).astype(np.int64)
+        self._K.pair_list_stale(self._vl)
         if self._anchor.shape[0]:  # the anchors follow their rows (sort_by_cell moved the others)
             self._anchor[:n] = self._anchor[order]
         if self._fast:

@@ -269,6 +269,12 @@ def pair_list_workspace(cap: int, dims: int, enabled: bool = True, old: tuple | 
     return vsi, vsf, np.zeros((cap, dims)), vpi, vpj, np.zeros(chunks + 1, dtype=np.int64), vcnt
 
 
+def pair_list_stale(vl: tuple[np.ndarray, ...]) -> None:
+    """End ``vl``'s list without reading anything into it: the engine reordered its rows (not a motion,
+    which would tell the skin's choice that bodies moved far)."""
+    vl[0][_verlet.I_ACTIVE] = 0
+
+
 def grow_pair_list(vl: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
     """``vl`` with room for the pairs its last build needed (the same state), or ``vl`` if it has it."""
     vsi, vsf, vref, vpi, vpj, voff, vcnt = vl

@@ -74,7 +74,7 @@ COST_DIRECT = np.array([44.0, 100.0])  # the cell search: bin, sort, copy, visit
 COST_BUILD = np.array([40.0, 40.0])  # a build's fixed part (bin, sort, copy, the positions kept)
 COST_BUILD_PAIR = np.array([17.0, 50.0])  # a build's part per listed pair a body (3.3, 7 candidates each)
 COST_USE = np.array([6.6, 7.0])  # a sub-step of the list: the check, zeroing and converting the sums
-COST_USE_PAIR = np.array([5.7, 6.4])  # a sub-step's part per listed pair a body
+COST_USE_PAIR = np.array([5.7, 9.0])  # a sub-step's part per listed pair a body (3D: 6.4 to 10.7 measured)
 
 
 def new_state(enabled: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -289,8 +289,9 @@ def _layout(n, box, periodic, cut2, start, vsi, vsf, vpi, voff, vcnt):
     skin = vsf[F_SKIN] * np.sqrt(cut2)
     R = np.sqrt(cut2) + skin
     nc, ok = _grid(box, R, start.size - 1, periodic)
-    if vsi[I_STABLE] < 1 or vsi[I_NEED] > vpi.size:
-        return nc, R, False  # rows changed since the last sub-step, or the engine has not made room yet
+    if vsi[I_HOLD] > 0 or vsi[I_STABLE] < 1 or vsi[I_NEED] > vpi.size:
+        return nc, R, False  # a hold (the list just ended), the rows' count changed since the last sub-step,
+        # or the engine has not made room yet
     if not ok:
         vsi[I_ENABLED] = 0  # a periodic side too short for three cells of R: the cell search only
         return nc, R, False
