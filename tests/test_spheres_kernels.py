@@ -46,6 +46,13 @@ def _engine(dims, boundary, size, n_a, n_b):
     return sim
 
 
+def test_the_kernels_name_the_code_they_call_into():
+    """numba caches a kernel by its own file's content: SIBLINGS, the digest of spheres_bonds.py,
+    spheres_obstacles.py and spheres_verlet.py, must be current, so that a change there changes this file
+    and no kernel cached before it runs the old code (update it to K.sibling_digest())."""
+    assert K.SIBLINGS == K.sibling_digest()
+
+
 @pytest.mark.parametrize("dims,boundary,size,n_a,n_b", [
     (2, "walls", "60 x 50", 600, 300),
     (2, "periodic", "60 x 50", 600, 300),  # not square: the image shifts of the two axes differ

@@ -31,11 +31,27 @@ import math
 import numpy as np
 from numba import njit, prange
 
-# Angle springs and obstacles (2D and 3D). numba's disk cache does not see a change in another module,
-# so a change to spheres_bonds.py, spheres_obstacles.py or spheres_verlet.py must come with one here (or a
-# cleared cache).
-from lqa.engines import spheres_bonds as _bonds  # a module, read when advance compiles: the two import each other
+# Angle springs and obstacles (2D and 3D), and the pair lists: modules, read when advance compiles.
+from lqa.engines import spheres_bonds as _bonds  # (the two import each other)
 from lqa.engines import spheres_verlet as _verlet  # (the pair lists: a module, as _bonds is)
+
+# numba's disk cache keys a function on its own file's content and does not see a change in another
+# module, so a change to spheres_bonds.py, spheres_obstacles.py or spheres_verlet.py must come with one
+# here: SIBLINGS is their digest (sibling_digest()), and a test asks that it be current, so that kernels
+# cached before such a change are compiled again.
+SIBLINGS = "2cd9fca7d78611da"
+
+
+def sibling_digest() -> str:
+    """The digest SIBLINGS must hold: sha256 of the modules these kernels call into, the first 16 hex digits."""
+    import hashlib
+    from pathlib import Path
+
+    h = hashlib.sha256()
+    for name in ("spheres_bonds.py", "spheres_obstacles.py", "spheres_verlet.py"):
+        h.update((Path(__file__).parent / name).read_bytes())
+    return h.hexdigest()[:16]
+
 
 _U = np.uint64
 
