@@ -54,6 +54,7 @@ I_USED = 11  # sub-steps served by a list
 I_DIRECT = 12  # sub-steps the cell search served
 I_NCH = 13  # chunks at the build
 I_ZEROED = 14  # 1: every row of the fixed-point forces is 0 (a list's sub-step left them so)
+I_SHORT = 15  # lists in a row that a change of the rows' count ended within 3 sub-steps
 NI = 16
 # float slots of vsf
 F_SKIN = 0  # the next build's skin, in units of the cut-off c
@@ -64,6 +65,7 @@ F_PAIRS = 4  # pairs a body at the build
 NF = 8
 
 HOLD = 32  # sub-steps of the cell search after a list that a change of rows ended within 3 sub-steps
+# (doubled for each such list in a row, up to 32 HOLD)
 SKINS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.25, 1.5)  # candidate skins, units of c
 FIRST_SKIN = 0.3
 
@@ -118,9 +120,14 @@ def _scan_par(pos, n, vref, box, periodic):
 
 @njit(cache=True)
 def _ended_by_rows(vsi):
-    """A list that the count of rows ended: no skin helps; hold the cell search if that came soon."""
+    """A list that the count of rows ended: no skin helps; hold the cell search if that came soon, twice
+    as long each time in a row (32 to 1024 sub-steps: a chemistry that makes and removes bodies every
+    step then pays for a wasted build once in a thousand sub-steps, not once in 32)."""
     if vsi[I_AGE] < 3:
-        vsi[I_HOLD] = HOLD
+        vsi[I_HOLD] = HOLD << min(vsi[I_SHORT], 5)
+        vsi[I_SHORT] += 1
+    else:
+        vsi[I_SHORT] = 0
 
 
 @njit(cache=True)
