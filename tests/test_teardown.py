@@ -34,18 +34,25 @@ def test_ending_a_20000_body_engine_costs_less_than_making_it():
     # A ratio of two cpu times in this process, not a time. Measured: set-up 0.65 to 0.85 s; the end
     # (close, then CPython frees the rest) 0.21 to 0.23 s, a ratio of 0.3; on the engine before
     # issue 19 (no close) 1.8 and 2.35 s after these 20 steps, a ratio of 2.1 to 3.1 that grows with N.
+    # The collector's pass is kept to the engine's objects: gc.freeze() sets aside what the process held
+    # before (on a fresh clone numba's compiles of the earlier tests leave enough live objects that a full
+    # pass alone took 0.5 s, as long as making the engine).
     model = load_text(discs(20000))
     gc.collect()
-    t0 = time.process_time()
-    sim = LiquidEngine(model, seed=1)
-    made = time.process_time() - t0
-    for _ in range(20):  # contacts fill chipmunk's contact cache, as in any run
-        sim.step()
-    t1 = time.process_time()
-    sim.close()
-    del sim
-    gc.collect()
-    ended = time.process_time() - t1
+    gc.freeze()
+    try:
+        t0 = time.process_time()
+        sim = LiquidEngine(model, seed=1)
+        made = time.process_time() - t0
+        for _ in range(20):  # contacts fill chipmunk's contact cache, as in any run
+            sim.step()
+        t1 = time.process_time()
+        sim.close()
+        del sim
+        gc.collect()
+        ended = time.process_time() - t1
+    finally:
+        gc.unfreeze()
     assert ended < 1.0 * made, f"ending took {ended:.2f} s of cpu, making {made:.2f} s"
 
 
