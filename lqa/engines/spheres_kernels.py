@@ -39,7 +39,7 @@ from lqa.engines import spheres_verlet as _verlet  # (the pair lists: a module, 
 # module, so a change to spheres_bonds.py, spheres_obstacles.py or spheres_verlet.py must come with one
 # here: SIBLINGS is their digest (sibling_digest()), and a test asks that it be current, so that kernels
 # cached before such a change are compiled again.
-SIBLINGS = "587f81f99ba0612c"
+SIBLINGS = "d4feb52f70fba43a"
 
 
 def sibling_digest() -> str:

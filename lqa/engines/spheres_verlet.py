@@ -22,7 +22,8 @@ on timings, so a seed gives one run): a list that lasted L sub-steps with skin s
 about (s/2)/√(L+1) a sub-step (diffusion; a drifting body spreads faster and the next list is shorter),
 and the next skin minimises the modelled cost a sub-step, (build + pairs · per-pair) / lifetime +
 use, against the cell search's. Where the count of rows changes every step (a chemistry that makes
-and removes bodies) no list lasts, and the cell search runs, a list tried again after ``HOLD`` sub-steps.
+and removes bodies) no list lasts, and the cell search runs, a list tried again after ``HOLD`` sub-steps
+and then after twice as many each time, up to 32 ``HOLD``.
 
 The state is two small arrays: ``vsi`` (int64 slots ``I_*``) and ``vsf`` (float slots ``F_*``).
 
@@ -49,7 +50,7 @@ I_COLOURS = 6  # the half shell's phases on the list's grid (spheres_kernels._ha
 I_WRAP = 7
 I_NEED = 8  # pairs the next build needs room for (the engine grows vpi, vpj to it)
 I_HOLD = 9  # sub-steps left before a list is tried again
-I_BUILDS = 10  # lists built (for tests and --explain)
+I_BUILDS = 10  # lists built (for tests and benchmarks)
 I_USED = 11  # sub-steps served by a list
 I_DIRECT = 12  # sub-steps the cell search served
 I_NCH = 13  # chunks at the build
