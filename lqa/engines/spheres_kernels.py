@@ -39,7 +39,7 @@ from lqa.engines import spheres_verlet as _verlet  # (the pair lists: a module, 
 # module, so a change to spheres_bonds.py, spheres_obstacles.py or spheres_verlet.py must come with one
 # here: SIBLINGS is their digest (sibling_digest()), and a test asks that it be current, so that kernels
 # cached before such a change are compiled again.
-SIBLINGS = "d4feb52f70fba43a"
+SIBLINGS = "0fa9b7e37aad7f89"
 
 
 def sibling_digest() -> str:
@@ -1036,11 +1036,11 @@ def sort_by_cell(pos, vel, force, image, kind, uid, n, box, nc, cell_of, start, 
 
 
 @njit(cache=True, inline="always")
-def _brownian_axis(x, f, xi, mu, amp, h, L, periodic, r):
-    """One axis of an overdamped move, x + μ F h + √(2 D h) ξ, wrapped (returns the images crossed) or
-    reflected off the walls a radius in: :func:`_move`'s loop for one axis, to the bit. Scalars only (an
-    inlined helper that takes arrays pays numba's reference counts at each call)."""
-    x = x + mu * f * h + amp * xi
+def _bound(x, v, L, periodic, r):
+    """A coordinate x (and its velocity v) after a move along an axis of length L: wrapped across a
+    periodic side (and the images crossed, w), or reflected off the wall a radius r in, v with it.
+    Returns (x, v, w). Scalars only: an inlined helper that takes arrays pays numba's reference counts
+    at each call."""
     half = 0.5 * L
     w = 0.0
     if periodic:
@@ -1056,13 +1056,15 @@ def _brownian_axis(x, f, xi, mu, amp, h, L, periodic, r):
             lim = 0.0
         if x > lim:
             x = 2.0 * lim - x
+            v = -v
         elif x < -lim:
             x = -2.0 * lim - x
+            v = -v
         if x > lim:
             x = lim
         elif x < -lim:
             x = -lim
-    return x, w
+    return x, v, w
 
 
 @njit(cache=True)
@@ -1072,62 +1074,34 @@ def _move(pos, vel, force, image, kind, uid, lo, hi, radius, mobility, noise_amp
 
     Brownian: x += μ F h + √(2 D h) ξ. Langevin (BAOAB, the closing half-kick is :func:`_kick`):
     v += F/m h/2; x += v h/2; v = c₁ v + c₂ ξ; x += v h/2. Walls reflect the centre off the plane a
-    radius inside (and the velocity with it); periodic sides wrap and count images.
+    radius inside (and the velocity with it); periodic sides wrap and count images (:func:`_bound`).
+    The per-kind values are read once a body and the axes run to a fixed count (1.4x cheaper in 2D
+    than a loop over a run-time count reading them at each axis).
     """
-    d = pos.shape[1]
-    if not langevin:  # the axes written out: 1.4x cheaper than the loop over them below (the same bits)
-        for i in range(lo, hi):
-            k = kind[i]
-            z = np.uint64(uid[i]) * _M_UID + key
-            mu = mobility[k]
-            amp = noise_amp[k]
-            r = radius[k]
-            for a in range(3 if d == 3 else 2):
-                xi, z = _normal(z)
-                x, w = _brownian_axis(pos[i, a], force[i, a], xi, mu, amp, h, box[a], periodic, r)
-                pos[i, a] = x
-                if periodic:
-                    image[i, a] += int(w)
-        return
+    axes = 3 if pos.shape[1] == 3 else 2
     for i in range(lo, hi):
         k = kind[i]
         z = np.uint64(uid[i]) * _M_UID + key
-        for a in range(d):
-            xi, z = _normal(z)
-            v = 0.0
-            if langevin:
-                v = vel[i, a] + 0.5 * h * inv_mass[k] * force[i, a]
+        r = radius[k]
+        if langevin:
+            kick = 0.5 * h * inv_mass[k]
+            for a in range(axes):
+                xi, z = _normal(z)
+                v = vel[i, a] + kick * force[i, a]
                 x = pos[i, a] + 0.5 * h * v
                 v = c1[k] * v + c2[k] * xi
                 x += 0.5 * h * v
-            else:
-                x = pos[i, a] + mobility[k] * force[i, a] * h + noise_amp[k] * xi
-            half = 0.5 * box[a]
-            if periodic:
-                if x >= half or x < -half:
-                    w = np.floor((x + half) / box[a])
-                    x -= w * box[a]
-                    if x >= half:  # rounding
-                        x -= box[a]
-                        w += 1.0
+                pos[i, a], vel[i, a], w = _bound(x, v, box[a], periodic, r)
+                if periodic:
                     image[i, a] += int(w)
-            else:
-                lim = half - radius[k]
-                if lim < 0.0:
-                    lim = 0.0
-                if x > lim:
-                    x = 2.0 * lim - x
-                    v = -v
-                elif x < -lim:
-                    x = -2.0 * lim - x
-                    v = -v
-                if x > lim:
-                    x = lim
-                elif x < -lim:
-                    x = -lim
-            pos[i, a] = x
-            if langevin:
-                vel[i, a] = v
+        else:
+            mu = mobility[k]
+            amp = noise_amp[k]
+            for a in range(axes):
+                xi, z = _normal(z)
+                pos[i, a], _, w = _bound(pos[i, a] + mu * force[i, a] * h + amp * xi, 0.0, box[a], periodic, r)
+                if periodic:
+                    image[i, a] += int(w)
 
 
 @njit(cache=True, parallel=True)

@@ -60,9 +60,8 @@ NI = 16
 # float slots of vsf
 F_SKIN = 0  # the next build's skin, in units of the cut-off c
 F_CUT2 = 1  # c² at the build
-F_R2 = 2  # (c + skin)² at the build
-F_HALF2 = 3  # (skin / 2)² at the build
-F_PAIRS = 4  # pairs a body at the build
+F_HALF2 = 2  # (skin / 2)² at the build
+F_PAIRS = 3  # pairs a body at the build
 NF = 8
 
 HOLD = 32  # sub-steps of the cell search after a list that a change of rows ended within 3 sub-steps
@@ -343,7 +342,6 @@ def _adopt(pos, n, periodic, cut2, R, nc, st, cell_of, order, vsi, vsf, vref, vo
     vsi[I_USED] += 1
     skin = R - np.sqrt(cut2)
     vsf[F_CUT2] = cut2
-    vsf[F_R2] = R * R
     vsf[F_HALF2] = 0.25 * skin * skin
     vsf[F_PAIRS] = total / max(n, 1)
     return True
